@@ -1,0 +1,195 @@
+"""``sil-autopilot`` / ``python -m autopilot``: the autopilot process.
+
+Per state sample from the simulator (Zenoh ``sil/<id>/state``): run one control step, publish
+the rotor speeds (``sil/<id>/actuators``) at once, then, while the simulator integrates,
+handle MAVLink input and send the telemetry due. Everything runs on sim time; the only wall
+clock is the state-stream watchdog: without a sample for ``--state-timeout`` seconds the
+vehicle reports the stream lost (HEARTBEAT CRITICAL, STATUSTEXT), keeps its MAVLink links
+alive on the wall clock, refuses to arm, and recovers when samples return.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+
+from autopilot.commander import Commander, Motors
+from autopilot.controller import Controller
+from autopilot.vehicle import COMPID, DEFAULT_HOME, Vehicle
+from sil import airframe as airframe_mod
+from sil import bus, cli
+from sil.mavudp import MavUdpLink, mavlink
+
+log = logging.getLogger("autopilot")
+
+
+def _home(text: str) -> tuple[float, float, float]:
+    try:
+        lat, lon, alt = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT (degrees, degrees, m AMSL), got {text!r}") from None
+    if not (-90 <= lat <= 90 and -180 <= lon <= 180 and -500 <= alt <= 10000):
+        raise argparse.ArgumentTypeError(f"home out of range: {text!r}")
+    return lat, lon, alt
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="sil-autopilot",
+        description="Backstepping autopilot (the paper's cascade) as a PX4-compatible MAVLink "
+                    "vehicle; flies the simulator over Zenoh in lockstep.")
+    p.add_argument("--vehicle-id", type=cli.vehicle_id, default=1,
+                   help="vehicle id = MAVLink sysid; Zenoh keys sil/<id>/... (default: 1)")
+    p.add_argument("--mavlink-host", default="127.0.0.1",
+                   help="host the GCS and API links send to (default: 127.0.0.1)")
+    p.add_argument("--gcs-port", type=cli.port, default=cli.DEFAULT_GCS_PORT,
+                   help="UDP port the GCS link sends to; QGroundControl listens on 14550 "
+                        "(default: %(default)s)")
+    p.add_argument("--api-port", type=cli.port, default=cli.DEFAULT_API_PORT,
+                   help="UDP port the API link sends to; MAVSDK/scripts listen with "
+                        "udpin:0.0.0.0:PORT (default: %(default)s)")
+    p.add_argument("--gcs-bind-port", type=cli.port, default=cli.DEFAULT_GCS_BIND_PORT,
+                   help="local UDP port of the GCS link (default: %(default)s; 0 = any free)")
+    p.add_argument("--api-bind-port", type=cli.port, default=cli.DEFAULT_API_BIND_PORT,
+                   help="local UDP port of the API link (default: %(default)s; 0 = any free)")
+    p.add_argument("--zenoh-port", type=cli.port, default=cli.DEFAULT_ZENOH_PORT,
+                   help="TCP port of the simulator's Zenoh peer at 127.0.0.1 (default: %(default)s)")
+    p.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT",
+                   help="Zenoh endpoint to connect to instead, e.g. tcp/zenoh:7447 (repeatable)")
+    p.add_argument("--airframe", default=None, metavar="FILE",
+                   help="airframe TOML the controller's nominal model uses (default: os4)")
+    p.add_argument("--home", type=_home, default=DEFAULT_HOME, metavar="LAT,LON,ALT",
+                   help="geodetic position of the local origin (default: %s,%s,%s, PX4 SITL's "
+                        "home in Zurich)" % DEFAULT_HOME)
+    p.add_argument("--state-timeout", type=cli.positive_float, default=0.5,
+                   help="wall seconds without a state sample before the stream is declared "
+                        "lost (default: 0.5)")
+    cli.add_logging(p)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    cli.setup_logging(args.log_level, f"autopilot[{args.vehicle_id}]")
+    try:
+        af = airframe_mod.load(args.airframe)
+    except airframe_mod.AirframeError as e:
+        cli.fail("sil-autopilot", str(e))
+    host = args.mavlink_host
+    bind_host = "127.0.0.1" if host in ("127.0.0.1", "localhost") else "0.0.0.0"
+    links = []
+    try:
+        for name, port, bind_port in (("gcs", args.gcs_port, args.gcs_bind_port),
+                                      ("api", args.api_port, args.api_bind_port)):
+            links.append(MavUdpLink(name, (host, port), (bind_host, bind_port), args.vehicle_id, COMPID))
+    except OSError as e:
+        for lk in links:
+            lk.close()
+        cli.fail("sil-autopilot", f"cannot open MAVLink link: {e}")
+    vehicle = Vehicle(args.vehicle_id, links, Commander(), home=args.home)
+    controller = Controller(af)
+    stop = cli.StopFlag()
+    try:
+        return run(args, vehicle, controller, stop)
+    finally:
+        for lk in links:
+            lk.close()
+
+
+def run(args, vehicle: Vehicle, controller: Controller, stop) -> int:
+    import zenoh
+
+    vid = args.vehicle_id
+    connect = args.zenoh_connect or [f"tcp/127.0.0.1:{args.zenoh_port}"]
+    try:
+        session = zenoh.open(bus.session_config(listen=[], connect=connect))
+    except zenoh.ZError as e:
+        cli.fail("sil-autopilot", f"cannot open the Zenoh session to {connect}: {e}")
+    with session:
+        token = session.liveliness().declare_token(bus.key_alive(vid, "autopilot"))
+        pub = bus.lockstep_publisher(session, bus.key_actuators(vid))
+        rx = bus.LockstepReceiver(session, bus.key_state(vid))
+        gcs, api = vehicle.links
+        log.info("autopilot up: sysid %d; GCS link %s:%d -> %s:%d, API link %s:%d -> %s:%d; zenoh %s",
+                 vid, *gcs.local_address, *gcs.target, *api.local_address, *api.target, connect)
+        try:
+            _loop(args, vehicle, controller, pub, rx, stop)
+        finally:
+            rx.close()
+            pub.undeclare()
+            token.undeclare()
+    return 0
+
+
+def _loop(args, vehicle: Vehicle, controller: Controller, pub, rx, stop) -> None:
+    cmd = vehicle.cmd
+    af = controller.airframe
+    idle = (af.w_min,) * 4
+    off = (0.0,) * 4
+    last_t = None  # sim time of the previous sample
+    last_wall = time.monotonic()  # wall time of the previous sample
+    clock = 0.0  # telemetry clock: sim time while live, advanced by wall time while stale
+    flying = False
+    dt_nominal = 0.004
+    while not stop:
+        payload = rx.recv(0.05)
+        wall = time.monotonic()
+        sample = None
+        if payload is not None:
+            try:
+                sample = bus.StateSample.decode(payload)
+            except bus.CodecError as e:
+                log.warning("ignoring bad state payload: %s", e)
+        if sample is None:
+            if vehicle.state_live and wall - last_wall > args.state_timeout:
+                vehicle.state_live = False
+                vehicle.statustext(None, "State stream lost: simulator not answering",
+                                   mavlink.MAV_SEVERITY_CRITICAL, wall)
+                log.warning("state stream lost at sim t=%.3f s", last_t or 0.0)
+            if not vehicle.state_live:
+                clock += wall - last_wall if last_wall else 0.0
+                last_wall = wall
+                vehicle.poll(wall)
+                vehicle.stream(clock, wall)
+            continue
+
+        # --- one control step, answered as fast as possible -----------------------------
+        t = sample.t
+        if last_t is None or not (0.0 < t - last_t <= 0.1):
+            if last_t is not None and t <= last_t:
+                log.warning("sim time went back (%.3f -> %.3f s): simulator restarted", last_t, t)
+            flying = False  # resynchronise: references restart from the state
+            dt = dt_nominal
+        else:
+            dt = t - last_t
+            dt_nominal = dt
+        last_t, last_wall = t, wall
+        cmd.on_state(t, sample.x, sample.landed)
+        guidance = cmd.update(dt, wall)
+        vehicle.guidance = guidance
+        vehicle.X = sample.x
+        if guidance.motors is Motors.FLY:
+            if not flying:
+                controller.reset(sample.x)
+                flying = True
+            w = controller.update(sample.x, sample.w, guidance.pos, guidance.yaw, dt).w
+        else:
+            flying = False
+            w = idle if guidance.motors is Motors.IDLE else off
+        pub.put(bus.ActuatorCommand(sample.seq, t, w, cmd.armed).encode())
+
+        # --- MAVLink, while the simulator integrates ------------------------------------
+        if not vehicle.state_live:
+            vehicle.state_live = True
+            vehicle.statustext(None, "State stream from the simulator is live",
+                               mavlink.MAV_SEVERITY_INFO, wall)
+            log.info("state stream live at sim t=%.3f s", t)
+        clock = t
+        vehicle.poll(wall)
+        vehicle.stream(t, wall)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,5 @@
+import sys
+
+from sil.launcher import main
+
+sys.exit(main())

@@ -1,0 +1,1 @@
+"""Airframe TOML files shipped with the package (``sil.airframe.load("os4")``)."""

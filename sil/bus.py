@@ -1,0 +1,202 @@
+"""The Zenoh bus contract between simulator and autopilot: keys, wire codecs, sessions.
+
+Keys (``<id>`` is the vehicle id, 1-based, equal to its MAVLink sysid):
+
+- ``sil/<id>/state``      simulator -> autopilot, one :class:`StateSample` per control period
+- ``sil/<id>/actuators``  autopilot -> simulator, one :class:`ActuatorCommand` per sample
+- ``sil/<id>/alive/simulator``, ``sil/<id>/alive/autopilot``  liveliness tokens
+
+Every message is a fixed little-endian ``struct`` layout that starts with a magic byte and a
+format version, and carries the sequence number and sim time of the sample it belongs to
+(ARCHITECTURE.md "Zenoh settings"). Decoders reject anything else with :class:`CodecError`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+import threading
+import time
+from dataclasses import dataclass
+
+WIRE_VERSION = 1
+_MAGIC_STATE = 0x53  # 'S'
+_MAGIC_ACT = 0x41  # 'A'
+
+# magic, version, flags, seq, t_sim, 12 state values, 4 rotor speeds
+_STATE = struct.Struct("<BBHQd12d4d")
+# magic, version, flags, seq, t_sim, 4 rotor speed commands
+_ACT = struct.Struct("<BBHQd4d")
+
+STATE_FLAG_LANDED = 0x0001  # the vehicle rests on the ground (ground contact active)
+ACT_FLAG_ARMED = 0x0001  # the autopilot is armed (informational; speeds are authoritative)
+
+
+class CodecError(ValueError):
+    """A payload that is not a message of this contract (wrong size, magic or version)."""
+
+
+def key_state(vehicle_id: int) -> str:
+    return f"sil/{vehicle_id}/state"
+
+
+def key_actuators(vehicle_id: int) -> str:
+    return f"sil/{vehicle_id}/actuators"
+
+
+def key_alive(vehicle_id: int, role: str) -> str:
+    return f"sil/{vehicle_id}/alive/{role}"
+
+
+@dataclass(frozen=True, slots=True)
+class StateSample:
+    """One simulator sample, in the paper's frames (NWU world, Euler ZYX, SI units)."""
+
+    seq: int  # sample number, 0 at simulator start, +1 per control period
+    t: float  # sim time of the sample [s]
+    x: tuple  # (x, x', y, y', z, z', phi, phi', theta, theta', psi, psi') (paper eq. 15)
+    w: tuple  # rotor speeds w1..w4 [rad/s] (the ones acting during the last period)
+    landed: bool = False  # ground contact
+
+    def encode(self) -> bytes:
+        return _STATE.pack(_MAGIC_STATE, WIRE_VERSION, STATE_FLAG_LANDED if self.landed else 0,
+                           self.seq, self.t, *self.x, *self.w)
+
+    @staticmethod
+    def decode(data: bytes) -> "StateSample":
+        if len(data) != _STATE.size:
+            raise CodecError(f"state sample: {len(data)} bytes, expected {_STATE.size}")
+        v = _STATE.unpack(data)
+        _check_header(v, _MAGIC_STATE, "state sample")
+        return StateSample(seq=v[3], t=v[4], x=v[5:17], w=v[17:21],
+                           landed=bool(v[2] & STATE_FLAG_LANDED))
+
+
+@dataclass(frozen=True, slots=True)
+class ActuatorCommand:
+    """The autopilot's answer to one :class:`StateSample` (same seq and t)."""
+
+    seq: int  # seq of the sample this answers
+    t: float  # sim time of that sample [s]
+    w: tuple  # commanded rotor speeds w1..w4 [rad/s], held for one control period
+    armed: bool = False
+
+    def encode(self) -> bytes:
+        return _ACT.pack(_MAGIC_ACT, WIRE_VERSION, ACT_FLAG_ARMED if self.armed else 0,
+                         self.seq, self.t, *self.w)
+
+    @staticmethod
+    def decode(data: bytes) -> "ActuatorCommand":
+        if len(data) != _ACT.size:
+            raise CodecError(f"actuator command: {len(data)} bytes, expected {_ACT.size}")
+        v = _ACT.unpack(data)
+        _check_header(v, _MAGIC_ACT, "actuator command")
+        w = v[5:9]
+        if not all(math.isfinite(x) for x in w):
+            raise CodecError("actuator command: non-finite rotor speed")
+        return ActuatorCommand(seq=v[3], t=v[4], w=w, armed=bool(v[2] & ACT_FLAG_ARMED))
+
+
+def _check_header(v: tuple, magic: int, what: str) -> None:
+    if v[0] != magic:
+        raise CodecError(f"{what}: bad magic 0x{v[0]:02x}")
+    if v[1] != WIRE_VERSION:
+        raise CodecError(f"{what}: wire version {v[1]}, this build speaks {WIRE_VERSION}")
+
+
+# --- sessions -----------------------------------------------------------------------------
+
+def session_config(listen: list[str] | None = None, connect: list[str] | None = None,
+                   lease_ms: int = 1000):
+    """A Zenoh peer config as ARCHITECTURE.md measured it: explicit endpoints, no multicast.
+
+    ``listen`` / ``connect`` are Zenoh endpoints such as ``tcp/127.0.0.1:7447``. A peer with
+    no listen endpoint listens nowhere (Zenoh's default would be every interface).
+    ``lease_ms`` bounds how long a frozen peer's liveliness token survives.
+    """
+    import zenoh
+
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", '"peer"')
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+    cfg.insert_json5("listen/endpoints", json.dumps(list(listen or [])))
+    cfg.insert_json5("connect/endpoints", json.dumps(list(connect or [])))
+    # Start order must not matter: open() gives up waiting after 1 s (timeout_ms 0 would
+    # mean "try once", measured) and Zenoh keeps retrying a connect endpoint that is not up
+    # yet, every 250 ms at first and at least once a second, so a restarted peer is found.
+    cfg.insert_json5("connect/timeout_ms", "1000")
+    cfg.insert_json5("connect/exit_on_failure", "false")
+    cfg.insert_json5("connect/retry",
+                     '{"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}')
+    cfg.insert_json5("transport/link/tx/lease", str(int(lease_ms)))
+    return cfg
+
+
+def lockstep_publisher(session, key: str):
+    """Publisher settings measured to matter for lockstep latency (ARCHITECTURE.md)."""
+    import zenoh
+
+    return session.declare_publisher(
+        key,
+        congestion_control=zenoh.CongestionControl.BLOCK,
+        express=True,
+        priority=zenoh.Priority.REAL_TIME,
+    )
+
+
+class LockstepReceiver:
+    """Blocking FIFO subscriber with a wall-clock timeout.
+
+    Zenoh's ``recv()`` has no timeout and a callback subscriber costs ~10 % more per round
+    trip (measured), so the loop's own thread blocks in ``recv()`` and a watchdog thread,
+    waking every ``tick`` seconds, injects an empty session-local sample when a wait has
+    lasted longer than its timeout. :meth:`recv` then returns ``None``.
+    """
+
+    def __init__(self, session, key: str, tick: float = 0.02, capacity: int = 256):
+        import zenoh
+
+        self._sub = session.declare_subscriber(key, zenoh.handlers.FifoChannel(capacity))
+        self._wake = session.declare_publisher(key, allowed_destination=zenoh.Locality.SESSION_LOCAL)
+        self._deadline = math.inf  # wall-clock time.monotonic() after which to wake recv
+        self._woken = False
+        self._tick = tick
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._watch, name=f"wake:{key}", daemon=True)
+        self._thread.start()
+
+    def _watch(self) -> None:
+        while not self._stop.wait(self._tick):
+            if time.monotonic() > self._deadline and not self._woken:
+                self._woken = True
+                self._wake.put(b"")
+
+    def recv(self, timeout: float) -> bytes | None:
+        """Next payload, or ``None`` after ``timeout`` wall seconds without one."""
+        sample = self._sub.try_recv()
+        if sample is None:
+            self._woken = False
+            self._deadline = time.monotonic() + timeout
+            sample = self._sub.recv()
+            self._deadline = math.inf
+        data = sample.payload.to_bytes()
+        if not data:  # the watchdog's wake-up (possibly a late one: then just wait again)
+            return None
+        return data
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=1.0)
+        self._sub.undeclare()
+        self._wake.undeclare()
+
+
+def wait_matching(publisher, timeout: float) -> bool:
+    """Wait (wall clock) until ``publisher`` has a matching subscriber; True if it has."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if publisher.matching_status.matching:
+            return True
+        time.sleep(0.005)
+    return publisher.matching_status.matching

@@ -1,0 +1,92 @@
+"""A MAVLink 2 endpoint over UDP, as PX4 SITL links are: bind a local port, send to a
+configured target, and also answer whoever talks to us.
+
+Non-blocking and single-threaded on purpose: the owner polls :meth:`receive` once per
+control step, so MAVLink input is handled on the loop's thread, in sim time, and a flood on
+the socket costs at most ``max_datagrams`` reads per poll (the rest waits in the kernel).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import socket
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+log = logging.getLogger(__name__)
+
+Address = tuple[str, int]
+
+
+class MavUdpLink:
+    """One MAVLink 2 link on one UDP socket."""
+
+    def __init__(self, name: str, target: Address, bind: Address, sysid: int, compid: int,
+                 max_peers: int = 8):
+        self.name = name  # for log lines: "gcs", "api", "truth"
+        self.target = target  # where we send unasked (a ground station listens there)
+        self.peers: list[Address] = [target]  # every address we send to, target first
+        self._max_peers = max_peers
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.bind(bind)
+        self.sock.setblocking(False)
+        self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self.mav.robust_parsing = True  # bad bytes become MAVLink_bad_data, never exceptions
+        self._rx = mavlink.MAVLink(None)
+        self._rx.robust_parsing = True
+        self.rx_count = 0  # datagrams received
+        self.rx_bad = 0  # messages that failed to parse (CRC, length, unknown id)
+        self.tx_errors = 0  # sends the kernel refused (nobody listening is normal for UDP)
+
+    @property
+    def local_address(self) -> Address:
+        return self.sock.getsockname()
+
+    def send(self, msg, to: Address | None = None) -> None:
+        """Pack ``msg`` (a pymavlink message) and send it to ``to`` or to every peer."""
+        data = msg.pack(self.mav)
+        for addr in ([to] if to else self.peers):
+            try:
+                self.sock.sendto(data, addr)
+            except OSError:  # ECONNREFUSED from a previous send, ENOBUFS under load
+                self.tx_errors += 1
+
+    def receive(self, max_datagrams: int = 64) -> list[tuple[object, Address]]:
+        """Every message that arrived since the last call (bounded), with its sender."""
+        out = []
+        for _ in range(max_datagrams):
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:  # e.g. ICMP port unreachable reported on a UDP socket
+                continue
+            self.rx_count += 1
+            self._remember(addr)
+            try:
+                msgs = self._rx.parse_buffer(data) or []
+            except Exception:  # pymavlink raises on some malformed input even when robust
+                self.rx_bad += 1
+                self._rx = mavlink.MAVLink(None)
+                self._rx.robust_parsing = True
+                continue
+            for m in msgs:
+                if m.get_type() == "BAD_DATA":
+                    self.rx_bad += 1
+                else:
+                    out.append((m, addr))
+        return out
+
+    def _remember(self, addr: Address) -> None:
+        if addr in self.peers:
+            return
+        if len(self.peers) >= self._max_peers:
+            self.peers.pop(1)  # forget the oldest non-target peer
+        self.peers.append(addr)
+        log.info("%s link: talking to %s:%d", self.name, *addr)
+
+    def close(self) -> None:
+        self.sock.close()

@@ -1,0 +1,185 @@
+"""``sil-sim`` / ``python -m simulator``: the simulator process.
+
+Lockstep (ARCHITECTURE.md "Time"): publish the state sample for sim time t, wait for the
+autopilot's actuator message with the same sequence number, integrate one control period,
+repeat. The simulator is the clock; ``--speed`` paces it against the wall clock.
+
+A missing or stalled autopilot never hangs the simulator: after ``--peer-timeout`` wall
+seconds without the answer it reports the autopilot missing, keeps the sim clock paused
+(nothing is integrated without a command, so the run stays deterministic), re-publishes the
+current sample every timeout so a (re)started autopilot picks it up, and keeps the truth
+heartbeat going. Lockstep resumes with the first matching answer.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+
+from sil import airframe as airframe_mod
+from sil import bus, cli
+from sil.mavudp import MavUdpLink
+from simulator.plant import Friction
+from simulator.truth import TRUTH_COMPID, TruthStream
+from simulator.world import World
+
+log = logging.getLogger("simulator")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="sil-sim",
+        description="Quadrotor simulator (the paper's Newton-Euler plant, RK4) in lockstep with "
+                    "the autopilot over Zenoh; streams MAVLink ground truth over UDP.")
+    p.add_argument("--vehicle-id", type=cli.vehicle_id, default=1,
+                   help="vehicle id = MAVLink sysid; Zenoh keys sil/<id>/... (default: 1)")
+    p.add_argument("--speed", type=cli.non_negative_float, default=1.0,
+                   help="sim seconds per wall second; 0 = as fast as possible (default: 1)")
+    p.add_argument("--physics-rate", type=cli.positive_float, default=1000.0,
+                   help="RK4 steps per sim second [Hz] (default: 1000)")
+    p.add_argument("--control-rate", type=cli.positive_float, default=250.0,
+                   help="lockstep exchanges per sim second [Hz]; must divide the physics rate "
+                        "(default: 250)")
+    p.add_argument("--truth-host", default="127.0.0.1",
+                   help="host the truth stream is sent to (default: 127.0.0.1)")
+    p.add_argument("--truth-port", type=cli.port, default=cli.DEFAULT_TRUTH_PORT,
+                   help="UDP port the truth stream is sent to, e.g. an observer's "
+                        "udpin:127.0.0.1:PORT (default: %(default)s)")
+    p.add_argument("--truth-bind-port", type=cli.port, default=0,
+                   help="local UDP port of the truth link (default: 0 = any free port)")
+    p.add_argument("--truth-rate", type=cli.non_negative_float, default=50.0,
+                   help="ATTITUDE + LOCAL_POSITION_NED rate in sim time [Hz]; 0 = off (default: 50)")
+    p.add_argument("--zenoh-port", type=cli.port, default=cli.DEFAULT_ZENOH_PORT,
+                   help="TCP port the Zenoh peer listens on at 127.0.0.1 (default: %(default)s)")
+    p.add_argument("--zenoh-listen", action="append", metavar="ENDPOINT",
+                   help="Zenoh endpoint to listen on instead, e.g. tcp/0.0.0.0:7447 "
+                        "(repeatable; default: tcp/127.0.0.1:<zenoh-port>, none with --zenoh-connect)")
+    p.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT",
+                   help="Zenoh endpoint to connect to, e.g. a router tcp/zenoh:7447 (repeatable)")
+    p.add_argument("--airframe", default=None, metavar="FILE",
+                   help="airframe TOML file or shipped name (default: os4)")
+    p.add_argument("--friction", choices=[f.value for f in Friction], default=Friction.QUADRATIC.value,
+                   help="aerodynamic friction torque: quadratic = -Ca w|w| (default), "
+                        "paper = -Ca w^2 as printed in eq. 11")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the world's random sources (noise, wind: none is enabled in "
+                        "this version, so runs are deterministic regardless) (default: 0)")
+    p.add_argument("--peer-timeout", type=cli.positive_float, default=0.5,
+                   help="wall seconds without an actuator answer before the autopilot is "
+                        "reported missing and the sample re-sent (default: 0.5)")
+    p.add_argument("--duration", type=cli.non_negative_float, default=0.0,
+                   help="stop after this many sim seconds; 0 = run until stopped (default: 0)")
+    cli.add_logging(p)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    cli.setup_logging(args.log_level, f"sim[{args.vehicle_id}]")
+    try:
+        af = airframe_mod.load(args.airframe)
+        world = World(af, physics_rate=args.physics_rate, control_rate=args.control_rate,
+                      friction=Friction(args.friction))
+    except (airframe_mod.AirframeError, ValueError) as e:
+        cli.fail("sil-sim", str(e))
+    listen = args.zenoh_listen
+    if listen is None:
+        listen = [] if args.zenoh_connect else [f"tcp/127.0.0.1:{args.zenoh_port}"]
+    try:
+        truth_link = MavUdpLink("truth", (args.truth_host, args.truth_port),
+                                ("0.0.0.0" if args.truth_host not in ("127.0.0.1", "localhost")
+                                 else "127.0.0.1", args.truth_bind_port),
+                                sysid=args.vehicle_id, compid=TRUTH_COMPID)
+    except OSError as e:
+        cli.fail("sil-sim", f"cannot open the truth link: {e}")
+    stop = cli.StopFlag()
+    try:
+        return run(args, world, truth_link, listen, stop)
+    finally:
+        truth_link.close()
+
+
+def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop) -> int:
+    import zenoh
+
+    truth = TruthStream(truth_link, args.truth_rate)
+    vid = args.vehicle_id
+    try:
+        session = zenoh.open(bus.session_config(listen=listen, connect=args.zenoh_connect))
+    except zenoh.ZError as e:
+        cli.fail("sil-sim", f"cannot open the Zenoh session on {listen or args.zenoh_connect}: {e}")
+    with session:
+        token = session.liveliness().declare_token(bus.key_alive(vid, "simulator"))
+        pub = bus.lockstep_publisher(session, bus.key_state(vid))
+        rx = bus.LockstepReceiver(session, bus.key_actuators(vid))
+        log.info("simulator up: airframe %s, physics %g Hz, control %g Hz, speed %s; "
+                 "zenoh %s; truth -> udp %s:%d", world.airframe.name, world.physics_rate,
+                 world.control_rate, args.speed or "max", listen or args.zenoh_connect,
+                 args.truth_host, args.truth_port)
+        try:
+            return _lockstep(args, world, truth, pub, rx, stop)
+        finally:
+            rx.close()
+            pub.undeclare()
+            token.undeclare()
+
+
+def _lockstep(args, world: World, truth: TruthStream, pub, rx, stop) -> int:
+    seq = 0
+    speed = args.speed
+    wall0, sim0 = time.monotonic(), world.t
+    peer_ok = False  # an autopilot answered recently
+    last_report = 0.0
+    bad_payloads = 0
+    end_t = args.duration if args.duration > 0 else float("inf")
+    while not stop and world.t < end_t - 1e-9:
+        sample = bus.StateSample(seq, world.t, world.X, world.w, world.landed).encode()
+        pub.put(sample)
+        truth.update(world.t, world.X)
+        while True:
+            payload = rx.recv(args.peer_timeout)
+            if stop:
+                break
+            if payload is None:
+                now = time.monotonic()
+                if peer_ok or now - last_report > 10.0:
+                    log.warning("%s at sim t=%.3f s: sim clock paused, waiting for actuator "
+                                "answers on %s", "autopilot lost" if peer_ok else "no autopilot",
+                                world.t, bus.key_actuators(args.vehicle_id))
+                    last_report = now
+                peer_ok = False
+                truth.heartbeat()
+                pub.put(sample)  # a (re)started autopilot answers this one
+                continue
+            try:
+                cmd = bus.ActuatorCommand.decode(payload)
+            except bus.CodecError as e:
+                bad_payloads += 1
+                if bad_payloads in (1, 10, 100, 1000):
+                    log.warning("ignoring bad actuator payload (%d so far): %s", bad_payloads, e)
+                continue
+            if cmd.seq == seq:
+                break
+            # an answer to an older sample (e.g. a re-sent one): drop it
+        if stop:
+            break
+        if not peer_ok:
+            log.info("autopilot answering: lockstep running at sim t=%.3f s", world.t)
+            peer_ok = True
+            wall0, sim0 = time.monotonic(), world.t  # pace from here, do not rush to catch up
+        world.advance(cmd.w)
+        seq += 1
+        if speed > 0:
+            delay = wall0 + (world.t - sim0) / speed - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            elif delay < -0.5:  # fell behind (slow machine): re-anchor instead of sprinting
+                wall0, sim0 = time.monotonic(), world.t
+    log.info("simulator stopping at sim t=%.3f s after %d samples", world.t, seq)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

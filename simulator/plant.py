@@ -1,0 +1,94 @@
+"""The paper's quadrotor plant (PAPER.md "Plant": eqs. 7, 13, 14 with corrections 1-5).
+
+Pure functions over plain floats (an RK4 step of this model costs ~11 us in floats against
+~26 us with small numpy arrays, ARCHITECTURE.md). State, paper eq. 15, world NWU, ZYX Euler:
+``X = (x, x', y, y', z, z', phi, phi', theta, theta', psi, psi')``.
+"""
+
+from __future__ import annotations
+
+import math
+from enum import Enum
+
+from sil.airframe import Airframe
+
+State = tuple  # 12 floats, paper eq. 15
+Rotors = tuple  # 4 rotor speeds w1..w4 [rad/s]
+
+HOVER_STATE: State = (0.0,) * 12
+
+
+class Friction(str, Enum):
+    """Form of the aerodynamic friction torque (PAPER.md correction 2)."""
+
+    QUADRATIC = "quadratic"  # -Ca w|w|: always opposes the rotation (default)
+    PAPER = "paper"  # -Ca w^2: as printed in eq. 11, opposes positive rotation only
+
+
+def inputs(w: Rotors, af: Airframe) -> tuple[float, float, float, float, float]:
+    """Rotor speeds -> (u1, u2, u3, u4, Omega_r) of eq. 17 and eq. 12."""
+    w1, w2, w3, w4 = w
+    s1, s2, s3, s4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
+    u1 = af.b * (s1 + s2 + s3 + s4)
+    u2 = af.l * af.b * (s4 - s2)
+    u3 = af.l * af.b * (s3 - s1)
+    u4 = af.d * (s1 - s2 + s3 - s4)
+    omega_r = w1 - w2 + w3 - w4
+    return u1, u2, u3, u4, omega_r
+
+
+def derivatives(X: State, w: Rotors, af: Airframe, friction: Friction = Friction.QUADRATIC,
+                wind: tuple = (0.0, 0.0, 0.0)) -> State:
+    """dX/dt of eq. 14 for constant rotor speeds ``w`` and wind ``wind`` (NWU, m/s)."""
+    _, dx, _, dy, _, dz, phi, dphi, theta, dtheta, psi, dpsi = X
+    u1, u2, u3, u4, omega_r = inputs(w, af)
+    sphi, cphi = math.sin(phi), math.cos(phi)
+    sth, cth = math.sin(theta), math.cos(theta)
+    spsi, cpsi = math.sin(psi), math.cos(psi)
+    ux = cpsi * sth * cphi + spsi * sphi
+    uy = spsi * sth * cphi - cpsi * sphi
+    m = af.m
+    # correction 3: drag acts on the air-relative velocity
+    ddx = (u1 / m) * ux - (af.Cdx / m) * (dx - wind[0])
+    ddy = (u1 / m) * uy - (af.Cdy / m) * (dy - wind[1])
+    ddz = (u1 / m) * cth * cphi - (af.Cdz / m) * (dz - wind[2]) - af.g
+    if friction is Friction.QUADRATIC:
+        fx, fy, fz = dphi * abs(dphi), dtheta * abs(dtheta), dpsi * abs(dpsi)
+    else:
+        fx, fy, fz = dphi * dphi, dtheta * dtheta, dpsi * dpsi
+    Ix, Iy, Iz, Jr = af.Ix, af.Iy, af.Iz, af.Jr
+    # correction 1: roll coupling is -(Iz - Iy)/Ix (Euler's equation)
+    ddphi = u2 / Ix - (af.Cax / Ix) * fx - (Jr * omega_r / Ix) * dtheta - ((Iz - Iy) / Ix) * dtheta * dpsi
+    ddtheta = u3 / Iy - (af.Cay / Iy) * fy + (Jr * omega_r / Iy) * dphi - ((Ix - Iz) / Iy) * dphi * dpsi
+    ddpsi = u4 / Iz - (af.Caz / Iz) * fz - ((Iy - Ix) / Iz) * dphi * dtheta
+    return (dx, ddx, dy, ddy, dz, ddz, dphi, ddphi, dtheta, ddtheta, dpsi, ddpsi)
+
+
+def rk4_step(X: State, w: Rotors, dt: float, af: Airframe,
+             friction: Friction = Friction.QUADRATIC, wind: tuple = (0.0, 0.0, 0.0)) -> State:
+    """One classical Runge-Kutta step of ``dt`` seconds with rotor speeds held (ZOH)."""
+    k1 = derivatives(X, w, af, friction, wind)
+    h = 0.5 * dt
+    k2 = derivatives(tuple(a + h * b for a, b in zip(X, k1)), w, af, friction, wind)
+    k3 = derivatives(tuple(a + h * b for a, b in zip(X, k2)), w, af, friction, wind)
+    k4 = derivatives(tuple(a + dt * b for a, b in zip(X, k3)), w, af, friction, wind)
+    s = dt / 6.0
+    return tuple(a + s * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                 for a, b1, b2, b3, b4 in zip(X, k1, k2, k3, k4))
+
+
+def ground_contact(X: State, w: Rotors, af: Airframe) -> tuple[State, bool]:
+    """Correction 5: the ground at z = 0. Returns the constrained state and ``landed``.
+
+    The vehicle cannot sink below z = 0. While it touches the ground and its thrust cannot
+    lift it (vertical thrust <= weight), it rests: level, no velocity, no rotation, heading
+    kept. Once thrust exceeds weight the constraint releases and it lifts off.
+    """
+    x, dx, y, dy, z, dz, phi, dphi, theta, dtheta, psi, dpsi = X
+    if z > 0.0:
+        return X, False
+    u1 = af.b * sum(wi * wi for wi in w)
+    lifting = u1 * math.cos(phi) * math.cos(theta) > af.m * af.g
+    if lifting and dz >= 0.0:
+        return (x, dx, y, dy, 0.0, dz, phi, dphi, theta, dtheta, psi, dpsi), False
+    return (x, 0.0, y, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, psi, 0.0), True

@@ -1,0 +1,40 @@
+"""The simulator's MAVLink ground-truth stream (ARCHITECTURE.md "Data flow").
+
+HEARTBEAT (same sysid as the vehicle, a non-autopilot component id, MAV_AUTOPILOT_INVALID),
+ATTITUDE and LOCAL_POSITION_NED in NED/FRD with ``time_boot_ms`` in sim time, so tests and
+observers judge the flight independently of what the autopilot says about itself.
+"""
+
+from __future__ import annotations
+
+from sil.frames import state_to_mavlink
+from sil.mavudp import MavUdpLink, mavlink
+from sil.schedule import Periodic
+
+TRUTH_COMPID = mavlink.MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY  # 197: an odometry source, not compid 1
+
+
+class TruthStream:
+    """Sends truth at ``rate`` Hz of sim time and a heartbeat at 1 Hz of sim time."""
+
+    def __init__(self, link: MavUdpLink, rate: float = 50.0):
+        self.link = link
+        self._stream = Periodic.from_rate(rate)
+        self._heartbeat = Periodic(1.0)
+
+    def heartbeat(self) -> None:
+        self.link.send(self.link.mav.heartbeat_encode(
+            mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
+            mavlink.MAV_STATE_ACTIVE))
+
+    def update(self, t: float, X: tuple) -> None:
+        """Call once per control period with sim time ``t`` [s] and the paper state."""
+        if self._heartbeat.due(t):
+            self.heartbeat()
+        if not self._stream.due(t):
+            return
+        ms = int(round(t * 1000.0)) & 0xFFFFFFFF
+        pos, vel, att, rates = state_to_mavlink(X)
+        mav = self.link.mav
+        self.link.send(mav.attitude_encode(ms, att[0], att[1], att[2], rates[0], rates[1], rates[2]))
+        self.link.send(mav.local_position_ned_encode(ms, pos[0], pos[1], pos[2], vel[0], vel[1], vel[2]))

@@ -1,0 +1,172 @@
+"""Test helpers: start the real processes on free ports and talk to them like a GCS."""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+WALL_CAP = 120.0  # hang guard for any single wait [wall s]; budgets themselves are sim time
+
+
+def free_port(kind: int = socket.SOCK_DGRAM) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@dataclass
+class Stack:
+    """A simulator and an autopilot process on free ports."""
+
+    speed: float = 0.0
+    extra_sim: list = field(default_factory=list)
+    extra_ap: list = field(default_factory=list)
+    log_dir: Path | None = None
+
+    def __post_init__(self) -> None:
+        self.api_port = free_port()
+        self.gcs_port = free_port()
+        self.truth_port = free_port()
+        self.zenoh_port = free_port(socket.SOCK_STREAM)
+        self.procs: dict[str, subprocess.Popen] = {}
+
+    def sim_cmd(self) -> list[str]:
+        return [sys.executable, "-m", "simulator", "--speed", str(self.speed),
+                "--truth-port", str(self.truth_port), "--zenoh-port", str(self.zenoh_port),
+                *self.extra_sim]
+
+    def ap_cmd(self) -> list[str]:
+        return [sys.executable, "-m", "autopilot", "--api-port", str(self.api_port),
+                "--gcs-port", str(self.gcs_port), "--gcs-bind-port", "0", "--api-bind-port", "0",
+                "--zenoh-port", str(self.zenoh_port), *self.extra_ap]
+
+    def _spawn(self, name: str, argv: list[str]) -> None:
+        out = open(self.log_dir / f"{name}.log", "wb") if self.log_dir else subprocess.DEVNULL
+        self.procs[name] = subprocess.Popen(argv, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT)
+
+    def start(self, order=("simulator", "autopilot")) -> "Stack":
+        for name in order:
+            self._spawn(name, self.sim_cmd() if name == "simulator" else self.ap_cmd())
+        return self
+
+    def stop(self) -> dict[str, int]:
+        codes = {}
+        for name, p in self.procs.items():
+            if p.poll() is None:
+                p.terminate()
+        for name, p in self.procs.items():
+            try:
+                codes[name] = p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                codes[name] = p.wait()
+        return codes
+
+    def log(self, name: str) -> str:
+        return (self.log_dir / f"{name}.log").read_text(errors="replace") if self.log_dir else ""
+
+
+class Gcs:
+    """A ground station on the API link plus an observer of the simulator's truth stream."""
+
+    def __init__(self, stack: Stack):
+        self.link = mavutil.mavlink_connection(f"udpin:127.0.0.1:{stack.api_port}",
+                                               source_system=255, source_component=190)
+        self.truth = mavutil.mavlink_connection(f"udpin:127.0.0.1:{stack.truth_port}",
+                                                source_system=254, source_component=190)
+        self.hb = None  # last autopilot HEARTBEAT
+        self.pos = None  # last truth LOCAL_POSITION_NED
+        self.truth_ms = 0  # sim time of the last truth sample [ms]
+        self.acks: list = []
+        self.texts: list[str] = []
+        self.msgs: dict[str, object] = {}  # last message of each type on the API link
+        self.setpoint = None  # (n, e, d, yaw) streamed by pump()
+        self._sp_wall = 0.0
+
+    def close(self) -> None:
+        self.link.close()
+        self.truth.close()
+
+    def pump(self, wait: float = 0.01) -> None:
+        """Read everything pending on both links; stream the setpoint at 20 Hz (wall)."""
+        got = False
+        for conn, is_truth in ((self.link, False), (self.truth, True)):
+            while True:
+                m = conn.recv_match(blocking=False)
+                if m is None:
+                    break
+                got = True
+                t = m.get_type()
+                if is_truth:
+                    if t == "LOCAL_POSITION_NED":
+                        self.pos, self.truth_ms = m, m.time_boot_ms
+                    continue
+                self.msgs[t] = m
+                if t == "HEARTBEAT" and m.get_srcComponent() == 1:
+                    self.hb = m
+                elif t == "COMMAND_ACK":
+                    self.acks.append(m)
+                elif t == "STATUSTEXT":
+                    self.texts.append(m.text)
+        now = time.monotonic()
+        if self.setpoint is not None and now - self._sp_wall >= 0.05:
+            self._sp_wall = now
+            n, e, d, yaw = self.setpoint
+            mask = 0x9F8 if yaw is not None else 0xDF8
+            self.link.mav.set_position_target_local_ned_send(
+                0, 1, 1, mavutil.mavlink.MAV_FRAME_LOCAL_NED, mask, n, e, d,
+                0, 0, 0, 0, 0, 0, yaw or 0.0, 0)
+        if not got:
+            time.sleep(wait)
+
+    def wait(self, pred, sim_budget: float | None = None, what: str = "condition"):
+        """Pump until ``pred()`` is truthy; fail after ``sim_budget`` sim seconds."""
+        start_ms = self.truth_ms
+        wall_end = time.monotonic() + WALL_CAP
+        while time.monotonic() < wall_end:
+            self.pump()
+            v = pred()
+            if v:
+                return v
+            if sim_budget is not None and self.truth_ms - start_ms > sim_budget * 1000:
+                raise AssertionError(f"{what}: not within {sim_budget} s of sim time "
+                                     f"(texts: {self.texts[-5:]})")
+        raise AssertionError(f"{what}: not within {WALL_CAP} s of wall time (hang guard)")
+
+    def wait_heartbeat(self):
+        return self.wait(lambda: self.hb, what="autopilot heartbeat")
+
+    def command(self, cmd: int, *params: float, budget_wall: float = 3.0):
+        """COMMAND_LONG to the autopilot; returns its COMMAND_ACK (retries like MAVSDK)."""
+        p = list(params) + [0.0] * (7 - len(params))
+        for attempt in range(3):
+            self.acks.clear()
+            self.link.mav.command_long_send(1, 1, cmd, attempt, *p)
+            end = time.monotonic() + budget_wall / 3
+            while time.monotonic() < end:
+                self.pump()
+                for a in self.acks:
+                    if a.command == cmd:
+                        return a
+        raise AssertionError(f"no COMMAND_ACK for command {cmd}")
+
+    @property
+    def armed(self) -> bool:
+        return bool(self.hb and self.hb.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    def truth_ned(self) -> tuple[float, float, float] | None:
+        return (self.pos.x, self.pos.y, self.pos.z) if self.pos else None
+
+    def truth_error(self, target) -> float:
+        p = self.truth_ned()
+        return math.dist(p, target) if p else math.inf

@@ -1,0 +1,81 @@
+"""The Zenoh bus contract: codecs round-trip, bad payloads are refused, sessions talk."""
+
+from __future__ import annotations
+
+import math
+import struct
+import time
+
+import pytest
+import zenoh
+
+from sil import bus
+from tests.stack import free_port
+import socket
+
+
+def test_state_sample_round_trips_bit_exact():
+    s = bus.StateSample(seq=2**40 + 7, t=12.344, x=tuple(0.1 * i - 0.5 for i in range(12)),
+                        w=(226.1, 227.2, 228.3, 229.4), landed=True)
+    data = s.encode()
+    assert bus.StateSample.decode(data) == s
+    assert data[0] == 0x53 and data[1] == bus.WIRE_VERSION
+
+
+def test_actuator_command_round_trips_bit_exact():
+    c = bus.ActuatorCommand(seq=99, t=0.396, w=(60.0, 300.5, 0.0, 330.0), armed=True)
+    assert bus.ActuatorCommand.decode(c.encode()) == c
+
+
+@pytest.mark.parametrize("mutate,match", [
+    (lambda d: d[:-1], "bytes"),
+    (lambda d: b"\x00" + d[1:], "magic"),
+    (lambda d: d[:1] + b"\x09" + d[2:], "version"),
+])
+def test_decoders_refuse_foreign_payloads(mutate, match):
+    s = bus.StateSample(1, 0.0, (0.0,) * 12, (0.0,) * 4).encode()
+    with pytest.raises(bus.CodecError, match=match):
+        bus.StateSample.decode(mutate(s))
+    a = bus.ActuatorCommand(1, 0.0, (0.0,) * 4).encode()
+    with pytest.raises(bus.CodecError, match=match):
+        bus.ActuatorCommand.decode(mutate(a))
+
+
+def test_actuator_decoder_refuses_non_finite_speeds():
+    raw = bytearray(bus.ActuatorCommand(1, 0.0, (0.0,) * 4).encode())
+    struct.pack_into("<d", raw, 20, math.nan)
+    with pytest.raises(bus.CodecError, match="non-finite"):
+        bus.ActuatorCommand.decode(bytes(raw))
+
+
+def test_keys_follow_the_contract():
+    assert bus.key_state(3) == "sil/3/state"
+    assert bus.key_actuators(3) == "sil/3/actuators"
+    assert bus.key_alive(3, "autopilot") == "sil/3/alive/autopilot"
+
+
+def test_two_real_sessions_exchange_and_receiver_times_out():
+    port = free_port(socket.SOCK_STREAM)
+    ep = f"tcp/127.0.0.1:{port}"
+    with zenoh.open(bus.session_config(listen=[ep])) as a, \
+            zenoh.open(bus.session_config(connect=[ep])) as b:
+        pub = bus.lockstep_publisher(a, "sil/9/state")
+        rx = bus.LockstepReceiver(b, "sil/9/state")
+        try:
+            assert bus.wait_matching(pub, 5.0)
+            sample = bus.StateSample(5, 0.02, (1.0,) * 12, (2.0,) * 4)
+            pub.put(sample.encode())
+            assert bus.StateSample.decode(rx.recv(timeout=5.0)) == sample
+            t0 = time.monotonic()
+            assert rx.recv(timeout=0.1) is None  # nothing sent: woken by the watchdog
+            assert time.monotonic() - t0 < 5.0  # hang guard only, not a latency claim
+        finally:
+            rx.close()
+            pub.undeclare()
+
+
+def test_loopback_config_listens_only_where_told():
+    cfg = bus.session_config(listen=[], connect=["tcp/127.0.0.1:7447"])
+    assert '"listen"' not in cfg.get_json("listen/endpoints")
+    assert cfg.get_json("listen/endpoints") == "[]"
+    assert cfg.get_json("scouting/multicast/enabled") == "false"

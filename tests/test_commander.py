@@ -1,0 +1,134 @@
+"""Commander: arming and mode logic on sim time (pure, no I/O)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from autopilot.commander import Commander, Motors, Rejected
+from autopilot.modes import Mode, from_custom_mode, from_main_sub
+
+GROUND = (0.0,) * 12
+
+
+def at(z: float, x: float = 0.0, y: float = 0.0, vz: float = 0.0) -> tuple:
+    return (x, 0.0, y, 0.0, z, vz, 0.0, 0.0, 0.0, 0.0, 0.2, 0.0)
+
+
+def test_px4_custom_mode_words_match_mavlink_md():
+    assert Mode.TAKEOFF.custom_mode == 33816576
+    assert Mode.LOITER.custom_mode == 50593792
+    assert Mode.MISSION.custom_mode == 67371008
+    assert Mode.RTL.custom_mode == 84148224
+    assert Mode.LAND.custom_mode == 100925440
+    assert Mode.OFFBOARD.custom_mode == 393216
+    assert Mode.POSCTL.custom_mode == 196608
+    assert all(from_custom_mode(m.custom_mode) is m for m in Mode)
+    assert from_main_sub(4, 1) is Mode.LOITER and from_main_sub(9, 0) is None
+
+
+def test_disarmed_motors_are_off_and_armed_on_ground_idles_then_disarms():
+    c = Commander()
+    c.on_state(0.0, GROUND, True)
+    assert c.update(0.004).motors is Motors.OFF
+    c.arm()
+    t = 0.0
+    while c.armed and t < 20.0:
+        t += 0.004
+        c.on_state(t, GROUND, True)
+        g = c.update(0.004)
+        assert g.motors in (Motors.IDLE, Motors.OFF)
+    assert not c.armed and t == pytest.approx(c.settings.disarm_preflight, abs=0.01)
+
+
+def test_takeoff_climbs_to_mis_takeoff_alt_then_loiters():
+    c = Commander()
+    c.on_state(0.0, GROUND, True)
+    c.takeoff(None)  # accepted while disarmed (QGC's order)
+    assert c.mode is Mode.TAKEOFF
+    assert c.update(0.004).motors is Motors.OFF
+    c.arm()
+    g = c.update(0.004)
+    assert g.motors is Motors.FLY and g.pos[2] == pytest.approx(2.5)
+    c.on_state(1.0, at(2.45), False)
+    c.update(0.004)
+    assert c.mode is Mode.LOITER
+    assert c.update(0.004).pos == pytest.approx((0.0, 0.0, 2.5))
+
+
+def test_land_descends_at_land_speed_and_disarms_after_touchdown():
+    c = Commander()
+    c.on_state(0.0, GROUND, True)
+    c.arm()
+    c.on_state(0.1, at(3.0), False)
+    c.land()
+    z0 = c.update(0.004).pos[2]
+    z1 = c.update(0.004).pos[2]
+    assert z0 - z1 == pytest.approx(c.settings.land_speed * 0.004)
+    t = 1.0
+    c.on_state(t, GROUND, True)
+    while c.armed and t < 5.0:
+        t += 0.004
+        c.on_state(t, GROUND, True)
+        c.update(0.004)
+    assert not c.armed and t - 1.0 == pytest.approx(c.settings.disarm_land_delay, abs=0.01)
+
+
+def test_offboard_needs_a_live_setpoint_stream():
+    c = Commander()
+    c.on_state(0.0, GROUND, True)
+    with pytest.raises(Rejected, match="OFFBOARD"):
+        c.set_mode(Mode.OFFBOARD, wall=100.0)
+    c.offboard_setpoint((1.0, 2.0, 3.0), None, wall=100.0)
+    c.set_mode(Mode.OFFBOARD, wall=100.2)
+    c.arm()
+    g = c.update(0.004, wall=100.2)
+    assert g.pos == (1.0, 2.0, 3.0) and g.yaw is None and g.motors is Motors.FLY
+
+
+def test_offboard_liveness_counts_sim_or_wall_time():
+    c = Commander()
+    c.on_state(0.0, GROUND, True)
+    c.offboard_setpoint((0, 0, 1), 0.0, wall=10.0)
+    c.on_state(5.0, GROUND, True)  # 5 s of sim time later (fast sim) ...
+    assert c.offboard_alive(wall=10.5)  # ... but only 0.5 s of wall time
+    assert not c.offboard_alive(wall=12.0)
+
+
+def test_disarm_in_the_air_needs_force():
+    c = Commander()
+    c.on_state(0.0, GROUND, True)
+    c.arm()
+    c.on_state(1.0, at(2.0), False)
+    with pytest.raises(Rejected):
+        c.disarm()
+    c.disarm(force=True)
+    assert not c.armed
+
+
+def test_takeoff_refuses_a_non_positive_altitude():
+    c = Commander()
+    c.on_state(0.0, GROUND, True)
+    with pytest.raises(Rejected):
+        c.takeoff(-1.0)
+    with pytest.raises(Rejected):
+        c.takeoff(math.nan)
+
+
+def test_rtl_climbs_returns_and_lands():
+    c = Commander()
+    c.on_state(0.0, GROUND, True)
+    c.arm()
+    c.on_state(1.0, at(2.0, x=10.0), False)
+    c.set_mode(Mode.RTL)
+    g = c.update(0.004)
+    assert g.pos == pytest.approx((10.0, 0.0, 5.0))  # climb first, in place
+    c.on_state(2.0, at(5.0, x=10.0), False)
+    c.update(0.004)
+    g = c.update(0.004)
+    assert g.pos == pytest.approx((0.0, 0.0, 5.0))  # then home
+    c.on_state(3.0, at(5.0), False)
+    c.update(0.004)
+    g = c.update(0.004)
+    assert g.pos[2] < 5.0  # then land

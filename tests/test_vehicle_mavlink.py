@@ -1,0 +1,177 @@
+"""The MAVLink vehicle over real UDP sockets, with a pymavlink client (no simulator).
+
+The vehicle is polled by hand here, so each exchange is deterministic.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+from pymavlink import mavutil
+
+from autopilot.commander import Commander
+from autopilot.modes import Mode
+from autopilot.vehicle import Vehicle
+from sil.mavudp import MavUdpLink
+from tests.stack import free_port
+
+M = mavutil.mavlink
+GROUND = (0.0,) * 12
+
+
+@pytest.fixture
+def rig():
+    port = free_port()
+    link = MavUdpLink("api", ("127.0.0.1", port), ("127.0.0.1", 0), sysid=1, compid=1)
+    v = Vehicle(1, [link], Commander())
+    v.cmd.on_state(0.0, GROUND, True)
+    v.X = GROUND
+    v.state_live = True
+    client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
+    v.stream(0.0)  # udpin learns where to answer from the first packet it receives
+    assert client.recv_match(type="HEARTBEAT", blocking=True, timeout=2.0) is not None
+    yield v, client
+    client.close()
+    link.close()
+
+
+def exchange(v: Vehicle, client, send, want: str, t: float = 0.0, timeout: float = 2.0):
+    """Send, then poll the vehicle until a ``want`` message arrives (others are kept)."""
+    seen = client.__dict__.setdefault("seen", [])
+    send()
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        for i, m in enumerate(seen):
+            if m.get_type() == want:
+                return seen.pop(i)
+        v.poll()
+        v.stream(t)
+        m = client.recv_match(blocking=True, timeout=0.02)
+        if m is not None:
+            seen.append(m)
+    raise AssertionError(f"no {want}")
+
+
+def command(v, client, cmd, *p, target=(1, 1)):
+    p = list(p) + [0.0] * (7 - len(p))
+    return exchange(v, client, lambda: client.mav.command_long_send(*target, cmd, 0, *p), "COMMAND_ACK")
+
+
+def test_heartbeat_advertises_px4_quadrotor_with_packed_mode(rig):
+    v, client = rig
+    hb = exchange(v, client, lambda: None, "HEARTBEAT", t=1.0)
+    assert (hb.type, hb.autopilot) == (M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4)
+    assert hb.custom_mode == Mode.LOITER.custom_mode
+    assert hb.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED and not hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+    assert hb.get_srcComponent() == 1 and hb.system_status == M.MAV_STATE_STANDBY
+
+
+def test_arm_ack_and_heartbeat_armed_flag(rig):
+    v, client = rig
+    ack = command(v, client, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert ack.result == M.MAV_RESULT_ACCEPTED and (ack.target_system, ack.target_component) == (255, 190)
+    hb = exchange(v, client, lambda: None, "HEARTBEAT", t=1.0)
+    assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED and hb.system_status == M.MAV_STATE_ACTIVE
+    # retransmission (same command again) is idempotent
+    assert command(v, client, M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
+    assert v.cmd.armed
+
+
+def test_arming_without_simulator_is_denied_with_a_reason(rig):
+    v, client = rig
+    v.state_live = False
+    ack = command(v, client, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert ack.result == M.MAV_RESULT_DENIED
+    text = exchange(v, client, lambda: None, "STATUSTEXT")
+    assert "no state" in text.text
+
+
+def test_unknown_command_is_unsupported(rig):
+    v, client = rig
+    assert command(v, client, 31000).result == M.MAV_RESULT_UNSUPPORTED
+
+
+def test_commands_for_another_system_are_ignored(rig):
+    v, client = rig
+    client.mav.command_long_send(7, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+    end = time.monotonic() + 0.3
+    while time.monotonic() < end:
+        v.poll()
+        assert client.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.02) is None
+    assert not v.cmd.armed
+
+
+def test_do_set_mode_with_main_sub_and_nan_params(rig):
+    v, client = rig
+    assert command(v, client, M.MAV_CMD_DO_SET_MODE, 1, 4, 6).result == M.MAV_RESULT_ACCEPTED
+    assert v.cmd.mode is Mode.LAND
+    assert command(v, client, M.MAV_CMD_DO_SET_MODE, 1, math.nan, math.nan).result == M.MAV_RESULT_DENIED
+    assert command(v, client, M.MAV_CMD_DO_SET_MODE, 1, 4, 99).result == M.MAV_RESULT_DENIED
+    assert v.cmd.mode is Mode.LAND
+
+
+def test_set_mode_message_changes_mode_and_never_arms(rig):
+    v, client = rig
+    base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_SAFETY_ARMED  # QGC sends its view
+    hb = exchange(v, client, lambda: client.mav.set_mode_send(1, base, Mode.TAKEOFF.custom_mode),
+                  "HEARTBEAT", t=1.0)
+    assert hb.custom_mode == Mode.TAKEOFF.custom_mode and not v.cmd.armed
+
+
+def test_takeoff_altitude_rules(rig):
+    v, client = rig
+    nan = math.nan
+    assert command(v, client, M.MAV_CMD_NAV_TAKEOFF, *([nan] * 7)).result == M.MAV_RESULT_ACCEPTED
+    v.cmd.arm()
+    assert v.cmd.update(0.004).pos[2] == pytest.approx(2.5)  # MIS_TAKEOFF_ALT
+    # QGC: param7 AMSL
+    assert command(v, client, M.MAV_CMD_NAV_TAKEOFF, -1, 0, 0, nan, nan, nan, 488.0 + 4.0).result == 0
+    assert v.cmd.update(0.004).pos[2] == pytest.approx(4.0)
+    # MAVProxy "takeoff 3": p1-p6 = 0, p7 = 3 relative
+    assert command(v, client, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0).result == 0
+    assert v.cmd.update(0.004).pos[2] == pytest.approx(3.0)
+    # an AMSL altitude below home is refused
+    ack = command(v, client, M.MAV_CMD_NAV_TAKEOFF, nan, nan, nan, nan, nan, nan, 100.0)
+    assert ack.result == M.MAV_RESULT_DENIED
+
+
+def test_request_autopilot_version_and_unsupported_metadata(rig):
+    v, client = rig
+    client.mav.command_long_send(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                                 0, 0, 0, 0, 0, 0)
+    av = exchange(v, client, lambda: None, "AUTOPILOT_VERSION")
+    assert exchange(v, client, lambda: None, "COMMAND_ACK").result == M.MAV_RESULT_ACCEPTED
+    assert av.capabilities & M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    assert av.flight_sw_version >> 24 == 1 and (av.flight_sw_version >> 16) & 0xFF >= 4
+    ack = command(v, client, M.MAV_CMD_REQUEST_MESSAGE, 435)  # AVAILABLE_MODES
+    assert ack.result == M.MAV_RESULT_UNSUPPORTED
+
+
+def test_setpoint_with_nan_or_bad_mask_is_refused_and_keeps_the_target(rig):
+    v, client = rig
+    mav = client.mav
+    mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0x9F8, 1.0, 2.0, -3.0,
+                                           0, 0, 0, 0, 0, 0, 0.5, 0)
+    end = time.monotonic() + 1.0
+    while v.cmd.setpoint is None and time.monotonic() < end:
+        v.poll()
+    sp = v.cmd.setpoint
+    assert sp.pos == pytest.approx((1.0, -2.0, 3.0)) and sp.yaw == pytest.approx(-0.5)  # NED -> NWU
+    for mask, x, frame in ((0x9F8, math.nan, M.MAV_FRAME_LOCAL_NED), (0xFFF, 1.0, M.MAV_FRAME_LOCAL_NED),
+                           (0x9C7, 1.0, M.MAV_FRAME_LOCAL_NED), (0x9F8, 9.0, M.MAV_FRAME_BODY_NED)):
+        text = exchange(v, client, lambda: mav.set_position_target_local_ned_send(
+            0, 1, 1, frame, mask, x, 0.0, -1.0, 0, 0, 0, 0, 0, 0, 0, 0), "STATUSTEXT")
+        assert "refused" in text.text
+        assert v.cmd.setpoint.pos == sp.pos
+        v._status_last.clear()
+
+
+def test_set_message_interval_changes_a_rate(rig):
+    v, client = rig
+    ack = command(v, client, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, -1)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    for k in range(30):
+        v.stream(k * 0.02)
+    assert client.recv_match(type="ATTITUDE", blocking=True, timeout=0.2) is None
