@@ -174,7 +174,8 @@ def _loop(args, vehicle: Vehicle, controller: Controller, pub, rx, stop) -> None
             if not flying:
                 controller.reset(sample.x)
                 flying = True
-            w = controller.update(sample.x, sample.w, guidance.pos, guidance.yaw, dt).w
+            w = controller.update(sample.x, sample.w, guidance.pos, guidance.yaw, dt,
+                                  guidance.vel, guidance.acc).w
         else:
             flying = False
             w = idle if guidance.motors is Motors.IDLE else off

@@ -34,6 +34,8 @@ class Guidance:
     pos: tuple  # target position (x, y, z) NWU [m]
     yaw: float | None  # heading psi [rad]; None = face the target (eq. 42)
     motors: Motors
+    vel: tuple | None = None  # velocity feedforward NWU [m/s]; None = reference model
+    acc: tuple | None = None  # acceleration feedforward NWU [m/s^2]; None = reference model
 
 
 @dataclass(frozen=True)

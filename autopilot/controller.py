@@ -88,11 +88,23 @@ class Controller:
         return self.psi_hold
 
     def update(self, X: tuple, w_meas: tuple, target: tuple, yaw: float | None,
-               dt: float) -> ControlOutput:
-        """One control step toward ``target`` (x, y, z NWU [m]) with heading ``yaw`` [rad]."""
+               dt: float, vel_ff: tuple | None = None, acc_ff: tuple | None = None) -> ControlOutput:
+        """One control step toward ``target`` (x, y, z NWU [m]) with heading ``yaw`` [rad].
+
+        Without feedforward, a step ``target`` passes through the reference model. With
+        ``vel_ff`` [m/s] and/or ``acc_ff`` [m/s^2] (NWU; a trajectory streamer's setpoint),
+        ``target`` and its derivatives are the backstepping references directly, and the
+        reference model follows them so that a later step starts from where they were.
+        """
         af, g, lim = self.airframe, self.gains, self.limits
         x, dx, y, dy, z, dz, phi, dphi, theta, dtheta, psi, dpsi = X
-        rp, rv, ra = self.ref.update(target, dt)
+        if vel_ff is None and acc_ff is None:
+            rp, rv, ra = self.ref.update(target, dt)
+        else:
+            rp = tuple(target)
+            rv = tuple(vel_ff) if vel_ff is not None else (0.0, 0.0, 0.0)
+            ra = tuple(acc_ff) if acc_ff is not None else (0.0, 0.0, 0.0)
+            self.ref.reset(rp, rv)
 
         # altitude (eq. 31) and x/y (eqs. 32-33)
         vz = bs.virtual_accel(z, dz, rp[2], rv[2], ra[2], g.Cz1, g.Cz2)

@@ -156,3 +156,24 @@ def test_cascade_flies_the_plant_to_a_waypoint_without_overshoot():
     assert math.dist((X[0], X[2], X[4]), target) < 0.01
     assert X[10] == pytest.approx(0.5, abs=1e-3)
     assert peak < 3.0 + 0.02 * 3.0  # < 2 % overshoot on a 3 m step
+
+
+def test_feedforward_references_bypass_the_reference_model():
+    """A streamed trajectory (pos, vel, acc) is tracked directly: a 1 m/s line, no lag."""
+    world, ctl = World(AF), Controller(AF)
+    world.X = (0.0,) * 4 + (2.0,) + (0.0,) * 7
+    world.w = (AF.w_hover,) * 4
+    world.landed = False
+    ctl.reset(world.X)
+    dt = 1.0 / world.control_rate
+    worst = 0.0
+    for k in range(int(10.0 / dt)):
+        t = k * dt
+        v = min(t, 1.0)  # accelerate at 1 m/s^2 to 1 m/s, then cruise
+        xr = 0.5 * t * t if t < 1.0 else 0.5 + (t - 1.0)
+        out = ctl.update(world.X, world.w, (xr, 0.0, 2.0), 0.0, dt,
+                         vel_ff=(v, 0.0, 0.0), acc_ff=(1.0 if t < 1.0 else 0.0, 0.0, 0.0))
+        world.advance(out.w)
+        if t > 3.0:
+            worst = max(worst, abs(world.X[0] - (xr + v * dt)))
+    assert worst < 0.02  # the reference model alone would trail by ~1.7 m (2 zeta / wn * v)
