@@ -15,12 +15,13 @@ import logging
 import sys
 import time
 
-from autopilot.commander import Commander, Motors
+from autopilot.commander import Commander
 from autopilot.controller import Controller
+from autopilot.flight import FlightStack
 from autopilot.vehicle import COMPID, DEFAULT_HOME, Vehicle
 from sil import airframe as airframe_mod
 from sil import bus, cli
-from sil.mavudp import MavUdpLink, mavlink
+from sil.mavudp import MavUdpLink
 
 log = logging.getLogger("autopilot")
 
@@ -115,7 +116,7 @@ def run(args, vehicle: Vehicle, controller: Controller, stop) -> int:
         log.info("autopilot up: sysid %d; GCS link %s:%d -> %s:%d, API link %s:%d -> %s:%d; zenoh %s",
                  vid, *gcs.local_address, *gcs.target, *api.local_address, *api.target, connect)
         try:
-            _loop(args, vehicle, controller, pub, rx, stop)
+            _loop(FlightStack(vehicle, controller, args.state_timeout), pub, rx, stop)
         finally:
             rx.close()
             pub.undeclare()
@@ -123,16 +124,7 @@ def run(args, vehicle: Vehicle, controller: Controller, stop) -> int:
     return 0
 
 
-def _loop(args, vehicle: Vehicle, controller: Controller, pub, rx, stop) -> None:
-    cmd = vehicle.cmd
-    af = controller.airframe
-    idle = (af.w_min,) * 4
-    off = (0.0,) * 4
-    last_t = None  # sim time of the previous sample
-    last_wall = time.monotonic()  # wall time of the previous sample
-    clock = 0.0  # telemetry clock: sim time while live, advanced by wall time while stale
-    flying = False
-    dt_nominal = 0.004
+def _loop(stack: FlightStack, pub, rx, stop) -> None:
     while not stop:
         payload = rx.recv(0.05)
         wall = time.monotonic()
@@ -143,53 +135,10 @@ def _loop(args, vehicle: Vehicle, controller: Controller, pub, rx, stop) -> None
             except bus.CodecError as e:
                 log.warning("ignoring bad state payload: %s", e)
         if sample is None:
-            if vehicle.state_live and wall - last_wall > args.state_timeout:
-                vehicle.state_live = False
-                vehicle.statustext(None, "State stream lost: simulator not answering",
-                                   mavlink.MAV_SEVERITY_CRITICAL, wall)
-                log.warning("state stream lost at sim t=%.3f s", last_t or 0.0)
-            if not vehicle.state_live:
-                clock += wall - last_wall if last_wall else 0.0
-                last_wall = wall
-                vehicle.poll(wall)
-                vehicle.stream(clock, wall)
+            stack.idle(wall)
             continue
-
-        # --- one control step, answered as fast as possible -----------------------------
-        t = sample.t
-        if last_t is None or not (0.0 < t - last_t <= 0.1):
-            if last_t is not None and t <= last_t:
-                log.warning("sim time went back (%.3f -> %.3f s): simulator restarted", last_t, t)
-            flying = False  # resynchronise: references restart from the state
-            dt = dt_nominal
-        else:
-            dt = t - last_t
-            dt_nominal = dt
-        last_t, last_wall = t, wall
-        cmd.on_state(t, sample.x, sample.landed)
-        guidance = cmd.update(dt, wall)
-        vehicle.guidance = guidance
-        vehicle.X = sample.x
-        if guidance.motors is Motors.FLY:
-            if not flying:
-                controller.reset(sample.x)
-                flying = True
-            w = controller.update(sample.x, sample.w, guidance.pos, guidance.yaw, dt,
-                                  guidance.vel, guidance.acc).w
-        else:
-            flying = False
-            w = idle if guidance.motors is Motors.IDLE else off
-        pub.put(bus.ActuatorCommand(sample.seq, t, w, cmd.armed).encode())
-
-        # --- MAVLink, while the simulator integrates ------------------------------------
-        if not vehicle.state_live:
-            vehicle.state_live = True
-            vehicle.statustext(None, "State stream from the simulator is live",
-                               mavlink.MAV_SEVERITY_INFO, wall)
-            log.info("state stream live at sim t=%.3f s", t)
-        clock = t
-        vehicle.poll(wall)
-        vehicle.stream(t, wall)
+        pub.put(stack.control(sample, wall).encode())  # answer first: the simulator waits
+        stack.service(wall)  # MAVLink while the simulator integrates
 
 
 if __name__ == "__main__":

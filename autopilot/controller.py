@@ -63,13 +63,26 @@ class Controller:
     quadratic_friction: bool = True  # model -Ca w|w| (PAPER.md correction 2) like the plant
 
     def __post_init__(self) -> None:
+        self._build_filters()
+        self.psi_hold = 0.0  # heading held when no yaw is given and eq. 42 is undefined
+
+    def _build_filters(self) -> None:
         lim = self.limits
         self.ref = ReferenceModel(lim.wn_xy, lim.wn_z, lim.v_xy_max, lim.v_up_max,
                                   lim.v_down_max, lim.a_xy_max, lim.a_z_max)
         self.f_phi = CommandFilter(lim.wn_att_filter)
         self.f_theta = CommandFilter(lim.wn_att_filter)
         self.f_psi = CommandFilter(lim.wn_yaw_filter, rate_max=lim.yaw_rate_max, angular=True)
-        self.psi_hold = 0.0  # heading held when no yaw is given and eq. 42 is undefined
+
+    def configure(self, gains: bs.Gains | None = None, limits: Limits | None = None) -> None:
+        """Change gains and/or limits live (MAVLink parameters); filter states carry over."""
+        if gains is not None:
+            self.gains = gains
+        if limits is not None:
+            states = (self.ref.axes, self.f_phi.s, self.f_theta.s, self.f_psi.s)
+            self.limits = limits
+            self._build_filters()
+            self.ref.axes, self.f_phi.s, self.f_theta.s, self.f_psi.s = states
 
     def reset(self, X: tuple) -> None:
         """Start every reference and filter at the vehicle's current state."""

@@ -177,3 +177,16 @@ def test_feedforward_references_bypass_the_reference_model():
         if t > 3.0:
             worst = max(worst, abs(world.X[0] - (xr + v * dt)))
     assert worst < 0.02  # the reference model alone would trail by ~1.7 m (2 zeta / wn * v)
+
+
+def test_configure_changes_gains_live_and_keeps_filter_state():
+    ctl = Controller(AF)
+    X = (0.0,) * 4 + (2.0,) + (0.0,) * 7
+    ctl.reset(X)
+    ctl.update(X, (AF.w_hover,) * 4, (1.0, 0.0, 2.0), 0.0, 0.004)
+    before = ctl.ref.axes[0].v
+    soft = bs.Gains(Cx1=0.5, Cx2=1.0)
+    from dataclasses import replace
+    ctl.configure(gains=soft, limits=replace(ctl.limits, v_xy_max=0.5))
+    assert ctl.gains.Cx1 == 0.5 and ctl.ref.v_xy_max == 0.5
+    assert ctl.ref.axes[0].v == before  # the reference keeps going from where it was

@@ -1,0 +1,100 @@
+"""One autopilot, independent of transport: a state sample in, rotor speeds out.
+
+:class:`FlightStack` is what the autopilot process runs per lockstep exchange, and what an
+in-process loop (tests, the lab, benchmarks) runs without Zenoh, so both fly the same code:
+
+- :meth:`FlightStack.control`: one control step for one :class:`~sil.bus.StateSample`
+  (commander, then controller); deterministic given the sample and what the commander
+  was told;
+- :meth:`FlightStack.service`: MAVLink input and telemetry after that step (while the
+  simulator integrates);
+- :meth:`FlightStack.idle`: called when no sample came: state-stream watchdog, and MAVLink
+  on the wall clock so ground stations still see the vehicle.
+"""
+
+from __future__ import annotations
+
+import logging
+
+from autopilot.commander import Motors
+from autopilot.controller import Controller
+from autopilot.vehicle import Vehicle
+from sil import bus
+from sil.mavudp import mavlink
+
+log = logging.getLogger("autopilot")
+
+
+class FlightStack:
+    def __init__(self, vehicle: Vehicle, controller: Controller, state_timeout: float = 0.5):
+        self.vehicle = vehicle
+        self.controller = controller
+        self.state_timeout = state_timeout  # wall seconds without a sample = stream lost
+        af = controller.airframe
+        self._idle = (af.w_min,) * 4
+        self._off = (0.0,) * 4
+        self.last_t: float | None = None  # sim time of the previous sample [s]
+        self.last_wall: float | None = None  # wall time of the previous sample [s]
+        self.clock = 0.0  # telemetry clock: sim time while live, advanced by wall time while stale
+        self.flying = False  # the controller is engaged (references initialised)
+        self.dt_nominal = 0.004  # last regular control period [s]
+        self.last_output = None  # ControlOutput of the last flying step
+
+    def control(self, sample: bus.StateSample, wall: float) -> bus.ActuatorCommand:
+        """One control step: the answer to ``sample``."""
+        cmd, vehicle, controller = self.vehicle.cmd, self.vehicle, self.controller
+        t = sample.t
+        last_t = self.last_t
+        if last_t is None or not (0.0 < t - last_t <= 0.1):
+            if last_t is not None and t <= last_t:
+                log.warning("sim time went back (%.3f -> %.3f s): simulator restarted", last_t, t)
+            self.flying = False  # resynchronise: references restart from the state
+            dt = self.dt_nominal
+        else:
+            dt = t - last_t
+            self.dt_nominal = dt
+        self.last_t, self.last_wall = t, wall
+        cmd.on_state(t, sample.x, sample.landed)
+        guidance = cmd.update(dt, wall)
+        vehicle.guidance = guidance
+        vehicle.X = sample.x
+        if guidance.motors is Motors.FLY:
+            if not self.flying:
+                controller.reset(sample.x)
+                self.flying = True
+            out = controller.update(sample.x, sample.w, guidance.pos, guidance.yaw, dt,
+                                    guidance.vel, guidance.acc)
+            self.last_output = out
+            w = out.w
+        else:
+            self.flying = False
+            w = self._idle if guidance.motors is Motors.IDLE else self._off
+        return bus.ActuatorCommand(sample.seq, t, w, cmd.armed)
+
+    def service(self, wall: float) -> None:
+        """MAVLink input and telemetry after a control step (sim-time rates)."""
+        vehicle = self.vehicle
+        if not vehicle.state_live:
+            vehicle.state_live = True
+            vehicle.statustext(None, "State stream from the simulator is live",
+                               mavlink.MAV_SEVERITY_INFO, wall)
+            log.info("state stream live at sim t=%.3f s", self.last_t)
+        self.clock = self.last_t
+        vehicle.poll(wall)
+        vehicle.stream(self.last_t, wall)
+
+    def idle(self, wall: float) -> None:
+        """No sample arrived: watchdog, then MAVLink on the wall clock while stale."""
+        vehicle = self.vehicle
+        if self.last_wall is None:
+            self.last_wall = wall
+        if vehicle.state_live and wall - self.last_wall > self.state_timeout:
+            vehicle.state_live = False
+            vehicle.statustext(None, "State stream lost: simulator not answering",
+                               mavlink.MAV_SEVERITY_CRITICAL, wall)
+            log.warning("state stream lost at sim t=%.3f s", self.last_t or 0.0)
+        if not vehicle.state_live:
+            self.clock += wall - self.last_wall
+            self.last_wall = wall
+            vehicle.poll(wall)
+            vehicle.stream(self.clock, wall)
