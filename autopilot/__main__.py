@@ -64,6 +64,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--home", type=_home, default=DEFAULT_HOME, metavar="LAT,LON,ALT",
                    help="geodetic position of the local origin (default: %s,%s,%s, PX4 SITL's "
                         "home in Zurich)" % DEFAULT_HOME)
+    p.add_argument("--spin-us", type=cli.non_negative_float, default=cli.DEFAULT_SPIN_US,
+                   help="poll this many microseconds for the lockstep peer's message before "
+                        "blocking; saves ~40 us per exchange at the cost of CPU "
+                        "(default: %(default)s; 0 = always block)")
     p.add_argument("--state-timeout", type=cli.positive_float, default=0.5,
                    help="wall seconds without a state sample before the stream is declared "
                         "lost (default: 0.5)")
@@ -111,7 +115,7 @@ def run(args, vehicle: Vehicle, controller: Controller, stop) -> int:
     with session:
         token = session.liveliness().declare_token(bus.key_alive(vid, "autopilot"))
         pub = bus.lockstep_publisher(session, bus.key_actuators(vid))
-        rx = bus.LockstepReceiver(session, bus.key_state(vid))
+        rx = bus.LockstepReceiver(session, bus.key_state(vid), spin=args.spin_us * 1e-6)
         gcs, api = vehicle.links
         log.info("autopilot up: sysid %d; GCS link %s:%d -> %s:%d, API link %s:%d -> %s:%d; zenoh %s",
                  vid, *gcs.local_address, *gcs.target, *api.local_address, *api.target, connect)

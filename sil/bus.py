@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import struct
 import threading
 import time
@@ -146,16 +147,27 @@ def lockstep_publisher(session, key: str):
 
 
 class LockstepReceiver:
-    """Blocking FIFO subscriber with a wall-clock timeout.
+    """FIFO subscriber with a wall-clock timeout and an optional spin phase.
 
     Zenoh's ``recv()`` has no timeout and a callback subscriber costs ~10 % more per round
     trip (measured), so the loop's own thread blocks in ``recv()`` and a watchdog thread,
     waking every ``tick`` seconds, injects an empty session-local sample when a wait has
     lasted longer than its timeout. :meth:`recv` then returns ``None``.
+
+    Waking a blocked Python thread costs ~40 us per hop on these machines (a Zenoh round
+    trip: ~195 us blocking vs ~110 us polling, measured between two processes), so for
+    ``spin`` seconds the receiver first polls ``try_recv()``, yielding the CPU between
+    polls so that the peer (or Zenoh's own threads) can run on a busy machine. It spins
+    only while waits are short: after a wait longer than the spin window (a peer pacing
+    to the wall clock at ``--speed 1``) it blocks at once, so slow runs burn no CPU.
     """
 
-    def __init__(self, session, key: str, tick: float = 0.02, capacity: int = 256):
+    def __init__(self, session, key: str, tick: float = 0.02, capacity: int = 256,
+                 spin: float = 0.0):
         import zenoh
+
+        self.spin = spin  # seconds to poll before blocking
+        self._spin_ok = True  # the last wait was short enough to be worth spinning for
 
         self._sub = session.declare_subscriber(key, zenoh.handlers.FifoChannel(capacity))
         self._wake = session.declare_publisher(key, allowed_destination=zenoh.Locality.SESSION_LOCAL)
@@ -174,12 +186,22 @@ class LockstepReceiver:
 
     def recv(self, timeout: float) -> bytes | None:
         """Next payload, or ``None`` after ``timeout`` wall seconds without one."""
-        sample = self._sub.try_recv()
+        try_recv = self._sub.try_recv
+        sample = try_recv()
         if sample is None:
-            self._woken = False
-            self._deadline = time.monotonic() + timeout
-            sample = self._sub.recv()
-            self._deadline = math.inf
+            t0 = time.perf_counter()
+            if self.spin > 0.0 and self._spin_ok:
+                end = t0 + self.spin
+                yield_cpu = os.sched_yield
+                while sample is None and time.perf_counter() < end:
+                    yield_cpu()
+                    sample = try_recv()
+            if sample is None:
+                self._woken = False
+                self._deadline = time.monotonic() + timeout
+                sample = self._sub.recv()
+                self._deadline = math.inf
+            self._spin_ok = time.perf_counter() - t0 <= self.spin
         data = sample.payload.to_bytes()
         if not data:  # the watchdog's wake-up (possibly a late one: then just wait again)
             return None

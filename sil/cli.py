@@ -6,6 +6,7 @@ import argparse
 import logging
 import math
 import signal
+import socket
 import sys
 import threading
 
@@ -15,6 +16,7 @@ DEFAULT_TRUTH_PORT = 14560  # simulator ground truth
 DEFAULT_ZENOH_PORT = 7447  # simulator's Zenoh peer listens here (tcp)
 DEFAULT_GCS_BIND_PORT = 18570  # PX4 SITL's local port of the GCS link
 DEFAULT_API_BIND_PORT = 14580  # PX4 SITL's local port of the API (offboard) link
+DEFAULT_SPIN_US = 300.0  # lockstep receive: poll this long before blocking (docs/performance.md)
 
 
 class CliError(Exception):
@@ -88,3 +90,10 @@ class StopFlag:
 
     def __bool__(self) -> bool:
         return self.event.is_set()
+
+
+def free_port(kind: int = socket.SOCK_DGRAM) -> int:
+    """A port on 127.0.0.1 that is free right now (for tests and benchmarks)."""
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]

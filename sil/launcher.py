@@ -13,8 +13,9 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 
-from sil import __version__, cli
+from sil import __version__, bench, bus, cli
 from sil import airframe as airframe_mod
 
 GRACE_S = 5.0  # seconds a child gets to exit after SIGTERM before SIGKILL
@@ -55,36 +56,122 @@ def build_parser() -> argparse.ArgumentParser:
                     help="RK4 steps per sim second [Hz] (default: 1000)")
     up.add_argument("--control-rate", type=cli.positive_float, default=250.0,
                     help="control steps per sim second [Hz] (default: 250)")
+    up.add_argument("--vehicles", type=_vehicle_count, default=1,
+                    help="number of simulator/autopilot pairs, sysid 1..N; API and truth ports "
+                         "and Zenoh ports count up from their bases (default: 1)")
+    up.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT",
+                    help="connect every process to this Zenoh router (e.g. tcp/host:7447, see "
+                         "`sil router`) instead of peer to peer (repeatable)")
+    up.add_argument("--spin-us", type=cli.non_negative_float, default=cli.DEFAULT_SPIN_US,
+                    help="lockstep receive: poll this long before blocking (default: %(default)s)")
     cli.add_logging(up)
+    bench.register(sub)
+    router = sub.add_parser("router", help="run a Zenoh router (for multi-host or many-vehicle setups)",
+                            description="A Zenoh router in this Python process (what `zenohd` does), "
+                                        "for deployments without the eclipse/zenoh image.")
+    router.add_argument("--listen", action="append", metavar="ENDPOINT",
+                        help="endpoint to listen on (repeatable; default: tcp/127.0.0.1:7447)")
+    cli.add_logging(router)
     return p
 
 
+def _vehicle_count(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number of vehicles: {text!r}") from None
+    if not 1 <= n <= 254:
+        raise argparse.ArgumentTypeError(f"vehicles must be 1..254, got {n}")
+    return n
+
+
+def router(args) -> int:
+    import zenoh
+
+    cli.setup_logging(args.log_level, "router")
+    listen = args.listen or [f"tcp/127.0.0.1:{cli.DEFAULT_ZENOH_PORT}"]
+    cfg = bus.session_config(listen=listen)
+    cfg.insert_json5("mode", '"router"')
+    stop = cli.StopFlag()
+    try:
+        session = zenoh.open(cfg)
+    except zenoh.ZError as e:
+        cli.fail("sil router", f"cannot listen on {listen}: {e}")
+    with session:
+        print(f"zenoh router listening on {', '.join(listen)}; Ctrl-C stops it", flush=True)
+        stop.event.wait()
+    return 0
+
+
+@dataclass(frozen=True)
+class VehiclePorts:
+    """Where vehicle ``sysid`` (1-based) talks, by PX4 multi-vehicle SITL conventions."""
+
+    sysid: int
+    gcs: int  # the GCS link sends here: the same port for every vehicle (QGC tells by sysid)
+    api: int  # API link sends here: api_port + index
+    gcs_bind: int  # GCS link's own port: gcs_bind_port + index (0 stays "any free")
+    api_bind: int  # API link's own port: api_bind_port + index
+    truth: int  # truth stream: truth_port + index
+    zenoh: int  # this pair's simulator listens here (peer to peer): zenoh_port + index
+
+
+def vehicle_ports(args) -> list[VehiclePorts]:
+    """Ports of every vehicle; raises CliError when two roles would share a port."""
+    out = []
+    for k in range(args.vehicles):
+        out.append(VehiclePorts(
+            sysid=k + 1, gcs=args.gcs_port, api=args.api_port + k,
+            gcs_bind=args.gcs_bind_port + k if args.gcs_bind_port else 0,
+            api_bind=args.api_bind_port + k if args.api_bind_port else 0,
+            truth=args.truth_port + k, zenoh=args.zenoh_port + k))
+    udp = [p.gcs for p in out[:1]] + [x for p in out for x in (p.api, p.gcs_bind, p.api_bind, p.truth) if x]
+    dup = sorted({x for x in udp if udp.count(x) > 1})
+    if dup or any(x > 65535 for x in udp + [p.zenoh for p in out]):
+        raise cli.CliError(f"{args.vehicles} vehicles need distinct UDP ports below 65536; with these base "
+                           f"ports {dup or 'some'} would collide or overflow: move --api-port/--truth-port/"
+                           "--gcs-bind-port/--api-bind-port apart")
+    return out
+
+
 def child_commands(args) -> dict[str, list[str]]:
-    """The exact command lines of the two processes ``sil up`` starts."""
+    """The exact command lines of the processes ``sil up`` starts, by name."""
     py = sys.executable
-    common = ["--vehicle-id", "1", "--zenoh-port", str(args.zenoh_port), "--log-level", args.log_level]
-    if args.airframe:
-        common += ["--airframe", args.airframe]
-    sim = [py, "-m", "simulator", *common, "--speed", repr(args.speed),
-           "--truth-port", str(args.truth_port), "--seed", str(args.seed),
-           "--physics-rate", repr(args.physics_rate), "--control-rate", repr(args.control_rate)]
-    ap = [py, "-m", "autopilot", *common, "--gcs-port", str(args.gcs_port),
-          "--api-port", str(args.api_port), "--gcs-bind-port", str(args.gcs_bind_port),
-          "--api-bind-port", str(args.api_bind_port)]
-    return {"simulator": sim, "autopilot": ap}
+    cmds = {}
+    for v in vehicle_ports(args):
+        common = ["--vehicle-id", str(v.sysid), "--log-level", args.log_level, "--spin-us", repr(args.spin_us)]
+        if args.zenoh_connect:  # through a router: nobody listens, everybody connects
+            sim_zenoh = [a for ep in args.zenoh_connect for a in ("--zenoh-connect", ep)]
+            ap_zenoh = sim_zenoh
+        else:
+            sim_zenoh = ["--zenoh-port", str(v.zenoh)]
+            ap_zenoh = ["--zenoh-port", str(v.zenoh)]
+        if args.airframe:
+            common += ["--airframe", args.airframe]
+        suffix = "" if args.vehicles == 1 else f"-{v.sysid}"
+        cmds["simulator" + suffix] = [
+            py, "-m", "simulator", *common, *sim_zenoh, "--speed", repr(args.speed),
+            "--truth-port", str(v.truth), "--seed", str(args.seed + v.sysid - 1),
+            "--physics-rate", repr(args.physics_rate), "--control-rate", repr(args.control_rate)]
+        cmds["autopilot" + suffix] = [
+            py, "-m", "autopilot", *common, *ap_zenoh, "--gcs-port", str(v.gcs), "--api-port", str(v.api),
+            "--gcs-bind-port", str(v.gcs_bind), "--api-bind-port", str(v.api_bind)]
+    return cmds
 
 
 def banner(args) -> str:
     speed = "as fast as possible" if args.speed == 0 else f"{args.speed:g}x real time"
-    return "\n".join([
-        f"SIL stack up ({speed}); vehicle sysid 1, PX4-compatible, modes via QGC/MAVSDK/MAVProxy.",
-        f"  QGroundControl : listens on UDP {args.gcs_port} (default comm link), nothing to configure",
-        f"  MAVSDK/scripts : udpin://0.0.0.0:{args.api_port}  e.g. "
-        f"python gcs_scripts/fly_waypoints.py --connect udpin:0.0.0.0:{args.api_port} 2,0,-2.5",
-        f"  ground truth   : udpin:127.0.0.1:{args.truth_port} (simulator, compid 197)",
-        f"  zenoh          : tcp/127.0.0.1:{args.zenoh_port}, keys sil/1/state, sil/1/actuators",
-        "Ctrl-C stops both processes.",
-    ])
+    vs = vehicle_ports(args)
+    zen = (f"via router {', '.join(args.zenoh_connect)}" if args.zenoh_connect
+           else "peer to peer, " + ", ".join(f"tcp/127.0.0.1:{v.zenoh}" for v in vs))
+    lines = [f"SIL stack up ({speed}): {len(vs)} vehicle(s), PX4-compatible; zenoh {zen}.",
+             f"  QGroundControl : listens on UDP {args.gcs_port} (default comm link), nothing to configure"]
+    for v in vs:
+        lines.append(f"  sysid {v.sysid}: MAVSDK/scripts udpin://0.0.0.0:{v.api}, "
+                     f"ground truth udpin:127.0.0.1:{v.truth}, zenoh keys sil/{v.sysid}/...")
+    lines.append(f"  e.g. python gcs_scripts/fly_waypoints.py --connect udpin:0.0.0.0:{vs[0].api} 2,0,-2.5")
+    lines.append("Ctrl-C stops every process.")
+    return "\n".join(lines)
 
 
 def _stop_all(procs: dict[str, subprocess.Popen]) -> None:
@@ -103,7 +190,8 @@ def _stop_all(procs: dict[str, subprocess.Popen]) -> None:
 def up(args) -> int:
     try:
         airframe_mod.load(args.airframe)  # fail fast, once, before starting anything
-    except airframe_mod.AirframeError as e:
+        vehicle_ports(args)
+    except (airframe_mod.AirframeError, cli.CliError) as e:
         cli.fail("sil up", str(e))
     stop = cli.StopFlag()
     procs: dict[str, subprocess.Popen] = {}
@@ -133,6 +221,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.command == "up":
         return up(args)
+    if args.command == "router":
+        return router(args)
+    if args.command == "bench":
+        return bench.main(args)
     return 2
 
 

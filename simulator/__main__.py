@@ -14,6 +14,8 @@ heartbeat going. Lockstep resumes with the first matching answer.
 from __future__ import annotations
 
 import argparse
+import collections
+import json
 import logging
 import sys
 import time
@@ -69,6 +71,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--peer-timeout", type=cli.positive_float, default=0.5,
                    help="wall seconds without an actuator answer before the autopilot is "
                         "reported missing and the sample re-sent (default: 0.5)")
+    p.add_argument("--spin-us", type=cli.non_negative_float, default=cli.DEFAULT_SPIN_US,
+                   help="poll this many microseconds for the lockstep peer's message before "
+                        "blocking; saves ~40 us per exchange at the cost of CPU "
+                        "(default: %(default)s; 0 = always block)")
+    p.add_argument("--stats-file", default=None, metavar="FILE",
+                   help="write lockstep statistics (exchange wait median/p99, real-time factor) "
+                        "as JSON to FILE at exit (used by `sil bench`)")
     p.add_argument("--duration", type=cli.non_negative_float, default=0.0,
                    help="stop after this many sim seconds; 0 = run until stopped (default: 0)")
     cli.add_logging(p)
@@ -113,7 +122,7 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop) -> 
     with session:
         token = session.liveliness().declare_token(bus.key_alive(vid, "simulator"))
         pub = bus.lockstep_publisher(session, bus.key_state(vid))
-        rx = bus.LockstepReceiver(session, bus.key_actuators(vid))
+        rx = bus.LockstepReceiver(session, bus.key_actuators(vid), spin=args.spin_us * 1e-6)
         log.info("simulator up: airframe %s, physics %g Hz, control %g Hz, speed %s; "
                  "zenoh %s; truth -> udp %s:%d", world.airframe.name, world.physics_rate,
                  world.control_rate, args.speed or "max", listen or args.zenoh_connect,
@@ -126,10 +135,27 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop) -> 
             token.undeclare()
 
 
+def _write_stats(path: str, waits: list, sim_s: float, wall_s: float) -> None:
+    waits = sorted(waits)
+    n = len(waits)
+    stats = {
+        "exchanges": n,
+        "exchange_wait_median_us": waits[n // 2] * 1e6 if n else None,
+        "exchange_wait_p99_us": waits[min(n - 1, int(n * 0.99))] * 1e6 if n else None,
+        "sim_s": sim_s,
+        "wall_s": wall_s,
+        "real_time_factor": sim_s / wall_s if wall_s > 0 else None,
+    }
+    with open(path, "w", encoding="utf-8") as f:
+        json.dump(stats, f, indent=1)
+
+
 def _lockstep(args, world: World, truth: TruthStream, pub, rx, stop) -> int:
     seq = 0
     speed = args.speed
     wall0, sim0 = time.monotonic(), world.t
+    waits = collections.deque(maxlen=200_000) if args.stats_file else None  # [s]
+    run_wall0 = time.monotonic()
     peer_ok = False  # an autopilot answered recently
     last_report = 0.0
     bad_payloads = 0
@@ -137,6 +163,7 @@ def _lockstep(args, world: World, truth: TruthStream, pub, rx, stop) -> int:
     while not stop and world.t < end_t - 1e-9:
         sample = bus.StateSample(seq, world.t, world.X, world.w, world.landed).encode()
         pub.put(sample)
+        t_put = time.perf_counter()
         truth.update(world.t, world.X)
         while True:
             payload = rx.recv(args.peer_timeout)
@@ -161,6 +188,8 @@ def _lockstep(args, world: World, truth: TruthStream, pub, rx, stop) -> int:
                     log.warning("ignoring bad actuator payload (%d so far): %s", bad_payloads, e)
                 continue
             if cmd.seq == seq:
+                if waits is not None and peer_ok:
+                    waits.append(time.perf_counter() - t_put)
                 break
             # an answer to an older sample (e.g. a re-sent one): drop it
         if stop:
@@ -178,6 +207,8 @@ def _lockstep(args, world: World, truth: TruthStream, pub, rx, stop) -> int:
             elif delay < -0.5:  # fell behind (slow machine): re-anchor instead of sprinting
                 wall0, sim0 = time.monotonic(), world.t
     log.info("simulator stopping at sim t=%.3f s after %d samples", world.t, seq)
+    if args.stats_file:
+        _write_stats(args.stats_file, list(waits), world.t, time.monotonic() - run_wall0)
     return 0
 
 

@@ -40,41 +40,49 @@ def inputs(w: Rotors, af: Airframe) -> tuple[float, float, float, float, float]:
 def derivatives(X: State, w: Rotors, af: Airframe, friction: Friction = Friction.QUADRATIC,
                 wind: tuple = (0.0, 0.0, 0.0)) -> State:
     """dX/dt of eq. 14 for constant rotor speeds ``w`` and wind ``wind`` (NWU, m/s)."""
+    return dynamics(X, inputs(w, af), af, friction is Friction.QUADRATIC, wind)
+
+
+def dynamics(X: State, u: tuple, af: Airframe, quadratic: bool, wind: tuple) -> State:
+    """dX/dt of eq. 14 for inputs ``u = (u1, u2, u3, u4, Omega_r)`` (see :func:`inputs`)."""
     _, dx, _, dy, _, dz, phi, dphi, theta, dtheta, psi, dpsi = X
-    u1, u2, u3, u4, omega_r = inputs(w, af)
+    u1, u2, u3, u4, omega_r = u
     sphi, cphi = math.sin(phi), math.cos(phi)
     sth, cth = math.sin(theta), math.cos(theta)
     spsi, cpsi = math.sin(psi), math.cos(psi)
     ux = cpsi * sth * cphi + spsi * sphi
     uy = spsi * sth * cphi - cpsi * sphi
     m = af.m
+    a = u1 / m
     # correction 3: drag acts on the air-relative velocity
-    ddx = (u1 / m) * ux - (af.Cdx / m) * (dx - wind[0])
-    ddy = (u1 / m) * uy - (af.Cdy / m) * (dy - wind[1])
-    ddz = (u1 / m) * cth * cphi - (af.Cdz / m) * (dz - wind[2]) - af.g
-    if friction is Friction.QUADRATIC:
+    ddx = a * ux - (af.Cdx / m) * (dx - wind[0])
+    ddy = a * uy - (af.Cdy / m) * (dy - wind[1])
+    ddz = a * cth * cphi - (af.Cdz / m) * (dz - wind[2]) - af.g
+    if quadratic:
         fx, fy, fz = dphi * abs(dphi), dtheta * abs(dtheta), dpsi * abs(dpsi)
     else:
         fx, fy, fz = dphi * dphi, dtheta * dtheta, dpsi * dpsi
     Ix, Iy, Iz, Jr = af.Ix, af.Iy, af.Iz, af.Jr
     # correction 1: roll coupling is -(Iz - Iy)/Ix (Euler's equation)
-    ddphi = u2 / Ix - (af.Cax / Ix) * fx - (Jr * omega_r / Ix) * dtheta - ((Iz - Iy) / Ix) * dtheta * dpsi
-    ddtheta = u3 / Iy - (af.Cay / Iy) * fy + (Jr * omega_r / Iy) * dphi - ((Ix - Iz) / Iy) * dphi * dpsi
-    ddpsi = u4 / Iz - (af.Caz / Iz) * fz - ((Iy - Ix) / Iz) * dphi * dtheta
+    ddphi = (u2 - af.Cax * fx - Jr * omega_r * dtheta - (Iz - Iy) * dtheta * dpsi) / Ix
+    ddtheta = (u3 - af.Cay * fy + Jr * omega_r * dphi - (Ix - Iz) * dphi * dpsi) / Iy
+    ddpsi = (u4 - af.Caz * fz - (Iy - Ix) * dphi * dtheta) / Iz
     return (dx, ddx, dy, ddy, dz, ddz, dphi, ddphi, dtheta, ddtheta, dpsi, ddpsi)
 
 
 def rk4_step(X: State, w: Rotors, dt: float, af: Airframe,
              friction: Friction = Friction.QUADRATIC, wind: tuple = (0.0, 0.0, 0.0)) -> State:
     """One classical Runge-Kutta step of ``dt`` seconds with rotor speeds held (ZOH)."""
-    k1 = derivatives(X, w, af, friction, wind)
+    u = inputs(w, af)  # constant over the step
+    q = friction is Friction.QUADRATIC
+    k1 = dynamics(X, u, af, q, wind)
     h = 0.5 * dt
-    k2 = derivatives(tuple(a + h * b for a, b in zip(X, k1)), w, af, friction, wind)
-    k3 = derivatives(tuple(a + h * b for a, b in zip(X, k2)), w, af, friction, wind)
-    k4 = derivatives(tuple(a + dt * b for a, b in zip(X, k3)), w, af, friction, wind)
+    k2 = dynamics([a + h * b for a, b in zip(X, k1)], u, af, q, wind)
+    k3 = dynamics([a + h * b for a, b in zip(X, k2)], u, af, q, wind)
+    k4 = dynamics([a + dt * b for a, b in zip(X, k3)], u, af, q, wind)
     s = dt / 6.0
-    return tuple(a + s * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-                 for a, b1, b2, b3, b4 in zip(X, k1, k2, k3, k4))
+    return tuple([a + s * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                  for a, b1, b2, b3, b4 in zip(X, k1, k2, k3, k4)])
 
 
 def ground_contact(X: State, w: Rotors, af: Airframe) -> tuple[State, bool]:
