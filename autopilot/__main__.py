@@ -58,7 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--zenoh-port", type=cli.port, default=cli.DEFAULT_ZENOH_PORT,
                    help="TCP port of the simulator's Zenoh peer at 127.0.0.1 (default: %(default)s)")
     p.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT",
-                   help="Zenoh endpoint to connect to instead, e.g. tcp/zenoh:7447 (repeatable)")
+                   help="Zenoh router endpoint to connect to instead, e.g. tcp/zenoh:7447 "
+                        "(repeatable); the autopilot is then a Zenoh client of that router")
     p.add_argument("--airframe", default=None, metavar="FILE",
                    help="airframe TOML the controller's nominal model uses (default: os4)")
     p.add_argument("--home", type=_home, default=DEFAULT_HOME, metavar="LAT,LON,ALT",
@@ -109,7 +110,8 @@ def run(args, vehicle: Vehicle, controller: Controller, stop) -> int:
     vid = args.vehicle_id
     connect = args.zenoh_connect or [f"tcp/127.0.0.1:{args.zenoh_port}"]
     try:
-        session = zenoh.open(bus.session_config(listen=[], connect=connect))
+        mode = "client" if args.zenoh_connect else "peer"  # client of a router, or the sim's peer
+        session = zenoh.open(bus.session_config(listen=[], connect=connect, mode=mode))
     except zenoh.ZError as e:
         cli.fail("sil-autopilot", f"cannot open the Zenoh session to {connect}: {e}")
     with session:

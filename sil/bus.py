@@ -109,17 +109,20 @@ def _check_header(v: tuple, magic: int, what: str) -> None:
 # --- sessions -----------------------------------------------------------------------------
 
 def session_config(listen: list[str] | None = None, connect: list[str] | None = None,
-                   lease_ms: int = 1000):
-    """A Zenoh peer config as ARCHITECTURE.md measured it: explicit endpoints, no multicast.
+                   lease_ms: int = 1000, mode: str = "peer"):
+    """A Zenoh config as ARCHITECTURE.md measured it: explicit endpoints, no multicast.
 
-    ``listen`` / ``connect`` are Zenoh endpoints such as ``tcp/127.0.0.1:7447``. A peer with
-    no listen endpoint listens nowhere (Zenoh's default would be every interface).
+    ``listen`` / ``connect`` are Zenoh endpoints such as ``tcp/127.0.0.1:7447``. A session
+    with no listen endpoint listens nowhere (Zenoh's default would be every interface).
+    ``mode`` is "peer" for the default direct simulator <-> autopilot link, "client" for a
+    process that reaches the other only through a router (a peer that listens nowhere gets
+    no traffic routed to it by a Zenoh 1.10 router: measured), "router" for `sil router`.
     ``lease_ms`` bounds how long a frozen peer's liveliness token survives.
     """
     import zenoh
 
     cfg = zenoh.Config()
-    cfg.insert_json5("mode", '"peer"')
+    cfg.insert_json5("mode", json.dumps(mode))
     cfg.insert_json5("scouting/multicast/enabled", "false")
     cfg.insert_json5("listen/endpoints", json.dumps(list(listen or [])))
     cfg.insert_json5("connect/endpoints", json.dumps(list(connect or [])))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import logging
 import math
+import os
 import signal
 import socket
 import sys
@@ -97,3 +98,29 @@ def free_port(kind: int = socket.SOCK_DGRAM) -> int:
     with socket.socket(socket.AF_INET, kind) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+_next_range = [20000 + (os.getpid() * 37) % 20000]  # spread parallel test runs apart
+
+
+def free_port_range(n: int, kind: int = socket.SOCK_DGRAM) -> int:
+    """A base port such that base .. base + n - 1 are all free on 127.0.0.1 right now.
+
+    Successive calls return disjoint ranges.
+    """
+    base = _next_range[0]
+    while base + n < 65000:
+        socks = []
+        try:
+            for k in range(n):
+                s = socket.socket(socket.AF_INET, kind)
+                socks.append(s)
+                s.bind(("127.0.0.1", base + k))
+            _next_range[0] = base + n
+            return base
+        except OSError:
+            base += n
+        finally:
+            for s in socks:
+                s.close()
+    raise OSError("no free port range")

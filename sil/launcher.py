@@ -15,7 +15,7 @@ import sys
 import time
 from dataclasses import dataclass
 
-from sil import __version__, bench, bus, cli
+from sil import __version__, bench, bus, cli, compose
 from sil import airframe as airframe_mod
 
 GRACE_S = 5.0  # seconds a child gets to exit after SIGTERM before SIGKILL
@@ -66,6 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="lockstep receive: poll this long before blocking (default: %(default)s)")
     cli.add_logging(up)
     bench.register(sub)
+    compose.register(sub)
     router = sub.add_parser("router", help="run a Zenoh router (for multi-host or many-vehicle setups)",
                             description="A Zenoh router in this Python process (what `zenohd` does), "
                                         "for deployments without the eclipse/zenoh image.")
@@ -90,8 +91,7 @@ def router(args) -> int:
 
     cli.setup_logging(args.log_level, "router")
     listen = args.listen or [f"tcp/127.0.0.1:{cli.DEFAULT_ZENOH_PORT}"]
-    cfg = bus.session_config(listen=listen)
-    cfg.insert_json5("mode", '"router"')
+    cfg = bus.session_config(listen=listen, mode="router")
     stop = cli.StopFlag()
     try:
         session = zenoh.open(cfg)
@@ -223,6 +223,8 @@ def main(argv: list[str] | None = None) -> int:
         return up(args)
     if args.command == "router":
         return router(args)
+    if args.command == "compose":
+        return compose.main(args)
     if args.command == "bench":
         return bench.main(args)
     return 2

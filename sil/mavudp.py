@@ -26,6 +26,8 @@ class MavUdpLink:
     def __init__(self, name: str, target: Address, bind: Address, sysid: int, compid: int,
                  max_peers: int = 8):
         self.name = name  # for log lines: "gcs", "api", "truth"
+        # resolve once: sendto() with a host name would look it up on every packet
+        target = (socket.gethostbyname(target[0]), target[1])
         self.target = target  # where we send unasked (a ground station listens there)
         self.peers: list[Address] = [target]  # every address we send to, target first
         self._max_peers = max_peers

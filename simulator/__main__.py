@@ -59,7 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="Zenoh endpoint to listen on instead, e.g. tcp/0.0.0.0:7447 "
                         "(repeatable; default: tcp/127.0.0.1:<zenoh-port>, none with --zenoh-connect)")
     p.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT",
-                   help="Zenoh endpoint to connect to, e.g. a router tcp/zenoh:7447 (repeatable)")
+                   help="Zenoh router endpoint to connect to, e.g. tcp/zenoh:7447 (repeatable); "
+                        "without --zenoh-listen the simulator is then a Zenoh client of that router")
     p.add_argument("--airframe", default=None, metavar="FILE",
                    help="airframe TOML file or shipped name (default: os4)")
     p.add_argument("--friction", choices=[f.value for f in Friction], default=Friction.QUADRATIC.value,
@@ -116,7 +117,8 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop) -> 
     truth = TruthStream(truth_link, args.truth_rate)
     vid = args.vehicle_id
     try:
-        session = zenoh.open(bus.session_config(listen=listen, connect=args.zenoh_connect))
+        mode = "client" if args.zenoh_connect and not listen else "peer"  # client: via a router
+        session = zenoh.open(bus.session_config(listen=listen, connect=args.zenoh_connect, mode=mode))
     except zenoh.ZError as e:
         cli.fail("sil-sim", f"cannot open the Zenoh session on {listen or args.zenoh_connect}: {e}")
     with session:

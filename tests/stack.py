@@ -75,10 +75,14 @@ class Stack:
 class Gcs:
     """A ground station on the API link plus an observer of the simulator's truth stream."""
 
-    def __init__(self, stack: Stack):
-        self.link = mavutil.mavlink_connection(f"udpin:127.0.0.1:{stack.api_port}",
+    def __init__(self, stack: Stack | None = None, api_port: int | None = None,
+                 truth_port: int | None = None, sysid: int = 1):
+        api_port = api_port or stack.api_port
+        truth_port = truth_port or stack.truth_port
+        self.sysid = sysid  # the vehicle this ground station commands
+        self.link = mavutil.mavlink_connection(f"udpin:127.0.0.1:{api_port}",
                                                source_system=255, source_component=190)
-        self.truth = mavutil.mavlink_connection(f"udpin:127.0.0.1:{stack.truth_port}",
+        self.truth = mavutil.mavlink_connection(f"udpin:127.0.0.1:{truth_port}",
                                                 source_system=254, source_component=190)
         self.hb = None  # last autopilot HEARTBEAT
         self.pos = None  # last truth LOCAL_POSITION_NED
@@ -108,7 +112,7 @@ class Gcs:
                         self.pos, self.truth_ms = m, m.time_boot_ms
                     continue
                 self.msgs[t] = m
-                if t == "HEARTBEAT" and m.get_srcComponent() == 1:
+                if t == "HEARTBEAT" and m.get_srcComponent() == 1 and m.get_srcSystem() == self.sysid:
                     self.hb = m
                 elif t == "COMMAND_ACK":
                     self.acks.append(m)
@@ -120,7 +124,7 @@ class Gcs:
             n, e, d, yaw = self.setpoint
             mask = 0x9F8 if yaw is not None else 0xDF8
             self.link.mav.set_position_target_local_ned_send(
-                0, 1, 1, mavutil.mavlink.MAV_FRAME_LOCAL_NED, mask, n, e, d,
+                0, self.sysid, 1, mavutil.mavlink.MAV_FRAME_LOCAL_NED, mask, n, e, d,
                 0, 0, 0, 0, 0, 0, yaw or 0.0, 0)
         if not got:
             time.sleep(wait)
@@ -142,12 +146,12 @@ class Gcs:
     def wait_heartbeat(self):
         return self.wait(lambda: self.hb, what="autopilot heartbeat")
 
-    def command(self, cmd: int, *params: float, budget_wall: float = 3.0):
+    def command(self, cmd: int, *params: float, budget_wall: float = 3.0, target: int | None = None):
         """COMMAND_LONG to the autopilot; returns its COMMAND_ACK (retries like MAVSDK)."""
         p = list(params) + [0.0] * (7 - len(params))
         for attempt in range(3):
             self.acks.clear()
-            self.link.mav.command_long_send(1, 1, cmd, attempt, *p)
+            self.link.mav.command_long_send(target or self.sysid, 1, cmd, attempt, *p)
             end = time.monotonic() + budget_wall / 3
             while time.monotonic() < end:
                 self.pump()

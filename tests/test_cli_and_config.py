@@ -156,33 +156,3 @@ def _alive(pid: int) -> bool:
         return False
 
 
-def test_compose_file_is_valid_and_pins_the_zenoh_router():
-    assert shutil.which("docker-compose"), "Debian's docker-compose is needed (.ci/run installs it)"
-    r = subprocess.run(["docker-compose", "-f", str(ROOT / "docker" / "docker-compose.yml"), "config"],
-                       capture_output=True, text=True, timeout=60)
-    assert r.returncode == 0, r.stderr
-    assert "eclipse/zenoh:1.10.2" in r.stdout
-    for service in ("zenoh:", "simulator:", "autopilot:"):
-        assert service in r.stdout
-
-
-def test_compose_service_commands_parse_with_our_clis():
-    """Each service's exact command line is accepted by the CLI it names (no engine here)."""
-    import yaml
-
-    from autopilot.__main__ import build_parser as ap_parser
-    from simulator.__main__ import build_parser as sim_parser
-
-    compose = yaml.safe_load((ROOT / "docker" / "docker-compose.yml").read_text())
-    parsers = {"sil-sim": sim_parser, "sil-autopilot": ap_parser}
-    seen = set()
-    for name, service in compose["services"].items():
-        cmd = service.get("command")
-        if not cmd or cmd[0] not in parsers:
-            continue
-        argv = [a.replace("${SIL_OBSERVER_HOST:-host.docker.internal}", "host.docker.internal")
-                 .replace("${SIL_GCS_HOST:-host.docker.internal}", "host.docker.internal") for a in cmd[1:]]
-        args = parsers[cmd[0]]().parse_args(argv)
-        assert args.zenoh_connect == ["tcp/zenoh:7447"], name  # through the router, not p2p
-        seen.add(cmd[0])
-    assert seen == {"sil-sim", "sil-autopilot"}

@@ -1,0 +1,95 @@
+"""docker/docker-compose.yml without a Docker engine: validated by Debian's docker-compose,
+kept equal to `sil compose`, and each service's exact command line run here, on loopback,
+with the router replaced by `sil router` (the one thing an engine would have to provide)."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import yaml
+
+from sil import compose
+from sil.cli import free_port
+from tests.stack import ROOT, WALL_CAP
+
+COMPOSE = ROOT / "docker" / "docker-compose.yml"
+BIN = Path(sys.executable).parent
+
+
+def test_committed_compose_file_is_the_generators_output():
+    assert COMPOSE.read_text() == compose.render(1), "regenerate: sil compose -o docker/docker-compose.yml"
+
+
+def test_compose_files_validate_with_docker_compose():
+    assert shutil.which("docker-compose"), "Debian's docker-compose is needed (.ci/run installs it)"
+    for n in (1, 3):
+        r = subprocess.run(["docker-compose", "-f", "-", "--profile", "mission", "config", "--services"],
+                           input=compose.render(n), capture_output=True, text=True, cwd=COMPOSE.parent, timeout=60)
+        assert r.returncode == 0, r.stderr
+        services = set(r.stdout.split())
+        assert services == {"zenoh", "mission"} | {f"{kind}-{i}" for kind in ("simulator", "autopilot")
+                                                     for i in range(1, n + 1)}
+    assert compose.ZENOH_IMAGE in COMPOSE.read_text()
+
+
+def _interpolate(arg: str, env: dict) -> str:
+    arg = re.sub(r"\$\{(\w+):-([^}]*)\}", lambda m: env.get(m.group(1), m.group(2)), arg)
+    return arg.replace("$$", "$")
+
+
+def _localize(cmd: list[str], env: dict, hosts: dict, ports: dict) -> list[str]:
+    """Compose argv -> the same argv on loopback: service names to 127.0.0.1, ports remapped."""
+    out = []
+    for a in cmd:
+        a = _interpolate(a, env)
+        for name, addr in hosts.items():
+            a = re.sub(rf"(?<![\w.-]){re.escape(name)}(?=:|$|\s)", addr, a)  # hosts, not flags
+        a = re.sub(r"\b(\d{4,5})\b", lambda m: str(ports.get(int(m.group(1)), m.group(1))), a)
+        out.append(a)
+    if out[0] in ("sil-sim", "sil-autopilot"):
+        out[0] = str(BIN / out[0])
+    return [x.replace("python gcs_scripts", f"{sys.executable} gcs_scripts") for x in out]
+
+
+def test_each_service_command_runs_and_the_mission_job_flies(tmp_path):
+    services = yaml.safe_load(COMPOSE.read_text())["services"]
+    zport = free_port(socket.SOCK_STREAM)
+    ports = {7447: zport, 14550: free_port(), 14540: free_port(), 14560: free_port(),
+             18570: free_port(), 14580: free_port()}
+    hosts = {"host.docker.internal": "127.0.0.1", "autopilot-1": "127.0.0.1", "zenoh": "127.0.0.1"}
+    env = {**os.environ, "SIL_SPEED": "0", "SIL_MISSION_TIMEOUT": str(int(WALL_CAP))}
+    assert services["zenoh"]["image"] == compose.ZENOH_IMAGE
+    procs = [subprocess.Popen([sys.executable, "-m", "sil", "router", "--listen", f"tcp/127.0.0.1:{zport}"],
+                              cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        for name in ("simulator-1", "autopilot-1"):
+            argv = _localize(services[name]["command"], env, hosts, ports)
+            procs.append(subprocess.Popen(argv, cwd=ROOT, env=env, stdout=open(tmp_path / f"{name}.log", "wb"),
+                                          stderr=subprocess.STDOUT))
+        mission = _localize(services["mission"]["command"], env, hosts, ports)
+        assert services["mission"]["working_dir"] == "/opt/sil"  # the image's copy of the repo
+        r = subprocess.run(mission, cwd=ROOT, env=env, capture_output=True, text=True, timeout=WALL_CAP + 30)
+        assert r.returncode == 0, (r.stdout, r.stderr, (tmp_path / "autopilot-1.log").read_text())
+        assert "waypoint 4/4 reached" in r.stdout
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def test_mission_job_exits_non_zero_when_the_flight_fails():
+    services = yaml.safe_load(COMPOSE.read_text())["services"]
+    env = {**os.environ, "SIL_MISSION_TIMEOUT": "3"}  # nobody answers on these ports
+    mission = _localize(services["mission"]["command"], env, {"autopilot-1": "127.0.0.1"}, {14580: free_port()})
+    r = subprocess.run(mission, cwd=ROOT, env=env, capture_output=True, text=True, timeout=60)
+    assert r.returncode != 0
