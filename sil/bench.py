@@ -169,7 +169,7 @@ def in_process_rtf(physics_rate: float, control_rate: float, sim_seconds: float)
 
 
 def stack_rtf(physics_rate: float, control_rate: float, wall_seconds: float, spin_us: float,
-              gcs: bool = True) -> dict:
+              gcs: bool = True, pin: str = "none") -> dict:
     """Start the real stack at --speed 0, take off, hover; measure from the truth stream."""
     from pymavlink import mavutil
 
@@ -185,7 +185,11 @@ def stack_rtf(physics_rate: float, control_rate: float, wall_seconds: float, spi
     cmds = child_commands(args)
     stats_path = Path(tempfile.mkstemp(suffix=".json")[1])
     cmds["simulator"] += ["--stats-file", str(stats_path)]
+    from sil.launcher import pin as place
+
     procs = {name: subprocess.Popen(argv) for name, argv in cmds.items()}
+    for name, p in procs.items():
+        place(p.pid, name, pin)
     api = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports['api']}", source_system=255)
     truth = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports['truth']}", source_system=254)
     try:
@@ -247,6 +251,62 @@ def stack_rtf(physics_rate: float, control_rate: float, wall_seconds: float, spi
             "exchange_wait_p99_us": stats.get("exchange_wait_p99_us")}
 
 
+def vehicles_at_real_time(counts: list[int], wall_seconds: float) -> list[dict]:
+    """For each N: N hovering vehicles at --speed 1; does every sim clock keep up (>= 99 %)?"""
+    from pymavlink import mavutil
+
+    out = []
+    for n in counts:
+        _progress(f"capacity: {n} vehicle(s) at --speed 1, hovering {wall_seconds:g} s")
+        api, truth = cli.free_port_range(n), cli.free_port_range(n)
+        zen = cli.free_port_range(n, socket.SOCK_STREAM)
+        proc = subprocess.Popen([sys.executable, "-m", "sil", "up", "--vehicles", str(n), "--speed", "1",
+                                 "--api-port", str(api), "--truth-port", str(truth), "--zenoh-port", str(zen),
+                                 "--gcs-port", str(cli.free_port()), "--gcs-bind-port", "0",
+                                 "--api-bind-port", "0", "--log-level", "WARNING"], stdout=subprocess.DEVNULL)
+        links = [mavutil.mavlink_connection(f"udpin:127.0.0.1:{api + k}", source_system=255) for k in range(n)]
+        obs = [mavutil.mavlink_connection(f"udpin:127.0.0.1:{truth + k}", source_system=254) for k in range(n)]
+        try:
+            for k, link in enumerate(links):
+                if link.wait_heartbeat(timeout=30) is None:
+                    raise RuntimeError(f"vehicle {k + 1} sent no heartbeat")
+            nan = math.nan
+            for k, link in enumerate(links):
+                end = time.monotonic() + 30
+                while time.monotonic() < end:
+                    link.mav.command_long_send(k + 1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+                    ack = link.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
+                    if ack and ack.command == 400 and ack.result == 0:
+                        break
+                link.mav.command_long_send(k + 1, 1, 22, 0, nan, nan, nan, nan, nan, nan, nan)
+            time.sleep(4.0)  # climb
+
+            def sim_ms(o) -> int:
+                while o.recv_match(blocking=False) is not None:
+                    pass
+                m = o.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=5)
+                if m is None:
+                    raise RuntimeError("truth stream stopped")
+                return m.time_boot_ms
+
+            t0, ms0 = time.monotonic(), [sim_ms(o) for o in obs]
+            while time.monotonic() - t0 < wall_seconds:
+                for link in links:
+                    while link.recv_match(blocking=False) is not None:
+                        pass
+                time.sleep(0.05)
+            ms1, t1 = [sim_ms(o) for o in obs], time.monotonic()
+            ratios = [(b - a) / 1000.0 / (t1 - t0) for a, b in zip(ms0, ms1)]
+            out.append({"vehicles": n, "min_sim_over_wall": min(ratios), "on_time": min(ratios) >= 0.99})
+            _progress(f"  slowest vehicle: {min(ratios):.3f} sim s per wall s")
+        finally:
+            proc.terminate()
+            proc.wait(timeout=30)
+            for c in links + obs:
+                c.close()
+    return out
+
+
 def run(args) -> dict:
     quick = args.quick
     n_rt = 500 if quick else 5000
@@ -265,6 +325,9 @@ def run(args) -> dict:
     res["c_stack_250hz"] = stack_rtf(1000.0, 250.0, hover, spin)
     _progress("(c) full stack, 1 kHz control")
     res["c_stack_1khz"] = stack_rtf(1000.0, 1000.0, hover, spin)
+    for how in ("same", "split"):
+        _progress(f"(c) full stack, 250 Hz control, pair pinned: {how}")
+        res[f"c_stack_250hz_pin_{how}"] = stack_rtf(1000.0, 250.0, hover, spin, pin=how)
     _progress("(d) in-process loop (same code, no IPC)")
     res["d_in_process_250hz_rtf"] = in_process_rtf(1000.0, 250.0, 5.0 if quick else 20.0)
     res["d_in_process_1khz_rtf"] = in_process_rtf(1000.0, 1000.0, 5.0 if quick else 20.0)
@@ -285,13 +348,12 @@ def run(args) -> dict:
             scaling["control_rate"].append({"physics_hz": 1000.0, "control_hz": cr,
                                             **stack_rtf(1000.0, cr, hover, spin)})
     res["scaling"] = scaling
+    if args.capacity:
+        res["capacity_speed_1"] = vehicles_at_real_time(args.capacity, hover)
     return res
 
 
 def format_table(res: dict) -> str:
-    def us(d):
-        return f"{d['median_us']:8.1f} {d['p99_us']:8.1f}"
-
     c, c1 = res["c_stack_250hz"], res["c_stack_1khz"]
     e = res["e_step_costs"]
     lines = [
@@ -310,6 +372,8 @@ def format_table(res: dict) -> str:
         "| real-time factor (sim s / wall s) | 250 Hz control | 1 kHz control |",
         "|---|---|---|",
         f"| (c) full stack, GCS connected | {c['real_time_factor']:.1f} | {c1['real_time_factor']:.1f} |",
+        f"| (c) same, pair pinned to one CPU | {res['c_stack_250hz_pin_same']['real_time_factor']:.1f} | |",
+        f"| (c) same, pair pinned to two CPUs | {res['c_stack_250hz_pin_split']['real_time_factor']:.1f} | |",
         f"| (d) in-process, no IPC | {res['d_in_process_250hz_rtf']:.1f} | {res['d_in_process_1khz_rtf']:.1f} |",
         "",
         f"ratios: (c)/(b) = {res['ratios']['c_over_b']:.2f}, (b)/(a) = {res['ratios']['b_over_a']:.2f}",
@@ -322,7 +386,10 @@ def format_table(res: dict) -> str:
                         key=lambda r: (r["control_hz"], r["physics_hz"])):
             lines.append(f"| {r['physics_hz']:g} | {r['control_hz']:g} | {r['real_time_factor']:.1f} | "
                          f"{r['exchange_wait_median_us']:.1f} |")
-    del us
+    if res.get("capacity_speed_1"):
+        lines += ["", "| vehicles at --speed 1 | slowest sim s / wall s | on time (>= 0.99) |", "|---|---|---|"]
+        for r in res["capacity_speed_1"]:
+            lines.append(f"| {r['vehicles']} | {r['min_sim_over_wall']:.3f} | {'yes' if r['on_time'] else 'no'} |")
     return "\n".join(lines)
 
 
@@ -335,6 +402,9 @@ def register(sub) -> None:
                    help="wall seconds of hovering per full-stack measurement (default: 5)")
     p.add_argument("--spin-us", type=cli.non_negative_float, default=cli.DEFAULT_SPIN_US,
                    help="lockstep receive spin, as the processes use it (default: %(default)s)")
+    p.add_argument("--capacity", type=int, nargs="+", metavar="N",
+                   help="also run N hovering vehicles at --speed 1 for each N given, and report "
+                        "whether every sim clock keeps within 1 %% of the wall clock")
 
 
 def main(args) -> int:

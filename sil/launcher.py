@@ -9,6 +9,7 @@ stops both cleanly (SIGTERM, then SIGKILL after a grace period).
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import subprocess
 import sys
@@ -62,6 +63,10 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT",
                     help="connect every process to this Zenoh router (e.g. tcp/host:7447, see "
                          "`sil router`) instead of peer to peer (repeatable)")
+    up.add_argument("--pin", choices=["none", "same", "split"], default="none",
+                    help="CPU placement of each simulator/autopilot pair: none (the kernel "
+                         "decides), same (both on one CPU: cheaper wake-ups, serial work), split "
+                         "(one CPU each); see docs/performance.md (default: none)")
     up.add_argument("--spin-us", type=cli.non_negative_float, default=cli.DEFAULT_SPIN_US,
                     help="lockstep receive: poll this long before blocking (default: %(default)s)")
     cli.add_logging(up)
@@ -174,6 +179,19 @@ def banner(args) -> str:
     return "\n".join(lines)
 
 
+def pin(pid: int, name: str, how: str) -> None:
+    """Place a child on CPUs: pair i shares CPU i mod n ('same') or spreads ('split')."""
+    if how == "none" or not hasattr(os, "sched_setaffinity"):
+        return
+    cpus = sorted(os.sched_getaffinity(0))
+    index = int(name.rsplit("-", 1)[1]) - 1 if "-" in name else 0
+    if how == "same":
+        cpu = cpus[index % len(cpus)]
+    else:
+        cpu = cpus[(2 * index + (0 if name.startswith("simulator") else 1)) % len(cpus)]
+    os.sched_setaffinity(pid, {cpu})
+
+
 def _stop_all(procs: dict[str, subprocess.Popen]) -> None:
     for p in procs.values():
         if p.poll() is None:
@@ -198,6 +216,7 @@ def up(args) -> int:
     try:
         for name, argv in child_commands(args).items():
             procs[name] = subprocess.Popen(argv)
+            pin(procs[name].pid, name, args.pin)
         print(banner(args), flush=True)
         while not stop:
             for name, p in procs.items():

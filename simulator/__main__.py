@@ -174,9 +174,11 @@ def _lockstep(args, world: World, truth: TruthStream, pub, rx, stop) -> int:
             if payload is None:
                 now = time.monotonic()
                 if peer_ok or now - last_report > 10.0:
-                    log.warning("%s at sim t=%.3f s: sim clock paused, waiting for actuator "
-                                "answers on %s", "autopilot lost" if peer_ok else "no autopilot",
-                                world.t, bus.key_actuators(args.vehicle_id))
+                    # waiting at start-up is normal (INFO); losing an autopilot is not
+                    log.log(logging.WARNING if peer_ok or seq else logging.INFO,
+                            "%s at sim t=%.3f s: sim clock paused, waiting for actuator answers on %s",
+                            "autopilot lost" if peer_ok else "no autopilot", world.t,
+                            bus.key_actuators(args.vehicle_id))
                     last_report = now
                 peer_ok = False
                 truth.heartbeat()

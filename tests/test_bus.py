@@ -79,3 +79,15 @@ def test_loopback_config_listens_only_where_told():
     assert '"listen"' not in cfg.get_json("listen/endpoints")
     assert cfg.get_json("listen/endpoints") == "[]"
     assert cfg.get_json("scouting/multicast/enabled") == "false"
+
+
+def test_bench_pieces_measure_real_round_trips():
+    """`sil bench` building blocks run against real peer processes (no timing asserted)."""
+    from sil import bench
+
+    udp = bench.udp_round_trip(50)
+    zen = bench.zenoh_round_trip(50, spin=300e-6)
+    assert udp["n"] == zen["n"] == 50 and udp["median_us"] > 0 and zen["p99_us"] >= zen["median_us"]
+    costs = bench.step_costs(100)
+    assert set(costs) == {"plant_rk4_step", "controller_step"}
+    assert bench.in_process_rtf(1000.0, 250.0, 1.0) > 0
