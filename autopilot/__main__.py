@@ -14,13 +14,14 @@ import argparse
 import logging
 import sys
 import time
+from pathlib import Path
 
 from autopilot.commander import Commander
 from autopilot.controller import Controller
 from autopilot.flight import FlightStack
 from autopilot.vehicle import COMPID, DEFAULT_HOME, Vehicle
 from sil import airframe as airframe_mod
-from sil import bus, cli
+from sil import bus, cli, signing
 from sil.mavudp import MavUdpLink
 
 log = logging.getLogger("autopilot")
@@ -60,11 +61,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT",
                    help="Zenoh router endpoint to connect to instead, e.g. tcp/zenoh:7447 "
                         "(repeatable); the autopilot is then a Zenoh client of that router")
+    p.add_argument("--zenoh-config", metavar="FILE",
+                   help="Zenoh JSON5 config to start from, e.g. TLS certificates or user/password "
+                        "authentication for deployments across hosts (docs/zenoh.md)")
     p.add_argument("--airframe", default=None, metavar="FILE",
                    help="airframe TOML the controller's nominal model uses (default: os4)")
     p.add_argument("--home", type=_home, default=DEFAULT_HOME, metavar="LAT,LON,ALT",
                    help="geodetic position of the local origin (default: %s,%s,%s, PX4 SITL's "
                         "home in Zurich)" % DEFAULT_HOME)
+    p.add_argument("--signing-key", metavar="FILE",
+                   help="MAVLink 2 signing key file (32 raw bytes or 64 hex digits; `sil keygen FILE` "
+                        "makes one); enables signing on both links")
+    p.add_argument("--signing-policy", choices=list(signing.POLICIES), default="nonlocal",
+                   help="with a key: optional = accept unsigned too; nonlocal = unsigned only from "
+                        "loopback (PX4's USB exception); required = signed only (RADIO_STATUS "
+                        "excepted) (default: %(default)s)")
     p.add_argument("--spin-us", type=cli.non_negative_float, default=cli.DEFAULT_SPIN_US,
                    help="poll this many microseconds for the lockstep peer's message before "
                         "blocking; saves ~40 us per exchange at the cost of CPU "
@@ -83,13 +94,22 @@ def main(argv: list[str] | None = None) -> int:
         af = airframe_mod.load(args.airframe)
     except airframe_mod.AirframeError as e:
         cli.fail("sil-autopilot", str(e))
+    try:
+        key = signing.load_key(args.signing_key) if args.signing_key else None
+        shared_key = signing.SigningKey(key, args.signing_policy,
+                                        Path(args.signing_key) if args.signing_key else None)
+    except signing.KeyError_ as e:
+        cli.fail("sil-autopilot", str(e))
+    if key:
+        log.info("MAVLink signing on (%s, key %s)", args.signing_policy, signing.fingerprint(key))
     host = args.mavlink_host
     bind_host = "127.0.0.1" if host in ("127.0.0.1", "localhost") else "0.0.0.0"
     links = []
     try:
         for name, port, bind_port in (("gcs", args.gcs_port, args.gcs_bind_port),
                                       ("api", args.api_port, args.api_bind_port)):
-            links.append(MavUdpLink(name, (host, port), (bind_host, bind_port), args.vehicle_id, COMPID))
+            links.append(MavUdpLink(name, (host, port), (bind_host, bind_port), args.vehicle_id, COMPID,
+                                    signing=shared_key, link_id=len(links)))
     except OSError as e:
         for lk in links:
             lk.close()
@@ -111,7 +131,8 @@ def run(args, vehicle: Vehicle, controller: Controller, stop) -> int:
     connect = args.zenoh_connect or [f"tcp/127.0.0.1:{args.zenoh_port}"]
     try:
         mode = "client" if args.zenoh_connect else "peer"  # client of a router, or the sim's peer
-        session = zenoh.open(bus.session_config(listen=[], connect=connect, mode=mode))
+        session = zenoh.open(bus.session_config(listen=[], connect=connect, mode=mode,
+                                                base_file=args.zenoh_config))
     except zenoh.ZError as e:
         cli.fail("sil-autopilot", f"cannot open the Zenoh session to {connect}: {e}")
     with session:

@@ -39,6 +39,8 @@ class FlightStack:
         self.flying = False  # the controller is engaged (references initialised)
         self.dt_nominal = 0.004  # last regular control period [s]
         self.last_output = None  # ControlOutput of the last flying step
+        self._rejected_reported = 0  # signing rejections already reported
+        self._rejected_wall = 0.0  # wall time of that report
 
     def control(self, sample: bus.StateSample, wall: float) -> bus.ActuatorCommand:
         """One control step: the answer to ``sample``."""
@@ -82,6 +84,20 @@ class FlightStack:
         self.clock = self.last_t
         vehicle.poll(wall)
         vehicle.stream(self.last_t, wall)
+        self._report_rejections(wall)
+
+    def _report_rejections(self, wall: float) -> None:
+        """STATUSTEXT (at most every 5 s) when MAVLink signing rejected packets."""
+        if wall - self._rejected_wall < 5.0:
+            return
+        total = sum(lk.signing.rejected for lk in self.vehicle.links)
+        if total > self._rejected_reported:
+            self._rejected_wall = wall
+            self._rejected_reported = total
+            parts = [f"{lk.name} {lk.signing.rejected_unsigned}/{lk.signing.rejected_signature}/"
+                     f"{lk.signing.rejected_replay}" for lk in self.vehicle.links]
+            self.vehicle.statustext(None, "Signing rejected unsigned/bad/replay: " + ", ".join(parts),
+                                    mavlink.MAV_SEVERITY_WARNING, wall)
 
     def idle(self, wall: float) -> None:
         """No sample arrived: watchdog, then MAVLink on the wall clock while stale."""

@@ -109,7 +109,7 @@ def _check_header(v: tuple, magic: int, what: str) -> None:
 # --- sessions -----------------------------------------------------------------------------
 
 def session_config(listen: list[str] | None = None, connect: list[str] | None = None,
-                   lease_ms: int = 1000, mode: str = "peer"):
+                   lease_ms: int = 1000, mode: str = "peer", base_file: str | None = None):
     """A Zenoh config as ARCHITECTURE.md measured it: explicit endpoints, no multicast.
 
     ``listen`` / ``connect`` are Zenoh endpoints such as ``tcp/127.0.0.1:7447``. A session
@@ -118,10 +118,13 @@ def session_config(listen: list[str] | None = None, connect: list[str] | None = 
     process that reaches the other only through a router (a peer that listens nowhere gets
     no traffic routed to it by a Zenoh 1.10 router: measured), "router" for `sil router`.
     ``lease_ms`` bounds how long a frozen peer's liveliness token survives.
+    ``base_file`` is a Zenoh JSON5 config to start from (``--zenoh-config``): TLS
+    certificates, user/password authentication and any other setting pass through, and
+    only mode, endpoints, scouting, connect retry and lease are set on top of it.
     """
     import zenoh
 
-    cfg = zenoh.Config()
+    cfg = zenoh.Config.from_file(base_file) if base_file else zenoh.Config()
     cfg.insert_json5("mode", json.dumps(mode))
     cfg.insert_json5("scouting/multicast/enabled", "false")
     cfg.insert_json5("listen/endpoints", json.dumps(list(listen or [])))

@@ -72,11 +72,19 @@ def build_parser() -> argparse.ArgumentParser:
     cli.add_logging(up)
     bench.register(sub)
     compose.register(sub)
+    keygen = sub.add_parser("keygen", help="create a MAVLink 2 signing key file (0600)",
+                            description="Write 32 random bytes as 64 hex digits to FILE, readable by "
+                                        "its owner only; use it with sil-autopilot --signing-key FILE "
+                                        "and pymavlink's setup_signing(bytes.fromhex(...)).")
+    keygen.add_argument("file", metavar="FILE")
+    keygen.add_argument("--force", action="store_true", help="replace an existing file")
     router = sub.add_parser("router", help="run a Zenoh router (for multi-host or many-vehicle setups)",
                             description="A Zenoh router in this Python process (what `zenohd` does), "
                                         "for deployments without the eclipse/zenoh image.")
     router.add_argument("--listen", action="append", metavar="ENDPOINT",
                         help="endpoint to listen on (repeatable; default: tcp/127.0.0.1:7447)")
+    router.add_argument("--zenoh-config", metavar="FILE",
+                        help="Zenoh JSON5 config to start from (TLS, authentication: docs/zenoh.md)")
     cli.add_logging(router)
     return p
 
@@ -91,15 +99,31 @@ def _vehicle_count(text: str) -> int:
     return n
 
 
+def keygen(args) -> int:
+    from pathlib import Path
+
+    from sil import signing
+
+    path = Path(args.file)
+    if path.exists() and not args.force:
+        cli.fail("sil keygen", f"{args.file} exists (use --force to replace it)")
+    try:
+        signing.write_key(path, os.urandom(32))
+    except OSError as e:
+        cli.fail("sil keygen", f"cannot write {args.file}: {e.strerror}")
+    print(f"signing key written to {args.file} (mode 0600, fingerprint "
+          f"{signing.fingerprint(signing.load_key(path))})")
+    return 0
+
+
 def router(args) -> int:
     import zenoh
 
     cli.setup_logging(args.log_level, "router")
     listen = args.listen or [f"tcp/127.0.0.1:{cli.DEFAULT_ZENOH_PORT}"]
-    cfg = bus.session_config(listen=listen, mode="router")
     stop = cli.StopFlag()
     try:
-        session = zenoh.open(cfg)
+        session = zenoh.open(bus.session_config(listen=listen, mode="router", base_file=args.zenoh_config))
     except zenoh.ZError as e:
         cli.fail("sil router", f"cannot listen on {listen}: {e}")
     with session:
@@ -240,6 +264,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.command == "up":
         return up(args)
+    if args.command == "keygen":
+        return keygen(args)
     if args.command == "router":
         return router(args)
     if args.command == "compose":

@@ -15,6 +15,8 @@ import socket
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
+from sil.signing import SETUP_SIGNING_ID, LinkSigning, SigningKey, fingerprint, is_loopback  # noqa: E402
+
 log = logging.getLogger(__name__)
 
 Address = tuple[str, int]
@@ -24,7 +26,7 @@ class MavUdpLink:
     """One MAVLink 2 link on one UDP socket."""
 
     def __init__(self, name: str, target: Address, bind: Address, sysid: int, compid: int,
-                 max_peers: int = 8):
+                 max_peers: int = 8, signing: SigningKey | None = None, link_id: int = 0):
         self.name = name  # for log lines: "gcs", "api", "truth"
         # resolve once: sendto() with a host name would look it up on every packet
         target = (socket.gethostbyname(target[0]), target[1])
@@ -39,6 +41,10 @@ class MavUdpLink:
         self.mav.robust_parsing = True  # bad bytes become MAVLink_bad_data, never exceptions
         self._rx = mavlink.MAVLink(None)
         self._rx.robust_parsing = True
+        self.sysid = sysid
+        # MAVLink 2 signing (sil.signing); off unless the shared key holds a key
+        self.signing = LinkSigning(signing or SigningKey(), link_id=link_id)
+        self.signing.configure_outgoing(self.mav)
         self.rx_count = 0  # datagrams received
         self.rx_bad = 0  # messages that failed to parse (CRC, length, unknown id)
         self.tx_errors = 0  # sends the kernel refused (nobody listening is normal for UDP)
@@ -49,6 +55,8 @@ class MavUdpLink:
 
     def send(self, msg, to: Address | None = None) -> None:
         """Pack ``msg`` (a pymavlink message) and send it to ``to`` or to every peer."""
+        if self.mav.signing.secret_key is not self.signing.shared.key:  # SETUP_SIGNING on a link
+            self.signing.configure_outgoing(self.mav)
         data = msg.pack(self.mav)
         for addr in ([to] if to else self.peers):
             try:
@@ -78,9 +86,30 @@ class MavUdpLink:
             for m in msgs:
                 if m.get_type() == "BAD_DATA":
                     self.rx_bad += 1
+                elif not self.signing.accept(m, addr):
+                    continue  # counted by the signing state
+                elif m.get_msgId() == SETUP_SIGNING_ID:
+                    self._setup_signing(m, addr)
                 else:
                     out.append((m, addr))
         return out
+
+    def _setup_signing(self, m, addr: Address) -> None:
+        """SETUP_SIGNING: accepted only from loopback (the trusted link) for our sysid;
+        consumed here, never handed on, never echoed."""
+        if m.target_system not in (0, self.sysid) or not is_loopback(addr[0]):
+            log.warning("%s link: SETUP_SIGNING from %s:%d refused (not a trusted link)", self.name, *addr)
+            return
+        try:
+            self.signing.shared.replace(bytes(m.secret_key))
+        except OSError as e:
+            log.error("%s link: cannot store the new signing key: %s", self.name, e)
+            return
+        self.signing.configure_outgoing(self.mav)
+        self.signing.streams.clear()
+        state = "on" if self.signing.shared.key else "off"
+        log.info("%s link: signing %s by SETUP_SIGNING (key %s)", self.name, state,
+                 fingerprint(self.signing.shared.key) if self.signing.shared.key else "-")
 
     def _remember(self, addr: Address) -> None:
         if addr in self.peers:

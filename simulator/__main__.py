@@ -61,6 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT",
                    help="Zenoh router endpoint to connect to, e.g. tcp/zenoh:7447 (repeatable); "
                         "without --zenoh-listen the simulator is then a Zenoh client of that router")
+    p.add_argument("--zenoh-config", metavar="FILE",
+                   help="Zenoh JSON5 config to start from, e.g. TLS certificates or user/password "
+                        "authentication for deployments across hosts (docs/zenoh.md)")
     p.add_argument("--airframe", default=None, metavar="FILE",
                    help="airframe TOML file or shipped name (default: os4)")
     p.add_argument("--friction", choices=[f.value for f in Friction], default=Friction.QUADRATIC.value,
@@ -118,7 +121,8 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop) -> 
     vid = args.vehicle_id
     try:
         mode = "client" if args.zenoh_connect and not listen else "peer"  # client: via a router
-        session = zenoh.open(bus.session_config(listen=listen, connect=args.zenoh_connect, mode=mode))
+        session = zenoh.open(bus.session_config(listen=listen, connect=args.zenoh_connect, mode=mode,
+                                                base_file=args.zenoh_config))
     except zenoh.ZError as e:
         cli.fail("sil-sim", f"cannot open the Zenoh session on {listen or args.zenoh_connect}: {e}")
     with session:

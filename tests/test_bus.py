@@ -91,3 +91,26 @@ def test_bench_pieces_measure_real_round_trips():
     costs = bench.step_costs(100)
     assert set(costs) == {"plant_rk4_step", "controller_step"}
     assert bench.in_process_rtf(1000.0, 250.0, 1.0) > 0
+
+
+def test_zenoh_config_file_passes_authentication_through(tmp_path):
+    """--zenoh-config: user/password authentication (cross-host deployments) reaches Zenoh."""
+    (tmp_path / "users.txt").write_text("sim:simpass\nap:appass\n")
+    def cfg(name, user, pw, dictionary=True):
+        extra = f', dictionary_file: "{tmp_path / "users.txt"}"' if dictionary else ""
+        (tmp_path / name).write_text(
+            f'{{ transport: {{ auth: {{ usrpwd: {{ user: "{user}", password: "{pw}"{extra} }} }} }} }}')
+        return str(tmp_path / name)
+
+    ep = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+    sim_cfg = bus.session_config(listen=[ep], base_file=cfg("sim.json5", "sim", "simpass"))
+    results = {}
+    for name, path in (("right", cfg("ap.json5", "ap", "appass")),
+                       ("wrong", cfg("bad.json5", "ap", "nope", dictionary=False)), ("none", None)):
+        with zenoh.open(sim_cfg) as a, zenoh.open(bus.session_config(connect=[ep], base_file=path)) as b:
+            pub = a.declare_publisher("sil/1/state")
+            sub = b.declare_subscriber("sil/1/state", zenoh.handlers.FifoChannel(4))
+            results[name] = bus.wait_matching(pub, 3.0)
+            sub.undeclare()
+            pub.undeclare()
+    assert results == {"right": True, "wrong": False, "none": False}
