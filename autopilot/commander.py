@@ -170,6 +170,20 @@ class Commander:
             return True
         return wall is not None and wall - sp.wall <= limit
 
+    def new_world(self) -> None:
+        """The simulator restarted (its clock went back): the vehicle is somewhere new.
+
+        Nothing of the old flight applies: disarm, forget home and the offboard setpoint,
+        hold (the next state sample sets home again).
+        """
+        was_armed = self.armed
+        self.armed = False
+        self.home = None
+        self.setpoint = None
+        self._takeoff_target = None
+        self.mode = Mode.LOITER
+        self._event("Simulator restarted: " + ("disarmed, " if was_armed else "") + "home reset")
+
     # --- mode logic ---------------------------------------------------------------------
 
     def _event(self, text: str) -> None:

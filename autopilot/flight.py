@@ -50,6 +50,7 @@ class FlightStack:
         if last_t is None or not (0.0 < t - last_t <= 0.1):
             if last_t is not None and t <= last_t:
                 log.warning("sim time went back (%.3f -> %.3f s): simulator restarted", last_t, t)
+                cmd.new_world()
             self.flying = False  # resynchronise: references restart from the state
             dt = self.dt_nominal
         else:

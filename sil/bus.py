@@ -178,7 +178,9 @@ class LockstepReceiver:
         self._sub = session.declare_subscriber(key, zenoh.handlers.FifoChannel(capacity))
         self._wake = session.declare_publisher(key, allowed_destination=zenoh.Locality.SESSION_LOCAL)
         self._deadline = math.inf  # wall-clock time.monotonic() after which to wake recv
-        self._woken = False
+        self._woken = False  # the watchdog fired for the current wait
+        self._stale = 0  # watchdog samples still to come for waits that real data ended
+        self._lock = threading.Lock()
         self._tick = tick
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._watch, name=f"wake:{key}", daemon=True)
@@ -186,32 +188,64 @@ class LockstepReceiver:
 
     def _watch(self) -> None:
         while not self._stop.wait(self._tick):
-            if time.monotonic() > self._deadline and not self._woken:
-                self._woken = True
+            with self._lock:
+                fire = time.monotonic() > self._deadline and not self._woken
+                self._woken = self._woken or fire
+            if fire:
                 self._wake.put(b"")
 
     def recv(self, timeout: float) -> bytes | None:
-        """Next payload, or ``None`` after ``timeout`` wall seconds without one."""
+        """Next payload, or ``None`` after ``timeout`` wall seconds without one (or wake())."""
         try_recv = self._sub.try_recv
-        sample = try_recv()
-        if sample is None:
-            t0 = time.perf_counter()
-            if self.spin > 0.0 and self._spin_ok:
-                end = t0 + self.spin
-                yield_cpu = os.sched_yield
-                while sample is None and time.perf_counter() < end:
-                    yield_cpu()
-                    sample = try_recv()
+        while True:
+            sample = try_recv()
             if sample is None:
-                self._woken = False
-                self._deadline = time.monotonic() + timeout
-                sample = self._sub.recv()
-                self._deadline = math.inf
-            self._spin_ok = time.perf_counter() - t0 <= self.spin
-        data = sample.payload.to_bytes()
-        if not data:  # the watchdog's wake-up (possibly a late one: then just wait again)
+                t0 = time.perf_counter()
+                if self.spin > 0.0 and self._spin_ok:
+                    end = t0 + self.spin
+                    yield_cpu = os.sched_yield
+                    while sample is None and time.perf_counter() < end:
+                        yield_cpu()
+                        sample = try_recv()
+                if sample is None:
+                    with self._lock:
+                        self._woken = False
+                        self._deadline = time.monotonic() + timeout
+                    sample = self._sub.recv()
+                    data = sample.payload.to_bytes()
+                    with self._lock:
+                        self._deadline = math.inf
+                        if self._woken and data:
+                            self._stale += 1  # the watchdog fired too, its sample is on its way
+                    self._spin_ok = time.perf_counter() - t0 <= self.spin
+                    if data:
+                        return data
+                    if self._stale:
+                        self._stale -= 1
+                        continue
+                    return None
+                self._spin_ok = time.perf_counter() - t0 <= self.spin
+            data = sample.payload.to_bytes()
+            if data:
+                return data
+            if self._stale:  # a wake-up that lost the race against real data: not a timeout
+                self._stale -= 1
+                continue
             return None
-        return data
+
+    def poll(self) -> bytes | None:
+        """A payload if one is waiting, else ``None`` at once (wake-ups are skipped)."""
+        while True:
+            sample = self._sub.try_recv()
+            if sample is None:
+                return None
+            data = sample.payload.to_bytes()
+            if data:
+                return data
+
+    def wake(self) -> None:
+        """Make a blocked :meth:`recv` return ``None`` now (thread-safe)."""
+        self._wake.put(b"")
 
     def close(self) -> None:
         self._stop.set()

@@ -4,17 +4,14 @@ Lockstep (ARCHITECTURE.md "Time"): publish the state sample for sim time t, wait
 autopilot's actuator message with the same sequence number, integrate one control period,
 repeat. The simulator is the clock; ``--speed`` paces it against the wall clock.
 
-A missing or stalled autopilot never hangs the simulator: after ``--peer-timeout`` wall
-seconds without the answer it reports the autopilot missing, keeps the sim clock paused
-(nothing is integrated without a command, so the run stays deterministic), re-publishes the
-current sample every timeout so a (re)started autopilot picks it up, and keeps the truth
-heartbeat going. Lockstep resumes with the first matching answer.
+Until an autopilot first answers, the sim clock is paused; an autopilot lost later
+(``--peer-timeout`` or its liveliness token) leaves the world free-running with the
+motors' failsafe until one answers again: see :mod:`simulator.lockstep`.
 """
 
 from __future__ import annotations
 
 import argparse
-import collections
 import json
 import logging
 import sys
@@ -23,6 +20,7 @@ import time
 from sil import airframe as airframe_mod
 from sil import bus, cli
 from sil.mavudp import MavUdpLink
+from simulator.lockstep import Lockstep
 from simulator.plant import Friction
 from simulator.truth import TRUTH_COMPID, TruthStream
 from simulator.world import World
@@ -82,6 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stats-file", default=None, metavar="FILE",
                    help="write lockstep statistics (exchange wait median/p99, real-time factor) "
                         "as JSON to FILE at exit (used by `sil bench`)")
+    p.add_argument("--esc-timeout", type=cli.non_negative_float, default=0.25,
+                   help="after the autopilot is lost, sim seconds its last command is held "
+                        "before the rotors stop (default: 0.25)")
     p.add_argument("--duration", type=cli.non_negative_float, default=0.0,
                    help="stop after this many sim seconds; 0 = run until stopped (default: 0)")
     cli.add_logging(p)
@@ -133,91 +134,23 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop) -> 
                  "zenoh %s; truth -> udp %s:%d", world.airframe.name, world.physics_rate,
                  world.control_rate, args.speed or "max", listen or args.zenoh_connect,
                  args.truth_host, args.truth_port)
+        clock = Lockstep(world, truth, pub, rx, vehicle_id=vid, speed=args.speed,
+                         peer_timeout=args.peer_timeout, esc_timeout=args.esc_timeout,
+                         keep_waits=bool(args.stats_file))
+        alive = session.liveliness().declare_subscriber(bus.key_alive(vid, "autopilot"), clock.on_liveliness)
+        wall0 = time.monotonic()
         try:
-            return _lockstep(args, world, truth, pub, rx, stop)
+            clock.run(stop, args.duration if args.duration > 0 else float("inf"))
         finally:
+            alive.undeclare()
             rx.close()
             pub.undeclare()
             token.undeclare()
-
-
-def _write_stats(path: str, waits: list, sim_s: float, wall_s: float) -> None:
-    waits = sorted(waits)
-    n = len(waits)
-    stats = {
-        "exchanges": n,
-        "exchange_wait_median_us": waits[n // 2] * 1e6 if n else None,
-        "exchange_wait_p99_us": waits[min(n - 1, int(n * 0.99))] * 1e6 if n else None,
-        "sim_s": sim_s,
-        "wall_s": wall_s,
-        "real_time_factor": sim_s / wall_s if wall_s > 0 else None,
-    }
-    with open(path, "w", encoding="utf-8") as f:
-        json.dump(stats, f, indent=1)
-
-
-def _lockstep(args, world: World, truth: TruthStream, pub, rx, stop) -> int:
-    seq = 0
-    speed = args.speed
-    wall0, sim0 = time.monotonic(), world.t
-    waits = collections.deque(maxlen=200_000) if args.stats_file else None  # [s]
-    run_wall0 = time.monotonic()
-    peer_ok = False  # an autopilot answered recently
-    last_report = 0.0
-    bad_payloads = 0
-    end_t = args.duration if args.duration > 0 else float("inf")
-    while not stop and world.t < end_t - 1e-9:
-        sample = bus.StateSample(seq, world.t, world.X, world.w, world.landed).encode()
-        pub.put(sample)
-        t_put = time.perf_counter()
-        truth.update(world.t, world.X)
-        while True:
-            payload = rx.recv(args.peer_timeout)
-            if stop:
-                break
-            if payload is None:
-                now = time.monotonic()
-                if peer_ok or now - last_report > 10.0:
-                    # waiting at start-up is normal (INFO); losing an autopilot is not
-                    log.log(logging.WARNING if peer_ok or seq else logging.INFO,
-                            "%s at sim t=%.3f s: sim clock paused, waiting for actuator answers on %s",
-                            "autopilot lost" if peer_ok else "no autopilot", world.t,
-                            bus.key_actuators(args.vehicle_id))
-                    last_report = now
-                peer_ok = False
-                truth.heartbeat()
-                pub.put(sample)  # a (re)started autopilot answers this one
-                continue
-            try:
-                cmd = bus.ActuatorCommand.decode(payload)
-            except bus.CodecError as e:
-                bad_payloads += 1
-                if bad_payloads in (1, 10, 100, 1000):
-                    log.warning("ignoring bad actuator payload (%d so far): %s", bad_payloads, e)
-                continue
-            if cmd.seq == seq:
-                if waits is not None and peer_ok:
-                    waits.append(time.perf_counter() - t_put)
-                break
-            # an answer to an older sample (e.g. a re-sent one): drop it
-        if stop:
-            break
-        if not peer_ok:
-            log.info("autopilot answering: lockstep running at sim t=%.3f s", world.t)
-            peer_ok = True
-            wall0, sim0 = time.monotonic(), world.t  # pace from here, do not rush to catch up
-        world.advance(cmd.w)
-        seq += 1
-        if speed > 0:
-            delay = wall0 + (world.t - sim0) / speed - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
-            elif delay < -0.5:  # fell behind (slow machine): re-anchor instead of sprinting
-                wall0, sim0 = time.monotonic(), world.t
-    log.info("simulator stopping at sim t=%.3f s after %d samples", world.t, seq)
-    if args.stats_file:
-        _write_stats(args.stats_file, list(waits), world.t, time.monotonic() - run_wall0)
-    return 0
+        log.info("simulator stopping at sim t=%.3f s after %d samples", world.t, clock.seq)
+        if args.stats_file:
+            with open(args.stats_file, "w", encoding="utf-8") as f:
+                json.dump(clock.stats(time.monotonic() - wall0), f, indent=1)
+        return 0
 
 
 if __name__ == "__main__":

@@ -46,14 +46,22 @@ class Stack:
                 "--gcs-port", str(self.gcs_port), "--gcs-bind-port", "0", "--api-bind-port", "0",
                 "--zenoh-port", str(self.zenoh_port), *self.extra_ap]
 
-    def _spawn(self, name: str, argv: list[str]) -> None:
-        out = open(self.log_dir / f"{name}.log", "wb") if self.log_dir else subprocess.DEVNULL
+    def _spawn(self, name: str, argv: list[str], append: bool = False) -> None:
+        out = open(self.log_dir / f"{name}.log", "ab" if append else "wb") if self.log_dir else subprocess.DEVNULL
         self.procs[name] = subprocess.Popen(argv, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT)
 
     def start(self, order=("simulator", "autopilot")) -> "Stack":
         for name in order:
             self._spawn(name, self.sim_cmd() if name == "simulator" else self.ap_cmd())
         return self
+
+    def kill(self, name: str) -> None:
+        """kill -9 one process (a crash, not a shutdown)."""
+        self.procs[name].kill()
+        self.procs[name].wait(timeout=10)
+
+    def restart(self, name: str) -> None:
+        self._spawn(name, self.sim_cmd() if name == "simulator" else self.ap_cmd(), append=True)
 
     def stop(self) -> dict[str, int]:
         codes = {}

@@ -1,0 +1,173 @@
+"""The simulator's clock: lockstep with the autopilot, and what happens without one.
+
+States (ARCHITECTURE.md "Time"):
+
+- ``WAITING``: no autopilot has answered yet. The sim clock is paused (nothing would move
+  anyway: the vehicle rests, motors off), the current sample is re-sent every
+  ``peer_timeout`` so an autopilot that starts later picks it up, and the truth heartbeat
+  keeps going. Start order therefore never matters and runs stay deterministic.
+- ``LOCKSTEP``: publish the sample for sim time t, wait for the answer with the same
+  sequence number, integrate one control period with it, repeat; ``--speed`` paces it.
+- ``FREE_RUN``: the autopilot stopped answering (no matching answer within
+  ``peer_timeout`` wall seconds, or its liveliness token vanished: killed, frozen, network
+  gone). The world keeps integrating, paced at ``--speed`` (real time when that is 0),
+  with the motors' failsafe: the last command is held for ``esc_timeout`` sim seconds,
+  then the rotors stop, like ESCs that lose their signal. Samples are still published
+  every period; the first matching answer returns to ``LOCKSTEP``.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import time
+from enum import Enum
+
+from sil import bus
+from simulator.truth import TruthStream
+from simulator.world import World
+
+log = logging.getLogger("simulator")
+
+STOPPED = (0.0, 0.0, 0.0, 0.0)
+
+
+class State(Enum):
+    WAITING = "waiting"
+    LOCKSTEP = "lockstep"
+    FREE_RUN = "free-run"
+
+
+class Lockstep:
+    def __init__(self, world: World, truth: TruthStream, pub, rx: bus.LockstepReceiver, *,
+                 vehicle_id: int, speed: float, peer_timeout: float, esc_timeout: float = 0.25,
+                 keep_waits: bool = False):
+        self.world, self.truth, self.pub, self.rx = world, truth, pub, rx
+        self.vehicle_id = vehicle_id
+        self.speed = speed  # sim seconds per wall second; 0 = as fast as possible
+        self.peer_timeout = peer_timeout  # wall seconds without an answer = autopilot lost
+        self.esc_timeout = esc_timeout  # sim seconds the last command outlives the autopilot
+        self.state = State.WAITING
+        self.seq = 0  # sequence number of the sample being answered
+        self.last_cmd = STOPPED  # rotor speeds of the last real answer
+        self.last_answer_t = 0.0  # sim time of that answer
+        self.peer_gone = False  # the autopilot's liveliness token vanished
+        self.bad_payloads = 0
+        self.waits = collections.deque(maxlen=200_000) if keep_waits else None  # exchange waits [s]
+        self._report_wall = -1e9
+        self._anchor()
+
+    def _anchor(self) -> None:
+        """Pace from here: after a pause or a fall-behind, do not sprint to catch up."""
+        self._wall0, self._sim0 = time.monotonic(), self.world.t
+
+    def on_liveliness(self, sample) -> None:
+        """Zenoh liveliness callback for ``sil/<id>/alive/autopilot`` (a Zenoh thread)."""
+        import zenoh
+
+        if sample.kind == zenoh.SampleKind.DELETE:
+            self.peer_gone = True
+            self.rx.wake()
+        else:
+            self.peer_gone = False
+
+    def run(self, stop, end_t: float = float("inf")) -> None:
+        world = self.world
+        while not stop and world.t < end_t - 1e-9:
+            sample = bus.StateSample(self.seq, world.t, world.X, world.w, world.landed).encode()
+            self.pub.put(sample)
+            t_put = time.perf_counter()
+            self.truth.update(world.t, world.X)
+            if self.state is State.FREE_RUN:
+                w = self._free_run_command()
+            else:
+                w = self._wait_answer(sample, t_put, stop)
+            if w is None:  # stopping
+                break
+            world.advance(w)
+            self.seq += 1
+            self._pace()
+
+    def _decode(self, payload: bytes) -> bus.ActuatorCommand | None:
+        try:
+            return bus.ActuatorCommand.decode(payload)
+        except bus.CodecError as e:
+            self.bad_payloads += 1
+            if self.bad_payloads in (1, 10, 100, 1000, 10000):
+                log.warning("ignoring bad actuator payload (%d so far): %s", self.bad_payloads, e)
+            return None
+
+    def _answer(self, cmd: bus.ActuatorCommand) -> tuple:
+        if self.state is not State.LOCKSTEP:
+            log.info("autopilot answering: lockstep running at sim t=%.3f s", self.world.t)
+            self.state = State.LOCKSTEP
+            self.peer_gone = False
+            self._anchor()
+        self.last_cmd, self.last_answer_t = cmd.w, self.world.t
+        return cmd.w
+
+    def _wait_answer(self, sample: bytes, t_put: float, stop) -> tuple | None:
+        while not stop:
+            payload = self.rx.recv(self.peer_timeout)
+            if payload is not None:
+                cmd = self._decode(payload)
+                if cmd is None or cmd.seq != self.seq:
+                    continue  # garbage, or an answer to an older (re-sent) sample
+                if self.waits is not None and self.state is State.LOCKSTEP:
+                    self.waits.append(time.perf_counter() - t_put)
+                return self._answer(cmd)
+            if stop:
+                break
+            if self.state is State.LOCKSTEP:  # timed out, or woken by the liveliness callback
+                self.state = State.FREE_RUN
+                log.warning("autopilot lost at sim t=%.3f s (%s): free-running at %gx real time, "
+                            "last command held %.2f s then rotors stopped", self.world.t,
+                            "liveliness token gone" if self.peer_gone else
+                            f"no answer for {self.peer_timeout:g} s",
+                            self.speed or 1.0, self.esc_timeout)
+                self._anchor()
+                return self._free_run_command(poll=False)
+            now = time.monotonic()  # WAITING: paused until an autopilot answers
+            if now - self._report_wall > 10.0:
+                log.info("no autopilot at sim t=%.3f s: sim clock paused, waiting for actuator "
+                         "answers on %s", self.world.t, bus.key_actuators(self.vehicle_id))
+                self._report_wall = now
+            self.truth.heartbeat()
+            self.pub.put(sample)  # an autopilot that starts now answers this one
+        return None
+
+    def _free_run_command(self, poll: bool = True) -> tuple:
+        """The rotors without an autopilot; returns to lockstep on a matching answer."""
+        if poll:
+            while True:
+                payload = self.rx.poll()
+                if payload is None:
+                    break
+                cmd = self._decode(payload)
+                if cmd is not None and cmd.seq == self.seq:
+                    return self._answer(cmd)
+        if self.world.t - self.last_answer_t < self.esc_timeout:
+            return self.last_cmd
+        return STOPPED
+
+    def _pace(self) -> None:
+        speed = self.speed if self.speed > 0 else (1.0 if self.state is State.FREE_RUN else 0.0)
+        if speed <= 0:
+            return
+        delay = self._wall0 + (self.world.t - self._sim0) / speed - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        elif delay < -0.5:  # fell behind (slow machine): re-anchor instead of sprinting
+            self._anchor()
+
+    def stats(self, wall_s: float) -> dict:
+        waits = sorted(self.waits or [])
+        n = len(waits)
+        return {
+            "exchanges": n,
+            "exchange_wait_median_us": waits[n // 2] * 1e6 if n else None,
+            "exchange_wait_p99_us": waits[min(n - 1, int(n * 0.99))] * 1e6 if n else None,
+            "sim_s": self.world.t,
+            "wall_s": wall_s,
+            "real_time_factor": self.world.t / wall_s if wall_s > 0 else None,
+        }
