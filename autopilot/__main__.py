@@ -6,18 +6,27 @@ handle MAVLink input and send the telemetry due. Everything runs on sim time; th
 clock is the state-stream watchdog: without a sample for ``--state-timeout`` seconds the
 vehicle reports the stream lost (HEARTBEAT CRITICAL, STATUSTEXT), keeps its MAVLink links
 alive on the wall clock, refuses to arm, and recovers when samples return.
+
+State kept across restarts lives in ``--data-dir``: ``params.json`` (parameters that differ
+from their defaults), ``mission.json`` (the last mission uploaded) and ``logs/*.tlog`` (every
+MAVLink packet sent and received).
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 import time
+from pathlib import Path
 
+from autopilot import params as params_mod
 from autopilot.commander import Commander
 from autopilot.controller import Controller
 from autopilot.flight import FlightStack
+from autopilot.mission import MissionService
+from autopilot.tlog import Tlog, default_name
 from autopilot.vehicle import COMPID, DEFAULT_HOME, Vehicle
 from sil import airframe as airframe_mod
 from sil import bus, cli
@@ -64,6 +73,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--home", type=_home, default=DEFAULT_HOME, metavar="LAT,LON,ALT",
                    help="geodetic position of the local origin (default: %s,%s,%s, PX4 SITL's "
                         "home in Zurich)" % DEFAULT_HOME)
+    p.add_argument("--data-dir", default=None, metavar="DIR",
+                   help="where parameters, the mission and flight logs persist (default: "
+                        "$XDG_STATE_HOME/sil-quad/vehicle-<id>, i.e. ~/.local/state/...)")
+    p.add_argument("--param-file", default=None, metavar="FILE",
+                   help="parameter file loaded at start, saved atomically on every accepted "
+                        "PARAM_SET (default: DATA_DIR/params.json)")
+    p.add_argument("--mission-file", default=None, metavar="FILE",
+                   help="mission file loaded at start, saved on every upload/clear "
+                        "(default: DATA_DIR/mission.json)")
+    p.add_argument("--tlog", default=None, metavar="FILE",
+                   help="telemetry log of every MAVLink packet sent and received "
+                        "(default: DATA_DIR/logs/vehicle<id>-<date>-<time>-<pid>.tlog)")
+    p.add_argument("--no-tlog", action="store_true", help="do not write a telemetry log")
     p.add_argument("--state-timeout", type=cli.positive_float, default=0.5,
                    help="wall seconds without a state sample before the stream is declared "
                         "lost (default: 0.5)")
@@ -89,14 +111,49 @@ def main(argv: list[str] | None = None) -> int:
         for lk in links:
             lk.close()
         cli.fail("sil-autopilot", f"cannot open MAVLink link: {e}")
-    vehicle = Vehicle(args.vehicle_id, links, Commander(), home=args.home)
-    controller = Controller(af)
+    data_dir = Path(args.data_dir) if args.data_dir else default_data_dir(args.vehicle_id)
+    commander, controller = Commander(), Controller(af)
+    defaults = {"MAV_SYS_ID": args.vehicle_id, **params_mod.model_defaults(af)}
+    store = params_mod.ParamStore(args.param_file or data_dir / "params.json", defaults)
+    for warning in store.load_warnings:
+        log.warning("%s", warning)
+    try:
+        params_mod.configure(store.values, commander, controller)
+    except params_mod.ParamError as e:  # a saved set that no longer fits this airframe
+        log.warning("saved parameters refused (%s): defaults used", e)
+        store.values = dict(store.defaults)
+    service = params_mod.ParamService(
+        store, apply=lambda values: params_mod.configure(values, commander, controller))
+    missions = MissionService(commander, args.home, args.mission_file or data_dir / "mission.json",
+                              args.vehicle_id)
+    vehicle = Vehicle(args.vehicle_id, links, commander, home=args.home, params=service,
+                      missions=missions, airframe=af)
+    tlog = None
+    if not args.no_tlog:
+        path = Path(args.tlog) if args.tlog else \
+            data_dir / "logs" / default_name(args.vehicle_id).replace(".tlog", f"-{os.getpid()}.tlog")
+        try:
+            tlog = Tlog(path)
+        except OSError as e:
+            cli.fail("sil-autopilot", f"cannot open the telemetry log {path}: {e}")
+        for lk in links:
+            lk.tlog = tlog
+        log.info("telemetry log: %s", path)
+    log.info("%d parameters (%s), %d mission items (%s)", len(store), store.path,
+             len(missions.items), missions.path)
     stop = cli.StopFlag()
     try:
         return run(args, vehicle, controller, stop)
     finally:
         for lk in links:
             lk.close()
+        if tlog:
+            tlog.close()
+
+
+def default_data_dir(vehicle_id: int) -> Path:
+    base = os.environ.get("XDG_STATE_HOME") or os.path.join(os.path.expanduser("~"), ".local", "state")
+    return Path(base) / "sil-quad" / f"vehicle-{vehicle_id}"
 
 
 def run(args, vehicle: Vehicle, controller: Controller, stop) -> int:

@@ -8,7 +8,13 @@ decides *how*. Behaviour follows PX4 where clients rely on it (MAVLINK.md):
 - AUTO.LAND descends at ``land_speed``, detects touchdown and disarms ``disarm_land_delay``
   seconds later; an armed vehicle that never takes off disarms after ``disarm_preflight``;
 - AUTO.RTL climbs to ``rtl_alt`` (if lower), flies home, lands;
-- OFFBOARD flies the last external setpoint and can only be entered while setpoints stream;
+- OFFBOARD flies the last external setpoint (any mix of position, velocity, acceleration,
+  yaw, yaw rate) and can only be entered while setpoints stream; when the stream stops for
+  ``offboard_loss_timeout`` the vehicle fails safe (COM_OBL_RC_ACT: hold, RTL or land; after a
+  hold it lands ``offboard_loss_land_delay`` seconds later);
+- AUTO.MISSION flies the mission through :class:`~autopilot.navigator.Navigator`; arming in
+  AUTO.MISSION starts it (QGC's order), on the ground it takes off first;
+- DO_REPOSITION holds (AUTO.LOITER) at a new position;
 - a takeoff or mode request while disarmed is accepted and flown once armed (QGC's order).
 
 Positions are NWU [m], headings the paper's psi [rad]; all times are sim seconds.
@@ -21,6 +27,7 @@ from dataclasses import dataclass
 from enum import Enum
 
 from autopilot.modes import Mode
+from autopilot.navigator import MissionState, NavContext, Navigator
 
 
 class Motors(Enum):
@@ -36,16 +43,27 @@ class Guidance:
     motors: Motors
     vel: tuple | None = None  # velocity feedforward NWU [m/s]; None = reference model
     acc: tuple | None = None  # acceleration feedforward NWU [m/s^2]; None = reference model
+    speed: float | None = None  # horizontal reference speed cap [m/s]; None = unchanged
+
+
+NONE3 = (None, None, None)
 
 
 @dataclass(frozen=True)
 class Setpoint:
-    """An external (offboard) position target."""
+    """An external (offboard) target; per axis, None = that field is ignored (type_mask)."""
 
-    pos: tuple  # (x, y, z) NWU [m]
+    pos: tuple  # (x, y, z) NWU [m], items may be None
     yaw: float | None  # psi [rad] or None
     t: float  # sim time it arrived [s]
     wall: float  # wall-clock time it arrived [s] (stream liveness, see offboard_alive)
+    vel: tuple = NONE3  # NWU [m/s], items may be None
+    acc: tuple = NONE3  # NWU [m/s^2], items may be None
+    yaw_rate: float | None = None  # psi rate [rad/s] or None
+
+    @property
+    def position_only(self) -> bool:
+        return all(v is None for v in self.vel + self.acc) and self.yaw_rate is None
 
 
 class Rejected(Exception):
@@ -62,6 +80,11 @@ class Settings:
     disarm_land_delay: float = 2.0  # COM_DISARM_LAND [s]
     disarm_preflight: float = 10.0  # COM_DISARM_PRFLT [s]
     offboard_loss_timeout: float = 1.0  # COM_OF_LOSS_T [s]
+    offboard_loss_action: int = 5  # COM_OBL_RC_ACT: 3 RTL, 4 land, anything else hold
+    offboard_loss_land_delay: float = 10.0  # SIL_OBL_LAND_T: hold this long, then land [s]; < 0 never
+    cruise_speed: float = 2.0  # MPC_XY_CRUISE (capped by MPC_XY_VEL_MAX) [m/s]
+    xy_vel_max: float = 2.0  # MPC_XY_VEL_MAX: horizontal speed cap of every mode [m/s]
+    offboard_z_speed: float = 1.0  # a position-only z among feedforward axes moves this fast [m/s]
 
 
 class Commander:
@@ -88,6 +111,13 @@ class Commander:
         self._landed_since: float | None = None  # sim time the vehicle was first seen landed
         self._armed_at = 0.0
         self._has_flown = False  # since arming
+        self.nav = Navigator()
+        self._hold_speed: float | None = None  # DO_REPOSITION speed [m/s]
+        self._mission_landing = False  # the mission's NAV_LAND is descending
+        self._failsafe_since: float | None = None  # offboard-loss hold began [sim s]
+        self._ob_pos = [0.0, 0.0, 0.0]  # offboard: integrated position target NWU [m]
+        self._ob_vel = [0.0, 0.0, 0.0]  # offboard: integrated velocity target NWU [m/s]
+        self._ob_yaw = 0.0  # offboard: integrated / held heading [rad]
 
     # --- inputs -------------------------------------------------------------------------
 
@@ -126,8 +156,8 @@ class Commander:
         self._event("Disarmed" + (" (kill)" if force and not self.landed else ""))
 
     def set_mode(self, mode: Mode, wall: float | None = None) -> None:
-        if mode is Mode.MISSION:
-            raise Rejected("AUTO.MISSION: no mission support in this version")
+        if mode is Mode.MISSION and not self.nav.items:
+            raise Rejected("AUTO.MISSION denied: no mission uploaded")
         if mode is Mode.OFFBOARD and not self.offboard_alive(wall):
             raise Rejected("Switching to OFFBOARD denied: no setpoint stream")
         if mode is Mode.RTL and self.home is None:
@@ -144,6 +174,7 @@ class Commander:
         home_z = self.home[2] if self.home else 0.0
         self._takeoff_target = (self.pos[0], self.pos[1], home_z + alt)
         if self.mode is not Mode.TAKEOFF:
+            self._leave(self.mode)
             self.mode = Mode.TAKEOFF
             self._event("Mode AUTO.TAKEOFF")
         self._hold_yaw = self.psi
@@ -153,8 +184,38 @@ class Commander:
             self._enter(Mode.LAND)
             self._event("Mode AUTO.LAND")
 
-    def offboard_setpoint(self, pos: tuple, yaw: float | None, wall: float) -> None:
-        self.setpoint = Setpoint(pos, yaw, self.t, wall)
+    def offboard_setpoint(self, pos: tuple, yaw: float | None, wall: float, vel: tuple = NONE3,
+                          acc: tuple = NONE3, yaw_rate: float | None = None) -> None:
+        self.setpoint = Setpoint(tuple(pos), yaw, self.t, wall, tuple(vel), tuple(acc), yaw_rate)
+
+    def reposition(self, pos: tuple, yaw: float | None, speed: float | None = None) -> None:
+        """DO_REPOSITION: hold at ``pos`` (NWU; None items keep the current value)."""
+        if not self.armed or self.landed:
+            raise Rejected("Reposition denied: not flying")
+        tgt = tuple(self.pos[i] if pos[i] is None else pos[i] for i in range(3))
+        if self.mode is not Mode.LOITER:
+            self._enter(Mode.LOITER)
+            self._event("Mode AUTO.LOITER")
+        self._failsafe_since = None
+        self._hold = tgt
+        self._hold_yaw = self.psi if yaw is None else yaw
+        self._hold_speed = speed
+        self._event("Reposition" if tgt != self.pos else "Pause: holding")
+
+    def change_speed(self, speed: float | None) -> None:
+        """DO_CHANGE_SPEED as a command: mission and reposition speed [m/s]; None = cruise."""
+        self.nav.speed = speed
+        self._hold_speed = speed
+
+    def mission_changed(self, items: list) -> None:
+        """A new (or cleared) mission: AUTO.MISSION holds if its mission went away."""
+        self.nav.set_mission(items)
+        if self.mode is Mode.MISSION:
+            if items:
+                self.nav.start()
+            else:
+                self._enter(Mode.LOITER)
+                self._event("Mission cleared: Mode AUTO.LOITER")
 
     def offboard_alive(self, wall: float | None) -> bool:
         """Setpoints arrive: one within COM_OF_LOSS_T of sim time, or of wall time.
@@ -175,8 +236,15 @@ class Commander:
     def _event(self, text: str) -> None:
         self.events.append(text)
 
+    def _leave(self, old: Mode) -> None:
+        if old is Mode.MISSION:
+            self.nav.pause()
+        self._failsafe_since = None
+
     def _enter(self, mode: Mode) -> None:
+        self._leave(self.mode)
         self.mode = mode
+        self._hold_speed = None
         if mode in (Mode.LOITER, Mode.POSCTL):
             self._hold, self._hold_yaw = self.pos, self.psi
         elif mode is Mode.LAND:
@@ -188,6 +256,13 @@ class Commander:
             self._hold_yaw = self.psi
             if self._takeoff_target is None or self.landed:
                 self._takeoff_target = None  # computed from MIS_TAKEOFF_ALT when armed
+        elif mode is Mode.MISSION:
+            self._mission_landing = False
+            self._hold, self._hold_yaw = self.pos, self.psi
+            if self.armed:
+                self.nav.start()
+        elif mode is Mode.OFFBOARD:
+            self._ob_pos, self._ob_vel, self._ob_yaw = list(self.pos), list(self.vel), self.psi
 
     def update(self, dt: float, wall: float | None = None) -> Guidance:
         """Advance one control period; returns what to fly."""
@@ -201,6 +276,7 @@ class Commander:
             delay = s.disarm_land_delay if self._has_flown else s.disarm_preflight
             if self.t - self._landed_since >= delay:
                 self.armed = False
+                self._leave(self.mode)
                 self._event("Disarmed: " + ("landed" if self._has_flown else "no takeoff"))
                 return Guidance(self.pos, self.psi, Motors.OFF)
         return g
@@ -219,17 +295,100 @@ class Commander:
                 self._event("Takeoff complete: Mode AUTO.LOITER")
             return Guidance(tgt, self._hold_yaw, Motors.FLY)
         if mode in (Mode.LOITER, Mode.POSCTL):
-            return Guidance(self._hold, self._hold_yaw, Motors.FLY)
+            if self._failsafe_since is not None and s.offboard_loss_land_delay >= 0 \
+                    and self.t - self._failsafe_since >= s.offboard_loss_land_delay:
+                self._enter(Mode.LAND)
+                self._event("Failsafe: offboard lost, landing")
+                return self._land(dt)
+            return Guidance(self._hold, self._hold_yaw, Motors.FLY, speed=self._speed(self._hold_speed))
         if mode is Mode.LAND:
             return self._land(dt)
         if mode is Mode.RTL:
             return self._rtl(dt)
         if mode is Mode.OFFBOARD:
-            sp = self.setpoint
-            if sp is None:  # cannot happen: entry requires a setpoint
-                return Guidance(self.pos, self.psi, Motors.FLY)
-            return Guidance(sp.pos, sp.yaw, Motors.FLY)
+            if not self.offboard_alive(wall):
+                return self._offboard_lost(dt, wall)
+            return self._offboard(dt)
+        if mode is Mode.MISSION:
+            return self._mission(dt, wall)
         return Guidance(self.pos, self.psi, Motors.FLY)
+
+    def _speed(self, want: float | None) -> float:
+        """Horizontal reference speed cap: ``want`` (or cruise), never above MPC_XY_VEL_MAX."""
+        s = self.settings
+        return min(s.xy_vel_max, want if want and want > 0 else s.cruise_speed)
+
+    def _offboard_lost(self, dt: float, wall: float | None) -> Guidance:
+        s = self.settings
+        act = s.offboard_loss_action
+        if act == 3 and self.home is not None:
+            self._enter(Mode.RTL)
+            self._event("Failsafe: offboard lost, Mode AUTO.RTL")
+            return self._rtl(dt)
+        if act == 4:
+            self._enter(Mode.LAND)
+            self._event("Failsafe: offboard lost, Mode AUTO.LAND")
+            return self._land(dt)
+        self._enter(Mode.LOITER)
+        self._failsafe_since = self.t
+        self._event("Failsafe: offboard lost, Mode AUTO.LOITER")
+        return Guidance(self._hold, self._hold_yaw, Motors.FLY)
+
+    def _offboard(self, dt: float) -> Guidance:
+        """Fly the setpoint; per axis: position, else integrated velocity, else acceleration."""
+        sp, s = self.setpoint, self.settings
+        if sp.position_only and None not in sp.pos:
+            self._ob_pos, self._ob_vel = list(sp.pos), [0.0, 0.0, 0.0]
+            if sp.yaw is not None:
+                self._ob_yaw = sp.yaw
+            return Guidance(sp.pos, sp.yaw, Motors.FLY)  # step target through the reference model
+        pos, vel, acc = self._ob_pos, self._ob_vel, [0.0, 0.0, 0.0]
+        for i in range(3):
+            if sp.pos[i] is not None:
+                if sp.vel[i] is not None or sp.acc[i] is not None:
+                    pos[i], vel[i] = sp.pos[i], sp.vel[i] or 0.0
+                else:  # a position axis among feedforward axes: approach at a bounded speed
+                    vmax = s.xy_vel_max if i < 2 else s.offboard_z_speed
+                    step = max(-vmax * dt, min(vmax * dt, sp.pos[i] - pos[i]))
+                    pos[i], vel[i] = pos[i] + step, step / dt if dt > 0 else 0.0
+                acc[i] = sp.acc[i] or 0.0
+            elif sp.vel[i] is not None:
+                vel[i] = sp.vel[i]
+                acc[i] = sp.acc[i] or 0.0
+                pos[i] += vel[i] * dt
+            elif sp.acc[i] is not None:
+                acc[i] = sp.acc[i]
+                vel[i] += acc[i] * dt
+                pos[i] += vel[i] * dt
+            else:  # ignored axis: hold it
+                vel[i] = 0.0
+        if sp.yaw is not None:
+            self._ob_yaw = sp.yaw
+        elif sp.yaw_rate is not None:
+            self._ob_yaw = math.remainder(self._ob_yaw + sp.yaw_rate * dt, 2 * math.pi)
+        return Guidance(tuple(pos), self._ob_yaw, Motors.FLY, vel=tuple(vel), acc=tuple(acc))
+
+    def _mission(self, dt: float, wall: float | None) -> Guidance:
+        s = self.settings
+        home = self.home or self.pos
+        if self.nav.state is MissionState.COMPLETE and self._mission_landing:
+            return self._land(dt)
+        out = self.nav.step(NavContext(self.t, self.pos, self.psi, self.landed, home,
+                                       s.takeoff_alt, s.acceptance_radius))
+        self.events.extend(self.nav.events)
+        self.nav.events.clear()
+        if out.rtl:
+            self._enter(Mode.RTL)
+            self._event("Mission: Mode AUTO.RTL")
+            return self._rtl(dt)
+        if out.land:
+            if not self._mission_landing:
+                self._mission_landing = True
+                self._land_xy, self._land_z = (out.pos[0], out.pos[1]), self.pos[2]
+                self._hold_yaw = self.psi
+            return self._land(dt)
+        self._mission_landing = False
+        return Guidance(out.pos, out.yaw, Motors.FLY, speed=self._speed(out.speed or self.nav.speed))
 
     def _land(self, dt: float) -> Guidance:
         if self.landed:

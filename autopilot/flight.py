@@ -14,6 +14,7 @@ in-process loop (tests, the lab, benchmarks) runs without Zenoh, so both fly the
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 
 from autopilot.commander import Motors
@@ -30,8 +31,6 @@ class FlightStack:
         self.vehicle = vehicle
         self.controller = controller
         self.state_timeout = state_timeout  # wall seconds without a sample = stream lost
-        af = controller.airframe
-        self._idle = (af.w_min,) * 4
         self._off = (0.0,) * 4
         self.last_t: float | None = None  # sim time of the previous sample [s]
         self.last_wall: float | None = None  # wall time of the previous sample [s]
@@ -57,8 +56,10 @@ class FlightStack:
         cmd.on_state(t, sample.x, sample.landed)
         guidance = cmd.update(dt, wall)
         vehicle.guidance = guidance
-        vehicle.X = sample.x
+        vehicle.X, vehicle.w = sample.x, sample.w
+        vehicle.on_battery(sample.battery)
         if guidance.motors is Motors.FLY:
+            self._speed_limit(guidance.speed if guidance.speed is not None else cmd.settings.xy_vel_max)
             if not self.flying:
                 controller.reset(sample.x)
                 self.flying = True
@@ -68,8 +69,14 @@ class FlightStack:
             w = out.w
         else:
             self.flying = False
-            w = self._idle if guidance.motors is Motors.IDLE else self._off
+            w = (controller.airframe.w_min,) * 4 if guidance.motors is Motors.IDLE else self._off
         return bus.ActuatorCommand(sample.seq, t, w, cmd.armed)
+
+    def _speed_limit(self, v_xy: float) -> None:
+        """The reference model's horizontal speed (mission cruise speed, DO_CHANGE_SPEED)."""
+        lim = self.controller.limits
+        if lim.v_xy_max != v_xy:
+            self.controller.configure(limits=dataclasses.replace(lim, v_xy_max=v_xy))
 
     def service(self, wall: float) -> None:
         """MAVLink input and telemetry after a control step (sim-time rates)."""

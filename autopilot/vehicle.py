@@ -1,9 +1,11 @@
 """The MAVLink vehicle: what QGC, MAVSDK, MAVProxy and scripts talk to (MAVLINK.md).
 
-Owns the vehicle's identity (sysid, compid 1, PX4 autopilot type), turns incoming messages
-into :class:`~autopilot.commander.Commander` calls with an answer for every one
-(COMMAND_ACK result, STATUSTEXT with the reason), and streams telemetry at rates counted in
-sim time. All conversions to MAVLink frames and units go through :mod:`sil.frames`.
+Owns the vehicle's identity (sysid, compid 1, PX4 autopilot type) and routes every message
+for it: commands and mode requests to the :class:`~autopilot.commander.Commander` (each
+answered: COMMAND_ACK result, STATUSTEXT with the reason of a refusal), setpoints through
+:mod:`autopilot.offboard`, parameters to :class:`~autopilot.params.ParamService`, missions
+to :class:`~autopilot.mission.MissionService`; streams :mod:`autopilot.telemetry` at rates
+counted in sim time.
 
 Single-threaded: the autopilot loop calls :meth:`Vehicle.poll` and :meth:`Vehicle.stream`
 once per control step, so what the vehicle does is a function of sim time and of the order
@@ -16,8 +18,11 @@ import logging
 import math
 import time
 
-from autopilot.commander import Commander, Guidance, Motors, Rejected
+from autopilot import offboard, telemetry
+from autopilot.commander import Commander, Guidance, Rejected
+from autopilot.mission import MissionService
 from autopilot.modes import Mode, from_custom_mode, from_main_sub
+from autopilot.params import ParamService, ParamStore, build
 from sil import frames
 from sil.mavudp import MavUdpLink, mavlink
 from sil.schedule import Periodic
@@ -28,46 +33,68 @@ COMPID = mavlink.MAV_COMP_ID_AUTOPILOT1  # 1: only compid 1 creates a vehicle in
 FORCE_MAGIC = 21196  # COMPONENT_ARM_DISARM param2: force (kill / arm without checks)
 PX4_VERSION = (1, 15, 0)  # advertised flight_sw_version; QGC warns below 1.4.1
 DEFAULT_HOME = (47.397742, 8.545594, 488.0)  # PX4 SITL's default home: Zurich, Irchel park
-
-# message id -> default rate [Hz of sim time]
-DEFAULT_RATES = {
-    mavlink.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
-    mavlink.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
-    mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
-    mavlink.MAVLINK_MSG_ID_ATTITUDE: 50.0,
-    mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 30.0,
-    mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10.0,
-    mavlink.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
-    mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 10.0,
-}
-
-# type_mask bits of SET_POSITION_TARGET_* (POSITION_TARGET_TYPEMASK)
-_POS_IGNORE = 0x007
-_VEL_IGNORE = 0x038
-_ACC_IGNORE = 0x1C0
-_FORCE = 0x200
-_YAW_IGNORE = 0x400
-_YAW_RATE_IGNORE = 0x800
+DEFAULT_RATES = telemetry.DEFAULT_RATES
+CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT  # MAVSDK refuses missions without
+                | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+                | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
 
 # answered UNSUPPORTED at once (silence costs QGC ~9 s each): COMPONENT_INFORMATION (395),
 # COMPONENT_METADATA (397), AVAILABLE_MODES (435; not in pymavlink's common dialect)
 _UNSUPPORTED_REQUESTS = {395, 397, 435}
+# the same accepted command again within this many seconds (sim or wall: clients retry on
+# the wall clock) is a retransmission (MAVSDK: 3 retries 0.5 s apart): re-acked, not re-run
+_DUPLICATE_WINDOW = 1.0
+_INT32_MAX = 2**31 - 1
+_FTP_NAK, _FTP_OPEN_RO = 129, 4
+_FTP_ERR_UNKNOWN_COMMAND, _FTP_ERR_FILE_NOT_FOUND = 7, 10
+_BATTERY_WORDS = ("", "Low battery", "Critical battery", "Emergency battery")
 
 
 class Vehicle:
     """MAVLink face of one autopilot."""
 
     def __init__(self, sysid: int, links: list[MavUdpLink], commander: Commander,
-                 home: tuple = DEFAULT_HOME):
+                 home: tuple = DEFAULT_HOME, params: ParamService | None = None,
+                 missions: MissionService | None = None, airframe=None):
         self.sysid = sysid
         self.links = links
         self.cmd = commander
         self.home_geo = home  # (lat deg, lon deg, alt m AMSL) of the local origin
+        self.airframe = airframe  # the controller's nominal model (VFR_HUD throttle)
         self.schedules = {mid: Periodic.from_rate(r) for mid, r in DEFAULT_RATES.items()}
         self.state_live = False  # state samples arriving (set by the loop)
         self.X: tuple | None = None  # latest paper state
+        self.w: tuple | None = None  # latest rotor speeds [rad/s]
+        self.battery: tuple | None = None  # (V, A, mAh consumed, remaining 0..1) or None
+        self.battery_level = 0  # 0 ok, 1 low, 2 critical, 3 emergency (BAT_*_THR)
         self.guidance: Guidance | None = None
         self._status_last: dict[str, float] = {}  # STATUSTEXT text -> wall time last sent
+        self._recent: dict[tuple, tuple] = {}  # command key -> (result, sim t, wall)
+        if params is None:
+            params = ParamService(ParamStore(defaults={"MAV_SYS_ID": sysid}),
+                                  apply=self._apply_settings_only)
+        params.statustext = self._say
+        self.params = params
+        if missions is None:
+            missions = MissionService(commander, home, None, sysid)
+        missions.statustext = self._say
+        self.missions = missions
+
+    def _apply_settings_only(self, values: dict) -> None:
+        """Without a controller (unit tests): validate everything, apply the commander's part."""
+        from autopilot.backstepping import Gains
+        from autopilot.controller import Limits
+        from sil import airframe as airframe_mod
+
+        _, _, _, settings = build(values, self.airframe or airframe_mod.load(None), Gains(),
+                                  Limits(), self.cmd.settings)
+        self.cmd.settings = settings
+
+    def _say(self, link, text: str, severity: int) -> None:
+        self.statustext(link, text, severity)
 
     # --- input --------------------------------------------------------------------------
 
@@ -81,74 +108,99 @@ class Vehicle:
                 except Exception:  # a bug must not take the vehicle down: log it, go on
                     log.exception("error handling %s from %s", msg.get_type(), addr)
 
-    def _for_us(self, msg, field_sys: str = "target_system", field_comp: str = "target_component") -> bool:
-        ts = getattr(msg, field_sys, 0)
-        tc = getattr(msg, field_comp, 0)
+    def _for_us(self, msg) -> bool:
+        ts = getattr(msg, "target_system", 0)
+        tc = getattr(msg, "target_component", 0)
         return ts in (0, self.sysid) and tc in (0, COMPID)
 
     def handle(self, msg, link: MavUdpLink, addr, wall: float) -> None:
         kind = msg.get_type()
-        if kind == "COMMAND_LONG" or kind == "COMMAND_INT":
-            if self._for_us(msg):
-                self._command(msg, link, addr, wall)
-        elif kind == "SET_MODE":
+        if kind == "SET_MODE":  # has no target_component
             if msg.target_system == self.sysid:
                 self._set_mode_msg(msg, link, wall)
-        elif kind == "SET_POSITION_TARGET_LOCAL_NED":
-            if self._for_us(msg):
-                self._setpoint_local(msg, link, wall)
-        elif kind == "MISSION_REQUEST_LIST":
-            if self._for_us(msg):
-                link.send(link.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0,
-                                                        getattr(msg, "mission_type", 0)), to=addr)
-        elif kind == "MISSION_COUNT":
-            if self._for_us(msg):
-                link.send(link.mav.mission_ack_encode(
-                    msg.get_srcSystem(), msg.get_srcComponent(), mavlink.MAV_MISSION_UNSUPPORTED,
-                    getattr(msg, "mission_type", 0)), to=addr)
-                self.statustext(link, "Mission upload not supported in this version",
-                                mavlink.MAV_SEVERITY_WARNING)
+            return
+        if not self._for_us(msg):
+            return
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+            self._command(msg, link, addr, wall)
+        elif kind in ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT"):
+            self._setpoint(msg, link, wall)
+        elif kind.startswith("PARAM_"):
+            self.params.handle(msg, link, addr)
+        elif kind.startswith("MISSION_"):
+            self.missions.handle(msg, link, addr, self.cmd.t, wall)
+        elif kind == "FILE_TRANSFER_PROTOCOL":
+            self._ftp_nak(msg, link, addr)
+
+    def _ftp_nak(self, msg, link, addr) -> None:
+        """No MAVLink FTP here: NAK every request, so MAVProxy falls back to PARAM_* at once."""
+        req = bytes(msg.payload)
+        opcode = req[3] if len(req) > 3 else 0
+        err = _FTP_ERR_FILE_NOT_FOUND if opcode == _FTP_OPEN_RO else _FTP_ERR_UNKNOWN_COMMAND
+        seq = (int.from_bytes(req[0:2], "little") + 1) & 0xFFFF if len(req) >= 2 else 0
+        session = req[2] if len(req) > 2 else 0
+        payload = bytearray(251)
+        payload[0:2] = seq.to_bytes(2, "little")
+        payload[2], payload[3], payload[4], payload[5] = session, _FTP_NAK, 1, opcode
+        payload[12] = err
+        link.send(link.mav.file_transfer_protocol_encode(0, msg.get_srcSystem(),
+                                                         msg.get_srcComponent(), list(payload)),
+                  to=addr)
 
     # --- commands -----------------------------------------------------------------------
 
     def _command(self, msg, link: MavUdpLink, addr, wall: float) -> None:
         c = msg.command
         p = [msg.param1, msg.param2, msg.param3, msg.param4]
-        if msg.get_type() == "COMMAND_INT":
+        is_int = msg.get_type() == "COMMAND_INT"
+        if is_int:
             p += [float(msg.x), float(msg.y), msg.z]  # raw: lat/lon * 1e7 in global frames
         else:
             p += [msg.param5, msg.param6, msg.param7]
-        try:
-            result = self._run_command(c, p, link, addr, msg, wall)
-        except Rejected as e:
-            self.statustext(link, str(e), mavlink.MAV_SEVERITY_CRITICAL, wall)
-            result = mavlink.MAV_RESULT_DENIED
-        link.send(link.mav.command_ack_encode(c, result, 0, 0, msg.get_srcSystem(),
-                                              msg.get_srcComponent()), to=addr)
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        key = (src, c, is_int, getattr(msg, "frame", -1),
+               tuple(x if math.isfinite(x) else "nan" for x in p))
+        prev = self._recent.get(key)
+        if prev is not None and (self.cmd.t - prev[1] < _DUPLICATE_WINDOW
+                                 or wall - prev[2] < _DUPLICATE_WINDOW):
+            result = prev[0]  # a retransmission: same answer, nothing done twice
+            if c == mavlink.MAV_CMD_REQUEST_MESSAGE and result == mavlink.MAV_RESULT_ACCEPTED:
+                result = self._run_command(c, p, link, addr, msg, wall)  # resend the message
+        else:
+            try:
+                result = self._run_command(c, p, link, addr, msg, wall)
+            except Rejected as e:
+                self.statustext(link, str(e), mavlink.MAV_SEVERITY_CRITICAL, wall)
+                result = mavlink.MAV_RESULT_DENIED
+            if result == mavlink.MAV_RESULT_ACCEPTED:  # a refusal changed nothing: just rerun it
+                if len(self._recent) > 64:
+                    self._recent.clear()
+                self._recent[key] = (result, self.cmd.t, wall)
+        link.send(link.mav.command_ack_encode(c, result, 0, 0, src[0], src[1]), to=addr)
 
     def _run_command(self, c: int, p: list, link, addr, msg, wall: float) -> int:
         A = mavlink.MAV_RESULT_ACCEPTED
+        cmd = self.cmd
         if c == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
             force = _finite(p[1]) and int(p[1]) == FORCE_MAGIC
             if _finite(p[0]) and p[0] >= 0.5:
-                if not self.state_live and not force:
-                    raise Rejected("Arming denied: no state from the simulator")
-                self.cmd.arm()
+                self._check_can_arm(force)
+                cmd.arm()
             else:
-                self.cmd.disarm(force=force)
+                cmd.disarm(force=force)
             return A
         if c == mavlink.MAV_CMD_NAV_TAKEOFF:
-            self.cmd.takeoff(self._takeoff_altitude(p))
+            cmd.takeoff(self._takeoff_altitude(p))
             return A
         if c == mavlink.MAV_CMD_NAV_LAND:
-            if not self.cmd.armed:
+            if not cmd.armed:
                 raise Rejected("Land denied: not armed")
-            self.cmd.land()
+            cmd.land()
             return A
         if c == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            if not self.cmd.armed or self.cmd.landed:
+            if not cmd.armed or cmd.landed:
                 raise Rejected("RTL denied: not flying")
-            self.cmd.set_mode(Mode.RTL, wall)
+            cmd.set_mode(Mode.RTL, wall)
             return A
         if c == mavlink.MAV_CMD_DO_SET_MODE:
             if not (_finite(p[0]) and int(p[0]) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
@@ -158,7 +210,34 @@ class Vehicle:
             mode = from_main_sub(main, sub)
             if mode is None:
                 raise Rejected(f"Mode change denied: unknown mode main={main} sub={sub}")
-            self.cmd.set_mode(mode, wall)
+            cmd.set_mode(mode, wall)
+            return A
+        if c == mavlink.MAV_CMD_DO_REPOSITION:
+            self._reposition(p, msg)
+            return A
+        if c == mavlink.MAV_CMD_MISSION_START:
+            if not cmd.nav.items:
+                raise Rejected("Mission start denied: no mission")
+            first = int(p[0]) if _finite(p[0]) and p[0] >= 0 else None
+            if first is not None and first >= len(cmd.nav.items):
+                raise Rejected(f"Mission start denied: no item {first}")
+            if cmd.mode is Mode.MISSION and cmd.armed and first in (None, cmd.nav.current):
+                return A
+            self._check_can_arm(False)
+            if first is not None:
+                cmd.nav.set_current(first)
+            cmd.set_mode(Mode.MISSION, wall)
+            cmd.arm()  # arms like PX4: MISSION_START = AUTO.MISSION + arm
+            return A
+        if c == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
+            seq = int(p[0]) if _finite(p[0]) else -1
+            if not self.missions.set_current(seq, link):
+                return mavlink.MAV_RESULT_DENIED
+            return A
+        if c == mavlink.MAV_CMD_DO_CHANGE_SPEED:
+            if not (_finite(p[1]) and (p[1] > 0 or p[1] == -1)):
+                raise Rejected("Change speed denied: speed must be > 0 or -1")
+            cmd.change_speed(p[1] if p[1] > 0 else None)
             return A
         if c == mavlink.MAV_CMD_REQUEST_MESSAGE:
             return self._request_message(int(p[0]) if _finite(p[0]) else -1, link, addr)
@@ -169,9 +248,39 @@ class Vehicle:
             return self._request_message(mavlink.MAVLINK_MSG_ID_HOME_POSITION, link, addr)
         if c == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             return self._set_interval(p[0], p[1])
-        if c == mavlink.MAV_CMD_MISSION_START:
-            raise Rejected("Mission start denied: no mission support in this version")
         return mavlink.MAV_RESULT_UNSUPPORTED
+
+    def _check_can_arm(self, force: bool) -> None:
+        if not self.state_live and not force:
+            raise Rejected("Arming denied: no state from the simulator")
+
+    def _reposition(self, p: list, msg) -> None:
+        """DO_REPOSITION: p1 speed, p4 yaw [deg], lat/lon/alt (NaN or INT32_MAX: keep)."""
+        is_int = msg.get_type() == "COMMAND_INT"
+        frame = msg.frame if is_int else mavlink.MAV_FRAME_GLOBAL
+        if frame not in (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT,
+                         mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            raise Rejected(f"Reposition denied: frame {frame} unsupported")
+        lat, lon, alt = p[4], p[5], p[6]
+        if is_int:
+            keep = (lat == 0 and lon == 0) or _INT32_MAX in (int(lat), int(lon))
+            lat, lon = (math.nan, math.nan) if keep else (lat * 1e-7, lon * 1e-7)
+        x = y = z = None
+        if _finite(lat) and _finite(lon):
+            if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+                raise Rejected("Reposition denied: latitude/longitude out of range")
+            n, e, _ = frames.geodetic_to_ned(self.home_geo, lat, lon, self.home_geo[2])
+            x, y, _ = frames.ned_to_nwu((n, e, 0.0))
+        if _finite(alt):
+            relative = frame in (mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                                 mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+            home_z = self.cmd.home[2] if self.cmd.home else 0.0
+            z = home_z + alt if relative else alt - self.home_geo[2]
+            if z < (self.cmd.home[2] if self.cmd.home else 0.0):
+                raise Rejected("Reposition denied: altitude below home")
+        yaw = frames.yaw_ned_to_paper(math.radians(p[3])) if _finite(p[3]) else None
+        speed = p[0] if _finite(p[0]) and p[0] > 0 else None
+        self.cmd.reposition((x, y, z), yaw, speed)
 
     def _takeoff_altitude(self, p: list) -> float | None:
         """Altitude above home for NAV_TAKEOFF (MAVLINK.md "NAV_TAKEOFF").
@@ -214,7 +323,7 @@ class Vehicle:
         if mid in _UNSUPPORTED_REQUESTS:
             return mavlink.MAV_RESULT_UNSUPPORTED
         if mid in DEFAULT_RATES:
-            m = self._telemetry_message(mid, link, self.cmd.t)
+            m = telemetry.encode(self, mid, link.mav, self.cmd.t)
             if m is None:
                 return mavlink.MAV_RESULT_TEMPORARILY_REJECTED
             link.send(m, to=addr)
@@ -242,31 +351,18 @@ class Vehicle:
 
     # --- setpoints ----------------------------------------------------------------------
 
-    def _setpoint_local(self, msg, link, wall: float) -> None:
-        """SET_POSITION_TARGET_LOCAL_NED: position (+ yaw) targets in MAV_FRAME_LOCAL_NED.
-
-        Refused without touching the active target (STATUSTEXT, rate-limited): another
-        frame, a mask that does not use the position or uses velocity/acceleration/yaw rate,
-        a NaN or infinite field that the mask uses.
-        """
-        mask = msg.type_mask
-        if msg.coordinate_frame != mavlink.MAV_FRAME_LOCAL_NED:
-            self.statustext(link, f"Setpoint refused: frame {msg.coordinate_frame} not supported "
-                                  "(use MAV_FRAME_LOCAL_NED)", mavlink.MAV_SEVERITY_WARNING, wall)
+    def _setpoint(self, msg, link, wall: float) -> None:
+        """Offboard setpoints (:mod:`autopilot.offboard`); a refused one leaves the target alone."""
+        cmd = self.cmd
+        try:
+            if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+                tgt = offboard.parse_local(msg, cmd.pos, cmd.psi)
+            else:
+                tgt = offboard.parse_global(msg, self.home_geo, cmd.home[2] if cmd.home else 0.0)
+        except offboard.SetpointError as e:
+            self.statustext(link, str(e), mavlink.MAV_SEVERITY_WARNING, wall)
             return
-        if mask & _POS_IGNORE or (mask & (_VEL_IGNORE | _ACC_IGNORE)) != (_VEL_IGNORE | _ACC_IGNORE) \
-                or not mask & _YAW_RATE_IGNORE:
-            self.statustext(link, f"Setpoint refused: type_mask 0x{mask:03X} not supported "
-                                  "(position with optional yaw only)", mavlink.MAV_SEVERITY_WARNING, wall)
-            return
-        values = (msg.x, msg.y, msg.z) + (() if mask & _YAW_IGNORE else (msg.yaw,))
-        if not all(_finite(v) and abs(v) < 1e6 for v in values):
-            self.statustext(link, "Setpoint refused: non-finite or huge value",
-                            mavlink.MAV_SEVERITY_WARNING, wall)
-            return
-        pos = frames.ned_to_nwu((msg.x, msg.y, msg.z))
-        yaw = None if mask & _YAW_IGNORE else frames.yaw_ned_to_paper(msg.yaw)
-        self.cmd.offboard_setpoint(pos, yaw, wall)
+        cmd.offboard_setpoint(tgt.pos, tgt.yaw, wall, tgt.vel, tgt.acc, tgt.yaw_rate)
 
     # --- output -------------------------------------------------------------------------
 
@@ -283,117 +379,50 @@ class Vehicle:
             lk.send(lk.mav.statustext_encode(severity, data))
 
     def send_autopilot_version(self, link: MavUdpLink, addr) -> None:
-        caps = (mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-                | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
         major, minor, patch = PX4_VERSION
         sw = (major << 24) | (minor << 16) | (patch << 8) | mavlink.FIRMWARE_VERSION_TYPE_OFFICIAL
         uid2 = bytes(18)
         link.send(link.mav.autopilot_version_encode(
-            caps, sw, 0, 0, 0, bytes(8), bytes(8), bytes(8), 0, 0, self.sysid, uid2), to=addr)
+            CAPABILITIES, sw, 0, 0, 0, bytes(8), bytes(8), bytes(8), 0, 0, self.sysid, uid2), to=addr)
+
+    def on_battery(self, battery: tuple) -> None:
+        """A battery sample from the simulator: charge level from BAT_*_THR, warnings once."""
+        self.battery = battery
+        if not math.isfinite(battery[3]):
+            return
+        v = self.params.store.values
+        rem = battery[3]
+        level = (3 if rem <= v["BAT_EMERGEN_THR"] else 2 if rem <= v["BAT_CRIT_THR"]
+                 else 1 if rem <= v["BAT_LOW_THR"] else 0)
+        if level > self.battery_level:
+            self.cmd.events.append(f"{_BATTERY_WORDS[level]}: {rem * 100:.0f}% remaining")
+        self.battery_level = level
 
     def stream(self, t: float, wall: float | None = None) -> None:
         """Send what is due at sim time ``t`` on every link; drain commander events."""
-        for text in self.cmd.events:
-            self.statustext(None, text, mavlink.MAV_SEVERITY_INFO, wall, min_interval=0.0)
-        self.cmd.events.clear()
-        for mid, sched in self.schedules.items():
-            if not sched.due(t):
-                continue
-            for link in self.links:
-                m = self._telemetry_message(mid, link, t)
-                if m is not None:
-                    link.send(m)
-
-    def _telemetry_message(self, mid: int, link: MavUdpLink, t: float):
-        mav, cmd = link.mav, self.cmd
-        ms = int(round(t * 1000.0)) & 0xFFFFFFFF
-        if mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
-            return mav.heartbeat_encode(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4,
-                                        self._base_mode(), cmd.mode.custom_mode, self._system_status())
-        if mid == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
-            return self._sys_status(mav)
-        if mid == mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
-            return mav.extended_sys_state_encode(mavlink.MAV_VTOL_STATE_UNDEFINED, self._landed_state())
-        if mid == mavlink.MAVLINK_MSG_ID_HOME_POSITION:
-            if cmd.home is None:
-                return None
-            h = frames.nwu_to_ned(cmd.home)
-            lat, lon, alt = frames.ned_to_geodetic(self.home_geo, h)
-            return mav.home_position_encode(int(lat * 1e7), int(lon * 1e7), int(alt * 1000),
-                                            h[0], h[1], h[2], [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
-                                            time_usec=int(t * 1e6))
-        X = self.X
-        if X is None:
-            return None
-        pos, vel, att, rates = frames.state_to_mavlink(X)
-        if mid == mavlink.MAVLINK_MSG_ID_ATTITUDE:
-            return mav.attitude_encode(ms, att[0], att[1], att[2], rates[0], rates[1], rates[2])
-        if mid == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
-            return mav.local_position_ned_encode(ms, *pos, *vel)
-        if mid == mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT:
-            lat, lon, alt = frames.ned_to_geodetic(self.home_geo, pos)
-            home_d = frames.nwu_to_ned(cmd.home)[2] if cmd.home else 0.0
-            hdg = int(round(math.degrees(att[2]) * 100)) % 36000
-            return mav.global_position_int_encode(
-                ms, int(lat * 1e7), int(lon * 1e7), int(alt * 1000), int((home_d - pos[2]) * 1000),
-                _cms(vel[0]), _cms(vel[1]), _cms(vel[2]), hdg)
-        if mid == mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
-            g = self.guidance
-            if g is None or g.motors is not Motors.FLY:
-                return None
-            tgt = frames.nwu_to_ned(g.pos)
-            mask = _VEL_IGNORE | _ACC_IGNORE | _YAW_RATE_IGNORE | (_YAW_IGNORE if g.yaw is None else 0)
-            yaw = frames.yaw_paper_to_ned(g.yaw) if g.yaw is not None else 0.0
-            return mav.position_target_local_ned_encode(ms, mavlink.MAV_FRAME_LOCAL_NED, mask,
-                                                        *tgt, 0, 0, 0, 0, 0, 0, yaw, 0)
-        return None
-
-    def _base_mode(self) -> int:
-        bm = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        if self.cmd.armed:
-            bm |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-        if self.cmd.mode.is_auto:
-            bm |= (mavlink.MAV_MODE_FLAG_AUTO_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
-                   | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED)
-        else:
-            bm |= (mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
-                   | mavlink.MAV_MODE_FLAG_GUIDED_ENABLED)
-        return bm
-
-    def _system_status(self) -> int:
-        if not self.state_live:
-            return mavlink.MAV_STATE_CRITICAL
-        return mavlink.MAV_STATE_ACTIVE if self.cmd.armed else mavlink.MAV_STATE_STANDBY
-
-    def _landed_state(self) -> int:
         cmd = self.cmd
-        if cmd.landed or not cmd.armed:
-            return mavlink.MAV_LANDED_STATE_ON_GROUND
-        if cmd.mode is Mode.TAKEOFF:
-            return mavlink.MAV_LANDED_STATE_TAKEOFF
-        if cmd.mode is Mode.LAND:
-            return mavlink.MAV_LANDED_STATE_LANDING
-        return mavlink.MAV_LANDED_STATE_IN_AIR
+        for text in cmd.events + cmd.nav.events:
+            self.statustext(None, text, mavlink.MAV_SEVERITY_INFO, wall, min_interval=0.0)
+        cmd.events.clear()
+        cmd.nav.events.clear()
+        for seq in cmd.nav.reached:
+            for link in self.links:
+                link.send(link.mav.mission_item_reached_encode(seq))
+        cmd.nav.reached.clear()
+        if cmd.nav.changed:  # MISSION_CURRENT on change, besides its 1 Hz
+            cmd.nav.changed = False
+            self._send_all(mavlink.MAVLINK_MSG_ID_MISSION_CURRENT, t)
+        self.missions.tick(t, time.monotonic() if wall is None else wall)
+        for mid, sched in self.schedules.items():
+            if sched.due(t):
+                self._send_all(mid, t)
 
-    def _sys_status(self, mav):
-        S = mavlink
-        sensors = (S.MAV_SYS_STATUS_SENSOR_3D_GYRO | S.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-                   | S.MAV_SYS_STATUS_SENSOR_3D_MAG | S.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-                   | S.MAV_SYS_STATUS_SENSOR_GPS | S.MAV_SYS_STATUS_AHRS
-                   | S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | S.MAV_SYS_STATUS_PREARM_CHECK)
-        health = sensors if self.state_live else sensors & ~(
-            S.MAV_SYS_STATUS_PREARM_CHECK | S.MAV_SYS_STATUS_SENSOR_GPS | S.MAV_SYS_STATUS_AHRS)
-        drops = sum(lk.rx_bad for lk in self.links)
-        # load 0, battery unknown (voltage UINT16_MAX, current and remaining -1), comm errors
-        return mav.sys_status_encode(sensors, sensors, health, 0, 0xFFFF, -1, -1,
-                                     0, min(drops, 0xFFFF), 0, 0, 0, 0)
+    def _send_all(self, mid: int, t: float) -> None:
+        for link in self.links:
+            m = telemetry.encode(self, mid, link.mav, t)
+            if m is not None:
+                link.send(m)
 
 
 def _finite(v) -> bool:
     return isinstance(v, (int, float)) and math.isfinite(v)
-
-
-def _cms(v: float) -> int:
-    """m/s -> cm/s clamped to int16 (GLOBAL_POSITION_INT velocity fields)."""
-    return max(-32768, min(32767, int(round(v * 100.0))))

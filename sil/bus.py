@@ -20,17 +20,21 @@ import threading
 import time
 from dataclasses import dataclass
 
-WIRE_VERSION = 1
+WIRE_VERSION = 2  # 2: battery fields appended to the state sample
 _MAGIC_STATE = 0x53  # 'S'
 _MAGIC_ACT = 0x41  # 'A'
 
-# magic, version, flags, seq, t_sim, 12 state values, 4 rotor speeds
-_STATE = struct.Struct("<BBHQd12d4d")
+# magic, version, flags, seq, t_sim, 12 state values, 4 rotor speeds,
+# battery (voltage, current, consumed, remaining)
+_STATE = struct.Struct("<BBHQd12d4d4d")
 # magic, version, flags, seq, t_sim, 4 rotor speed commands
 _ACT = struct.Struct("<BBHQd4d")
 
 STATE_FLAG_LANDED = 0x0001  # the vehicle rests on the ground (ground contact active)
 ACT_FLAG_ARMED = 0x0001  # the autopilot is armed (informational; speeds are authoritative)
+
+
+NO_BATTERY = (math.nan,) * 4
 
 
 class CodecError(ValueError):
@@ -58,10 +62,12 @@ class StateSample:
     x: tuple  # (x, x', y, y', z, z', phi, phi', theta, theta', psi, psi') (paper eq. 15)
     w: tuple  # rotor speeds w1..w4 [rad/s] (the ones acting during the last period)
     landed: bool = False  # ground contact
+    # (voltage [V], current [A], consumed [mAh], remaining [0..1]); NaN = no battery model
+    battery: tuple = NO_BATTERY
 
     def encode(self) -> bytes:
         return _STATE.pack(_MAGIC_STATE, WIRE_VERSION, STATE_FLAG_LANDED if self.landed else 0,
-                           self.seq, self.t, *self.x, *self.w)
+                           self.seq, self.t, *self.x, *self.w, *self.battery)
 
     @staticmethod
     def decode(data: bytes) -> "StateSample":
@@ -70,7 +76,7 @@ class StateSample:
         v = _STATE.unpack(data)
         _check_header(v, _MAGIC_STATE, "state sample")
         return StateSample(seq=v[3], t=v[4], x=v[5:17], w=v[17:21],
-                           landed=bool(v[2] & STATE_FLAG_LANDED))
+                           landed=bool(v[2] & STATE_FLAG_LANDED), battery=v[21:25])
 
 
 @dataclass(frozen=True, slots=True)

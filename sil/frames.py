@@ -133,3 +133,16 @@ def geodetic_to_ned(home: tuple, lat: float, lon: float, alt: float) -> Vec3:
     n = math.radians(lat - lat0) * EARTH_RADIUS
     e = math.radians(lon - lon0) * EARTH_RADIUS * math.cos(math.radians(lat0))
     return (n, e, alt0 - alt)
+
+
+def body_ned_to_nwu(v: Vec3, psi: float) -> Vec3:
+    """A vector in MAVLink's MAV_FRAME_BODY_NED (x forward, y right, z down, rotated by the
+    vehicle's heading only) -> world NWU, for a vehicle with paper heading ``psi`` [rad]."""
+    fx, fy, fz = v[0], -v[1], -v[2]  # FRD-like heading frame -> FLU-like heading frame
+    c, s = math.cos(psi), math.sin(psi)
+    return (c * fx - s * fy, s * fx + c * fy, fz)
+
+
+def yaw_rate_ned_to_paper(rate: float) -> float:
+    """MAVLink yaw rate (clockwise seen from above) -> paper psi rate [rad/s]."""
+    return -rate

@@ -40,6 +40,7 @@ class MavUdpLink:
         self.rx_count = 0  # datagrams received
         self.rx_bad = 0  # messages that failed to parse (CRC, length, unknown id)
         self.tx_errors = 0  # sends the kernel refused (nobody listening is normal for UDP)
+        self.tlog = None  # object with write(packet: bytes): every packet sent and received
 
     @property
     def local_address(self) -> Address:
@@ -48,6 +49,8 @@ class MavUdpLink:
     def send(self, msg, to: Address | None = None) -> None:
         """Pack ``msg`` (a pymavlink message) and send it to ``to`` or to every peer."""
         data = msg.pack(self.mav)
+        if self.tlog is not None:
+            self.tlog.write(data)
         for addr in ([to] if to else self.peers):
             try:
                 self.sock.sendto(data, addr)
@@ -77,6 +80,8 @@ class MavUdpLink:
                 if m.get_type() == "BAD_DATA":
                     self.rx_bad += 1
                 else:
+                    if self.tlog is not None:
+                        self.tlog.write(bytes(m.get_msgbuf()))
                     out.append((m, addr))
         return out
 

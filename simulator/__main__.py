@@ -21,6 +21,7 @@ import time
 from sil import airframe as airframe_mod
 from sil import bus, cli
 from sil.mavudp import MavUdpLink
+from simulator.battery import Battery
 from simulator.plant import Friction
 from simulator.truth import TRUTH_COMPID, TruthStream
 from simulator.world import World
@@ -69,6 +70,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--peer-timeout", type=cli.positive_float, default=0.5,
                    help="wall seconds without an actuator answer before the autopilot is "
                         "reported missing and the sample re-sent (default: 0.5)")
+    p.add_argument("--battery-mah", type=cli.non_negative_float, default=2200.0,
+                   help="battery capacity (3S LiPo, sags under load, sent to the autopilot) "
+                        "[mAh]; 0 = no battery model (default: 2200)")
     p.add_argument("--duration", type=cli.non_negative_float, default=0.0,
                    help="stop after this many sim seconds; 0 = run until stopped (default: 0)")
     cli.add_logging(p)
@@ -134,8 +138,10 @@ def _lockstep(args, world: World, truth: TruthStream, pub, rx, stop) -> int:
     last_report = 0.0
     bad_payloads = 0
     end_t = args.duration if args.duration > 0 else float("inf")
+    battery = Battery(args.battery_mah) if args.battery_mah > 0 else None
     while not stop and world.t < end_t - 1e-9:
-        sample = bus.StateSample(seq, world.t, world.X, world.w, world.landed).encode()
+        sample = bus.StateSample(seq, world.t, world.X, world.w, world.landed,
+                                 battery.sample() if battery else bus.NO_BATTERY).encode()
         pub.put(sample)
         truth.update(world.t, world.X)
         while True:
@@ -170,6 +176,8 @@ def _lockstep(args, world: World, truth: TruthStream, pub, rx, stop) -> int:
             peer_ok = True
             wall0, sim0 = time.monotonic(), world.t  # pace from here, do not rush to catch up
         world.advance(cmd.w)
+        if battery:
+            battery.step(world.w, 1.0 / world.control_rate, world.airframe)
         seq += 1
         if speed > 0:
             delay = wall0 + (world.t - sim0) / speed - time.monotonic()

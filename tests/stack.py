@@ -7,6 +7,7 @@ import os
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,6 +40,8 @@ class Stack:
         self.truth_port = free_port()
         self.zenoh_port = free_port(socket.SOCK_STREAM)
         self.procs: dict[str, subprocess.Popen] = {}
+        # parameters, mission and tlog of this stack only (never the user's ~/.local/state)
+        self.data_dir = Path(tempfile.mkdtemp(prefix="sil-ap-", dir=self.log_dir))
 
     def sim_cmd(self) -> list[str]:
         return [sys.executable, "-m", "simulator", "--speed", str(self.speed),
@@ -48,7 +51,8 @@ class Stack:
     def ap_cmd(self) -> list[str]:
         return [sys.executable, "-m", "autopilot", "--api-port", str(self.api_port),
                 "--gcs-port", str(self.gcs_port), "--gcs-bind-port", "0", "--api-bind-port", "0",
-                "--zenoh-port", str(self.zenoh_port), *self.extra_ap]
+                "--zenoh-port", str(self.zenoh_port), "--data-dir", str(self.data_dir),
+                *self.extra_ap]
 
     def _spawn(self, name: str, argv: list[str]) -> None:
         out = open(self.log_dir / f"{name}.log", "wb") if self.log_dir else subprocess.DEVNULL

@@ -16,7 +16,8 @@ import socket
 
 def test_state_sample_round_trips_bit_exact():
     s = bus.StateSample(seq=2**40 + 7, t=12.344, x=tuple(0.1 * i - 0.5 for i in range(12)),
-                        w=(226.1, 227.2, 228.3, 229.4), landed=True)
+                        w=(226.1, 227.2, 228.3, 229.4), landed=True,
+                        battery=(11.9, 5.2, 130.5, 0.94))
     data = s.encode()
     assert bus.StateSample.decode(data) == s
     assert data[0] == 0x53 and data[1] == bus.WIRE_VERSION
@@ -63,7 +64,7 @@ def test_two_real_sessions_exchange_and_receiver_times_out():
         rx = bus.LockstepReceiver(b, "sil/9/state")
         try:
             assert bus.wait_matching(pub, 5.0)
-            sample = bus.StateSample(5, 0.02, (1.0,) * 12, (2.0,) * 4)
+            sample = bus.StateSample(5, 0.02, (1.0,) * 12, (2.0,) * 4, battery=(12.0, 1.0, 0.0, 1.0))
             pub.put(sample.encode())
             assert bus.StateSample.decode(rx.recv(timeout=5.0)) == sample
             t0 = time.monotonic()

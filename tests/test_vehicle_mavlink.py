@@ -160,7 +160,8 @@ def test_setpoint_with_nan_or_bad_mask_is_refused_and_keeps_the_target(rig):
     sp = v.cmd.setpoint
     assert sp.pos == pytest.approx((1.0, -2.0, 3.0)) and sp.yaw == pytest.approx(-0.5)  # NED -> NWU
     for mask, x, frame in ((0x9F8, math.nan, M.MAV_FRAME_LOCAL_NED), (0xFFF, 1.0, M.MAV_FRAME_LOCAL_NED),
-                           (0x9C7, 1.0, M.MAV_FRAME_LOCAL_NED), (0x9F8, 9.0, M.MAV_FRAME_BODY_NED)):
+                           (0xDFF, 1.0, M.MAV_FRAME_LOCAL_NED), (0x9F8, 9.0, M.MAV_FRAME_BODY_OFFSET_NED),
+                           (0x9F8, 9.0, M.MAV_FRAME_LOCAL_OFFSET_NED), (0x19F8, 1.0, M.MAV_FRAME_LOCAL_NED)):
         text = exchange(v, client, lambda: mav.set_position_target_local_ned_send(
             0, 1, 1, frame, mask, x, 0.0, -1.0, 0, 0, 0, 0, 0, 0, 0, 0), "STATUSTEXT")
         assert "refused" in text.text

@@ -1,0 +1,230 @@
+"""Parameter and mission protocols over real UDP with a pymavlink client (no simulator).
+
+The vehicle is polled by hand, so every exchange is deterministic; sim time is passed in.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+from pymavlink import mavutil
+
+from autopilot import mission as mission_mod
+from autopilot.commander import Commander
+from autopilot.mission import MissionService
+from autopilot.modes import Mode
+from autopilot.navigator import MissionState
+from autopilot.params import INT32, REAL32, ParamService, ParamStore, decode_value
+from autopilot.vehicle import Vehicle
+from sil.mavudp import MavUdpLink
+from tests.stack import free_port
+from tests.test_vehicle_mavlink import command, exchange
+
+M = mavutil.mavlink
+GROUND = (0.0,) * 12
+HOME = (47.397742, 8.545594, 488.0)
+
+
+def _rig(tmp_path):
+    port = free_port()
+    link = MavUdpLink("api", ("127.0.0.1", port), ("127.0.0.1", 0), sysid=1, compid=1)
+    cmd = Commander()
+    missions = MissionService(cmd, HOME, tmp_path / "mission.json")
+    store = ParamStore(tmp_path / "params.json")
+    v = Vehicle(1, [link], cmd, home=HOME, params=ParamService(store), missions=missions)
+    v.params.apply = v._apply_settings_only
+    cmd.on_state(0.0, GROUND, True)
+    v.X = GROUND
+    v.state_live = True
+    client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
+    v.stream(0.0)
+    assert client.recv_match(type="HEARTBEAT", blocking=True, timeout=2.0) is not None
+    return v, client, link
+
+
+@pytest.fixture
+def rig(tmp_path):
+    v, client, link = _rig(tmp_path)
+    yield v, client
+    client.close()
+    link.close()
+
+
+def _pid(m) -> str:
+    return m.param_id if isinstance(m.param_id, str) else m.param_id.decode()
+
+
+def test_param_list_streams_every_value_with_count_and_index(rig):
+    v, client = rig
+    client.mav.param_request_list_send(1, 1)
+    got = {}
+    end = time.monotonic() + 3.0
+    while len(got) < len(v.params.store) and time.monotonic() < end:
+        v.poll()
+        m = client.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.05)
+        if m:
+            got[m.param_index] = m
+    n = len(v.params.store)
+    assert sorted(got) == list(range(n)) and all(m.param_count == n for m in got.values())
+    auto = next(m for m in got.values() if _pid(m) == "SYS_AUTOSTART")
+    assert auto.param_type == INT32 and decode_value(INT32, auto.param_value) == 4001
+
+
+def test_param_set_is_echoed_applied_and_persisted(rig, tmp_path):
+    v, client = rig
+    echo = exchange(v, client, lambda: client.mav.param_set_send(1, 1, b"MIS_TAKEOFF_ALT", 4.5, REAL32),
+                    "PARAM_VALUE")
+    assert _pid(echo) == "MIS_TAKEOFF_ALT" and echo.param_value == 4.5 and echo.param_type == REAL32
+    assert v.cmd.settings.takeoff_alt == 4.5
+    assert ParamStore(tmp_path / "params.json").get("MIS_TAKEOFF_ALT") == 4.5
+
+
+@pytest.mark.parametrize("name,value,ptype", [
+    (b"MIS_TAKEOFF_ALT", 1e6, REAL32),  # out of range
+    (b"MIS_TAKEOFF_ALT", math.nan, REAL32),
+    (b"MIS_TAKEOFF_ALT", 3.0, INT32),  # wrong type
+])
+def test_out_of_range_nan_or_mistyped_param_set_echoes_the_unchanged_value(rig, name, value, ptype):
+    v, client = rig
+    echo = exchange(v, client, lambda: client.mav.param_set_send(1, 1, name, value, ptype), "PARAM_VALUE")
+    assert echo.param_value == 2.5 and v.cmd.settings.takeoff_alt == 2.5
+    assert "MIS_TAKEOFF_ALT" in exchange(v, client, lambda: None, "STATUSTEXT").text
+
+
+def _item(seq, cmd=M.MAV_CMD_NAV_WAYPOINT, lat=47.3978, lon=8.5456, alt=3.0, frame=6, p1=0.0):
+    return (1, 1, seq, frame, cmd, 0, 1, p1, 0.0, 0.0, math.nan, int(lat * 1e7), int(lon * 1e7), alt, 0)
+
+
+def _upload(v, client, items, drop=(), t0=0.0):
+    """Upload like QGC; ``drop`` = seqs whose first request is ignored (a lost item)."""
+    client.mav.mission_count_send(1, 1, len(items), 0)
+    dropped = set()
+    t = t0
+    end = time.monotonic() + 10.0
+    while time.monotonic() < end:
+        v.poll()
+        t += 0.1
+        v.stream(t)
+        m = client.recv_match(type=["MISSION_REQUEST_INT", "MISSION_ACK"], blocking=True, timeout=0.02)
+        if m is None:
+            continue
+        if m.get_type() == "MISSION_ACK":
+            return m
+        if m.seq in drop and m.seq not in dropped:
+            dropped.add(m.seq)
+            continue
+        client.mav.mission_item_int_send(*items[m.seq])
+    raise AssertionError("upload did not finish")
+
+
+def _download(v, client):
+    client.mav.mission_request_list_send(1, 1, 0)
+    cnt = exchange(v, client, lambda: None, "MISSION_COUNT")
+    out = []
+    for seq in range(cnt.count):
+        out.append(exchange(v, client, lambda: client.mav.mission_request_int_send(1, 1, seq, 0),
+                            "MISSION_ITEM_INT"))
+    client.mav.mission_ack_send(1, 1, 0, 0)
+    return out
+
+
+def test_upload_download_clear_round_trip(rig):
+    v, client = rig
+    items = [_item(0, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 3.0), _item(1), _item(2, lat=47.3979),
+             _item(3, M.MAV_CMD_NAV_RETURN_TO_LAUNCH, 0, 0, 0, frame=2)]
+    assert _upload(v, client, items).type == M.MAV_MISSION_ACCEPTED
+    down = _download(v, client)
+    assert [(m.seq, m.command, m.x, m.y, m.z) for m in down] == [(i[2], i[4], i[11], i[12], i[13]) for i in items]
+    ack = exchange(v, client, lambda: client.mav.mission_clear_all_send(1, 1, 0), "MISSION_ACK")
+    assert ack.type == M.MAV_MISSION_ACCEPTED and _download(v, client) == []
+
+
+def test_lost_item_is_requested_again_and_the_upload_completes(rig, monkeypatch):
+    v, client = rig
+    monkeypatch.setattr(mission_mod, "TIMEOUT", 0.05)
+    items = [_item(i, lat=47.3978 + i * 1e-5) for i in range(4)]
+    assert _upload(v, client, items, drop={2}).type == M.MAV_MISSION_ACCEPTED
+    assert len(v.missions.items) == 4
+
+
+def test_interrupted_or_refused_upload_keeps_the_old_mission(rig, monkeypatch, tmp_path):
+    v, client = rig
+    monkeypatch.setattr(mission_mod, "TIMEOUT", 0.02)
+    old = [_item(0), _item(1, lat=47.3979)]
+    assert _upload(v, client, old).type == M.MAV_MISSION_ACCEPTED
+    # the client vanishes after the count: re-requests, then the upload is abandoned
+    client.mav.mission_count_send(1, 1, 5, 0)
+    requests, ack, t = 0, None, 0.0
+    end = time.monotonic() + 5.0
+    while ack is None and time.monotonic() < end:
+        v.poll()
+        t += 0.1
+        v.stream(t)
+        m = client.recv_match(type=["MISSION_REQUEST_INT", "MISSION_ACK"], blocking=True, timeout=0.01)
+        if m is not None and m.get_type() == "MISSION_ACK":
+            ack = m
+        elif m is not None:
+            requests += 1
+    assert requests == 1 + mission_mod.RETRIES and ack is not None
+    assert ack.type == M.MAV_MISSION_OPERATION_CANCELLED
+    assert [it.x for it in v.missions.items] == [o[11] for o in old]
+    # an item the vehicle cannot fly (bad frame) refuses the whole upload
+    bad = [_item(0), _item(1, frame=M.MAV_FRAME_BODY_FRD)]
+    assert _upload(v, client, bad).type == M.MAV_MISSION_UNSUPPORTED_FRAME
+    assert len(v.missions.items) == 2
+    # and the kept mission is the one on disk for the next start
+    assert len(mission_mod.load(tmp_path / "mission.json")[0]) == 2
+
+
+def test_unknown_items_are_accepted_and_reported(rig):
+    v, client = rig
+    items = [_item(0), _item(1, cmd=M.MAV_CMD_DO_DIGICAM_CONTROL, lat=0, lon=0, frame=2)]
+    assert _upload(v, client, items).type == M.MAV_MISSION_ACCEPTED
+    text = exchange(v, client, lambda: None, "STATUSTEXT")
+    assert "skips cmd 203" in text.text
+
+
+def test_set_current_answers_mission_current(rig):
+    v, client = rig
+    assert _upload(v, client, [_item(0), _item(1)]).type == M.MAV_MISSION_ACCEPTED
+    client.__dict__.get("seen", []).clear()
+    client.mav.mission_set_current_send(1, 1, 1)
+    end = time.monotonic() + 2.0
+    while time.monotonic() < end:
+        mc = exchange(v, client, lambda: None, "MISSION_CURRENT")
+        if mc.seq == 1:
+            break
+    assert (mc.seq, mc.total, mc.mission_state) == (1, 2, MissionState.NOT_STARTED)
+
+
+def test_mission_start_arms_into_auto_mission_and_retransmission_is_idempotent(rig):
+    v, client = rig
+    assert command(v, client, M.MAV_CMD_MISSION_START, 0, 0).result == M.MAV_RESULT_DENIED  # no mission
+    assert _upload(v, client, [_item(0), _item(1)]).type == M.MAV_MISSION_ACCEPTED
+    assert command(v, client, M.MAV_CMD_MISSION_START, 0, 0).result == M.MAV_RESULT_ACCEPTED
+    assert v.cmd.armed and v.cmd.mode is Mode.MISSION and v.cmd.nav.state is MissionState.ACTIVE
+    v.cmd.nav.current = 1  # progress was made
+    assert command(v, client, M.MAV_CMD_MISSION_START, 0, 0).result == M.MAV_RESULT_ACCEPTED
+    assert v.cmd.nav.current == 1  # the duplicate did not restart the mission
+
+
+def test_duplicate_takeoff_is_answered_without_acting_twice(rig):
+    v, client = rig
+    nan = math.nan
+    assert command(v, client, M.MAV_CMD_NAV_TAKEOFF, *([nan] * 7)).result == M.MAV_RESULT_ACCEPTED
+    events = len(v.cmd.events)
+    assert command(v, client, M.MAV_CMD_NAV_TAKEOFF, *([nan] * 7)).result == M.MAV_RESULT_ACCEPTED
+    assert len(v.cmd.events) == events
+
+
+def test_mission_persists_across_a_restart(tmp_path):
+    v, client, link = _rig(tmp_path)
+    try:
+        assert _upload(v, client, [_item(0), _item(1), _item(2)]).type == M.MAV_MISSION_ACCEPTED
+    finally:
+        client.close()
+        link.close()
+    again = MissionService(Commander(), HOME, tmp_path / "mission.json")
+    assert len(again.items) == 3 and len(again.cmd.nav.items) == 3

@@ -1,0 +1,83 @@
+"""Parameters: the table, refusals that change nothing, bytewise encoding, atomic files."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+
+import pytest
+
+from autopilot import params as P
+from autopilot.commander import Commander
+from autopilot.controller import Controller
+from sil import airframe
+
+
+def test_table_has_every_gain_limit_model_constant_and_px4_name():
+    names = set(P.BY_NAME)
+    for g in ("CZ1", "CZ2", "CX1", "CX2", "CY1", "CY2", "CPHI1", "CPHI2", "CTH1", "CTH2", "CPSI1", "CPSI2"):
+        assert f"BS_{g}" in names
+    for n in ("MIS_TAKEOFF_ALT", "COM_OF_LOSS_T", "COM_OBL_RC_ACT", "RTL_RETURN_ALT", "MPC_XY_CRUISE",
+              "MPC_TILTMAX_AIR", "SYS_AUTOSTART", "CAL_GYRO0_ID", "CAL_ACC0_ID", "CAL_MAG0_ID",
+              "COM_RC_IN_MODE", "BAT1_N_CELLS", "NAV_DLL_ACT", "MDL_MASS", "MAV_SYS_ID"):
+        assert n in names
+    assert all(len(n) <= 16 for n in names)
+    assert P.BY_NAME["MIS_TAKEOFF_ALT"].type == P.REAL32 and P.BY_NAME["COM_RC_IN_MODE"].type == P.INT32
+
+
+def test_int_params_travel_bytewise_in_the_float():
+    p = P.BY_NAME["SYS_AUTOSTART"]
+    wire = P.encode_value(p, 4001)
+    assert P.decode_value(P.INT32, wire) == 4001
+    assert wire != 4001.0  # the bits, not the number
+
+
+@pytest.mark.parametrize("name,value,ptype,why", [
+    ("MIS_TAKEOFF_ALT", math.nan, P.REAL32, "finite"),
+    ("MIS_TAKEOFF_ALT", 1e9, P.REAL32, "range"),
+    ("MIS_TAKEOFF_ALT", 5, P.INT32, "type"),
+    ("COM_OBL_RC_ACT", 2.5, P.INT32, "integer"),
+    ("SYS_AUTOSTART", 1, P.INT32, "read-only"),
+    ("NO_SUCH_PARAM", 1.0, P.REAL32, "unknown"),
+])
+def test_bad_values_are_refused_and_change_nothing(tmp_path, name, value, ptype, why):
+    store = P.ParamStore(tmp_path / "p.json")
+    before = dict(store.values)
+    with pytest.raises(P.ParamError, match=why):
+        store.check(name, value, ptype)
+    assert store.values == before and not (tmp_path / "p.json").exists()
+
+
+def test_accepted_values_persist_atomically_and_load_at_next_start(tmp_path):
+    path = tmp_path / "params.json"
+    store = P.ParamStore(path)
+    store.set_many({"MIS_TAKEOFF_ALT": 4.0, "BS_CZ1": 2.5})
+    assert json.loads(path.read_text())["values"] == {"BS_CZ1": 2.5, "MIS_TAKEOFF_ALT": 4.0}
+    assert [f for f in os.listdir(tmp_path) if f.endswith(".tmp")] == []  # no leftovers
+    again = P.ParamStore(path)
+    assert again.get("MIS_TAKEOFF_ALT") == 4.0 and again.get("BS_CZ1") == 2.5
+
+
+def test_a_torn_or_hostile_file_falls_back_to_defaults_with_a_warning(tmp_path):
+    path = tmp_path / "params.json"
+    path.write_text('{"values": {"MIS_TAKEOFF_ALT": ')
+    assert P.ParamStore(path).get("MIS_TAKEOFF_ALT") == 2.5
+    path.write_text(json.dumps({"values": {"MIS_TAKEOFF_ALT": -4, "BS_CZ2": 6.0}}))
+    store = P.ParamStore(path)
+    assert store.get("MIS_TAKEOFF_ALT") == 2.5 and store.get("BS_CZ2") == 6.0
+    assert any("MIS_TAKEOFF_ALT" in w for w in store.load_warnings)
+
+
+def test_configure_changes_gains_limits_model_and_settings_live_or_not_at_all():
+    af = airframe.load(None)
+    cmd, ctl = Commander(), Controller(af)
+    store = P.ParamStore(defaults=P.model_defaults(af))
+    values = dict(store.values, BS_CZ1=1.0, MPC_TILTMAX_AIR=20.0, MDL_MASS=0.7, MIS_TAKEOFF_ALT=3.0)
+    P.configure(values, cmd, ctl)
+    assert ctl.gains.Cz1 == 1.0 and ctl.limits.max_tilt == pytest.approx(math.radians(20))
+    assert ctl.airframe.m == 0.7 and cmd.settings.takeoff_alt == 3.0
+    # w_max too small to lift the vehicle: refused, nothing changed
+    with pytest.raises(P.ParamError):
+        P.configure(dict(values, MDL_W_MAX=100.0, BS_CZ1=9.0), cmd, ctl)
+    assert ctl.gains.Cz1 == 1.0 and ctl.airframe.w_max == af.w_max
