@@ -1,0 +1,146 @@
+"""MAVSDK (the `mavsdk` 4.x native binding from PyPI, its C++ core in-process) flies the stack.
+
+Unmodified client, real processes, real sockets: connect on the API port, wait for health,
+read and set a parameter, arm, take off, offboard set_position_ned out and back, upload and
+fly a 4-waypoint mission to completion (progress reported), return to launch and land.
+Flight results are judged from the simulator's truth stream, budgets in sim time.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import pytest
+
+mavsdk = pytest.importorskip("mavsdk", reason="pip install mavsdk (the test extra)")
+from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
+from mavsdk.plugins.action import Action  # noqa: E402
+from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan  # noqa: E402
+from mavsdk.plugins.offboard import Offboard, PositionNedYaw  # noqa: E402
+from mavsdk.plugins.param import Param  # noqa: E402
+from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
+from pymavlink import mavutil  # noqa: E402
+
+from tests.stack import WALL_CAP, Stack  # noqa: E402
+
+HOME = (47.397742, 8.545594, 488.0)
+TOLERANCE = 0.3  # m: offboard target reached (truth)
+SQUARE = [(4.0, 0.0), (4.0, 4.0), (0.0, 4.0), (0.0, 0.0)]  # mission waypoints N, E [m]
+ALT = 3.0  # mission altitude above home [m]
+
+
+class Truth:
+    """The simulator's truth stream, read on a thread (MAVSDK's calls block)."""
+
+    def __init__(self, port: int):
+        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}")
+        self.pos = None
+        self.ms = 0
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    def _run(self):
+        while not self._stop.is_set():
+            m = self.conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.2)
+            if m is not None:
+                self.pos, self.ms = (m.x, m.y, m.z), m.time_boot_ms
+
+    def wait(self, pred, sim_budget: float, what: str):
+        start = self.ms
+        end = time.monotonic() + WALL_CAP
+        while time.monotonic() < end:
+            if self.pos is not None and pred(self.pos):
+                return self.pos
+            if self.ms - start > sim_budget * 1000:
+                raise AssertionError(f"{what}: not within {sim_budget} s of sim time (at {self.pos})")
+            time.sleep(0.01)
+        raise AssertionError(f"{what}: hang guard")
+
+    def close(self):
+        self._stop.set()
+        self._t.join(1.0)
+        self.conn.close()
+
+
+def _offset(n: float, e: float) -> tuple[float, float]:
+    lat = HOME[0] + math.degrees(n / 6378137.0)
+    lon = HOME[1] + math.degrees(e / (6378137.0 * math.cos(math.radians(HOME[0]))))
+    return lat, lon
+
+
+@pytest.fixture
+def stack(tmp_path):
+    s = Stack(log_dir=tmp_path).start()
+    yield s
+    s.stop()
+
+
+def test_mavsdk_connects_flies_offboard_and_a_mission_and_returns(stack):
+    truth = Truth(stack.truth_port)
+    sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    try:
+        assert sdk.add_any_connection(f"udpin://127.0.0.1:{stack.api_port}") == mavsdk.ConnectionResult.SUCCESS
+        system = sdk.first_autopilot(20.0)
+        assert system is not None, "MAVSDK found no autopilot"
+        tel, action, param = Telemetry(system), Action(system), Param(system)
+        offboard, mission = Offboard(system), Mission(system)
+        end = time.monotonic() + 20.0
+        while time.monotonic() < end:
+            h = tel.health()
+            if h.is_global_position_ok and h.is_home_position_ok and h.is_armable:
+                break
+            time.sleep(0.05)
+        assert h.is_global_position_ok and h.is_home_position_ok and h.is_armable, vars(h)
+
+        # parameters: read, set (MAVSDK checks the echo's type and value), read back
+        assert param.get_param_float("MIS_TAKEOFF_ALT") == pytest.approx(2.5)
+        param.set_param_float("MIS_TAKEOFF_ALT", ALT)
+        assert param.get_param_float("MIS_TAKEOFF_ALT") == pytest.approx(ALT)
+        assert param.get_param_int("COM_RC_IN_MODE") == 1
+        assert action.get_takeoff_altitude() == pytest.approx(ALT)
+
+        action.arm()
+        action.takeoff()
+        truth.wait(lambda p: abs(p[2] + ALT) < 0.15, 15.0, "takeoff to MIS_TAKEOFF_ALT (truth)")
+
+        # offboard: stream first, then start; out to a point and back
+        here = truth.pos
+        offboard.set_position_ned(PositionNedYaw(here[0], here[1], -ALT, 0.0))
+        offboard.start()
+        for n, e in ((3.0, 2.0), (0.0, 0.0)):
+            offboard.set_position_ned(PositionNedYaw(n, e, -ALT, 0.0))
+            truth.wait(lambda p: math.dist(p, (n, e, -ALT)) < TOLERANCE, 20.0, f"offboard {n},{e}")
+        offboard.stop()  # PX4: back to Hold
+
+        # a 4-waypoint mission, progress reported, finished per MAVSDK
+        items = [MissionItem(*_offset(n, e), ALT, 2.0, False, math.nan, math.nan,
+                             MissionItem.CameraAction.NONE, math.nan, 1.0, math.nan, math.nan,
+                             math.nan, MissionItem.VehicleAction.NONE) for n, e in SQUARE]
+        progress = []
+        mission.subscribe_mission_progress(lambda p, _: progress.append((p.current, p.total)))
+        mission.upload_mission(MissionPlan(items))
+        mission.start_mission()
+        reached = 0
+        for n, e in SQUARE:
+            truth.wait(lambda p: math.dist(p, (n, e, -ALT)) < 0.5, 30.0, f"mission waypoint {n},{e}")
+            reached += 1
+        end = time.monotonic() + 30.0
+        while not mission.is_mission_finished() and time.monotonic() < end:
+            time.sleep(0.05)
+        assert mission.is_mission_finished() and reached == 4
+        print("mission progress:", progress)
+        assert (4, 4) in progress and any(c in (1, 2, 3) for c, _ in progress), progress
+
+        # home and down
+        action.return_to_launch()
+        truth.wait(lambda p: p[2] > -0.05 and math.hypot(p[0], p[1]) < 0.5, 60.0, "RTL landed at home")
+        end = time.monotonic() + 30.0
+        while tel.armed() and time.monotonic() < end:
+            time.sleep(0.05)
+        assert not tel.armed(), "auto-disarm after the RTL landing"
+    finally:
+        sdk.destroy()
+        truth.close()
