@@ -105,6 +105,7 @@ class Commander:
         self._hold: tuple = (0.0, 0.0, 0.0)  # position held in LOITER/POSCTL
         self._hold_yaw = 0.0
         self._takeoff_target: tuple | None = None
+        self._takeoff_rel: float | None = None  # requested takeoff altitude above home [m]
         self._land_xy: tuple = (0.0, 0.0)
         self._land_z = 0.0  # descending altitude reference in LAND
         self._rtl_phase = 0  # 0 climb, 1 return, 2 land
@@ -163,6 +164,8 @@ class Commander:
         if mode is Mode.RTL and self.home is None:
             raise Rejected("RTL denied: no home position")
         if mode is not self.mode:
+            if mode is Mode.TAKEOFF:
+                self._takeoff_rel = None  # the mode without a command: MIS_TAKEOFF_ALT
             self._enter(mode)
             self._event(f"Mode {mode.px4_name}")
 
@@ -173,6 +176,7 @@ class Commander:
             raise Rejected(f"Takeoff denied: altitude {alt} m is not above home")
         home_z = self.home[2] if self.home else 0.0
         self._takeoff_target = (self.pos[0], self.pos[1], home_z + alt)
+        self._takeoff_rel = alt  # kept for a takeoff requested while disarmed (QGC, MAVProxy)
         if self.mode is not Mode.TAKEOFF:
             self._leave(self.mode)
             self.mode = Mode.TAKEOFF
@@ -255,7 +259,7 @@ class Commander:
         elif mode is Mode.TAKEOFF:
             self._hold_yaw = self.psi
             if self._takeoff_target is None or self.landed:
-                self._takeoff_target = None  # computed from MIS_TAKEOFF_ALT when armed
+                self._takeoff_target = None  # computed when armed, from where it stands then
         elif mode is Mode.MISSION:
             self._mission_landing = False
             self._hold, self._hold_yaw = self.pos, self.psi
@@ -287,7 +291,8 @@ class Commander:
         if mode is Mode.TAKEOFF:
             if self._takeoff_target is None:
                 home_z = self.home[2] if self.home else 0.0
-                self._takeoff_target = (self.pos[0], self.pos[1], home_z + s.takeoff_alt)
+                alt = s.takeoff_alt if self._takeoff_rel is None else self._takeoff_rel
+                self._takeoff_target = (self.pos[0], self.pos[1], home_z + alt)
             tgt = self._takeoff_target
             if not self.landed and abs(self.pos[2] - tgt[2]) < s.takeoff_accept and abs(self.vel[2]) < 0.2:
                 self.mode = Mode.LOITER

@@ -8,6 +8,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -174,3 +175,37 @@ class Gcs:
     def truth_error(self, target) -> float:
         p = self.truth_ned()
         return math.dist(p, target) if p else math.inf
+
+
+class Truth:
+    """The simulator's truth stream read on a thread, for tests whose client blocks (MAVSDK, MAVProxy)."""
+
+    def __init__(self, port: int):
+        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}")
+        self.pos = None
+        self.ms = 0
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    def _run(self):
+        while not self._stop.is_set():
+            m = self.conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.2)
+            if m is not None:
+                self.pos, self.ms = (m.x, m.y, m.z), m.time_boot_ms
+
+    def wait(self, pred, sim_budget: float, what: str):
+        start = self.ms
+        end = time.monotonic() + WALL_CAP
+        while time.monotonic() < end:
+            if self.pos is not None and pred(self.pos):
+                return self.pos
+            if self.ms - start > sim_budget * 1000:
+                raise AssertionError(f"{what}: not within {sim_budget} s of sim time (at {self.pos})")
+            time.sleep(0.01)
+        raise AssertionError(f"{what}: hang guard")
+
+    def close(self):
+        self._stop.set()
+        self._t.join(1.0)
+        self.conn.close()

@@ -9,7 +9,6 @@ Flight results are judged from the simulator's truth stream, budgets in sim time
 from __future__ import annotations
 
 import math
-import threading
 import time
 
 import pytest
@@ -21,48 +20,13 @@ from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan  # noqa: E4
 from mavsdk.plugins.offboard import Offboard, PositionNedYaw  # noqa: E402
 from mavsdk.plugins.param import Param  # noqa: E402
 from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
-from pymavlink import mavutil  # noqa: E402
 
-from tests.stack import WALL_CAP, Stack  # noqa: E402
+from tests.stack import Stack, Truth  # noqa: E402
 
 HOME = (47.397742, 8.545594, 488.0)
 TOLERANCE = 0.3  # m: offboard target reached (truth)
 SQUARE = [(4.0, 0.0), (4.0, 4.0), (0.0, 4.0), (0.0, 0.0)]  # mission waypoints N, E [m]
 ALT = 3.0  # mission altitude above home [m]
-
-
-class Truth:
-    """The simulator's truth stream, read on a thread (MAVSDK's calls block)."""
-
-    def __init__(self, port: int):
-        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}")
-        self.pos = None
-        self.ms = 0
-        self._stop = threading.Event()
-        self._t = threading.Thread(target=self._run, daemon=True)
-        self._t.start()
-
-    def _run(self):
-        while not self._stop.is_set():
-            m = self.conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.2)
-            if m is not None:
-                self.pos, self.ms = (m.x, m.y, m.z), m.time_boot_ms
-
-    def wait(self, pred, sim_budget: float, what: str):
-        start = self.ms
-        end = time.monotonic() + WALL_CAP
-        while time.monotonic() < end:
-            if self.pos is not None and pred(self.pos):
-                return self.pos
-            if self.ms - start > sim_budget * 1000:
-                raise AssertionError(f"{what}: not within {sim_budget} s of sim time (at {self.pos})")
-            time.sleep(0.01)
-        raise AssertionError(f"{what}: hang guard")
-
-    def close(self):
-        self._stop.set()
-        self._t.join(1.0)
-        self.conn.close()
 
 
 def _offset(n: float, e: float) -> tuple[float, float]:
