@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import struct
 import sys
 import time
 from dataclasses import dataclass
@@ -346,6 +347,149 @@ class Vehicle:
         return float(msg.param_value)
 
 
+# ---- parameters (PX4: INT32 values travel bytewise in the float) --------------------
+
+PARAM_INT32 = mavlink.MAV_PARAM_TYPE_INT32
+PARAM_REAL32 = mavlink.MAV_PARAM_TYPE_REAL32
+
+
+def param_name(msg) -> str:
+    pid = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
+    return pid.split("\x00", 1)[0]
+
+
+def param_decode(msg):
+    """The value of a PARAM_VALUE: int for INT32 (bytewise), float otherwise."""
+    if msg.param_type == PARAM_INT32:
+        return struct.unpack("<i", struct.pack("<f", msg.param_value))[0]
+    return float(msg.param_value)
+
+
+def param_encode(value, param_type: int) -> float:
+    if param_type == PARAM_INT32:
+        return struct.unpack("<f", struct.pack("<i", int(value)))[0]
+    return float(value)
+
+
+def fetch_all_params(v: Vehicle, timeout: float = 10.0) -> dict:
+    """PARAM_REQUEST_LIST; gaps re-requested by index (QGC's way). name -> PARAM_VALUE."""
+    v.conn.mav.param_request_list_send(v.sysid, VEHICLE_COMPID)
+    by_index, count = {}, None
+    end = time.monotonic() + timeout
+    quiet_until = time.monotonic() + 1.0
+    while time.monotonic() < end:
+        m = v.pump(0.1)
+        if m is not None and m.get_type() == "PARAM_VALUE":
+            count = m.param_count
+            by_index[m.param_index] = m
+            quiet_until = time.monotonic() + 1.0
+        if count is not None and len(by_index) >= count:
+            return {param_name(m): m for m in by_index.values()}
+        if time.monotonic() > quiet_until:  # stalled: ask for what is missing
+            for i in range(count or 0):
+                if i not in by_index:
+                    v.conn.mav.param_request_read_send(v.sysid, VEHICLE_COMPID, b"", i)
+            if count is None:
+                v.conn.mav.param_request_list_send(v.sysid, VEHICLE_COMPID)
+            quiet_until = time.monotonic() + 1.0
+    raise FlightError(f"parameter list incomplete: {len(by_index)} of {count} after {timeout:.0f} s")
+
+
+def read_param(v: Vehicle, name: str, timeout: float = 1.0, retries: int = 3):
+    for _ in range(retries):
+        v.conn.mav.param_request_read_send(v.sysid, VEHICLE_COMPID, name.encode(), -1)
+        try:
+            return v.wait_for(f"parameter {name}", lambda m: m.get_type() == "PARAM_VALUE"
+                              and param_name(m) == name, timeout)
+        except StepTimeout:
+            continue
+    raise FlightError(f"parameter {name}: no answer (unknown to the vehicle?)")
+
+
+def set_param(v: Vehicle, name: str, value, timeout: float = 1.0, retries: int = 3):
+    """PARAM_SET with the vehicle's own type; the echo must carry the new value."""
+    current = read_param(v, name)
+    ptype = current.param_type
+    if ptype == PARAM_INT32 and float(value) != int(float(value)):
+        raise FlightError(f"parameter {name} is an integer, {value!r} is not")
+    want = int(float(value)) if ptype == PARAM_INT32 else float(value)
+    echo = None
+    for _ in range(retries):
+        v.conn.mav.param_set_send(v.sysid, VEHICLE_COMPID, name.encode(),
+                                  param_encode(want, ptype), ptype)
+        try:
+            echo = v.wait_for(f"PARAM_VALUE echo of {name}", lambda m: m.get_type() == "PARAM_VALUE"
+                              and param_name(m) == name, timeout)
+        except StepTimeout:
+            continue
+        break
+    if echo is None:
+        raise FlightError(f"parameter {name}: no echo after {retries} PARAM_SETs")
+    got = param_decode(echo)
+    if (got != want) if ptype == PARAM_INT32 else abs(got - want) > 1e-6 * max(1.0, abs(want)):
+        reason = f" ({v.last_statustext})" if v.last_statustext else ""
+        raise FlightError(f"parameter {name}: refused, still {got}{reason}")
+    return got
+
+
+# ---- missions (MAVLink mission protocol, INT variant) --------------------------------
+
+@dataclass
+class MissionItem:
+    """One MISSION_ITEM_INT: x/y are lat/lon degrees in global frames (scaled on send)."""
+
+    command: int
+    frame: int
+    params: list  # param1..4
+    x: float
+    y: float
+    z: float
+    autocontinue: int = 1
+
+
+def upload_mission(v: Vehicle, items: list, timeout: float = 1.5, retries: int = 5) -> None:
+    """MISSION_COUNT, serve MISSION_REQUEST(_INT), wait for MISSION_ACK; resend on silence."""
+    def count():
+        v.conn.mav.mission_count_send(v.sysid, VEHICLE_COMPID, len(items), 0)
+    count()
+    silent = 0
+    while True:
+        try:
+            m = v.wait_for("mission request or ack", lambda m: m.get_type() in (
+                "MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"), timeout)
+        except StepTimeout:
+            silent += 1
+            if silent > retries:
+                raise FlightError("mission upload: vehicle stopped answering") from None
+            count()  # the vehicle restarts the transfer on a new count
+            continue
+        silent = 0
+        if m.get_type() == "MISSION_ACK":
+            if m.type != mavlink.MAV_MISSION_ACCEPTED:
+                reason = f" ({v.last_statustext})" if v.last_statustext else ""
+                raise FlightError(f"mission upload refused: "
+                                  f"{enum_name('MAV_MISSION_RESULT', m.type)}{reason}")
+            return
+        if not 0 <= m.seq < len(items):
+            continue
+        it = items[m.seq]
+        glob = it.frame in (0, 3, 5, 6, 10, 11)
+        x = int(round(it.x * 1e7)) if glob else int(round(it.x * 1e4))
+        y = int(round(it.y * 1e7)) if glob else int(round(it.y * 1e4))
+        v.conn.mav.mission_item_int_send(v.sysid, VEHICLE_COMPID, m.seq, it.frame, it.command,
+                                         1 if m.seq == 0 else 0, it.autocontinue, *it.params,
+                                         x, y, it.z, 0)
+
+
+def set_mode(v: Vehicle, main: int, sub: int, what: str) -> None:
+    """MAV_CMD_DO_SET_MODE (PX4 main/sub), confirmed by HEARTBEAT."""
+    v.command_long(mavlink.MAV_CMD_DO_SET_MODE,
+                   [float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(main), float(sub)], what)
+    want = (main << 16) | (sub << 24)
+    v.wait_for(f"mode {px4_mode_name(want)} in HEARTBEAT",
+               lambda m: m.get_type() == "HEARTBEAT" and m.custom_mode == want, 3.0)
+
+
 # ---- flight phases shared by the scripts -------------------------------------------
 
 def wait_ready(v: Vehicle, need_home: bool, timeout: float = 10.0) -> None:
@@ -512,8 +656,12 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
                              "(read back, 2.5 m if unreadable)")
 
 
-def run(parser: argparse.ArgumentParser, flight: Callable, argv=None) -> int:
+def run(parser: argparse.ArgumentParser, flight: Callable, argv=None,
+        land_on_failure: bool = True) -> int:
     """Parse arguments, open the link, run `flight(vehicle, args)`; return the exit code.
+
+    `land_on_failure`: after a failure, send NAV_LAND once if the vehicle is armed (flight
+    scripts); tools that do not fly (parameters, monitor) leave the vehicle alone.
 
     `parser` may carry a `preprocess(argv) -> (argv, extra)` attribute; `extra` is then
     stored as `args.preprocessed`.
@@ -543,11 +691,13 @@ def run(parser: argparse.ArgumentParser, flight: Callable, argv=None) -> int:
         return 0
     except FlightError as exc:
         progress.line(f"FAILED: {exc}", stream=sys.stderr)
-        land_best_effort(vehicle)
+        if land_on_failure:
+            land_best_effort(vehicle)
         return 1
     except KeyboardInterrupt:
         progress.line("interrupted", stream=sys.stderr)
-        land_best_effort(vehicle)
+        if land_on_failure:
+            land_best_effort(vehicle)
         return 130
     finally:
         try:
