@@ -176,3 +176,66 @@ def test_set_message_interval_changes_a_rate(rig):
     for k in range(30):
         v.stream(k * 0.02)
     assert client.recv_match(type="ATTITUDE", blocking=True, timeout=0.2) is None
+
+
+def test_every_streamed_message_can_be_requested_and_rate_changed(rig):
+    from autopilot.telemetry import DEFAULT_RATES
+    v, client = rig
+    v.battery = (11.8, 5.0, 100.0, 0.95)
+    for mid in DEFAULT_RATES:
+        ack = command(v, client, M.MAV_CMD_REQUEST_MESSAGE, mid)
+        if mid == M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:  # no target while on the ground
+            assert ack.result == M.MAV_RESULT_TEMPORARILY_REJECTED
+        else:
+            assert ack.result == M.MAV_RESULT_ACCEPTED, mid
+        assert command(v, client, M.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 200000).result == M.MAV_RESULT_ACCEPTED
+    assert command(v, client, M.MAV_CMD_SET_MESSAGE_INTERVAL, 9999, 1000).result == M.MAV_RESULT_UNSUPPORTED
+
+
+def test_autopilot_version_has_the_capabilities_mavsdk_and_qgc_need(rig):
+    v, client = rig
+    client.mav.command_long_send(1, 1, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 0, 1, 0, 0, 0, 0, 0, 0)
+    av = exchange(v, client, lambda: None, "AUTOPILOT_VERSION")
+    for bit in (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT, M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
+                M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT, M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT):
+        assert av.capabilities & bit
+    assert exchange(v, client, lambda: None, "COMMAND_ACK").result == M.MAV_RESULT_ACCEPTED
+    for mid in (395, 397):  # COMPONENT_INFORMATION, COMPONENT_METADATA
+        assert command(v, client, M.MAV_CMD_REQUEST_MESSAGE, mid).result == M.MAV_RESULT_UNSUPPORTED
+
+
+def test_kill_disarms_in_the_air(rig):
+    v, client = rig
+    v.cmd.arm()
+    v.cmd.on_state(1.0, (0.0,) * 4 + (3.0,) + (0.0,) * 7, False)  # flying at 3 m
+    assert command(v, client, M.MAV_CMD_COMPONENT_ARM_DISARM, 0).result == M.MAV_RESULT_DENIED
+    assert v.cmd.armed
+    assert command(v, client, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196).result == M.MAV_RESULT_ACCEPTED
+    assert not v.cmd.armed
+
+
+def test_do_reposition_as_command_int_and_long(rig):
+    from sil import frames
+    v, client = rig
+    v.cmd.arm()
+    v.cmd.on_state(1.0, (0.0,) * 4 + (3.0,) + (0.0,) * 7, False)
+    lat, lon, _ = frames.ned_to_geodetic(v.home_geo, (4.0, 2.0, 0.0))
+    ack = exchange(v, client, lambda: client.mav.command_int_send(
+        1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 1, 0, math.nan,
+        int(round(lat * 1e7)), int(round(lon * 1e7)), 5.0), "COMMAND_ACK")
+    assert ack.result == M.MAV_RESULT_ACCEPTED and v.cmd.mode is Mode.LOITER
+    assert v.cmd._hold == pytest.approx((4.0, -2.0, 5.0), abs=0.02)
+    # COMMAND_LONG, NaN position = keep, only the altitude (AMSL) changes; all-NaN = pause here
+    assert command(v, client, M.MAV_CMD_DO_REPOSITION, -1, 0, 0, math.nan, math.nan, math.nan, 488.0 + 6.0).result == 0
+    assert v.cmd._hold == pytest.approx((0.0, 0.0, 6.0), abs=0.02)
+    assert command(v, client, M.MAV_CMD_DO_REPOSITION, *([math.nan] * 7)).result == 0
+    assert v.cmd._hold == pytest.approx((0.0, 0.0, 3.0), abs=0.02)
+
+
+def test_mavlink_ftp_is_nakked_so_clients_fall_back(rig):
+    v, client = rig
+    payload = [0] * 251
+    payload[3] = 4  # OpenFileRO
+    reply = exchange(v, client, lambda: client.mav.file_transfer_protocol_send(0, 1, 1, payload),
+                     "FILE_TRANSFER_PROTOCOL")
+    assert reply.payload[3] == 129 and reply.payload[5] == 4  # NAK of OpenFileRO
