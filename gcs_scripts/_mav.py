@@ -636,8 +636,8 @@ Works with any PX4-compatible vehicle (PX4 SITL, this project's autopilot); need
 pymavlink."""
 
 
-def add_common_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options both scripts share: connection, target, limits, takeoff altitude."""
+def add_link_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options every script shares: where the vehicle is, which one, who we are."""
     parser.add_argument("--connect", default="udpin:0.0.0.0:14540", metavar="URL",
                         help="pymavlink connection string (default: %(default)s, the PX4 "
                              "SITL API/offboard port; e.g. udpout:127.0.0.1:14580)")
@@ -646,6 +646,11 @@ def add_common_arguments(parser: argparse.ArgumentParser) -> None:
                              "seen, i.e. compid 1 with autopilot != MAV_AUTOPILOT_INVALID)")
     parser.add_argument("--source-system", type=sysid_type, default=255, metavar="ID",
                         help="our own MAVLink system id (default: %(default)s, as QGC)")
+
+
+def add_common_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options the flight scripts share: connection, target, limits, takeoff altitude."""
+    add_link_arguments(parser)
     parser.add_argument("--timeout", type=positive_float, default=300.0, metavar="S",
                         help="overall wall-clock limit for the whole flight in seconds "
                              "(default: %(default)s)")

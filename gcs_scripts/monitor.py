@@ -51,12 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
                                      epilog="exit status: 0 done (Ctrl-C or --lines reached), "
                                             "1 link lost, 2 bad input.")
-    parser.add_argument("--connect", default="udpin:0.0.0.0:14540", metavar="URL",
-                        help="pymavlink connection string (default: %(default)s)")
-    parser.add_argument("--sysid", type=_mav.sysid_type, default=None,
-                        help="target system id (default: the first autopilot seen)")
-    parser.add_argument("--source-system", type=_mav.sysid_type, default=255, metavar="ID",
-                        help="our own MAVLink system id (default: %(default)s)")
+    _mav.add_link_arguments(parser)
     parser.add_argument("--period", type=_mav.positive_float, default=1.0, metavar="S",
                         help="seconds between status lines (default: %(default)s)")
     parser.add_argument("--lines", type=int, default=0, metavar="N",

@@ -55,12 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
                                      epilog="exit status: 0 success, 1 a parameter failed or "
                                             "the vehicle did not answer, 2 bad input.")
-    parser.add_argument("--connect", default="udpin:0.0.0.0:14540", metavar="URL",
-                        help="pymavlink connection string (default: %(default)s)")
-    parser.add_argument("--sysid", type=_mav.sysid_type, default=None,
-                        help="target system id (default: the first autopilot seen)")
-    parser.add_argument("--source-system", type=_mav.sysid_type, default=255, metavar="ID",
-                        help="our own MAVLink system id (default: %(default)s)")
+    _mav.add_link_arguments(parser)
     parser.add_argument("--timeout", type=_mav.positive_float, default=60.0, metavar="S",
                         help="overall wall-clock limit in seconds (default: %(default)s)")
     sub = parser.add_subparsers(dest="action", required=True)
