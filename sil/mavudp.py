@@ -48,6 +48,7 @@ class MavUdpLink:
         self.rx_count = 0  # datagrams received
         self.rx_bad = 0  # messages that failed to parse (CRC, length, unknown id)
         self.tx_errors = 0  # sends the kernel refused (nobody listening is normal for UDP)
+        self.tlog = None  # object with write(packet: bytes): every packet sent and received
 
     @property
     def local_address(self) -> Address:
@@ -58,6 +59,8 @@ class MavUdpLink:
         if self.mav.signing.secret_key is not self.signing.shared.key:  # SETUP_SIGNING on a link
             self.signing.configure_outgoing(self.mav)
         data = msg.pack(self.mav)
+        if self.tlog is not None:
+            self.tlog.write(data)
         for addr in ([to] if to else self.peers):
             try:
                 self.sock.sendto(data, addr)
@@ -91,6 +94,8 @@ class MavUdpLink:
                 elif m.get_msgId() == SETUP_SIGNING_ID:
                     self._setup_signing(m, addr)
                 else:
+                    if self.tlog is not None:
+                        self.tlog.write(bytes(m.get_msgbuf()))
                     out.append((m, addr))
         return out
 

@@ -20,6 +20,7 @@ import time
 from sil import airframe as airframe_mod
 from sil import bus, cli
 from sil.mavudp import MavUdpLink
+from simulator.battery import Battery
 from simulator.lockstep import Lockstep
 from simulator.plant import Friction
 from simulator.truth import TRUTH_COMPID, TruthStream
@@ -83,6 +84,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--esc-timeout", type=cli.non_negative_float, default=0.25,
                    help="after the autopilot is lost, sim seconds its last command is held "
                         "before the rotors stop (default: 0.25)")
+    p.add_argument("--battery-mah", type=cli.non_negative_float, default=2200.0,
+                   help="battery capacity (3S LiPo, sags under load, sent to the autopilot) "
+                        "[mAh]; 0 = no battery model (default: 2200)")
     p.add_argument("--duration", type=cli.non_negative_float, default=0.0,
                    help="stop after this many sim seconds; 0 = run until stopped (default: 0)")
     cli.add_logging(p)
@@ -136,7 +140,8 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop) -> 
                  args.truth_host, args.truth_port)
         clock = Lockstep(world, truth, pub, rx, vehicle_id=vid, speed=args.speed,
                          peer_timeout=args.peer_timeout, esc_timeout=args.esc_timeout,
-                         keep_waits=bool(args.stats_file))
+                         keep_waits=bool(args.stats_file),
+                         battery=Battery(args.battery_mah) if args.battery_mah > 0 else None)
         alive = session.liveliness().declare_subscriber(bus.key_alive(vid, "autopilot"), clock.on_liveliness)
         wall0 = time.monotonic()
         try:

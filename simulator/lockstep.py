@@ -41,8 +41,9 @@ class State(Enum):
 class Lockstep:
     def __init__(self, world: World, truth: TruthStream, pub, rx: bus.LockstepReceiver, *,
                  vehicle_id: int, speed: float, peer_timeout: float, esc_timeout: float = 0.25,
-                 keep_waits: bool = False):
+                 keep_waits: bool = False, battery=None):
         self.world, self.truth, self.pub, self.rx = world, truth, pub, rx
+        self.battery = battery  # simulator.battery.Battery or None (no battery model)
         self.vehicle_id = vehicle_id
         self.speed = speed  # sim seconds per wall second; 0 = as fast as possible
         self.peer_timeout = peer_timeout  # wall seconds without an answer = autopilot lost
@@ -74,7 +75,8 @@ class Lockstep:
     def run(self, stop, end_t: float = float("inf")) -> None:
         world = self.world
         while not stop and world.t < end_t - 1e-9:
-            sample = bus.StateSample(self.seq, world.t, world.X, world.w, world.landed).encode()
+            battery = self.battery.sample() if self.battery else bus.NO_BATTERY
+            sample = bus.StateSample(self.seq, world.t, world.X, world.w, world.landed, battery).encode()
             self.pub.put(sample)
             t_put = time.perf_counter()
             self.truth.update(world.t, world.X)
@@ -85,6 +87,8 @@ class Lockstep:
             if w is None:  # stopping
                 break
             world.advance(w)
+            if self.battery:
+                self.battery.step(world.w, 1.0 / world.control_rate, world.airframe)
             self.seq += 1
             self._pace()
 

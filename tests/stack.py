@@ -7,6 +7,8 @@ import os
 import socket
 import subprocess
 import sys
+import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,6 +37,8 @@ class Stack:
         self.truth_port = free_port()
         self.zenoh_port = free_port(socket.SOCK_STREAM)
         self.procs: dict[str, subprocess.Popen] = {}
+        # parameters, mission and tlog of this stack only (never the user's ~/.local/state)
+        self.data_dir = Path(tempfile.mkdtemp(prefix="sil-ap-", dir=self.log_dir))
 
     def sim_cmd(self) -> list[str]:
         return [sys.executable, "-m", "simulator", "--speed", str(self.speed),
@@ -44,7 +48,8 @@ class Stack:
     def ap_cmd(self) -> list[str]:
         return [sys.executable, "-m", "autopilot", "--api-port", str(self.api_port),
                 "--gcs-port", str(self.gcs_port), "--gcs-bind-port", "0", "--api-bind-port", "0",
-                "--zenoh-port", str(self.zenoh_port), *self.extra_ap]
+                "--zenoh-port", str(self.zenoh_port), "--data-dir", str(self.data_dir),
+                *self.extra_ap]
 
     def _spawn(self, name: str, argv: list[str], append: bool = False) -> None:
         out = open(self.log_dir / f"{name}.log", "ab" if append else "wb") if self.log_dir else subprocess.DEVNULL
@@ -178,3 +183,37 @@ class Gcs:
     def truth_error(self, target) -> float:
         p = self.truth_ned()
         return math.dist(p, target) if p else math.inf
+
+
+class Truth:
+    """The simulator's truth stream read on a thread, for tests whose client blocks (MAVSDK, MAVProxy)."""
+
+    def __init__(self, port: int):
+        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}")
+        self.pos = None
+        self.ms = 0
+        self._stop = threading.Event()
+        self._t = threading.Thread(target=self._run, daemon=True)
+        self._t.start()
+
+    def _run(self):
+        while not self._stop.is_set():
+            m = self.conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.2)
+            if m is not None:
+                self.pos, self.ms = (m.x, m.y, m.z), m.time_boot_ms
+
+    def wait(self, pred, sim_budget: float, what: str):
+        start = self.ms
+        end = time.monotonic() + WALL_CAP
+        while time.monotonic() < end:
+            if self.pos is not None and pred(self.pos):
+                return self.pos
+            if self.ms - start > sim_budget * 1000:
+                raise AssertionError(f"{what}: not within {sim_budget} s of sim time (at {self.pos})")
+            time.sleep(0.01)
+        raise AssertionError(f"{what}: hang guard")
+
+    def close(self):
+        self._stop.set()
+        self._t.join(1.0)
+        self.conn.close()
