@@ -21,6 +21,7 @@ import time
 from sil import airframe as airframe_mod
 from sil import bus, cli
 from sil.mavudp import MavUdpLink
+from simulator import worldconfig
 from simulator.plant import Friction
 from simulator.truth import TRUTH_COMPID, TruthStream
 from simulator.world import World
@@ -64,8 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="aerodynamic friction torque: quadratic = -Ca w|w| (default), "
                         "paper = -Ca w^2 as printed in eq. 11")
     p.add_argument("--seed", type=int, default=0,
-                   help="seed of the world's random sources (noise, wind: none is enabled in "
-                        "this version, so runs are deterministic regardless) (default: 0)")
+                   help="seed of the world's random sources (sensor noise, turbulence); the same "
+                        "seed gives the same run (default: 0)")
+    add_world_flags(p)
     p.add_argument("--peer-timeout", type=cli.positive_float, default=0.5,
                    help="wall seconds without an actuator answer before the autopilot is "
                         "reported missing and the sample re-sent (default: 0.5)")
@@ -75,13 +77,48 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _wind_ned(text: str) -> tuple:
+    try:
+        v = tuple(float(a) for a in text.split(","))
+    except ValueError:
+        v = ()
+    if len(v) != 3 or not all(abs(a) < 100 for a in v):
+        raise argparse.ArgumentTypeError(f"expected N,E,D air velocity in m/s (each below 100), got {text!r}")
+    return v
+
+
+def add_world_flags(p: argparse.ArgumentParser) -> None:
+    """Disturbance flags: a world TOML plus single-field overrides (simulator/worlds/)."""
+    p.add_argument("--world", default=None, metavar="FILE",
+                   help="world TOML file or shipped name: calm (the paper's: no disturbances) "
+                        "or moderate (noise + 5 m/s wind + light turbulence) (default: calm)")
+    p.add_argument("--noise", choices=["on", "off"], default=None,
+                   help="sensor noise on the autopilot's state sample (on = the world's sigmas, "
+                        "or moderate's); the truth stream stays exact (default: the world's)")
+    p.add_argument("--wind", type=_wind_ned, default=None, metavar="N,E,D",
+                   help="mean air velocity in NED [m/s] (default: the world's)")
+    p.add_argument("--turbulence", default=None, metavar="LEVEL",
+                   help="Dryden turbulence (MIL-F-8785C): none, light, moderate, severe or a W20 "
+                        "in m/s (default: the world's)")
+    p.add_argument("--tau-m", type=cli.non_negative_float, default=None, metavar="S",
+                   help="motor time constant [s]; 0 = instantaneous motors (default: the world's)")
+
+
+def world_config(args) -> "worldconfig.WorldConfig":
+    """The world TOML with the flags applied; raises WorldError on bad input."""
+    cfg = worldconfig.load(args.world)
+    turb = None if args.turbulence is None else worldconfig.turbulence_w20(args.turbulence)
+    noise = None if args.noise is None else args.noise == "on"
+    return cfg.with_overrides(noise=noise, wind_ned=args.wind, turbulence=turb, tau_m=args.tau_m)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     cli.setup_logging(args.log_level, f"sim[{args.vehicle_id}]")
     try:
         af = airframe_mod.load(args.airframe)
         world = World(af, physics_rate=args.physics_rate, control_rate=args.control_rate,
-                      friction=Friction(args.friction))
+                      friction=Friction(args.friction), config=world_config(args), seed=args.seed)
     except (airframe_mod.AirframeError, ValueError) as e:
         cli.fail("sil-sim", str(e))
     listen = args.zenoh_listen
@@ -114,8 +151,9 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop) -> 
         token = session.liveliness().declare_token(bus.key_alive(vid, "simulator"))
         pub = bus.lockstep_publisher(session, bus.key_state(vid))
         rx = bus.LockstepReceiver(session, bus.key_actuators(vid))
-        log.info("simulator up: airframe %s, physics %g Hz, control %g Hz, speed %s; "
-                 "zenoh %s; truth -> udp %s:%d", world.airframe.name, world.physics_rate,
+        log.info("simulator up: airframe %s, world %s (seed %d), physics %g Hz, control %g Hz, "
+                 "speed %s; zenoh %s; truth -> udp %s:%d", world.airframe.name, world.config.name,
+                 args.seed, world.physics_rate,
                  world.control_rate, args.speed or "max", listen or args.zenoh_connect,
                  args.truth_host, args.truth_port)
         try:
@@ -135,9 +173,9 @@ def _lockstep(args, world: World, truth: TruthStream, pub, rx, stop) -> int:
     bad_payloads = 0
     end_t = args.duration if args.duration > 0 else float("inf")
     while not stop and world.t < end_t - 1e-9:
-        sample = bus.StateSample(seq, world.t, world.X, world.w, world.landed).encode()
+        sample = bus.StateSample(seq, world.t, world.measure(), world.w, world.landed).encode()
         pub.put(sample)
-        truth.update(world.t, world.X)
+        truth.update(world.t, world.X, world.w)
         while True:
             payload = rx.recv(args.peer_timeout)
             if stop:

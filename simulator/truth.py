@@ -2,7 +2,9 @@
 
 HEARTBEAT (same sysid as the vehicle, a non-autopilot component id, MAV_AUTOPILOT_INVALID),
 ATTITUDE and LOCAL_POSITION_NED in NED/FRD with ``time_boot_ms`` in sim time, so tests and
-observers judge the flight independently of what the autopilot says about itself.
+observers judge the flight independently of what the autopilot says about itself; and
+ACTUATOR_OUTPUT_STATUS with the rotor speeds acting [rad/s] (``time_usec`` in sim time), so
+the lab measures motor saturation from the simulator's side.
 """
 
 from __future__ import annotations
@@ -27,8 +29,8 @@ class TruthStream:
             mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_INVALID, 0, 0,
             mavlink.MAV_STATE_ACTIVE))
 
-    def update(self, t: float, X: tuple) -> None:
-        """Call once per control period with sim time ``t`` [s] and the paper state."""
+    def update(self, t: float, X: tuple, w: tuple | None = None) -> None:
+        """Call once per control period with sim time ``t`` [s], the paper state, rotor speeds."""
         if self._heartbeat.due(t):
             self.heartbeat()
         if not self._stream.due(t):
@@ -38,3 +40,6 @@ class TruthStream:
         mav = self.link.mav
         self.link.send(mav.attitude_encode(ms, att[0], att[1], att[2], rates[0], rates[1], rates[2]))
         self.link.send(mav.local_position_ned_encode(ms, pos[0], pos[1], pos[2], vel[0], vel[1], vel[2]))
+        if w is not None:
+            self.link.send(mav.actuator_output_status_encode(
+                int(round(t * 1e6)), 4, list(w) + [0.0] * 28))

@@ -1,15 +1,25 @@
-"""The simulated world for one vehicle: plant state, clock, motor limits, ground.
+"""The simulated world for one vehicle: plant state, clock, motors, ground, disturbances.
 
-Pure (no I/O): the lockstep shell in ``simulator.__main__`` feeds it rotor commands once per
-control period and publishes what it returns.
+Pure (no I/O): the lockstep shell in ``simulator.__main__`` (or the lab's in-process loop)
+feeds it rotor commands once per control period and publishes what it returns. Disturbances
+come from a :class:`~simulator.worldconfig.WorldConfig`; their random sources are seeded from
+``seed`` with independent streams (noise, turbulence), so switching one on does not change
+the other's realisation. Per control period the order is fixed: :meth:`World.measure` (the
+sample the autopilot gets), then :meth:`World.advance`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from sil.airframe import Airframe
+from simulator.motors import Motors
 from simulator.plant import HOVER_STATE, Friction, State, ground_contact, rk4_step
+from simulator.sensors import Sensors
+from simulator.wind import Wind
+from simulator.worldconfig import WorldConfig
 
 
 @dataclass
@@ -24,6 +34,8 @@ class World:
     w: tuple = (0.0, 0.0, 0.0, 0.0)  # rotor speeds acting now [rad/s]
     landed: bool = True  # ground contact
     step_count: int = 0  # physics steps since start
+    config: WorldConfig = field(default_factory=WorldConfig)  # disturbances (default: none)
+    seed: int = 0  # seed of the world's random sources
     substeps: int = field(init=False)  # physics steps per control period
 
     def __post_init__(self) -> None:
@@ -33,6 +45,13 @@ class World:
             raise ValueError(f"physics rate {self.physics_rate:g} Hz must be a whole multiple "
                              f"of the control rate {self.control_rate:g} Hz")
         self.dt = 1.0 / self.physics_rate
+        c = self.config
+        noise_ss, wind_ss = np.random.SeedSequence(self.seed).spawn(2)
+        self.sensors = Sensors(c.noise, np.random.default_rng(noise_ss))
+        self.wind = Wind(c.wind_mean, c.w20, c.turbulence_altitude, c.gust,
+                         1.0 / self.control_rate, np.random.default_rng(wind_ss))
+        self.motors = Motors(c.tau_m, self.dt)
+        self.air = (0.0, 0.0, 0.0)  # air velocity during the last period, NWU [m/s]
 
     @property
     def t(self) -> float:
@@ -44,13 +63,24 @@ class World:
         hi = self.airframe.w_max
         return tuple(0.0 if not (wi > 0.0) else (hi if wi > hi else wi) for wi in w_cmd)
 
-    def advance(self, w_cmd: tuple, wind: tuple = (0.0, 0.0, 0.0)) -> None:
-        """Integrate one control period with ``w_cmd`` held (zero-order hold)."""
-        self.w = self.clamp_rotors(w_cmd)
+    def measure(self) -> State:
+        """The state as the autopilot's sample carries it: truth plus sensor noise."""
+        return self.sensors.measure(self.X)
+
+    def advance(self, w_cmd: tuple, wind: tuple | None = None) -> None:
+        """Integrate one control period with ``w_cmd`` held (zero-order hold).
+
+        ``wind`` (NWU [m/s]) overrides the world's wind model for this period.
+        """
+        cmd = self.clamp_rotors(w_cmd)
+        if wind is None:
+            wind = self.wind.sample(self.t)
+        self.air = wind
         af, X, w, dt, fr = self.airframe, self.X, self.w, self.dt, self.friction
-        landed = self.landed
+        landed, motors = self.landed, self.motors
         for _ in range(self.substeps):
+            w = motors.step(w, cmd)
             X = rk4_step(X, w, dt, af, fr, wind)
             X, landed = ground_contact(X, w, af)
-        self.X, self.landed = X, landed
+        self.X, self.w, self.landed = X, w, landed
         self.step_count += self.substeps

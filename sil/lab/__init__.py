@@ -1,0 +1,1 @@
+"""The flight-quality lab: scenarios, metrics, figures, robustness (issue 3)."""
