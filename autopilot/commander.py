@@ -40,12 +40,27 @@ class Guidance:
 
 @dataclass(frozen=True)
 class Setpoint:
-    """An external (offboard) position target."""
+    """An external (offboard) position target, optionally with velocity/acceleration."""
 
     pos: tuple  # (x, y, z) NWU [m]
     yaw: float | None  # psi [rad] or None
     t: float  # sim time it arrived [s]
     wall: float  # wall-clock time it arrived [s] (stream liveness, see offboard_alive)
+    vel: tuple | None = None  # velocity feedforward NWU [m/s]
+    acc: tuple | None = None  # acceleration feedforward NWU [m/s^2]
+
+    def at(self, t: float) -> tuple[tuple, tuple | None, tuple | None]:
+        """(pos, vel, acc) at sim time ``t``: a trajectory setpoint is advanced along its own
+        velocity and acceleration until the next one arrives (a streamer's 20-50 Hz would
+        otherwise leave a v/rate lag in the position reference)."""
+        if self.vel is None and self.acc is None:
+            return self.pos, None, None
+        tau = min(max(t - self.t, 0.0), 0.5)
+        v = self.vel or (0.0, 0.0, 0.0)
+        a = self.acc or (0.0, 0.0, 0.0)
+        pos = tuple(p + vi * tau + 0.5 * ai * tau * tau for p, vi, ai in zip(self.pos, v, a))
+        vel = tuple(vi + ai * tau for vi, ai in zip(v, a))
+        return pos, vel, self.acc
 
 
 class Rejected(Exception):
@@ -153,8 +168,9 @@ class Commander:
             self._enter(Mode.LAND)
             self._event("Mode AUTO.LAND")
 
-    def offboard_setpoint(self, pos: tuple, yaw: float | None, wall: float) -> None:
-        self.setpoint = Setpoint(pos, yaw, self.t, wall)
+    def offboard_setpoint(self, pos: tuple, yaw: float | None, wall: float,
+                          vel: tuple | None = None, acc: tuple | None = None) -> None:
+        self.setpoint = Setpoint(pos, yaw, self.t, wall, vel, acc)
 
     def offboard_alive(self, wall: float | None) -> bool:
         """Setpoints arrive: one within COM_OF_LOSS_T of sim time, or of wall time.
@@ -228,7 +244,8 @@ class Commander:
             sp = self.setpoint
             if sp is None:  # cannot happen: entry requires a setpoint
                 return Guidance(self.pos, self.psi, Motors.FLY)
-            return Guidance(sp.pos, sp.yaw, Motors.FLY)
+            pos, vel, acc = sp.at(self.t)
+            return Guidance(pos, sp.yaw, Motors.FLY, vel, acc)
         return Guidance(self.pos, self.psi, Motors.FLY)
 
     def _land(self, dt: float) -> Guidance:

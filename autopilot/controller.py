@@ -101,8 +101,14 @@ class Controller:
         return self.psi_hold
 
     def update(self, X: tuple, w_meas: tuple, target: tuple, yaw: float | None,
-               dt: float, vel_ff: tuple | None = None, acc_ff: tuple | None = None) -> ControlOutput:
+               dt: float, vel_ff: tuple | None = None, acc_ff: tuple | None = None,
+               acc_bias: tuple | None = None) -> ControlOutput:
         """One control step toward ``target`` (x, y, z NWU [m]) with heading ``yaw`` [rad].
+
+        ``acc_bias`` [m/s^2] is the unmodelled acceleration the state filter estimated
+        (:mod:`autopilot.estimator`: mostly wind drag): the translational laws cancel it
+        like they cancel the modelled drag, which gives the cascade the disturbance
+        rejection the paper's laws lack (without it a 5 m/s wind leaves a ~0.35 m offset).
 
         Without feedforward, a step ``target`` passes through the reference model. With
         ``vel_ff`` [m/s] and/or ``acc_ff`` [m/s^2] (NWU; a trajectory streamer's setpoint),
@@ -120,11 +126,12 @@ class Controller:
             self.ref.reset(rp, rv)
 
         # altitude (eq. 31) and x/y (eqs. 32-33)
-        vz = bs.virtual_accel(z, dz, rp[2], rv[2], ra[2], g.Cz1, g.Cz2)
+        bx, by, bz = acc_bias if acc_bias is not None else (0.0, 0.0, 0.0)
+        vz = bs.virtual_accel(z, dz, rp[2], rv[2], ra[2], g.Cz1, g.Cz2) - bz
         u1 = bs.altitude_thrust(vz, dz, phi, theta, af, lim.max_tilt_factor)
         u1 = min(max(u1, lim.min_thrust_ratio * af.m * af.g), af.thrust_max)
-        vx = bs.virtual_accel(x, dx, rp[0], rv[0], ra[0], g.Cx1, g.Cx2)
-        vy = bs.virtual_accel(y, dy, rp[1], rv[1], ra[1], g.Cy1, g.Cy2)
+        vx = bs.virtual_accel(x, dx, rp[0], rv[0], ra[0], g.Cx1, g.Cx2) - bx
+        vy = bs.virtual_accel(y, dy, rp[1], rv[1], ra[1], g.Cy1, g.Cy2) - by
         ux, uy = bs.horizontal_commands(vx, vy, dx, dy, u1, af)
 
         # decoupling (eqs. 38-41) and command filters for the inner loop's derivatives

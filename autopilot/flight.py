@@ -15,9 +15,11 @@ in-process loop (tests, the lab, benchmarks) runs without Zenoh, so both fly the
 from __future__ import annotations
 
 import logging
+from typing import Callable
 
-from autopilot.commander import Motors
+from autopilot.commander import Commander, Motors
 from autopilot.controller import Controller
+from autopilot.estimator import StateFilter
 from autopilot.vehicle import Vehicle
 from sil import bus
 from sil.mavudp import mavlink
@@ -26,9 +28,15 @@ log = logging.getLogger("autopilot")
 
 
 class FlightStack:
-    def __init__(self, vehicle: Vehicle, controller: Controller, state_timeout: float = 0.5):
+    def __init__(self, vehicle: Vehicle, controller: Controller, state_timeout: float = 0.5,
+                 script: Callable[[Commander, float, float], None] | None = None):
         self.vehicle = vehicle
         self.controller = controller
+        self.estimator = StateFilter(controller.airframe)  # what the controllers see (noise)
+        # sim-time-driven input to the commander (the lab's scripted flights), called per
+        # sample with (commander, t, wall) after the state reached it, before it decides
+        self.script = script
+        self._last_answer: bus.ActuatorCommand | None = None
         self.state_timeout = state_timeout  # wall seconds without a sample = stream lost
         af = controller.airframe
         self._idle = (af.w_min,) * 4
@@ -41,9 +49,17 @@ class FlightStack:
         self.last_output = None  # ControlOutput of the last flying step
 
     def control(self, sample: bus.StateSample, wall: float) -> bus.ActuatorCommand:
-        """One control step: the answer to ``sample``."""
+        """One control step: the answer to ``sample``.
+
+        A re-sent sample (same seq and time, e.g. the simulator repeating itself while the
+        autopilot started) gets the same answer without stepping anything twice, so a run
+        does not depend on how many repeats the transport delivered.
+        """
         cmd, vehicle, controller = self.vehicle.cmd, self.vehicle, self.controller
         t = sample.t
+        last = self._last_answer
+        if last is not None and last.seq == sample.seq and last.t == t:
+            return last
         last_t = self.last_t
         if last_t is None or not (0.0 < t - last_t <= 0.1):
             if last_t is not None and t <= last_t:
@@ -54,22 +70,26 @@ class FlightStack:
             dt = t - last_t
             self.dt_nominal = dt
         self.last_t, self.last_wall = t, wall
-        cmd.on_state(t, sample.x, sample.landed)
+        X = self.estimator.update(sample.x, sample.w, dt, sample.landed)
+        cmd.on_state(t, X, sample.landed)
+        if self.script is not None:
+            self.script(cmd, t, wall)
         guidance = cmd.update(dt, wall)
         vehicle.guidance = guidance
-        vehicle.X = sample.x
+        vehicle.X = X
         if guidance.motors is Motors.FLY:
             if not self.flying:
-                controller.reset(sample.x)
+                controller.reset(X)
                 self.flying = True
-            out = controller.update(sample.x, sample.w, guidance.pos, guidance.yaw, dt,
-                                    guidance.vel, guidance.acc)
+            out = controller.update(X, sample.w, guidance.pos, guidance.yaw, dt,
+                                    guidance.vel, guidance.acc, tuple(self.estimator.b))
             self.last_output = out
             w = out.w
         else:
             self.flying = False
             w = self._idle if guidance.motors is Motors.IDLE else self._off
-        return bus.ActuatorCommand(sample.seq, t, w, cmd.armed)
+        self._last_answer = bus.ActuatorCommand(sample.seq, t, w, cmd.armed)
+        return self._last_answer
 
     def service(self, wall: float) -> None:
         """MAVLink input and telemetry after a control step (sim-time rates)."""

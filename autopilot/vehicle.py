@@ -246,27 +246,37 @@ class Vehicle:
         """SET_POSITION_TARGET_LOCAL_NED: position (+ yaw) targets in MAV_FRAME_LOCAL_NED.
 
         Refused without touching the active target (STATUSTEXT, rate-limited): another
-        frame, a mask that does not use the position or uses velocity/acceleration/yaw rate,
-        a NaN or infinite field that the mask uses.
+        frame, a mask that does not use the position or uses yaw rate or force, velocity or
+        acceleration only partly (all three components or none), a NaN or infinite field that
+        the mask uses. Velocity and acceleration, when used, are the controller's
+        feedforward (a trajectory streamer's masks: 0x800 with yaw, 0xC00 without).
         """
         mask = msg.type_mask
         if msg.coordinate_frame != mavlink.MAV_FRAME_LOCAL_NED:
             self.statustext(link, f"Setpoint refused: frame {msg.coordinate_frame} not supported "
                                   "(use MAV_FRAME_LOCAL_NED)", mavlink.MAV_SEVERITY_WARNING, wall)
             return
-        if mask & _POS_IGNORE or (mask & (_VEL_IGNORE | _ACC_IGNORE)) != (_VEL_IGNORE | _ACC_IGNORE) \
-                or not mask & _YAW_RATE_IGNORE:
+        use_vel = not mask & _VEL_IGNORE
+        use_acc = not mask & _ACC_IGNORE
+        if mask & _POS_IGNORE or mask & _FORCE or not mask & _YAW_RATE_IGNORE \
+                or (mask & _VEL_IGNORE) not in (0, _VEL_IGNORE) \
+                or (mask & _ACC_IGNORE) not in (0, _ACC_IGNORE):
             self.statustext(link, f"Setpoint refused: type_mask 0x{mask:03X} not supported "
-                                  "(position with optional yaw only)", mavlink.MAV_SEVERITY_WARNING, wall)
+                                  "(position with optional velocity, acceleration, yaw)",
+                            mavlink.MAV_SEVERITY_WARNING, wall)
             return
-        values = (msg.x, msg.y, msg.z) + (() if mask & _YAW_IGNORE else (msg.yaw,))
+        values = ((msg.x, msg.y, msg.z) + (() if mask & _YAW_IGNORE else (msg.yaw,))
+                  + ((msg.vx, msg.vy, msg.vz) if use_vel else ())
+                  + ((msg.afx, msg.afy, msg.afz) if use_acc else ()))
         if not all(_finite(v) and abs(v) < 1e6 for v in values):
             self.statustext(link, "Setpoint refused: non-finite or huge value",
                             mavlink.MAV_SEVERITY_WARNING, wall)
             return
         pos = frames.ned_to_nwu((msg.x, msg.y, msg.z))
         yaw = None if mask & _YAW_IGNORE else frames.yaw_ned_to_paper(msg.yaw)
-        self.cmd.offboard_setpoint(pos, yaw, wall)
+        vel = frames.ned_to_nwu((msg.vx, msg.vy, msg.vz)) if use_vel else None
+        acc = frames.ned_to_nwu((msg.afx, msg.afy, msg.afz)) if use_acc else None
+        self.cmd.offboard_setpoint(pos, yaw, wall, vel, acc)
 
     # --- output -------------------------------------------------------------------------
 
