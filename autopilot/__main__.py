@@ -17,7 +17,7 @@ import time
 
 from autopilot.commander import Commander
 from autopilot.controller import Controller
-from autopilot.flight import FlightStack
+from autopilot.flight import FlightStack, make_controller
 from autopilot.vehicle import COMPID, DEFAULT_HOME, Vehicle
 from sil import airframe as airframe_mod
 from sil import bus, cli
@@ -67,6 +67,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--state-timeout", type=cli.positive_float, default=0.5,
                    help="wall seconds without a state sample before the stream is declared "
                         "lost (default: 0.5)")
+    p.add_argument("--controller", choices=["backstepping", "pid"], default="backstepping",
+                   help="flight controller: backstepping (the paper's cascade) or pid (a "
+                        "PX4-style cascaded PID baseline, autopilot/pid.py) (default: backstepping)")
+    p.add_argument("--lab-scenario", default=None, metavar="NAME",
+                   help="fly a lab scenario on sim time without a ground station (arm at t=0, "
+                        "OFFBOARD): step-x, step-y, step-z, helix, line; for reproducible runs")
     cli.add_logging(p)
     return p
 
@@ -90,16 +96,26 @@ def main(argv: list[str] | None = None) -> int:
             lk.close()
         cli.fail("sil-autopilot", f"cannot open MAVLink link: {e}")
     vehicle = Vehicle(args.vehicle_id, links, Commander(), home=args.home)
-    controller = Controller(af)
+    controller = make_controller(args.controller, af)
+    script = None
+    if args.lab_scenario:
+        from sil.lab.script import ScriptedPilot
+        from sil.lab.trajectory import scenario
+        try:
+            script = ScriptedPilot(scenario(args.lab_scenario))
+        except ValueError as e:
+            for lk in links:
+                lk.close()
+            cli.fail("sil-autopilot", str(e))
     stop = cli.StopFlag()
     try:
-        return run(args, vehicle, controller, stop)
+        return run(args, vehicle, controller, stop, script)
     finally:
         for lk in links:
             lk.close()
 
 
-def run(args, vehicle: Vehicle, controller: Controller, stop) -> int:
+def run(args, vehicle: Vehicle, controller: Controller, stop, script=None) -> int:
     import zenoh
 
     vid = args.vehicle_id
@@ -116,7 +132,7 @@ def run(args, vehicle: Vehicle, controller: Controller, stop) -> int:
         log.info("autopilot up: sysid %d; GCS link %s:%d -> %s:%d, API link %s:%d -> %s:%d; zenoh %s",
                  vid, *gcs.local_address, *gcs.target, *api.local_address, *api.target, connect)
         try:
-            _loop(FlightStack(vehicle, controller, args.state_timeout), pub, rx, stop)
+            _loop(FlightStack(vehicle, controller, args.state_timeout, script), pub, rx, stop)
         finally:
             rx.close()
             pub.undeclare()

@@ -20,11 +20,24 @@ from typing import Callable
 from autopilot.commander import Commander, Motors
 from autopilot.controller import Controller
 from autopilot.estimator import StateFilter
+from autopilot.pid import PidController
 from autopilot.vehicle import Vehicle
 from sil import bus
 from sil.mavudp import mavlink
 
 log = logging.getLogger("autopilot")
+
+
+CONTROLLERS = ("backstepping", "pid")
+
+
+def make_controller(kind: str, airframe) -> Controller:
+    """The flight controller by name: the paper's backstepping cascade or the PID baseline."""
+    if kind == "backstepping":
+        return Controller(airframe)
+    if kind == "pid":
+        return PidController(airframe)
+    raise ValueError(f"unknown controller {kind!r} (one of {', '.join(CONTROLLERS)})")
 
 
 class FlightStack:

@@ -68,6 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seed of the world's random sources (sensor noise, turbulence); the same "
                         "seed gives the same run (default: 0)")
     add_world_flags(p)
+    p.add_argument("--record", default=None, metavar="FILE",
+                   help="write the true state every control period to FILE (CSV: t, the 12 "
+                        "paper states, 4 rotor speeds; floats exact) for the lab and its tests")
     p.add_argument("--peer-timeout", type=cli.positive_float, default=0.5,
                    help="wall seconds without an actuator answer before the autopilot is "
                         "reported missing and the sample re-sent (default: 0.5)")
@@ -133,12 +136,19 @@ def main(argv: list[str] | None = None) -> int:
         cli.fail("sil-sim", f"cannot open the truth link: {e}")
     stop = cli.StopFlag()
     try:
-        return run(args, world, truth_link, listen, stop)
+        record = open(args.record, "w", encoding="utf-8") if args.record else None
+    except OSError as e:
+        truth_link.close()
+        cli.fail("sil-sim", f"cannot write {args.record!r}: {e.strerror}")
+    try:
+        return run(args, world, truth_link, listen, stop, record)
     finally:
         truth_link.close()
+        if record is not None:
+            record.close()
 
 
-def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop) -> int:
+def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop, record=None) -> int:
     import zenoh
 
     truth = TruthStream(truth_link, args.truth_rate)
@@ -157,14 +167,14 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop) -> 
                  world.control_rate, args.speed or "max", listen or args.zenoh_connect,
                  args.truth_host, args.truth_port)
         try:
-            return _lockstep(args, world, truth, pub, rx, stop)
+            return _lockstep(args, world, truth, pub, rx, stop, record)
         finally:
             rx.close()
             pub.undeclare()
             token.undeclare()
 
 
-def _lockstep(args, world: World, truth: TruthStream, pub, rx, stop) -> int:
+def _lockstep(args, world: World, truth: TruthStream, pub, rx, stop, record=None) -> int:
     seq = 0
     speed = args.speed
     wall0, sim0 = time.monotonic(), world.t
@@ -176,6 +186,8 @@ def _lockstep(args, world: World, truth: TruthStream, pub, rx, stop) -> int:
         sample = bus.StateSample(seq, world.t, world.measure(), world.w, world.landed).encode()
         pub.put(sample)
         truth.update(world.t, world.X, world.w)
+        if record is not None:
+            record.write(",".join(map(repr, (world.t, *world.X, *world.w))) + "\n")
         while True:
             payload = rx.recv(args.peer_timeout)
             if stop:

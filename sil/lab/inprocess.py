@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from autopilot.commander import Commander
-from autopilot.flight import FlightStack
+from autopilot.flight import FlightStack, make_controller
 from autopilot.vehicle import Vehicle
 from sil import bus
 from sil.airframe import Airframe
@@ -38,16 +38,6 @@ class Flight:
     @property
     def pos(self) -> np.ndarray:
         return self.X[:, [0, 2, 4]]
-
-
-def make_controller(kind: str, airframe: Airframe):
-    from autopilot.controller import Controller
-    from autopilot.pid import PidController
-    if kind == "backstepping":
-        return Controller(airframe)
-    if kind == "pid":
-        return PidController(airframe)
-    raise ValueError(f"unknown controller {kind!r} (backstepping, pid)")
 
 
 def fly(scenario: Scenario, config: WorldConfig | None = None, seed: int = 0,
