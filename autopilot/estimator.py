@@ -34,6 +34,7 @@ class FilterGains:
     Lq: float = 10.0  # position correction [1/s]
     Lv: float = 28.0  # velocity correction [1/s] (2 zeta wn_v)
     Lb: float = 400.0  # acceleration-bias correction [1/s^2] (wn_v^2)
+    wn_dist: float = 3.0  # low-pass of the disturbance the controller cancels [rad/s]
 
 
 class StateFilter:
@@ -43,9 +44,11 @@ class StateFilter:
         self.q: list | None = None  # position estimate x, y, z NWU [m]
         self.v = [0.0, 0.0, 0.0]  # velocity estimate [m/s]
         self.b = [0.0, 0.0, 0.0]  # acceleration bias [m/s^2]
+        self.disturbance = (0.0, 0.0, 0.0)  # b low-passed at wn_dist: what the laws cancel
 
     def reset(self, X: tuple) -> None:
         self.q, self.v, self.b = [X[0], X[2], X[4]], [X[1], X[3], X[5]], [0.0, 0.0, 0.0]
+        self.disturbance = (0.0, 0.0, 0.0)
 
     def update(self, X: tuple, w: tuple, dt: float, landed: bool = False) -> tuple:
         """Filtered state (paper eq. 15 order) for measured ``X`` and rotor speeds ``w``."""
@@ -73,4 +76,6 @@ class StateFilter:
             self.b[i] += k.Lb * dt * ev
             self.q[i] = qp + k.Lq * dt * (X[2 * i] - qp)
             out[2 * i], out[2 * i + 1] = self.q[i], v[i]
+        k_d = 1.0 - math.exp(-k.wn_dist * dt)
+        self.disturbance = tuple(d + k_d * (bi - d) for d, bi in zip(self.disturbance, self.b))
         return tuple(out)

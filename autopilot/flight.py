@@ -95,7 +95,7 @@ class FlightStack:
                 controller.reset(X)
                 self.flying = True
             out = controller.update(X, sample.w, guidance.pos, guidance.yaw, dt,
-                                    guidance.vel, guidance.acc, tuple(self.estimator.b))
+                                    guidance.vel, guidance.acc, self.estimator.disturbance)
             self.last_output = out
             w = out.w
         else:

@@ -24,7 +24,8 @@ so Kv = C1 + C2 and Kp = (1 + C1 C2)/(C1 + C2):
 | roll, pitch | 15.5, 1.03 | 7.5, 32 |
 | yaw | 5.0, 1.0 | 2.5, 10 |
 
-Integral gains (velocity I 0.5 /s^2 horizontal, 2 /s^2 vertical as MPC_Z_VEL_I_ACC; rate I
+Integral gains (velocity I 1.5 /s^2 horizontal, above PX4's 0.4 so wind and drag are caught
+in seconds as the backstepping disturbance estimate does; 2 /s^2 vertical as MPC_Z_VEL_I_ACC; rate I
 5 /s^2) are small against these so the damping stays near 1. Pure: time only through ``dt``.
 """
 
@@ -47,7 +48,7 @@ def _clamp(v: float, lim: float) -> float:
 class PidGains:
     pos_p: tuple = (1.22, 1.22, 2.0)  # position P, x y z [1/s]
     vel_p: tuple = (4.5, 4.5, 8.0)  # velocity P [1/s]
-    vel_i: tuple = (0.5, 0.5, 2.0)  # velocity I [1/s^2]
+    vel_i: tuple = (1.5, 1.5, 2.0)  # velocity I [1/s^2]
     vel_d: tuple = (0.1, 0.1, 0.0)  # velocity D [-]
     vel_i_max: float = 3.0  # velocity integrator clamp [m/s^2]
     vel_d_cutoff: float = 5.0  # low-pass on the velocity derivative [Hz] (MPC_VELD_LP)
