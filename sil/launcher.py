@@ -56,6 +56,8 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--control-rate", type=cli.positive_float, default=250.0,
                     help="control steps per sim second [Hz] (default: 250)")
     cli.add_logging(up)
+    from sil.lab import cli as lab_cli  # light: heavy imports only when a lab command runs
+    lab_cli.register(sub)
     return p
 
 
@@ -133,6 +135,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.command == "up":
         return up(args)
+    if args.command == "lab":
+        from sil.lab import cli as lab_cli
+        return lab_cli.main(args)
     return 2
 
 
