@@ -43,15 +43,20 @@ class Flight:
 def fly(scenario: Scenario, config: WorldConfig | None = None, seed: int = 0,
         controller: str = "backstepping", plant: Airframe | None = None,
         nominal: Airframe | None = None, t_end: float | None = None,
-        control_rate: float = 250.0, physics_rate: float = 1000.0) -> Flight:
-    """Fly ``scenario`` in ``config``; the plant may differ from the controller's nominal model."""
+        control_rate: float = 250.0, physics_rate: float = 1000.0, limits=None) -> Flight:
+    """Fly ``scenario`` in ``config``; the plant may differ from the controller's nominal model.
+
+    ``limits`` (:class:`autopilot.controller.Limits`) replaces the controller's defaults.
+    """
     from sil import airframe as airframe_mod
     nominal = nominal or airframe_mod.load()
     plant = plant or nominal
     world = World(plant, physics_rate=physics_rate, control_rate=control_rate,
                   config=config or WorldConfig(), seed=seed)
-    stack = FlightStack(Vehicle(1, [], Commander()), make_controller(controller, nominal),
-                        script=ScriptedPilot(scenario))
+    ctl = make_controller(controller, nominal)
+    if limits is not None:
+        ctl.configure(limits=limits)
+    stack = FlightStack(Vehicle(1, [], Commander()), ctl, script=ScriptedPilot(scenario))
     end = scenario.t_end if t_end is None else t_end
     n = int(round(end * control_rate))
     t = np.empty(n + 1)

@@ -17,11 +17,21 @@ def _ok(flag: bool) -> str:
     return "met" if flag else "**not met**"
 
 
+def _list(rows: list[dict], with_max: bool) -> str:
+    out = []
+    for r in rows:
+        tail = f"/{r['max']:.3f}" if with_max else ""
+        out.append(f"{r['scenario']} {r['rms']:.3f}{tail} m")
+    return ", ".join(out)
+
+
 def _verdicts(res: dict, rob: dict) -> list[str]:
     steps, track = res["steps"], res["tracking"]
     lines = []
     for ctl in ("backstepping", "pid"):
-        s = [r for r in steps if r["controller"] == ctl]
+        s = [r for r in steps if r["controller"] == ctl and r["reference"] == "default"]
+        fz = [r for r in steps if r["controller"] == ctl and r["reference"] == "fast"
+              and r["axis"] == "z" and r["world"] == "calm"]
         t = [r for r in track if r["controller"] == ctl]
         if not s or not t:
             continue
@@ -40,11 +50,14 @@ def _verdicts(res: dict, rob: dict) -> list[str]:
             f"- x/y 2 % settling <= 5 s (paper), calm: {', '.join(f'{v:.2f} s' for v in xy)} "
             f"({_ok(all(v <= 5 for v in xy if not math.isnan(v)) and not any(math.isnan(v) for v in xy))})",
             f"- z settling within 1.5x the thrust-limited bound ({z['bound_s']:.2f} s -> "
-            f"{1.5 * z['bound_s']:.2f} s): {z['settling_s']:.2f} s ({_ok(z['settling_s'] <= 1.5 * z['bound_s'])})",
+            f"{1.5 * z['bound_s']:.2f} s), calm: default reference {z['settling_s']:.2f} s "
+            f"({_ok(z['settling_s'] <= 1.5 * z['bound_s'])})"
+            + (f"; fast reference {fz[0]['settling_s']:.2f} s "
+               f"({_ok(fz[0]['settling_s'] <= 1.5 * z['bound_s'])})" if fz else ""),
             f"- helix and line RMS < 0.05 m without disturbances: "
-            f"{', '.join(f'{r['scenario']} {r['rms']:.3f} m' for r in tc)} ({_ok(all(r['rms'] < 0.05 for r in tc))})",
+            f"{_list(tc, False)} ({_ok(all(r['rms'] < 0.05 for r in tc))})",
             f"- moderate profile RMS < 0.15 m and max < 0.35 m: "
-            f"{', '.join(f'{r['scenario']} {r['rms']:.3f}/{r['max']:.3f} m' for r in tm)} "
+            f"{_list(tm, True)} "
             f"({_ok(all(r['rms'] < 0.15 and r['max'] < 0.35 for r in tm))})",
         ]
         if ctl in rob.get("summary", {}):
@@ -92,7 +105,11 @@ def write(args) -> None:
         "Rise 10-90 %, 2 % settling and overshoot after the setpoint jumps; `—` = never settled "
         "inside the 2 % (2 cm) band within 10 s. The bound is the shortest rest-to-rest time the "
         "airframe allows (bang-bang, full thrust / idle thrust on z, 35 deg tilt on x/y, drag "
-        "included, attitude rotating instantly: `sil/lab/metrics.py`).",
+        "included, attitude rotating instantly: `sil/lab/metrics.py`). Reference `default` is "
+        "the reference model the autopilot flies (wn 1.2 / 2 rad/s, 3 m/s^2, 2 / 1.5 m/s: "
+        "comfort limits); `fast` opens it toward the airframe's limits "
+        "(`sil.lab.runner.fast_reference`: z wn 10 rad/s, 9 m/s^2, 4 m/s; x/y wn 3 rad/s, 6 m/s^2, "
+        "3 m/s), flown in-process because the reference limits are not yet a runtime parameter.",
         "",
         table(res["steps"], STEP_COLS),
         "",

@@ -20,6 +20,18 @@ CONTROLLERS = ("backstepping", "pid")
 PAPER_STEP = {"x": "5 s, no overshoot", "y": "5 s, no overshoot", "z": "0.4 s, no overshoot"}
 
 
+def fast_reference():
+    """The reference model opened up toward the airframe's limits (default: comfort limits).
+
+    z: wn 10 rad/s, 9 m/s^2 (the airframe gives 11.2 up), 4 m/s; x/y: wn 3 rad/s, 6 m/s^2
+    (35 deg tilt gives 6.9), 3 m/s. Shows how close the cascade itself gets to the min-time
+    bound; the default reference (wn 1.2 / 2 rad/s, 3 m/s^2) is what a user's step flies.
+    """
+    from autopilot.controller import Limits
+    return Limits(wn_xy=3.0, a_xy_max=6.0, v_xy_max=3.0, wn_z=10.0, a_z_max=9.0,
+                  v_up_max=4.0, v_down_max=4.0)
+
+
 class LabFailure(RuntimeError):
     """A flight that could not be flown; reported in one line."""
 
@@ -48,17 +60,19 @@ def flights(names: list[str], worlds: tuple, controllers: tuple, seed: int, in_p
         return dict(zip(work, ex.map(one, work)))
 
 
-def step_rows(fl: dict[tuple, Flight]) -> list[dict]:
+def step_rows(fl: dict[tuple, Flight], via: str, fast: dict[tuple, Flight] | None = None) -> list[dict]:
     af = airframe_mod.load()
     rows = []
-    for (n, w, c), f in fl.items():
-        if not n.startswith("step-"):
-            continue
-        axis = "xyz".index(n[-1])
-        r = metrics.step_response(f, axis)
-        rows.append({"world": w, "controller": c, "axis": n[-1], **r,
-                     "bound_s": metrics.min_step_time(af, axis), "paper": PAPER_STEP[n[-1]]})
-    return rows
+    for label, flights_, how in (("default", fl, via), ("fast", fast or {}, "in-process")):
+        for (n, w, c), f in flights_.items():
+            if not n.startswith("step-"):
+                continue
+            axis = "xyz".index(n[-1])
+            r = metrics.step_response(f, axis)
+            rows.append({"axis": n[-1], "world": w, "controller": c, "reference": label, **r,
+                         "bound_s": metrics.min_step_time(af, axis), "paper": PAPER_STEP[n[-1]],
+                         "via": how})
+    return sorted(rows, key=lambda r: (r["axis"], r["reference"], r["world"], r["controller"]))
 
 
 def tracking_rows(fl: dict[tuple, Flight]) -> list[dict]:
@@ -82,9 +96,10 @@ def table(rows: list[dict], cols: list[tuple[str, str]]) -> str:
     return "\n".join([head, sep, *body])
 
 
-STEP_COLS = [("axis", "axis"), ("world", "world"), ("controller", "controller"), ("rise_s", "rise 10-90 % [s]"),
+STEP_COLS = [("axis", "axis"), ("reference", "reference"), ("world", "world"), ("controller", "controller"),
+             ("rise_s", "rise 10-90 % [s]"),
              ("settling_s", "settling 2 % [s]"), ("overshoot_pct", "overshoot [%]"),
-             ("saturated_s", "saturated [s]"), ("bound_s", "min-time bound [s]"), ("paper", "paper claims")]
+             ("saturated_s", "saturated [s]"), ("bound_s", "min-time bound [s]"), ("paper", "paper claims"), ("via", "flown")]
 TRACK_COLS = [("scenario", "scenario"), ("world", "world"), ("controller", "controller"), ("rms", "RMS 3D [m]"),
               ("max", "max 3D [m]"), ("rms_x", "RMS x"), ("rms_y", "RMS y"), ("rms_z", "RMS z"),
               ("max_x", "max x"), ("max_y", "max y"), ("max_z", "max z"), ("saturated_s", "saturated [s]"),
@@ -127,8 +142,14 @@ def run_scenarios(args, names: list[str]) -> dict:
     t0 = time.monotonic()
     fl = flights(names, _sel(args.world, WORLDS), _sel(args.controller, CONTROLLERS), args.seed,
                  args.in_process, args.speed, args.jobs)
-    result = {"steps": step_rows(fl), "tracking": tracking_rows(fl),
-              "via": "in-process" if args.in_process else f"stack + MAVLink, speed {args.speed:g}",
+    via = "in-process" if args.in_process else f"stack + MAVLink, speed {args.speed:g}"
+    fast = {}
+    steps = [n for n in names if n.startswith("step-")]
+    if steps:  # the same steps with the reference model opened up (in-process: a Limits change)
+        lim = fast_reference()
+        fast = {(n, w, c): fly(scenario(n), worldconfig.load(w), args.seed, c, limits=lim)
+                for n in steps for w in _sel(args.world, WORLDS) for c in _sel(args.controller, CONTROLLERS)}
+    result = {"steps": step_rows(fl, via, fast), "tracking": tracking_rows(fl), "via": via,
               "seed": args.seed}
     if result["steps"]:
         print(table(result["steps"], STEP_COLS))
