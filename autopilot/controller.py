@@ -100,6 +100,18 @@ class Controller:
             self.psi_hold = math.atan2(target[1] - X[2], target[0] - X[0])  # eq. 42
         return self.psi_hold
 
+    def references(self, target: tuple, dt: float, vel_ff: tuple | None,
+                   acc_ff: tuple | None) -> tuple[tuple, tuple, tuple]:
+        """(q1*, q1*', q1*'') per axis: a step through the reference model, or a streamer's
+        setpoint with its feedforward directly (the reference model then follows it)."""
+        if vel_ff is None and acc_ff is None:
+            return self.ref.update(target, dt)
+        rp = tuple(target)
+        rv = tuple(vel_ff) if vel_ff is not None else (0.0, 0.0, 0.0)
+        ra = tuple(acc_ff) if acc_ff is not None else (0.0, 0.0, 0.0)
+        self.ref.reset(rp, rv)
+        return rp, rv, ra
+
     def update(self, X: tuple, w_meas: tuple, target: tuple, yaw: float | None,
                dt: float, vel_ff: tuple | None = None, acc_ff: tuple | None = None,
                acc_bias: tuple | None = None) -> ControlOutput:
@@ -117,13 +129,7 @@ class Controller:
         """
         af, g, lim = self.airframe, self.gains, self.limits
         x, dx, y, dy, z, dz, phi, dphi, theta, dtheta, psi, dpsi = X
-        if vel_ff is None and acc_ff is None:
-            rp, rv, ra = self.ref.update(target, dt)
-        else:
-            rp = tuple(target)
-            rv = tuple(vel_ff) if vel_ff is not None else (0.0, 0.0, 0.0)
-            ra = tuple(acc_ff) if acc_ff is not None else (0.0, 0.0, 0.0)
-            self.ref.reset(rp, rv)
+        rp, rv, ra = self.references(target, dt, vel_ff, acc_ff)
 
         # altitude (eq. 31) and x/y (eqs. 32-33)
         bx, by, bz = acc_bias if acc_bias is not None else (0.0, 0.0, 0.0)

@@ -112,13 +112,7 @@ class PidController(Controller):
         """As :meth:`Controller.update`; ``acc_bias`` is ignored: the velocity integrator is
         this cascade's disturbance rejection (PX4 has no disturbance observer)."""
         af, lim, p = self.airframe, self.limits, self.pid
-        if vel_ff is None and acc_ff is None:
-            rp, rv, ra = self.ref.update(target, dt)
-        else:
-            rp = tuple(target)
-            rv = tuple(vel_ff) if vel_ff is not None else (0.0, 0.0, 0.0)
-            ra = tuple(acc_ff) if acc_ff is not None else (0.0, 0.0, 0.0)
-            self.ref.reset(rp, rv)
+        rp, rv, ra = self.references(target, dt, vel_ff, acc_ff)
         pos, vel = (X[0], X[2], X[4]), (X[1], X[3], X[5])
         frozen = self._saturated
 

@@ -101,25 +101,37 @@ def from_mapping(data: dict, name: str = "custom") -> Airframe:
     return Airframe(**values).validate()
 
 
-def load(path: str | Path | None = None) -> Airframe:
-    """Load an airframe TOML file; ``None`` (or a shipped name like "os4") loads a default."""
+def read_toml(path: str | Path | None, package: str, default: str, what: str,
+              error: type[ValueError]) -> tuple[dict, str]:
+    """A TOML file, or a shipped one by name from ``package``; returns (data, label).
+
+    Shared by airframes and worlds: ``None`` or a bare name (no "/", no ".toml") is shipped.
+    Every failure raises ``error`` with a one-line message.
+    """
     if path is None or (isinstance(path, str) and "/" not in path and not path.endswith(".toml")):
-        name = path or DEFAULT_AIRFRAME
-        res = resources.files("sil.airframes") / f"{name}.toml"
+        name = path or default
+        res = resources.files(package) / f"{name}.toml"
         if not res.is_file():
-            raise AirframeError(f"no shipped airframe named {name!r}")
+            shipped = sorted(r.name[:-5] for r in resources.files(package).iterdir()
+                             if r.name.endswith(".toml"))
+            raise error(f"no shipped {what} named {name!r} ({', '.join(shipped)})")
         text, label = res.read_text(encoding="utf-8"), name
     else:
         p = Path(path)
         try:
             text = p.read_text(encoding="utf-8")
         except OSError as e:
-            raise AirframeError(f"cannot read airframe file {str(p)!r}: {e.strerror}") from None
+            raise error(f"cannot read {what} file {str(p)!r}: {e.strerror}") from None
         label = p.stem
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text), label
     except tomllib.TOMLDecodeError as e:
-        raise AirframeError(f"airframe file {label!r} is not valid TOML: {e}") from None
+        raise error(f"{what} file {label!r} is not valid TOML: {e}") from None
+
+
+def load(path: str | Path | None = None) -> Airframe:
+    """Load an airframe TOML file; ``None`` (or a shipped name like "os4") loads a default."""
+    data, label = read_toml(path, "sil.airframes", DEFAULT_AIRFRAME, "airframe", AirframeError)
     section = data.get("airframe", data)
     if not isinstance(section, dict):
         raise AirframeError(f"airframe file {label!r}: [airframe] must be a table")

@@ -55,6 +55,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="RK4 steps per sim second [Hz] (default: 1000)")
     up.add_argument("--control-rate", type=cli.positive_float, default=250.0,
                     help="control steps per sim second [Hz] (default: 250)")
+    up.add_argument("--world", default=None, metavar="FILE",
+                    help="simulator world TOML or shipped name: calm (default) or moderate "
+                         "(noise + 5 m/s wind + light turbulence)")
+    up.add_argument("--controller", choices=["backstepping", "pid"], default="backstepping",
+                    help="flight controller (default: backstepping)")
     cli.add_logging(up)
     from sil.lab import cli as lab_cli  # light: heavy imports only when a lab command runs
     lab_cli.register(sub)
@@ -70,7 +75,10 @@ def child_commands(args) -> dict[str, list[str]]:
     sim = [py, "-m", "simulator", *common, "--speed", repr(args.speed),
            "--truth-port", str(args.truth_port), "--seed", str(args.seed),
            "--physics-rate", repr(args.physics_rate), "--control-rate", repr(args.control_rate)]
-    ap = [py, "-m", "autopilot", *common, "--gcs-port", str(args.gcs_port),
+    if getattr(args, "world", None):
+        sim += ["--world", args.world]
+    ap = [py, "-m", "autopilot", *common, "--controller", getattr(args, "controller", "backstepping"),
+          "--gcs-port", str(args.gcs_port),
           "--api-port", str(args.api_port), "--gcs-bind-port", str(args.gcs_bind_port),
           "--api-bind-port", str(args.api_bind_port)]
     return {"simulator": sim, "autopilot": ap}
@@ -107,6 +115,12 @@ def up(args) -> int:
         airframe_mod.load(args.airframe)  # fail fast, once, before starting anything
     except airframe_mod.AirframeError as e:
         cli.fail("sil up", str(e))
+    if args.world:
+        from simulator import worldconfig
+        try:
+            worldconfig.load(args.world)
+        except worldconfig.WorldError as e:
+            cli.fail("sil up", str(e))
     stop = cli.StopFlag()
     procs: dict[str, subprocess.Popen] = {}
     try:

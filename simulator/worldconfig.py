@@ -7,11 +7,10 @@ lab's disturbance profile, each default with its source). CLI flags override sin
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field, replace
-from importlib import resources
 from pathlib import Path
 
+from sil.airframe import read_toml
 from simulator.sensors import NoiseSigma
 from simulator.wind import W20, Gust
 
@@ -116,21 +115,5 @@ def from_mapping(data: dict, label: str = "custom") -> WorldConfig:
 
 def load(path: str | Path | None = None) -> WorldConfig:
     """A world TOML file, or a shipped name (``calm``, ``moderate``); None = calm."""
-    if path is None or (isinstance(path, str) and "/" not in path and not path.endswith(".toml")):
-        name = path or DEFAULT_WORLD
-        res = resources.files("simulator.worlds") / f"{name}.toml"
-        if not res.is_file():
-            raise WorldError(f"no shipped world named {name!r} (calm, moderate)")
-        text, label = res.read_text(encoding="utf-8"), name
-    else:
-        p = Path(path)
-        try:
-            text = p.read_text(encoding="utf-8")
-        except OSError as e:
-            raise WorldError(f"cannot read world file {str(p)!r}: {e.strerror}") from None
-        label = p.stem
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise WorldError(f"world file {label!r} is not valid TOML: {e}") from None
+    data, label = read_toml(path, "simulator.worlds", DEFAULT_WORLD, "world", WorldError)
     return from_mapping(data, label)

@@ -174,3 +174,12 @@ def test_lab_figures_are_pngs(tmp_path):
     s = figures.step_figure({"backstepping": {0: f}}, "steps", tmp_path / "steps.png")
     for path in (p, s):
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_sil_up_passes_world_and_controller_to_the_processes():
+    from sil.launcher import build_parser, child_commands
+    args = build_parser().parse_args(["up", "--world", "moderate", "--controller", "pid"])
+    cmds = child_commands(args)
+    assert cmds["simulator"][-2:] == ["--world", "moderate"]
+    i = cmds["autopilot"].index("--controller")
+    assert cmds["autopilot"][i + 1] == "pid"

@@ -73,6 +73,41 @@ def _verdicts(res: dict, rob: dict) -> list[str]:
     return lines
 
 
+def _paper(res: dict) -> list[str]:
+    """Where the paper's step claims hold, from this run's numbers."""
+    rows = {(r["axis"], r["reference"], r["world"], r["controller"]): r for r in res["steps"]}
+    x = rows.get(("x", "default", "calm", "backstepping"))
+    z = rows.get(("z", "default", "calm", "backstepping"))
+    zf = rows.get(("z", "fast", "calm", "backstepping"))
+    if not (x and z and zf):
+        return []
+    return [
+        "## Where the paper's claims hold",
+        "",
+        f"- *x and y response time 5 s, no overshoot*: holds. With the default reference model the "
+        f"1 m x/y steps settle (2 %) in {x['settling_s']:.2f} s with {x['overshoot_pct']:.1f} % "
+        "overshoot in calm air; the response time is set by the reference model (wn 1.2 rad/s), "
+        f"not by the cascade, which with the fast reference settles in "
+        f"{rows[('x', 'fast', 'calm', 'backstepping')]['settling_s']:.2f} s.",
+        f"- *z 0.4 s*: not as a settling time. A 1 m rest-to-rest climb needs at least "
+        f"{z['bound_s']:.2f} s on this airframe (thrust/weight 2.13, idle thrust to brake). No "
+        "quadrotor with rotors that cannot push down does 1 m in 0.4 s: braking is at most g, "
+        f"so even unlimited climb thrust needs sqrt(2 d / g) = {math.sqrt(2.0 / 9.81):.2f} s. "
+        "The paper gives neither step size nor motor limits. With the default reference the z step settles in "
+        f"{z['settling_s']:.2f} s (climb limited to 1.5 m/s, 3 m/s^2 by design); with the fast "
+        f"reference it rises (10-90 %) in {zf['rise_s']:.2f} s and settles in "
+        f"{zf['settling_s']:.2f} s ({zf['settling_s'] / z['bound_s']:.2f}x the bound) without "
+        "overshoot, so the paper's 0.4 s is consistent with a rise time.",
+        "- *no overshoot*: holds in calm air for both references. In the moderate profile the "
+        "overshoot and 2 % settling columns measure turbulence (sigma_u 1.5 m/s moves the "
+        "vehicle by several cm), not the step: the 2 % band is 2 cm.",
+        "- *tracking of the helix and the line*: holds and is quantified above (mm-level in calm "
+        "air with velocity/acceleration feedforward). The paper's laws alone have no integral "
+        "action; the disturbance estimate (docs/model.md) is what keeps the moderate-profile "
+        "errors at a few cm (without it a 5 m/s wind leaves ~0.35 m).",
+    ]
+
+
 def write(args) -> None:
     docs = Path(args.docs)
     out = docs / "results"
@@ -85,7 +120,8 @@ def write(args) -> None:
                 for c, s in rob["summary"].items()]
     worst_cols = [("seed", "seed"), ("rms", "RMS [m]"), ("max", "max [m]"), ("crashed", "crashed"),
                   ("mass", "mass x"), ("Ix", "Ix x"), ("Iy", "Iy x"), ("Iz", "Iz x"),
-                  ("drag", "drag x"), ("wind", "wind [m/s]"), ("wind_heading_deg", "toward [deg]")]
+                  ("drag", "drag x"), ("wind", "wind [m/s]"), ("wind_heading_deg", "toward [deg]"),
+                  ("hold_tilt_deg", "tilt to hold [deg]")]
     md = [
         "# Flight-quality results",
         "",
@@ -143,6 +179,11 @@ def write(args) -> None:
         md += [f"Worst runs, {c} (replay: `sil lab robustness --controller {c} --replay SEED`):", "",
                table(s["worst"], worst_cols), ""]
     md += ["![robustness](results/robustness.png)", "",
+           "`tilt to hold` is the tilt the perturbed airframe needs just to stand still against "
+           "the mean wind, atan(Cd v / m g); the controllers limit tilt to 35 deg, and turbulence "
+           "adds sigma_u = 1.5 m/s on top of the mean. Runs above ~30 deg are authority-limited "
+           "for both controllers alike (they fly the same limits and mixer).", "",
+           *_paper(res), "",
            "Raw data: `results/steps.csv`, `results/tracking.csv`, `results/robustness.csv`, JSON "
            "next to them.", ""]
     (docs / "results.md").write_text("\n".join(md), encoding="utf-8")

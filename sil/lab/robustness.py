@@ -57,12 +57,19 @@ def replay(seed: int, controller: str = "backstepping") -> tuple[dict, Flight]:
     return p, fly(scenario(SCENARIO), cfg, seed, controller, plant=plant, nominal=nominal)
 
 
+def hold_tilt_deg(p: dict) -> float:
+    """Tilt the perturbed plant needs just to hold still against the mean wind [deg]."""
+    _, plant, _ = perturbed(p)
+    return math.degrees(math.atan(plant.Cdx * p["wind"] / (plant.m * plant.g)))
+
+
 def _one(job: tuple[int, str]) -> dict:
     seed, controller = job
     p, f = replay(seed, controller)
     m = metrics.tracking(f)
     ok = (not m["crashed"]) and m["rms"] < RMS_BOUND
-    return {**p, "controller": controller, **m, "success": bool(ok)}
+    return {**p, "hold_tilt_deg": hold_tilt_deg(p), "controller": controller, **m,
+            "success": bool(ok)}
 
 
 def run(n: int, controller: str = "backstepping", jobs: int = 2, first_seed: int = 1) -> list[dict]:
@@ -83,4 +90,5 @@ def summary(results: list[dict]) -> dict:
             "rms_p95": float(np.percentile(rms, 95)), "rms_p99": float(np.percentile(rms, 99)),
             "max_p50": float(np.percentile(mx, 50)), "max_p95": float(np.percentile(mx, 95)),
             "worst": [{k: r[k] for k in ("seed", "rms", "max", "crashed", "mass", "Ix", "Iy", "Iz",
-                                         "drag", "wind", "wind_heading_deg")} for r in worst]}
+                                         "drag", "wind", "wind_heading_deg", "hold_tilt_deg")}
+                      for r in worst]}
