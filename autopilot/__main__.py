@@ -24,7 +24,7 @@ from pathlib import Path
 from autopilot import params as params_mod
 from autopilot.commander import Commander
 from autopilot.controller import Controller
-from autopilot.flight import FlightStack
+from autopilot.flight import FlightStack, make_controller
 from autopilot.mission import MissionService
 from autopilot.tlog import Tlog, default_name
 from autopilot.vehicle import COMPID, DEFAULT_HOME, Vehicle
@@ -104,6 +104,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--state-timeout", type=cli.positive_float, default=0.5,
                    help="wall seconds without a state sample before the stream is declared "
                         "lost (default: 0.5)")
+    p.add_argument("--controller", choices=["backstepping", "pid"], default="backstepping",
+                   help="flight controller: backstepping (the paper's cascade) or pid (a "
+                        "PX4-style cascaded PID baseline, autopilot/pid.py) (default: backstepping)")
+    p.add_argument("--lab-scenario", default=None, metavar="NAME",
+                   help="fly a lab scenario on sim time without a ground station (arm at t=0, "
+                        "OFFBOARD): step-x, step-y, step-z, helix, line; for reproducible runs")
     cli.add_logging(p)
     return p
 
@@ -136,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
             lk.close()
         cli.fail("sil-autopilot", f"cannot open MAVLink link: {e}")
     data_dir = Path(args.data_dir) if args.data_dir else default_data_dir(args.vehicle_id)
-    commander, controller = Commander(), Controller(af)
+    commander, controller = Commander(), make_controller(args.controller, af)
     defaults = {"MAV_SYS_ID": args.vehicle_id, **params_mod.model_defaults(af)}
     store = params_mod.ParamStore(args.param_file or data_dir / "params.json", defaults)
     for warning in store.load_warnings:
@@ -165,9 +171,19 @@ def main(argv: list[str] | None = None) -> int:
         log.info("telemetry log: %s", path)
     log.info("%d parameters (%s), %d mission items (%s)", len(store), store.path,
              len(missions.items), missions.path)
+    script = None
+    if args.lab_scenario:
+        from sil.lab.script import ScriptedPilot
+        from sil.lab.trajectory import scenario
+        try:
+            script = ScriptedPilot(scenario(args.lab_scenario))
+        except ValueError as e:
+            for lk in links:
+                lk.close()
+            cli.fail("sil-autopilot", str(e))
     stop = cli.StopFlag()
     try:
-        return run(args, vehicle, controller, stop)
+        return run(args, vehicle, controller, stop, script)
     finally:
         for lk in links:
             lk.close()
@@ -180,7 +196,7 @@ def default_data_dir(vehicle_id: int) -> Path:
     return Path(base) / "sil-quad" / f"vehicle-{vehicle_id}"
 
 
-def run(args, vehicle: Vehicle, controller: Controller, stop) -> int:
+def run(args, vehicle: Vehicle, controller: Controller, stop, script=None) -> int:
     import zenoh
 
     vid = args.vehicle_id
@@ -199,7 +215,7 @@ def run(args, vehicle: Vehicle, controller: Controller, stop) -> int:
         log.info("autopilot up: sysid %d; GCS link %s:%d -> %s:%d, API link %s:%d -> %s:%d; zenoh %s",
                  vid, *gcs.local_address, *gcs.target, *api.local_address, *api.target, connect)
         try:
-            _loop(FlightStack(vehicle, controller, args.state_timeout), pub, rx, stop)
+            _loop(FlightStack(vehicle, controller, args.state_timeout, script), pub, rx, stop)
         finally:
             rx.close()
             pub.undeclare()

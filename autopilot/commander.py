@@ -190,7 +190,9 @@ class Commander:
 
     def offboard_setpoint(self, pos: tuple, yaw: float | None, wall: float, vel: tuple = NONE3,
                           acc: tuple = NONE3, yaw_rate: float | None = None) -> None:
-        self.setpoint = Setpoint(tuple(pos), yaw, self.t, wall, tuple(vel), tuple(acc), yaw_rate)
+        vel = NONE3 if vel is None else tuple(vel)  # None: the whole vector is not given
+        acc = NONE3 if acc is None else tuple(acc)
+        self.setpoint = Setpoint(tuple(pos), yaw, self.t, wall, vel, acc, yaw_rate)
 
     def reposition(self, pos: tuple, yaw: float | None, speed: float | None = None) -> None:
         """DO_REPOSITION: hold at ``pos`` (NWU; None items keep the current value)."""
@@ -362,10 +364,16 @@ class Commander:
                 self._ob_yaw = sp.yaw
             return Guidance(sp.pos, sp.yaw, Motors.FLY)  # step target through the reference model
         pos, vel, acc = self._ob_pos, self._ob_vel, [0.0, 0.0, 0.0]
+        # a trajectory setpoint (position with feedforward) is advanced along its own velocity
+        # and acceleration until the next one arrives: a 20-50 Hz streamer would otherwise
+        # leave a lag of v / rate in the position reference
+        tau = min(max(self.t - sp.t, 0.0), 0.5)
         for i in range(3):
             if sp.pos[i] is not None:
                 if sp.vel[i] is not None or sp.acc[i] is not None:
-                    pos[i], vel[i] = sp.pos[i], sp.vel[i] or 0.0
+                    v0, a0 = sp.vel[i] or 0.0, sp.acc[i] or 0.0
+                    pos[i] = sp.pos[i] + v0 * tau + 0.5 * a0 * tau * tau
+                    vel[i] = v0 + a0 * tau
                 else:  # a position axis among feedforward axes: approach at a bounded speed
                     vmax = s.xy_vel_max if i < 2 else s.offboard_z_speed
                     step = max(-vmax * dt, min(vmax * dt, sp.pos[i] - pos[i]))

@@ -16,9 +16,12 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+from typing import Callable
 
-from autopilot.commander import Motors
+from autopilot.commander import Commander, Motors
 from autopilot.controller import Controller
+from autopilot.estimator import StateFilter
+from autopilot.pid import PidController
 from autopilot.vehicle import Vehicle
 from sil import bus
 from sil.mavudp import mavlink
@@ -26,10 +29,28 @@ from sil.mavudp import mavlink
 log = logging.getLogger("autopilot")
 
 
+CONTROLLERS = ("backstepping", "pid")
+
+
+def make_controller(kind: str, airframe) -> Controller:
+    """The flight controller by name: the paper's backstepping cascade or the PID baseline."""
+    if kind == "backstepping":
+        return Controller(airframe)
+    if kind == "pid":
+        return PidController(airframe)
+    raise ValueError(f"unknown controller {kind!r} (one of {', '.join(CONTROLLERS)})")
+
+
 class FlightStack:
-    def __init__(self, vehicle: Vehicle, controller: Controller, state_timeout: float = 0.5):
+    def __init__(self, vehicle: Vehicle, controller: Controller, state_timeout: float = 0.5,
+                 script: Callable[[Commander, float, float], None] | None = None):
         self.vehicle = vehicle
         self.controller = controller
+        self.estimator = StateFilter(controller.airframe)  # what the controllers see (noise)
+        # sim-time-driven input to the commander (the lab's scripted flights), called per
+        # sample with (commander, t, wall) after the state reached it, before it decides
+        self.script = script
+        self._last_answer: bus.ActuatorCommand | None = None
         self.state_timeout = state_timeout  # wall seconds without a sample = stream lost
         self._off = (0.0,) * 4
         self.last_t: float | None = None  # sim time of the previous sample [s]
@@ -42,9 +63,17 @@ class FlightStack:
         self._rejected_wall = 0.0  # wall time of that report
 
     def control(self, sample: bus.StateSample, wall: float) -> bus.ActuatorCommand:
-        """One control step: the answer to ``sample``."""
+        """One control step: the answer to ``sample``.
+
+        A re-sent sample (same seq and time, e.g. the simulator repeating itself while the
+        autopilot started) gets the same answer without stepping anything twice, so a run
+        does not depend on how many repeats the transport delivered.
+        """
         cmd, vehicle, controller = self.vehicle.cmd, self.vehicle, self.controller
         t = sample.t
+        last = self._last_answer
+        if last is not None and last.seq == sample.seq and last.t == t:
+            return last
         last_t = self.last_t
         if last_t is None or not (0.0 < t - last_t <= 0.1):
             if last_t is not None and t <= last_t:
@@ -56,24 +85,28 @@ class FlightStack:
             dt = t - last_t
             self.dt_nominal = dt
         self.last_t, self.last_wall = t, wall
-        cmd.on_state(t, sample.x, sample.landed)
+        X = self.estimator.update(sample.x, sample.w, dt, sample.landed)
+        cmd.on_state(t, X, sample.landed)
+        if self.script is not None:
+            self.script(cmd, t, wall)
         guidance = cmd.update(dt, wall)
         vehicle.guidance = guidance
-        vehicle.X, vehicle.w = sample.x, sample.w
+        vehicle.X, vehicle.w = X, sample.w  # telemetry reports the estimate, as PX4
         vehicle.on_battery(sample.battery)
         if guidance.motors is Motors.FLY:
             self._speed_limit(guidance.speed if guidance.speed is not None else cmd.settings.xy_vel_max)
             if not self.flying:
-                controller.reset(sample.x)
+                controller.reset(X)
                 self.flying = True
-            out = controller.update(sample.x, sample.w, guidance.pos, guidance.yaw, dt,
-                                    guidance.vel, guidance.acc)
+            out = controller.update(X, sample.w, guidance.pos, guidance.yaw, dt,
+                                    guidance.vel, guidance.acc, self.estimator.disturbance)
             self.last_output = out
             w = out.w
         else:
             self.flying = False
             w = (controller.airframe.w_min,) * 4 if guidance.motors is Motors.IDLE else self._off
-        return bus.ActuatorCommand(sample.seq, t, w, cmd.armed)
+        self._last_answer = bus.ActuatorCommand(sample.seq, t, w, cmd.armed)
+        return self._last_answer
 
     def _speed_limit(self, v_xy: float) -> None:
         """The reference model's horizontal speed (mission cruise speed, DO_CHANGE_SPEED)."""

@@ -57,6 +57,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="RK4 steps per sim second [Hz] (default: 1000)")
     up.add_argument("--control-rate", type=cli.positive_float, default=250.0,
                     help="control steps per sim second [Hz] (default: 250)")
+    up.add_argument("--world", default=None, metavar="FILE",
+                    help="simulator world TOML or shipped name: calm (default) or moderate "
+                         "(noise + 5 m/s wind + light turbulence)")
+    up.add_argument("--controller", choices=["backstepping", "pid"], default="backstepping",
+                    help="flight controller (default: backstepping)")
     up.add_argument("--vehicles", type=_vehicle_count, default=1,
                     help="number of simulator/autopilot pairs, sysid 1..N; API and truth ports "
                          "and Zenoh ports count up from their bases (default: 1)")
@@ -70,6 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--spin-us", type=cli.non_negative_float, default=cli.DEFAULT_SPIN_US,
                     help="lockstep receive: poll this long before blocking (default: %(default)s)")
     cli.add_logging(up)
+    from sil.lab import cli as lab_cli  # light: heavy imports only when a lab command runs
+    lab_cli.register(sub)
     bench.register(sub)
     compose.register(sub)
     keygen = sub.add_parser("keygen", help="create a MAVLink 2 signing key file (0600)",
@@ -182,8 +189,11 @@ def child_commands(args) -> dict[str, list[str]]:
             py, "-m", "simulator", *common, *sim_zenoh, "--speed", repr(args.speed),
             "--truth-port", str(v.truth), "--seed", str(args.seed + v.sysid - 1),
             "--physics-rate", repr(args.physics_rate), "--control-rate", repr(args.control_rate)]
+        if getattr(args, "world", None):
+            cmds["simulator" + suffix] += ["--world", args.world]
         cmds["autopilot" + suffix] = [
-            py, "-m", "autopilot", *common, *ap_zenoh, "--gcs-port", str(v.gcs), "--api-port", str(v.api),
+            py, "-m", "autopilot", *common, *ap_zenoh, "--controller", getattr(args, "controller", "backstepping"),
+            "--gcs-port", str(v.gcs), "--api-port", str(v.api),
             "--gcs-bind-port", str(v.gcs_bind), "--api-bind-port", str(v.api_bind)]
     return cmds
 
@@ -235,6 +245,12 @@ def up(args) -> int:
         vehicle_ports(args)
     except (airframe_mod.AirframeError, cli.CliError) as e:
         cli.fail("sil up", str(e))
+    if args.world:
+        from simulator import worldconfig
+        try:
+            worldconfig.load(args.world)
+        except worldconfig.WorldError as e:
+            cli.fail("sil up", str(e))
     stop = cli.StopFlag()
     procs: dict[str, subprocess.Popen] = {}
     try:
@@ -272,6 +288,9 @@ def main(argv: list[str] | None = None) -> int:
         return compose.main(args)
     if args.command == "bench":
         return bench.main(args)
+    if args.command == "lab":
+        from sil.lab import cli as lab_cli
+        return lab_cli.main(args)
     return 2
 
 

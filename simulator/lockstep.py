@@ -41,9 +41,10 @@ class State(Enum):
 class Lockstep:
     def __init__(self, world: World, truth: TruthStream, pub, rx: bus.LockstepReceiver, *,
                  vehicle_id: int, speed: float, peer_timeout: float, esc_timeout: float = 0.25,
-                 keep_waits: bool = False, battery=None):
+                 keep_waits: bool = False, battery=None, record=None):
         self.world, self.truth, self.pub, self.rx = world, truth, pub, rx
         self.battery = battery  # simulator.battery.Battery or None (no battery model)
+        self.record = record  # text file: one CSV line (t, truth state, rotor speeds) per sample
         self.vehicle_id = vehicle_id
         self.speed = speed  # sim seconds per wall second; 0 = as fast as possible
         self.peer_timeout = peer_timeout  # wall seconds without an answer = autopilot lost
@@ -76,10 +77,14 @@ class Lockstep:
         world = self.world
         while not stop and world.t < end_t - 1e-9:
             battery = self.battery.sample() if self.battery else bus.NO_BATTERY
-            sample = bus.StateSample(self.seq, world.t, world.X, world.w, world.landed, battery).encode()
+            # the autopilot gets the measured (noisy) state; truth and record stay exact
+            sample = bus.StateSample(self.seq, world.t, world.measure(), world.w, world.landed,
+                                     battery).encode()
             self.pub.put(sample)
             t_put = time.perf_counter()
-            self.truth.update(world.t, world.X)
+            self.truth.update(world.t, world.X, world.w)
+            if self.record is not None:
+                self.record.write(",".join(map(repr, (world.t, *world.X, *world.w))) + "\n")
             if self.state is State.FREE_RUN:
                 w = self._free_run_command()
             else:
