@@ -17,7 +17,7 @@ mavsdk = pytest.importorskip("mavsdk", reason="pip install mavsdk (the test extr
 from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
 from mavsdk.plugins.action import Action  # noqa: E402
 from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan  # noqa: E402
-from mavsdk.plugins.offboard import Offboard, PositionNedYaw  # noqa: E402
+from mavsdk.plugins.offboard import Offboard, PositionNedYaw, VelocityNedYaw  # noqa: E402
 from mavsdk.plugins.param import Param  # noqa: E402
 from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
 
@@ -77,6 +77,10 @@ def test_mavsdk_connects_flies_offboard_and_a_mission_and_returns(stack):
         for n, e in ((3.0, 2.0), (0.0, 0.0)):
             offboard.set_position_ned(PositionNedYaw(n, e, -ALT, 0.0))
             truth.wait(lambda p: math.dist(p, (n, e, -ALT)) < TOLERANCE, 20.0, f"offboard {n},{e}")
+        offboard.set_velocity_ned(VelocityNedYaw(1.0, 0.0, 0.0, 0.0))  # 0x9C7: velocity + yaw
+        truth.wait(lambda p: p[0] > 2.0, 10.0, "offboard velocity north (truth)")
+        offboard.set_position_ned(PositionNedYaw(0.0, 0.0, -ALT, 0.0))
+        truth.wait(lambda p: math.dist(p, (0.0, 0.0, -ALT)) < TOLERANCE, 20.0, "offboard back home")
         offboard.stop()  # PX4: back to Hold
 
         # a 4-waypoint mission, progress reported, finished per MAVSDK
@@ -86,6 +90,9 @@ def test_mavsdk_connects_flies_offboard_and_a_mission_and_returns(stack):
         progress = []
         mission.subscribe_mission_progress(lambda p, _: progress.append((p.current, p.total)))
         mission.upload_mission(MissionPlan(items))
+        down = mission.download_mission().mission_items
+        assert [(round(i.latitude_deg, 6), round(i.longitude_deg, 6)) for i in down] == \
+            [(round(i.latitude_deg, 6), round(i.longitude_deg, 6)) for i in items]
         mission.start_mission()
         reached = 0
         for n, e in SQUARE:

@@ -239,3 +239,20 @@ def test_mavlink_ftp_is_nakked_so_clients_fall_back(rig):
     reply = exchange(v, client, lambda: client.mav.file_transfer_protocol_send(0, 1, 1, payload),
                      "FILE_TRANSFER_PROTOCOL")
     assert reply.payload[3] == 129 and reply.payload[5] == 4  # NAK of OpenFileRO
+
+
+def test_battery_levels_warn_once_and_show_in_sys_status(rig):
+    v, client = rig
+    v.on_battery((12.1, 5.0, 200.0, 0.9))
+    assert v.battery_level == 0 and not v.cmd.events
+    v.on_battery((11.0, 5.0, 1900.0, 0.12))
+    v.on_battery((11.0, 5.0, 1901.0, 0.12))
+    assert v.battery_level == 1 and v.cmd.events == ["Low battery: 12% remaining"]
+    v.schedules.clear()
+    client.__dict__.setdefault("seen", []).clear()
+    while client.recv_match(blocking=False) is not None:  # drop what the rig streamed before
+        pass
+    ss = exchange(v, client, lambda: client.mav.command_long_send(
+        1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_SYS_STATUS, 0, 0, 0, 0, 0, 0), "SYS_STATUS")
+    assert (ss.voltage_battery, ss.current_battery, ss.battery_remaining) == (11000, 500, 12)
+    assert ss.onboard_control_sensors_health & M.MAV_SYS_STATUS_SENSOR_BATTERY  # low is still healthy
