@@ -1,7 +1,7 @@
 """Protocol edge cases against the real processes (pymavlink as the client).
 
-A lost MISSION_ITEM_INT mid-upload (the vehicle re-requests it), an upload abandoned by its
-client (the previous mission stays), duplicate commands (acked, not run twice), out-of-range
+A lost MISSION_ITEM_INT mid-upload (the vehicle re-requests it), an upload that fails midway
+(the previous mission stays), duplicate commands (acked, not run twice), out-of-range
 and mistyped PARAM_SETs (the unchanged value echoed, STATUSTEXT).
 """
 
@@ -44,9 +44,9 @@ def item(seq, lat_off=0.0):
     return (1, 1, seq, 6, 16, 0, 1, 0, 0, 0, math.nan, int((47.3977 + lat_off) * 1e7), 85456000, 3.0, 0)
 
 
-def upload(g, n, lose=(), stop_after=None):
+def upload(g, n, lose=(), bad=None):
     g.link.mav.mission_count_send(1, 1, n, 0)
-    lost, served = set(), 0
+    lost = set()
     while True:
         m = recv(g, ["MISSION_REQUEST_INT", "MISSION_ACK"])
         if m.get_type() == "MISSION_ACK":
@@ -54,10 +54,10 @@ def upload(g, n, lose=(), stop_after=None):
         if m.seq in lose and m.seq not in lost:
             lost.add(m.seq)  # this item is "lost on the way": send nothing
             continue
-        if stop_after is not None and served >= stop_after:
-            continue  # the client has gone away
-        g.link.mav.mission_item_int_send(*item(m.seq, 1e-5 * m.seq))
-        served += 1
+        it = list(item(m.seq, 1e-5 * m.seq))
+        if m.seq == bad:
+            it[3] = M.MAV_FRAME_BODY_FRD  # a waypoint in a frame no vehicle can fly
+        g.link.mav.mission_item_int_send(*it)
 
 
 def count_on_vehicle(g):
@@ -65,12 +65,14 @@ def count_on_vehicle(g):
     return recv(g, ["MISSION_COUNT"]).count
 
 
-def test_lost_item_is_re_requested_and_an_abandoned_upload_keeps_the_old_mission(gcs):
+def test_lost_item_is_re_requested_and_a_failed_upload_keeps_the_old_mission(gcs):
     ack, lost = upload(gcs, 4, lose={2})
     assert ack.type == M.MAV_MISSION_ACCEPTED and lost == {2}
     assert count_on_vehicle(gcs) == 4
-    ack, _ = upload(gcs, 6, stop_after=3)  # 3 of 6 items, then silence: 1.5 s x 5 retries
-    assert ack.type == M.MAV_MISSION_OPERATION_CANCELLED
+    # the client's upload fails at item 3 (the silent-client timeout is tested in
+    # test_mission_params_protocol.py: 1.5 s x 5 retries of wall time is too slow here)
+    ack, _ = upload(gcs, 6, bad=3)
+    assert ack.type == M.MAV_MISSION_UNSUPPORTED_FRAME
     assert count_on_vehicle(gcs) == 4  # the previous mission, unchanged
     gcs.link.mav.mission_request_int_send(1, 1, 3, 0)
     assert recv(gcs, ["MISSION_ITEM_INT"]).x == item(3, 3e-5)[11]
