@@ -176,3 +176,16 @@ def test_a_parameter_change_changes_the_flight_live():
         s.run(2.0)
         climbs.append(s.pos[2])
     assert climbs[0] > 1.5 and climbs[1] < 1.1  # the slower limit climbs slower
+
+
+@pytest.mark.parametrize("action,mode", [(3, Mode.RTL), (4, Mode.LAND), (5, Mode.LOITER)])
+def test_offboard_loss_action_follows_com_obl_rc_act(action, mode):
+    s = Sim()
+    s.takeoff()
+    s.cmd.settings.offboard_loss_action = action
+    send = s.stream(pos=(2.0, 0.0, 2.5))
+    send(s)
+    s.cmd.set_mode(Mode.OFFBOARD, s.world.t)
+    s.run(1.0, every=send)
+    s.run(1.2)
+    assert s.cmd.mode is mode
