@@ -189,3 +189,20 @@ def test_offboard_loss_action_follows_com_obl_rc_act(action, mode):
     s.run(1.0, every=send)
     s.run(1.2)
     assert s.cmd.mode is mode
+
+
+def test_a_gain_change_changes_the_flight_live():
+    """Softer altitude gains (BS_CZ1, BS_CZ2) track the same climb reference worse."""
+    lag = []
+    for cz1, cz2 in ((3.0, 5.0), (0.6, 1.0)):
+        s = Sim()
+        store = P.ParamStore(defaults=P.model_defaults(AF))
+        store.set_many({"BS_CZ1": cz1, "BS_CZ2": cz2}, validate=lambda v: P.configure(v, s.cmd, s.ctl))
+        assert (s.ctl.gains.Cz1, s.ctl.gains.Cz2) == (cz1, cz2)
+        s.cmd.arm()
+        s.cmd.takeoff(2.5)
+        worst = [0.0]
+        s.run(3.0, every=lambda s: worst.__setitem__(0, max(worst[0], abs(
+            s.stack.last_output.ref_pos[2] - s.pos[2]) if s.stack.last_output else 0.0)))
+        lag.append(worst[0])
+    assert lag[1] > 2 * lag[0], lag
