@@ -1,8 +1,9 @@
 """MAVSDK (the `mavsdk` 4.x native binding from PyPI, its C++ core in-process) flies the stack.
 
 Unmodified client, real processes, real sockets: connect on the API port, wait for health,
-read and set a parameter, arm, take off, offboard set_position_ned out and back, upload and
-fly a 4-waypoint mission to completion (progress reported), return to launch and land.
+read and set a parameter, arm, take off, offboard set_position_ned out and back (and a
+velocity leg), upload, download and fly a 4-waypoint mission to completion (progress
+reported), go to a location, return to launch and land.
 Flight results are judged from the simulator's truth stream, budgets in sim time.
 """
 
@@ -104,6 +105,10 @@ def test_mavsdk_connects_flies_offboard_and_a_mission_and_returns(stack):
         assert mission.is_mission_finished() and reached == 4
         print("mission progress:", progress)
         assert (4, 4) in progress and any(c in (1, 2, 3) for c, _ in progress), progress
+
+        # go-to (DO_REPOSITION as COMMAND_INT, AMSL), as QGC's "Go to location" does too
+        action.goto_location(*_offset(2.0, -2.0), HOME[2] + ALT + 1.0, 0.0)
+        truth.wait(lambda p: math.dist(p, (2.0, -2.0, -ALT - 1.0)) < TOLERANCE, 20.0, "goto_location")
 
         # home and down
         action.return_to_launch()
