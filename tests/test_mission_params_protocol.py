@@ -228,3 +228,49 @@ def test_mission_persists_across_a_restart(tmp_path):
         link.close()
     again = MissionService(Commander(), HOME, tmp_path / "mission.json")
     assert len(again.items) == 3 and len(again.cmd.nav.items) == 3
+
+
+def test_hostile_field_values_get_answers_never_exceptions(rig, caplog):
+    """NaN, inf, huge and negative values in every field the vehicle reads: no handler raises."""
+    import random
+
+    v, client = rig
+    rnd = random.Random(4)
+    nasty = [math.nan, math.inf, -math.inf, 1e30, -1e30, -1.0, 0.0, 2.0**31, 21196.0, 65535.0]
+    mav = client.mav
+    senders = [
+        lambda f: mav.command_long_send(1, 1, rnd.choice([16, 20, 21, 22, 176, 177, 178, 192, 224, 300,
+                                                         400, 511, 512, 520]), 0, *[rnd.choice(nasty) for _ in range(7)]),
+        lambda f: mav.command_int_send(1, 1, rnd.choice([0, 3, 5, 6, 99]), rnd.choice([192, 300, 22, 176]), 0, 0,
+                                       *[rnd.choice(nasty) for _ in range(4)], rnd.choice([0, 2**31 - 1, -2**31]),
+                                       rnd.choice([0, 2**31 - 1]), rnd.choice(nasty)),
+        lambda f: mav.set_position_target_local_ned_send(0, 1, 1, rnd.choice([1, 7, 8, 9, 12]), rnd.randrange(0, 65536),
+                                                         *[rnd.choice(nasty) for _ in range(11)]),
+        lambda f: mav.set_position_target_global_int_send(0, 1, 1, rnd.choice([0, 5, 6, 11]), rnd.randrange(0, 65536),
+                                                          rnd.choice([0, 2**31 - 1, -2**31]), rnd.choice([0, 2**31 - 1]),
+                                                          *[rnd.choice(nasty) for _ in range(9)]),
+        lambda f: mav.param_set_send(1, 1, rnd.choice([b"MIS_TAKEOFF_ALT", b"COM_OBL_RC_ACT", b"MDL_W_MAX", b"\xff\xfe",
+                                                       b"BS_CZ1"]), rnd.choice(nasty), rnd.choice([1, 6, 9, 10])),
+        lambda f: mav.param_request_read_send(1, 1, b"X", rnd.choice([-1, 0, 71, 72, 30000])),
+        lambda f: mav.mission_count_send(1, 1, rnd.choice([0, 1, 3, 5000, 65535]), rnd.choice([0, 1, 2, 255])),
+        lambda f: mav.mission_item_int_send(1, 1, rnd.randrange(0, 5), rnd.choice([0, 2, 3, 6, 12]),
+                                            rnd.choice([16, 21, 22, 177, 178, 19, 93, 999]), 0, 1,
+                                            *[rnd.choice(nasty) for _ in range(4)], rnd.choice([0, 2**31 - 1]),
+                                            rnd.choice([0, -2**31]), rnd.choice(nasty), 0),
+        lambda f: mav.mission_request_int_send(1, 1, rnd.randrange(0, 70000) % 65536, rnd.choice([0, 1, 2])),
+        lambda f: mav.mission_set_current_send(1, 1, rnd.randrange(0, 65536)),
+        lambda f: mav.set_mode_send(1, rnd.randrange(0, 256), rnd.randrange(0, 2**32)),
+    ]
+    import logging
+    caplog.set_level(logging.ERROR, logger="autopilot.vehicle")
+    for i in range(400):
+        rnd.choice(senders)(None)
+        if i % 20 == 0:
+            v.poll()
+            v.stream(i * 0.05)
+    for _ in range(20):
+        v.poll()
+        v.stream(30.0)
+        time.sleep(0.005)
+    assert v.links[0].rx_count >= 390  # they all arrived (a few pymavlink may refuse to pack)
+    assert not [r for r in caplog.records if "error handling" in r.getMessage()], caplog.text[-3000:]
