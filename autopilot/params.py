@@ -102,11 +102,13 @@ PARAMS: tuple[ParamDef, ...] = (
                                    "(1, 2, 6, 7 act as hold)"),
     _f("SIL_OBL_LAND_T", 10.0, -1.0, 600.0, "after an offboard-loss hold, land after [s]; "
                                               "-1 = hold forever"),
-    # battery monitor (BATTERY_STATUS, SYS_STATUS), PX4 names and meanings
-    _i("BAT1_N_CELLS", 3, 1, 14, "battery cells in series"),
-    _f("BAT1_V_CHARGED", 4.2, 3.0, 5.0, "cell voltage when full [V]"),
-    _f("BAT1_V_EMPTY", 3.5, 2.5, 4.0, "cell voltage when empty [V]"),
-    _f("BAT1_CAPACITY", 2200.0, 1.0, 100000.0, "battery capacity [mAh]"),
+    # battery monitor (BATTERY_STATUS, SYS_STATUS), PX4 names and meanings. BAT1_* describe
+    # the pack for QGC; the simulated pack itself is `sil-sim --battery-mah` (3S LiPo)
+    _i("BAT1_N_CELLS", 3, 1, 14, "battery cells in series (reported)"),
+    _f("BAT1_V_CHARGED", 4.2, 3.0, 5.0, "cell voltage when full [V] (reported)"),
+    _f("BAT1_V_EMPTY", 3.5, 2.5, 4.0, "cell voltage when empty [V] (reported)"),
+    _f("BAT1_CAPACITY", 2200.0, 1.0, 100000.0, "battery capacity [mAh] (reported; the "
+                                                "simulator's is --battery-mah)"),
     _i("BAT1_SOURCE", 0, 0, 2, "battery monitoring source (0 = power module)"),
     _f("BAT_LOW_THR", 0.15, 0.05, 0.5, "low battery warning threshold (fraction)"),
     _f("BAT_CRIT_THR", 0.07, 0.05, 0.5, "critical battery threshold (fraction)"),
