@@ -81,3 +81,9 @@ def test_configure_changes_gains_limits_model_and_settings_live_or_not_at_all():
     with pytest.raises(P.ParamError):
         P.configure(dict(values, MDL_W_MAX=100.0, BS_CZ1=9.0), cmd, ctl)
     assert ctl.gains.Cz1 == 1.0 and ctl.airframe.w_max == af.w_max
+
+
+def test_every_parameter_is_documented():
+    from pathlib import Path
+    doc = (Path(__file__).resolve().parent.parent / "docs" / "mavlink.md").read_text()
+    assert [p.name for p in P.PARAMS if f"`{p.name}`" not in doc] == []
