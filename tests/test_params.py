@@ -18,9 +18,13 @@ def test_table_has_every_gain_limit_model_constant_and_px4_name():
     names = set(P.BY_NAME)
     for g in ("CZ1", "CZ2", "CX1", "CX2", "CY1", "CY2", "CPHI1", "CPHI2", "CTH1", "CTH2", "CPSI1", "CPSI2"):
         assert f"BS_{g}" in names
+    # what QGC, MAVSDK and PX4-aware tools read (MAVLINK.md "Parameters")
     for n in ("MIS_TAKEOFF_ALT", "COM_OF_LOSS_T", "COM_OBL_RC_ACT", "RTL_RETURN_ALT", "MPC_XY_CRUISE",
               "MPC_TILTMAX_AIR", "SYS_AUTOSTART", "CAL_GYRO0_ID", "CAL_ACC0_ID", "CAL_MAG0_ID",
-              "COM_RC_IN_MODE", "BAT1_N_CELLS", "NAV_DLL_ACT", "MDL_MASS", "MAV_SYS_ID"):
+              "COM_RC_IN_MODE", "BAT1_N_CELLS", "NAV_DLL_ACT", "MDL_MASS", "MAV_SYS_ID",
+              "COM_LOW_BAT_ACT", "BAT_LOW_THR", "BAT_CRIT_THR", "BAT_EMERGEN_THR", "GF_ACTION",
+              "GF_MAX_HOR_DIST", "GF_MAX_VER_DIST", "COM_DL_LOSS_T", "MPC_XY_VEL_MAX",
+              "MPC_Z_VEL_MAX_UP", "MPC_Z_VEL_MAX_DN", "MPC_LAND_SPEED", "COM_DISARM_LAND", "NAV_ACC_RAD"):
         assert n in names
     assert all(len(n) <= 16 for n in names)
     assert P.BY_NAME["MIS_TAKEOFF_ALT"].type == P.REAL32 and P.BY_NAME["COM_RC_IN_MODE"].type == P.INT32
