@@ -274,3 +274,15 @@ def test_hostile_field_values_get_answers_never_exceptions(rig, caplog):
         time.sleep(0.005)
     assert v.links[0].rx_count >= 390  # they all arrived (a few pymavlink may refuse to pack)
     assert not [r for r in caplog.records if "error handling" in r.getMessage()], caplog.text[-3000:]
+
+
+def test_fence_and_rally_are_empty_and_legacy_requests_get_int_items(rig):
+    v, client = rig
+    for mtype in (M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_TYPE_RALLY):
+        cnt = exchange(v, client, lambda: client.mav.mission_request_list_send(1, 1, mtype), "MISSION_COUNT")
+        assert (cnt.count, cnt.mission_type) == (0, mtype)
+        ack = exchange(v, client, lambda: client.mav.mission_count_send(1, 1, 2, mtype), "MISSION_ACK")
+        assert ack.type == M.MAV_MISSION_UNSUPPORTED
+    assert _upload(v, client, [_item(0), _item(1)]).type == M.MAV_MISSION_ACCEPTED
+    it = exchange(v, client, lambda: client.mav.mission_request_send(1, 1, 1, 0), "MISSION_ITEM_INT")
+    assert it.seq == 1 and it.x == _item(1)[11]
