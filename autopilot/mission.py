@@ -295,7 +295,7 @@ class MissionService:
             text = f"Mission accepted: {len(up.items)} items"
             if skipped:
                 text += f", skips cmd {','.join(map(str, skipped))}"
-            self.statustext(link, text[:50], mavlink.MAV_SEVERITY_INFO)
+            self.statustext(link, text, mavlink.MAV_SEVERITY_INFO)
 
     def _on_request(self, msg, link, addr, src, mtype) -> None:
         seq = msg.seq

@@ -192,7 +192,7 @@ class ParamStore:
         else:
             value = float(value)
         if not p.lo <= value <= p.hi:
-            raise ParamError(f"Param {name}: {value:g} out of range [{p.lo:g}, {p.hi:g}]")
+            raise ParamError(f"{name} {value:g} out of range {p.lo:g}..{p.hi:g}")  # one STATUSTEXT
         return value
 
     def set_many(self, changes: dict, validate=None) -> None:
@@ -286,7 +286,7 @@ def build(values: dict, airframe, gains, limits, settings):
     try:
         new_af = dataclasses.replace(airframe, **{f: v[n] for f, n in _MODEL.items()}).validate()
     except AirframeError as e:
-        raise ParamError(f"Params refused: {e}"[:50]) from None
+        raise ParamError(f"Params refused: {e}") from None
     new_settings = dataclasses.replace(
         settings, takeoff_alt=v["MIS_TAKEOFF_ALT"], land_speed=v["MPC_LAND_SPEED"],
         rtl_alt=v["RTL_RETURN_ALT"], acceptance_radius=v["NAV_ACC_RAD"],
@@ -355,7 +355,7 @@ class ParamService:
             self.store.set_many({name: value}, validate=self.apply)
             log.info("param %s = %s", name, self.store.get(name))
         except ParamError as e:
-            self.statustext(link, str(e)[:50], 4)
+            self.statustext(link, str(e), 4)
         except OSError as e:  # applied, but could not be saved: say so (the value stays live)
             log.error("cannot save parameters: %s", e)
             self.statustext(link, f"Param {name} set, but not saved", 3)

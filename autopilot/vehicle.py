@@ -72,6 +72,7 @@ class Vehicle:
         self.battery_level = 0  # 0 ok, 1 low, 2 critical, 3 emergency (BAT_*_THR)
         self.guidance: Guidance | None = None
         self._status_last: dict[str, float] = {}  # STATUSTEXT text -> wall time last sent
+        self._text_id = 0  # id of the last chunked STATUSTEXT
         self._recent: dict[tuple, tuple] = {}  # command key -> (result, sim t, wall)
         if params is None:
             params = ParamService(ParamStore(defaults={"MAV_SYS_ID": sysid}),
@@ -374,9 +375,18 @@ class Vehicle:
             return
         self._status_last[text] = wall
         log.info("STATUSTEXT: %s", text)
-        data = text.encode("utf-8")[:50]
+        data = text.encode("utf-8")
+        if len(data) <= 50:
+            chunks, text_id = [data], 0
+        else:  # MAVLink 2: chunks of 50 bytes sharing an id; a short (or empty) last one ends it
+            chunks = [data[i:i + 50] for i in range(0, len(data), 50)]
+            if len(chunks[-1]) == 50:
+                chunks.append(b"")
+            self._text_id = self._text_id % 0xFFFF + 1
+            text_id = self._text_id
         for lk in ([link] if link else self.links):
-            lk.send(lk.mav.statustext_encode(severity, data))
+            for seq, chunk in enumerate(chunks):
+                lk.send(lk.mav.statustext_encode(severity, chunk, text_id, seq))
 
     def send_autopilot_version(self, link: MavUdpLink, addr) -> None:
         major, minor, patch = PX4_VERSION

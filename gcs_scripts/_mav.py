@@ -125,6 +125,7 @@ class Vehicle:
         self.lpos = None  # last LOCAL_POSITION_NED
         self.home = None  # last HOME_POSITION
         self.last_statustext = ""  # most recent vehicle STATUSTEXT, for error messages
+        self._text_chunks: dict = {}  # STATUSTEXT id -> chunks received so far
         self.setpoint: Optional[Setpoint] = None  # streamed while not None
         self.setpoint_period_s = 0.05  # 20 Hz, MAVSDK's offboard rate
         self.setpoints_sent = 0  # count since streaming started
@@ -183,7 +184,15 @@ class Vehicle:
             self.home = msg
         elif kind == "STATUSTEXT":
             text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
-            text = text.rstrip("\x00").strip()
+            text = text.rstrip("\x00")
+            text_id = getattr(msg, "id", 0)
+            if text_id:  # MAVLink 2 chunks: 50 characters each, a shorter one ends the text
+                parts = self._text_chunks.setdefault(text_id, [])
+                parts.append(text)
+                if len(text) == 50:
+                    return
+                text = "".join(self._text_chunks.pop(text_id))
+            text = text.strip()
             self.last_statustext = text
             self.progress.line(f"vehicle {enum_name('MAV_SEVERITY', msg.severity)}: {text}")
 

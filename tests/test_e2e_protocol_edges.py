@@ -95,10 +95,11 @@ def test_duplicate_commands_and_bad_params_get_clear_answers(gcs):
     for value, ptype in ((1e6, M.MAV_PARAM_TYPE_REAL32), (math.nan, M.MAV_PARAM_TYPE_REAL32),
                          (2.0, M.MAV_PARAM_TYPE_INT32)):
         gcs.link.mav.param_set_send(1, 1, b"MIS_TAKEOFF_ALT", value, ptype)
-        got = {}
-        while len(got) < 2:  # the STATUSTEXT comes first, then the echo
+        texts = []
+        while True:  # the STATUSTEXT (maybe in MAVLink 2 chunks) comes first, then the echo
             m = recv(gcs, ["PARAM_VALUE", "STATUSTEXT"])
-            got[m.get_type()] = m
-        echo = got["PARAM_VALUE"]
-        assert echo.param_value == 2.5 and echo.param_type == M.MAV_PARAM_TYPE_REAL32
-        assert "MIS_TAKEOFF_ALT" in got["STATUSTEXT"].text, got["STATUSTEXT"].text
+            if m.get_type() == "PARAM_VALUE":
+                break
+            texts.append(m.text)
+        assert m.param_value == 2.5 and m.param_type == M.MAV_PARAM_TYPE_REAL32
+        assert "MIS_TAKEOFF_ALT" in "".join(texts), texts

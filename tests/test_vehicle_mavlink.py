@@ -256,3 +256,12 @@ def test_battery_levels_warn_once_and_show_in_sys_status(rig):
         1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_SYS_STATUS, 0, 0, 0, 0, 0, 0), "SYS_STATUS")
     assert (ss.voltage_battery, ss.current_battery, ss.battery_remaining) == (11000, 500, 12)
     assert ss.onboard_control_sensors_health & M.MAV_SYS_STATUS_SENSOR_BATTERY  # low is still healthy
+
+
+def test_long_statustext_is_sent_in_mavlink2_chunks(rig):
+    v, client = rig
+    text = "Mission upload timed out at item 12: the previous mission is kept as it was"
+    v.statustext(None, text, M.MAV_SEVERITY_WARNING)
+    parts = [exchange(v, client, lambda: None, "STATUSTEXT") for _ in range(2)]
+    assert {p.id for p in parts} == {1} and [p.chunk_seq for p in parts] == [0, 1]
+    assert "".join(p.text for p in parts) == text
