@@ -85,6 +85,11 @@ class Settings:
     cruise_speed: float = 2.0  # MPC_XY_CRUISE (capped by MPC_XY_VEL_MAX) [m/s]
     xy_vel_max: float = 2.0  # MPC_XY_VEL_MAX: horizontal speed cap of every mode [m/s]
     offboard_z_speed: float = 1.0  # a position-only z among feedforward axes moves this fast [m/s]
+    fence_hor: float = 0.0  # GF_MAX_HOR_DIST: horizontal distance from home [m]; 0 = off
+    fence_ver: float = 0.0  # GF_MAX_VER_DIST: height above home [m]; 0 = off
+    fence_action: int = 2  # GF_ACTION: 0 none, 1 warn, 2 hold, 3 RTL, 4 terminate, 5 land
+    dl_loss_timeout: float = 10.0  # COM_DL_LOSS_T: GCS heartbeat silence that counts as lost [s]
+    dl_loss_action: int = 0  # NAV_DLL_ACT: 0 none (PX4's default), 1 hold, 2 RTL, 3 land
 
 
 class Commander:
@@ -112,6 +117,9 @@ class Commander:
         self._landed_since: float | None = None  # sim time the vehicle was first seen landed
         self._armed_at = 0.0
         self._has_flown = False  # since arming
+        self._fence_breached = False  # outside the fence, action taken (until back inside)
+        self._gcs_seen: tuple | None = None  # (sim t, wall) of the last GCS heartbeat
+        self._dl_lost = False  # data link declared lost (until a GCS heartbeat returns)
         self.nav = Navigator()
         self._hold_speed: float | None = None  # DO_REPOSITION speed [m/s]
         self._mission_landing = False  # the mission's NAV_LAND is descending
@@ -190,6 +198,7 @@ class Commander:
 
     def offboard_setpoint(self, pos: tuple, yaw: float | None, wall: float, vel: tuple = NONE3,
                           acc: tuple = NONE3, yaw_rate: float | None = None) -> None:
+        self.check_target(pos)
         vel = NONE3 if vel is None else tuple(vel)  # None: the whole vector is not given
         acc = NONE3 if acc is None else tuple(acc)
         self.setpoint = Setpoint(tuple(pos), yaw, self.t, wall, vel, acc, yaw_rate)
@@ -198,6 +207,7 @@ class Commander:
         """DO_REPOSITION: hold at ``pos`` (NWU; None items keep the current value)."""
         if not self.armed or self.landed:
             raise Rejected("Reposition denied: not flying")
+        self.check_target(pos)
         tgt = tuple(self.pos[i] if pos[i] is None else pos[i] for i in range(3))
         if self.mode is not Mode.LOITER:
             self._enter(Mode.LOITER)
@@ -236,6 +246,68 @@ class Commander:
         if self.t - sp.t <= limit:
             return True
         return wall is not None and wall - sp.wall <= limit
+
+    # --- geofence and data link (PX4 GF_* and NAV_DLL_ACT semantics) --------------------
+
+    def fence_violation(self, pos: tuple) -> str | None:
+        """Why ``pos`` (NWU; None items are not checked) is outside the fence, or None."""
+        s, home = self.settings, self.home or (0.0, 0.0, 0.0)
+        if s.fence_hor > 0 and pos[0] is not None and pos[1] is not None:
+            d = math.hypot(pos[0] - home[0], pos[1] - home[1])
+            if d > s.fence_hor:
+                return f"{d:.1f} m from home, fence {s.fence_hor:g} m"
+        if s.fence_ver > 0 and pos[2] is not None and pos[2] - home[2] > s.fence_ver:
+            return f"{pos[2] - home[2]:.1f} m above home, fence {s.fence_ver:g} m"
+        return None
+
+    def check_target(self, pos: tuple) -> None:
+        """Refuse a target outside the fence (setpoints, reposition)."""
+        why = self.fence_violation(pos)
+        if why is not None:
+            raise Rejected(f"Target outside geofence: {why}")
+
+    def gcs_heartbeat(self, wall: float) -> None:
+        """A ground station's HEARTBEAT arrived (any link)."""
+        self._gcs_seen = (self.t, wall)
+        if self._dl_lost:
+            self._dl_lost = False
+            self._event("Data link regained")
+
+    def _failsafe_mode(self, action: int, why: str) -> None:
+        """Apply a PX4 failsafe action code: hold / RTL / land / terminate."""
+        if action == 4:  # flight termination: motors off, the vehicle falls
+            self.armed = False
+            self._leave(self.mode)
+            self._event(f"{why}: flight terminated")
+            return
+        target = {2: Mode.LOITER, 3: Mode.RTL, 5: Mode.LAND}.get(action)
+        if target is None:
+            self._event(f"{why}: warning only")
+            return
+        if target is Mode.RTL and self.home is None:
+            target = Mode.LAND
+        if self.mode is not target:
+            self._enter(target)
+        self._event(f"{why}: Mode {target.px4_name}")
+
+    def _check_failsafes(self, wall: float | None) -> None:
+        s = self.settings
+        if self.landed:
+            return
+        why = self.fence_violation(self.pos)
+        if why is None:
+            self._fence_breached = False
+        elif not self._fence_breached and s.fence_action:
+            self._fence_breached = True
+            self._failsafe_mode(s.fence_action, f"Geofence breached ({why})")
+        if s.dl_loss_action and self._gcs_seen is not None and not self._dl_lost:
+            t_seen, wall_seen = self._gcs_seen
+            sim_lost = self.t - t_seen > s.dl_loss_timeout
+            # clients send heartbeats on the wall clock: lost only when both clocks agree
+            wall_lost = wall is None or wall - wall_seen > s.dl_loss_timeout
+            if sim_lost and wall_lost:
+                self._dl_lost = True
+                self._failsafe_mode({1: 2, 2: 3, 3: 5}.get(s.dl_loss_action, 2), "Data link lost")
 
     def new_world(self) -> None:
         """The simulator restarted (its clock went back): the vehicle is somewhere new.
@@ -288,6 +360,9 @@ class Commander:
         """Advance one control period; returns what to fly."""
         s = self.settings
         if not self.armed:
+            return Guidance(self.pos, self.psi, Motors.OFF)
+        self._check_failsafes(wall)
+        if not self.armed:  # terminated
             return Guidance(self.pos, self.psi, Motors.OFF)
         g = self._guidance(dt, wall)
         if self.landed and g.motors is Motors.FLY and g.pos[2] <= self.pos[2] + 0.05:

@@ -120,11 +120,11 @@ PARAMS: tuple[ParamDef, ...] = (
     _i("CAL_ACC0_ID", 1310988, 0, 2**31 - 1, "accel calibration id (simulated, calibrated)", True),
     _i("CAL_MAG0_ID", 197388, 0, 2**31 - 1, "mag calibration id (simulated, calibrated)", True),
     _i("COM_RC_IN_MODE", 1, 0, 4, "RC input mode (1 = joystick/no RC)"),
-    _i("COM_DL_LOSS_T", 10, 5, 300, "data link loss timeout [s] (not acted on here)"),
-    _i("NAV_DLL_ACT", 0, 0, 6, "data link loss action (0 = none; only 0 is flown here)"),
-    _i("GF_ACTION", 2, 0, 5, "geofence action (no geofence here)"),
-    _f("GF_MAX_HOR_DIST", 0.0, 0.0, 10000.0, "geofence horizontal limit [m] (0 = off)"),
-    _f("GF_MAX_VER_DIST", 0.0, 0.0, 10000.0, "geofence vertical limit [m] (0 = off)"),
+    _i("COM_DL_LOSS_T", 10, 1, 300, "GCS heartbeat silence that counts as data link loss [s]"),
+    _i("NAV_DLL_ACT", 0, 0, 3, "data link loss action: 0 none (default), 1 hold, 2 RTL, 3 land"),
+    _i("GF_ACTION", 2, 0, 5, "geofence breach action: 0 none, 1 warn, 2 hold, 3 RTL, 4 terminate, 5 land"),
+    _f("GF_MAX_HOR_DIST", 0.0, 0.0, 10000.0, "geofence: max horizontal distance from home [m] (0 = off)"),
+    _f("GF_MAX_VER_DIST", 0.0, 0.0, 10000.0, "geofence: max height above home [m] (0 = off)"),
     _i("MAV_SYS_ID", 1, 1, 250, "MAVLink system id (set with --vehicle-id)", True),
 )
 
@@ -293,7 +293,9 @@ def build(values: dict, airframe, gains, limits, settings):
         disarm_land_delay=v["COM_DISARM_LAND"], disarm_preflight=v["COM_DISARM_PRFLT"],
         offboard_loss_timeout=v["COM_OF_LOSS_T"], offboard_loss_action=int(v["COM_OBL_RC_ACT"]),
         offboard_loss_land_delay=v["SIL_OBL_LAND_T"],
-        cruise_speed=v["MPC_XY_CRUISE"], xy_vel_max=v["MPC_XY_VEL_MAX"])
+        cruise_speed=v["MPC_XY_CRUISE"], xy_vel_max=v["MPC_XY_VEL_MAX"],
+        fence_hor=v["GF_MAX_HOR_DIST"], fence_ver=v["GF_MAX_VER_DIST"], fence_action=int(v["GF_ACTION"]),
+        dl_loss_timeout=float(v["COM_DL_LOSS_T"]), dl_loss_action=int(v["NAV_DLL_ACT"]))
     return new_gains, new_limits, new_af, new_settings
 
 

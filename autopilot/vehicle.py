@@ -118,6 +118,10 @@ class Vehicle:
 
     def handle(self, msg, link: MavUdpLink, addr, wall: float) -> None:
         kind = msg.get_type()
+        if kind == "HEARTBEAT":  # a ground station's proof of life (data link loss failsafe)
+            if msg.type == mavlink.MAV_TYPE_GCS:
+                self.cmd.gcs_heartbeat(wall)
+            return
         if kind == "SET_MODE":  # has no target_component
             if msg.target_system == self.sysid:
                 self._set_mode_msg(msg, link, wall)
@@ -366,7 +370,10 @@ class Vehicle:
         except offboard.SetpointError as e:
             self.statustext(link, str(e), mavlink.MAV_SEVERITY_WARNING, wall)
             return
-        cmd.offboard_setpoint(tgt.pos, tgt.yaw, wall, tgt.vel, tgt.acc, tgt.yaw_rate)
+        try:
+            cmd.offboard_setpoint(tgt.pos, tgt.yaw, wall, tgt.vel, tgt.acc, tgt.yaw_rate)
+        except Rejected as e:  # outside the geofence: the active target stays
+            self.statustext(link, str(e), mavlink.MAV_SEVERITY_WARNING, wall)
 
     # --- output -------------------------------------------------------------------------
 

@@ -132,3 +132,63 @@ def test_rtl_climbs_returns_and_lands():
     c.update(0.004)
     g = c.update(0.004)
     assert g.pos[2] < 5.0  # then land
+
+
+def flying_commander(**settings) -> Commander:
+    from dataclasses import replace
+
+    c = Commander()
+    c.settings = replace(c.settings, **settings)
+    c.on_state(0.0, GROUND, True)
+    c.arm()
+    c.on_state(1.0, at(2.0), False)
+    c.set_mode(Mode.LOITER)
+    return c
+
+
+def test_setpoints_and_reposition_outside_the_geofence_are_refused():
+    c = flying_commander(fence_hor=10.0, fence_ver=5.0)
+    with pytest.raises(Rejected, match="geofence"):
+        c.offboard_setpoint((20.0, 0.0, 2.0), None, wall=0.0)
+    with pytest.raises(Rejected, match="above home"):
+        c.offboard_setpoint((0.0, 0.0, 8.0), None, wall=0.0)
+    with pytest.raises(Rejected, match="geofence"):
+        c.reposition((0.0, 15.0, None), None)
+    assert c.setpoint is None  # nothing half-applied
+    c.offboard_setpoint((5.0, 5.0, 4.0), None, wall=0.0)  # inside: fine
+    assert c.setpoint.pos == (5.0, 5.0, 4.0)
+
+
+@pytest.mark.parametrize("action,mode", [(3, Mode.RTL), (5, Mode.LAND), (2, Mode.LOITER)])
+def test_a_geofence_breach_in_flight_triggers_the_configured_action(action, mode):
+    c = flying_commander(fence_hor=10.0, fence_action=action)
+    c.set_mode(Mode.POSCTL)
+    c.on_state(2.0, at(2.0, x=12.0), False)  # blown outside
+    c.update(0.004)
+    assert c.mode is mode and any("Geofence breached" in e for e in c.events)
+
+
+def test_geofence_terminate_cuts_the_motors():
+    c = flying_commander(fence_ver=3.0, fence_action=4)
+    c.on_state(2.0, at(4.0), False)
+    assert c.update(0.004).motors is Motors.OFF and not c.armed
+
+
+def test_data_link_loss_is_off_by_default_like_px4():
+    c = flying_commander()
+    c.gcs_heartbeat(wall=0.0)
+    c.on_state(100.0, at(2.0), False)
+    c.update(0.004, wall=100.0)
+    assert c.mode is Mode.LOITER and c.armed
+
+
+def test_data_link_loss_needs_both_clocks_then_acts_and_recovers():
+    c = flying_commander(dl_loss_action=2, dl_loss_timeout=5.0)  # RTL
+    c.gcs_heartbeat(wall=0.0)
+    c.on_state(20.0, at(2.0, x=3.0), False)  # 19 s of sim time, but only 1 s of wall time
+    c.update(0.004, wall=1.0)
+    assert c.mode is Mode.LOITER
+    c.update(0.004, wall=6.0)  # both clocks past COM_DL_LOSS_T
+    assert c.mode is Mode.RTL and any("Data link lost" in e for e in c.events)
+    c.gcs_heartbeat(wall=7.0)
+    assert any("Data link regained" in e for e in c.events)
