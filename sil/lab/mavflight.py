@@ -5,8 +5,10 @@ reference as SET_POSITION_TARGET_LOCAL_NED (position only for steps; position + 
 acceleration for paths, type_mask 0x800), arms, switches to OFFBOARD, and records the
 simulator's truth stream (LOCAL_POSITION_NED, ATTITUDE, ACTUATOR_OUTPUT_STATUS at the
 control rate, sim-time stamps). The scenario clock starts when OFFBOARD is acknowledged.
-One setpoint per truth sample (250 Hz of sim time); the vehicle advances each along its own
-velocity until the next, so the streaming latency costs ~v x latency (sub-mm at speed 1).
+One setpoint per batch of truth read (about one per truth sample, 250 Hz of sim time), for
+the newest sample; the vehicle advances each along its own velocity until the next, so the
+streaming latency costs ~v x latency (mm at speed 2 on an idle machine; a loaded machine
+shows up here first: the calm-world paths are the ones to check).
 """
 
 from __future__ import annotations
@@ -122,12 +124,15 @@ def _fly(scenario: Scenario, link, truth, procs) -> Flight:
                 r = rows.setdefault(ms, [None, None, None, None])
                 r[0], r[1] = _nwu((m.x, m.y, m.z)), _nwu((m.vx, m.vy, m.vz))
                 state["t"] = ms / 1000.0
-                send_setpoint(state["t"])
             elif k == "ATTITUDE":
                 rows.setdefault(m.time_boot_ms, [None] * 4)[2] = (m.roll, -m.pitch, -m.yaw)
             elif k == "ACTUATOR_OUTPUT_STATUS":
                 rows.setdefault(int(round(m.time_usec / 1000)), [None] * 4)[3] = tuple(m.actuator[:4])
-        if not got:
+        if got:
+            # one setpoint for the newest truth sample, after draining: a backlog (a busy
+            # machine) must not turn into a burst of stale setpoints that lag the vehicle
+            send_setpoint(state["t"])
+        else:
             for p in procs:
                 if p.poll() is not None:
                     raise LabError(f"a stack process exited with code {p.returncode}")
