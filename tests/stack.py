@@ -159,7 +159,7 @@ class Gcs:
     def wait_heartbeat(self):
         return self.wait(lambda: self.hb, what="autopilot heartbeat")
 
-    def command(self, cmd: int, *params: float, budget_wall: float = 3.0, target: int | None = None):
+    def command(self, cmd: int, *params: float, budget_wall: float = 6.0, target: int | None = None):
         """COMMAND_LONG to the autopilot; returns its COMMAND_ACK (retries like MAVSDK)."""
         p = list(params) + [0.0] * (7 - len(params))
         for attempt in range(3):

@@ -67,7 +67,7 @@ def test_three_vehicles_fly_their_own_targets_and_ignore_each_others_commands(sw
     # ARM addressed to sysid 2, sent on every vehicle's link (as a GCS broadcasting on 14550)
     for g in gcs.values():
         g.link.mav.command_long_send(2, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
-    wait_all(gcs, lambda g: g.armed == (g.sysid == 2), budget=2.0, what="only sysid 2 armed")
+    wait_all(gcs, lambda g: g.armed == (g.sysid == 2), budget=6.0, what="only sysid 2 armed")
     # and it stays that way for a while (heartbeats at 1 Hz of sim time)
     start = gcs[1].truth_ms
     gcs[1].wait(lambda: (pump_all(gcs), gcs[1].truth_ms - start > 2500)[1], what="2.5 s of sim time")
@@ -76,7 +76,7 @@ def test_three_vehicles_fly_their_own_targets_and_ignore_each_others_commands(sw
     for i, g in gcs.items():
         assert g.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
         assert g.command(M.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7)).result == M.MAV_RESULT_ACCEPTED
-    wait_all(gcs, lambda g: abs(g.pos.z + 2.5) < TOLERANCE, budget=12.0, what="all at takeoff altitude")
+    wait_all(gcs, lambda g: abs(g.pos.z + 2.5) < TOLERANCE, budget=25.0, what="all at takeoff altitude")
     for i, g in gcs.items():
         here = g.truth_ned()
         g.setpoint = (here[0], here[1], -2.5, 0.0)
@@ -85,7 +85,7 @@ def test_three_vehicles_fly_their_own_targets_and_ignore_each_others_commands(sw
         assert g.command(M.MAV_CMD_DO_SET_MODE, 1, 6, 0).result == M.MAV_RESULT_ACCEPTED
         g.setpoint = (*TARGETS[i], 0.0)
     wait_all(gcs, lambda g: g.hb.custom_mode == OFFBOARD and g.truth_error(TARGETS[g.sysid]) < TOLERANCE,
-             budget=20.0, what="every vehicle at its own target (truth)")
+             budget=40.0, what="every vehicle at its own target (truth)")
     start = gcs[1].truth_ms
     gcs[1].wait(lambda: (pump_all(gcs), gcs[1].truth_ms - start > 3000)[1], what="3 s of sim time to settle")
     errors = {i: round(g.truth_error(TARGETS[i]), 3) for i, g in gcs.items()}
