@@ -168,6 +168,35 @@ def in_process_rtf(physics_rate: float, control_rate: float, sim_seconds: float)
     return (world.t - s0) / (time.perf_counter() - t0)
 
 
+def _drain(conn) -> None:
+    """Read (and drop) everything waiting, as a ground station reading its link would."""
+    while conn.recv_match(blocking=False) is not None:
+        pass
+
+
+def _truth_ms(observer) -> int:
+    """Sim time [ms] of the newest truth sample."""
+    _drain(observer)
+    m = observer.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=5)
+    if m is None:
+        raise RuntimeError("no truth stream")
+    return m.time_boot_ms
+
+
+def _arm_and_take_off(link, sysid: int) -> None:
+    """Arm (retrying until the state stream is live) and take off to MIS_TAKEOFF_ALT."""
+    end = time.monotonic() + 30
+    while time.monotonic() < end:
+        link.mav.command_long_send(sysid, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+        ack = link.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
+        if ack and ack.command == 400 and ack.result == 0:
+            break
+    else:
+        raise RuntimeError(f"could not arm vehicle {sysid}")
+    nan = math.nan
+    link.mav.command_long_send(sysid, 1, 22, 0, nan, nan, nan, nan, nan, nan, nan)
+
+
 def stack_rtf(physics_rate: float, control_rate: float, wall_seconds: float, spin_us: float,
               gcs: bool = True, pin: str = "none") -> dict:
     """Start the real stack at --speed 0, take off, hover; measure from the truth stream."""
@@ -197,43 +226,22 @@ def stack_rtf(physics_rate: float, control_rate: float, wall_seconds: float, spi
         if hb is None:
             raise RuntimeError("no heartbeat from the autopilot")
 
-        def truth_ms() -> int:
-            while truth.recv_match(blocking=False) is not None:
-                pass
-            m = truth.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=5)
-            if m is None:
-                raise RuntimeError("no truth stream")
-            return m.time_boot_ms
-
-        def drain() -> None:
-            while api.recv_match(blocking=False) is not None:
-                pass
-
-        end = time.monotonic() + 30
-        while time.monotonic() < end:  # arm (retry until the state stream is live)
-            api.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
-            ack = api.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
-            if ack and ack.command == 400 and ack.result == 0:
-                break
-        else:
-            raise RuntimeError("could not arm")
-        nan = math.nan
-        api.mav.command_long_send(1, 1, 22, 0, nan, nan, nan, nan, nan, nan, nan)
-        start = truth_ms()
-        while truth_ms() - start < 4000:  # climb to the takeoff altitude
-            drain()
+        _arm_and_take_off(api, 1)
+        start = _truth_ms(truth)
+        while _truth_ms(truth) - start < 4000:  # climb to the takeoff altitude
+            _drain(api)
             time.sleep(0.05)
-        t0, ms0 = time.monotonic(), truth_ms()
+        t0, ms0 = time.monotonic(), _truth_ms(truth)
         next_hb = 0.0
         while time.monotonic() - t0 < wall_seconds:
             now = time.monotonic()
             if gcs:
-                drain()  # a connected ground station reads everything it is sent
+                _drain(api)  # a connected ground station reads everything it is sent
                 if now >= next_hb:
                     api.mav.heartbeat_send(6, 8, 0, 0, 0)  # GCS, MAV_AUTOPILOT_INVALID
                     next_hb = now + 1.0
             time.sleep(0.02)
-        ms1 = truth_ms()
+        ms1 = _truth_ms(truth)
         rtf = (ms1 - ms0) / 1000.0 / (time.monotonic() - t0)
     finally:
         for p in procs.values():
@@ -270,32 +278,16 @@ def vehicles_at_real_time(counts: list[int], wall_seconds: float) -> list[dict]:
             for k, link in enumerate(links):
                 if link.wait_heartbeat(timeout=30) is None:
                     raise RuntimeError(f"vehicle {k + 1} sent no heartbeat")
-            nan = math.nan
             for k, link in enumerate(links):
-                end = time.monotonic() + 30
-                while time.monotonic() < end:
-                    link.mav.command_long_send(k + 1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
-                    ack = link.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
-                    if ack and ack.command == 400 and ack.result == 0:
-                        break
-                link.mav.command_long_send(k + 1, 1, 22, 0, nan, nan, nan, nan, nan, nan, nan)
+                _arm_and_take_off(link, k + 1)
             time.sleep(4.0)  # climb
 
-            def sim_ms(o) -> int:
-                while o.recv_match(blocking=False) is not None:
-                    pass
-                m = o.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=5)
-                if m is None:
-                    raise RuntimeError("truth stream stopped")
-                return m.time_boot_ms
-
-            t0, ms0 = time.monotonic(), [sim_ms(o) for o in obs]
+            t0, ms0 = time.monotonic(), [_truth_ms(o) for o in obs]
             while time.monotonic() - t0 < wall_seconds:
                 for link in links:
-                    while link.recv_match(blocking=False) is not None:
-                        pass
+                    _drain(link)
                 time.sleep(0.05)
-            ms1, t1 = [sim_ms(o) for o in obs], time.monotonic()
+            ms1, t1 = [_truth_ms(o) for o in obs], time.monotonic()
             ratios = [(b - a) / 1000.0 / (t1 - t0) for a, b in zip(ms0, ms1)]
             out.append({"vehicles": n, "min_sim_over_wall": min(ratios), "on_time": min(ratios) >= 0.99})
             _progress(f"  slowest vehicle: {min(ratios):.3f} sim s per wall s")
