@@ -60,6 +60,7 @@ class Setpoint:
     vel: tuple = NONE3  # NWU [m/s], items may be None
     acc: tuple = NONE3  # NWU [m/s^2], items may be None
     yaw_rate: float | None = None  # psi rate [rad/s] or None
+    stamp: float | None = None  # sim time the setpoint is valid at (its time_boot_ms), if given
 
     @property
     def position_only(self) -> bool:
@@ -197,11 +198,17 @@ class Commander:
             self._event("Mode AUTO.LAND")
 
     def offboard_setpoint(self, pos: tuple, yaw: float | None, wall: float, vel: tuple = NONE3,
-                          acc: tuple = NONE3, yaw_rate: float | None = None) -> None:
+                          acc: tuple = NONE3, yaw_rate: float | None = None,
+                          stamp: float | None = None) -> None:
+        """A new offboard target. ``stamp``: the sim time it was computed for, when the client
+        stamped it with the vehicle's clock (time_boot_ms); used only if plausible (not in
+        the future, at most 0.5 s old), else the arrival time counts."""
         self.check_target(pos)
         vel = NONE3 if vel is None else tuple(vel)  # None: the whole vector is not given
         acc = NONE3 if acc is None else tuple(acc)
-        self.setpoint = Setpoint(tuple(pos), yaw, self.t, wall, vel, acc, yaw_rate)
+        if stamp is not None and not (0.0 <= self.t - stamp <= 0.5):
+            stamp = None
+        self.setpoint = Setpoint(tuple(pos), yaw, self.t, wall, vel, acc, yaw_rate, stamp)
 
     def reposition(self, pos: tuple, yaw: float | None, speed: float | None = None) -> None:
         """DO_REPOSITION: hold at ``pos`` (NWU; None items keep the current value)."""
@@ -442,7 +449,8 @@ class Commander:
         # a trajectory setpoint (position with feedforward) is advanced along its own velocity
         # and acceleration until the next one arrives: a 20-50 Hz streamer would otherwise
         # leave a lag of v / rate in the position reference
-        tau = min(max(self.t - sp.t, 0.0), 0.5)
+        # from the client's stamp when it gave one: the transport delay then adds no lag
+        tau = min(max(self.t - (sp.t if sp.stamp is None else sp.stamp), 0.0), 0.5)
         for i in range(3):
             if sp.pos[i] is not None:
                 if sp.vel[i] is not None or sp.acc[i] is not None:

@@ -371,7 +371,8 @@ class Vehicle:
             self.statustext(link, str(e), mavlink.MAV_SEVERITY_WARNING, wall)
             return
         try:
-            cmd.offboard_setpoint(tgt.pos, tgt.yaw, wall, tgt.vel, tgt.acc, tgt.yaw_rate)
+            stamp = msg.time_boot_ms / 1000.0 if msg.time_boot_ms else None  # 0 = not stamped
+            cmd.offboard_setpoint(tgt.pos, tgt.yaw, wall, tgt.vel, tgt.acc, tgt.yaw_rate, stamp)
         except Rejected as e:  # outside the geofence: the active target stays
             self.statustext(link, str(e), mavlink.MAV_SEVERITY_WARNING, wall)
 

@@ -192,3 +192,14 @@ def test_data_link_loss_needs_both_clocks_then_acts_and_recovers():
     assert c.mode is Mode.RTL and any("Data link lost" in e for e in c.events)
     c.gcs_heartbeat(wall=7.0)
     assert any("Data link regained" in e for e in c.events)
+
+
+def test_a_stamped_trajectory_setpoint_is_advanced_from_its_stamp_not_its_arrival():
+    c = flying_commander()
+    c.offboard_setpoint((1.0, 0.0, 2.0), None, 0.0, (0.0,) * 3, (0.0,) * 3)
+    c.set_mode(Mode.OFFBOARD, wall=0.0)
+    c.on_state(5.0, at(2.0), False)
+    c.offboard_setpoint((1.0, 0.0, 2.0), None, 0.0, (2.0, 0.0, 0.0), (0.0,) * 3, stamp=4.9)
+    assert c.update(0.004, wall=0.0).pos[0] == pytest.approx(1.2)  # 0.1 s of transport delay
+    c.offboard_setpoint((1.0, 0.0, 2.0), None, 0.0, (2.0, 0.0, 0.0), (0.0,) * 3, stamp=123.0)
+    assert c.update(0.004, wall=0.0).pos[0] == pytest.approx(1.0)  # implausible stamp: arrival

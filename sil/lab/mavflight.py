@@ -99,12 +99,15 @@ def _fly(scenario: Scenario, link, truth, procs) -> Flight:
         tau = t_sim - state["t0"] if state["t0"] is not None else 0.0
         ref = scenario.at(tau)
         n, e, d = ref.pos[0], -ref.pos[1], -ref.pos[2]
+        # stamped with the vehicle's clock (the truth time it was computed for): the vehicle
+        # advances it along its velocity from there, so transport delay adds no lag
+        stamp = int(round(t_sim * 1000.0))
         if ref.vel is None:
-            link.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0x9F8,
+            link.mav.set_position_target_local_ned_send(stamp, 1, 1, M.MAV_FRAME_LOCAL_NED, 0x9F8,
                                                         n, e, d, 0, 0, 0, 0, 0, 0, 0.0, 0)
         else:
             v, a = ref.vel, ref.acc
-            link.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0x800,
+            link.mav.set_position_target_local_ned_send(stamp, 1, 1, M.MAV_FRAME_LOCAL_NED, 0x800,
                                                         n, e, d, v[0], -v[1], -v[2],
                                                         a[0], -a[1], -a[2], 0.0, 0)
 
