@@ -86,6 +86,11 @@ class MavUdpLink:
                 self._rx = mavlink.MAVLink(None)
                 self._rx.robust_parsing = True
                 continue
+            rx = self._rx
+            if rx.buf_len():  # a frame never spans UDP datagrams: a truncated one is dropped
+                self.rx_bad += 1  # here, or its header would swallow the next datagrams
+                rx.buf, rx.buf_index = bytearray(), 0
+                rx.expected_length = mavlink.HEADER_LEN_V1 + 2
             for m in msgs:
                 if m.get_type() == "BAD_DATA":
                     self.rx_bad += 1
