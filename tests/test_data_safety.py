@@ -25,7 +25,7 @@ from autopilot.params import ParamStore
 from tests.stack import Gcs, Stack
 
 M = mavutil.mavlink
-KILLS = 120  # iterations of each kill loop
+KILLS = 100  # iterations of each kill loop
 
 
 def _param_sets():

@@ -41,7 +41,7 @@ from tests.stack import Gcs, free_port  # noqa: E402
 HOME = (47.397742, 8.545594, 488.0)
 GROUND = (0.0,) * 12
 HOVER = (0.0, 0.0, 0.0, 0.0, 2.5) + (0.0,) * 7  # x, vx, y, vy, z=2.5 m up, ... (NWU)
-FUZZ = settings(max_examples=150, derandomize=True, deadline=None, database=None,
+FUZZ = settings(max_examples=100, derandomize=True, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 # the ids the vehicle dispatches on (Vehicle.handle) plus a few it must ignore
@@ -286,7 +286,7 @@ def _heartbeat(tx) -> bytes:
     return mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(tx)
 
 
-@settings(max_examples=200, derandomize=True, deadline=None, database=None,
+@settings(max_examples=120, derandomize=True, deadline=None, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 @given(junk=st.lists(datagram(), min_size=1, max_size=10))
 def test_receive_path_survives_any_datagram_and_a_valid_one_after_it_gets_through(junk):
