@@ -46,7 +46,7 @@ def _home(text: str) -> tuple[float, float, float]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = cli.Parser(
         prog="sil-autopilot",
         description="Backstepping autopilot (the paper's cascade) as a PX4-compatible MAVLink "
                     "vehicle; flies the simulator over Zenoh in lockstep.")
@@ -142,6 +142,11 @@ def main(argv: list[str] | None = None) -> int:
             lk.close()
         cli.fail("sil-autopilot", f"cannot open MAVLink link: {e}")
     data_dir = Path(args.data_dir) if args.data_dir else default_data_dir(args.vehicle_id)
+    cli.check_zenoh_config("sil-autopilot", args.zenoh_config)
+    for what, path in (("parameter file", args.param_file or data_dir / "params.json"),
+                       ("mission file", args.mission_file or data_dir / "mission.json"),
+                       ("telemetry log", args.tlog)):
+        cli.check_file_arg("sil-autopilot", path, what)
     commander, controller = Commander(), make_controller(args.controller, af)
     defaults = {"MAV_SYS_ID": args.vehicle_id, **params_mod.model_defaults(af)}
     store = params_mod.ParamStore(args.param_file or data_dir / "params.json", defaults)

@@ -52,6 +52,14 @@ PX4_AUTO_SUB_MODES = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "R
 PX4_MAIN_OFFBOARD = 6
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse whose usage errors are one line on stderr (no usage dump), exit code 2."""
+
+    def error(self, message: str):
+        print(f"{self.prog}: error: {message} (see {self.prog} --help)", file=sys.stderr)
+        raise SystemExit(2)
+
+
 class FlightError(Exception):
     """A flight step failed; the message is the one-line reason shown to the user."""
 

@@ -110,7 +110,7 @@ def read_waypoint_file(path: str) -> list[Waypoint]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _mav.Parser(
         prog="fly_waypoints.py", description=__doc__, epilog=_mav.COMMON_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
         allow_abbrev=False)  # exact option names keep negative waypoints unambiguous

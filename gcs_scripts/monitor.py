@@ -47,7 +47,7 @@ def status_line(v: _mav.Vehicle, seen: dict) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="monitor.py", description=__doc__,
+    parser = _mav.Parser(prog="monitor.py", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
                                      epilog="exit status: 0 done (Ctrl-C or --lines reached), "
                                             "1 link lost, 2 bad input.")

@@ -51,7 +51,7 @@ def read_params_file(path: str) -> list[tuple[str, str]]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="params.py", description=__doc__,
+    parser = _mav.Parser(prog="params.py", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
                                      epilog="exit status: 0 success, 1 a parameter failed or "
                                             "the vehicle did not answer, 2 bad input.")

@@ -28,7 +28,7 @@ except ImportError:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _mav.Parser(
         prog="takeoff_land.py",
         description=__doc__,
         epilog=_mav.COMMON_EPILOG,

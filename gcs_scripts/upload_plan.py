@@ -76,7 +76,7 @@ def load_plan(path: str) -> list:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="upload_plan.py", description=__doc__,
+    parser = _mav.Parser(prog="upload_plan.py", description=__doc__,
                                      epilog=_mav.COMMON_EPILOG,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     _mav.add_common_arguments(parser)

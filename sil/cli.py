@@ -25,8 +25,35 @@ class CliError(Exception):
 
 
 def fail(prog: str, message: str) -> "NoReturn":  # noqa: F821
-    print(f"{prog}: error: {message}", file=sys.stderr)
+    message = " ".join(part.strip() for part in str(message).splitlines() if part.strip())
+    print(f"{prog}: error: {message}", file=sys.stderr)  # one line, even for Zenoh's errors
     raise SystemExit(2)
+
+
+def check_file_arg(prog: str, path, what: str) -> None:
+    """Fail fast (one line, exit 2) for a file argument that can never be written or read:
+    a directory. Checked at start, not when the first save or the shutdown trips over it."""
+    if path is not None and os.path.isdir(path):
+        fail(prog, f"{what} {path} is a directory")
+
+
+def check_zenoh_config(prog: str, path: str | None) -> None:
+    """Parse ``--zenoh-config`` at start: a missing or malformed file is one line, exit 2."""
+    if path is None:
+        return
+    import zenoh
+
+    try:
+        zenoh.Config.from_file(path)
+    except Exception as e:  # zenoh.ZError, or OSError/ValueError from the binding
+        fail(prog, f"bad --zenoh-config {path}: {e}")
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse whose usage errors are one line on stderr (no usage dump), exit code 2."""
+
+    def error(self, message: str) -> "NoReturn":  # noqa: F821
+        fail(self.prog, f"{message} (see {self.prog} --help)")
 
 
 def non_negative_float(text: str) -> float:

@@ -23,7 +23,7 @@ GRACE_S = 5.0  # seconds a child gets to exit after SIGTERM before SIGKILL
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = cli.Parser(
         prog="sil",
         description="MAVLink software-in-the-loop quadcopter: the paper's Newton-Euler plant "
                     "flown by a backstepping cascade, simulator and autopilot over Zenoh.")

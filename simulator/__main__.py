@@ -31,7 +31,7 @@ log = logging.getLogger("simulator")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = cli.Parser(
         prog="sil-sim",
         description="Quadrotor simulator (the paper's Newton-Euler plant, RK4) in lockstep with "
                     "the autopilot over Zenoh; streams MAVLink ground truth over UDP.")
@@ -136,6 +136,9 @@ def world_config(args) -> "worldconfig.WorldConfig":
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     cli.setup_logging(args.log_level, f"sim[{args.vehicle_id}]")
+    cli.check_zenoh_config("sil-sim", args.zenoh_config)
+    cli.check_file_arg("sil-sim", args.stats_file, "stats file")
+    cli.check_file_arg("sil-sim", args.record, "record file")
     try:
         af = airframe_mod.load(args.airframe)
         world = World(af, physics_rate=args.physics_rate, control_rate=args.control_rate,

@@ -282,9 +282,10 @@ def test_offboard_stream_survives_loss_and_its_real_loss_triggers_the_failsafe(l
     gcs.wait(lambda: gcs.truth_error(hold) < 0.1, sim_budget=10.0, what="at the offboard setpoint (truth)")
     wall0 = time.monotonic()
     gcs.wait(lambda: time.monotonic() - wall0 > 1.5, what="1.5 s (wall: the stream is) in OFFBOARD")
-    assert gcs.hb.custom_mode == 6 << 16 and not any("offboard lost" in t for t in gcs.texts), gcs.texts[-5:]
+    # (STATUSTEXT goes out once, on the lossy link: the vehicle's own log is the witness)
+    assert gcs.hb.custom_mode == 6 << 16 and "offboard lost" not in stack.log("autopilot")
     # the client stops streaming: failsafe (COM_OBL_RC_ACT = 4: land), then touchdown
     gcs.setpoint = None
-    gcs.wait(lambda: any("offboard lost" in t for t in gcs.texts), what="offboard-loss failsafe")
-    gcs.wait(lambda: gcs.hb.custom_mode == (4 << 16 | 6 << 24), what="AUTO.LAND")
+    gcs.wait(lambda: gcs.hb.custom_mode == (4 << 16 | 6 << 24), what="AUTO.LAND (HEARTBEAT)")
+    assert "Failsafe: offboard lost, Mode AUTO.LAND" in stack.log("autopilot")
     gcs.wait(lambda: gcs.pos.z > -0.05 and not gcs.armed, sim_budget=20.0, what="landed and disarmed (truth)")
