@@ -164,3 +164,12 @@ def test_tlog_is_readable_to_the_end_after_kill_9_mid_flight(tmp_path):
     # sent 2.5 s before the kill: flushed (at least once a second), and everything parsed
     assert {"HEARTBEAT", "COMMAND_ACK", "COMMAND_LONG", "takeoff complete"} <= types, types
     assert "BAD_DATA" not in types
+
+
+def test_a_write_cleans_up_temp_files_left_by_a_killed_writer(tmp_path):
+    from autopilot.params import atomic_write_json
+
+    path = tmp_path / "params.json"
+    (tmp_path / "params.json.abc123.tmp").write_text('{"half": ')  # a kill -9 mid-write left it
+    atomic_write_json(path, {"A": 1})
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["params.json"]

@@ -56,7 +56,7 @@ def register(sub) -> None:
                          description="Fly the paper's scenarios through the stack, measure them "
                                      "against the paper's claims and targets, plot them.")
     lsub = lab.add_subparsers(dest="lab_command", metavar="SCENARIO", required=True)
-    for name, text in (("step", "1 m steps in x, y, z from hover: rise, 2 % settling, overshoot, "
+    for name, text in (("step", "1 m steps in x, y, z from hover: rise, 2 %% settling, overshoot, "
                                 "against the thrust-limited minimum time"),
                        ("helix", "helix r = 2 m, 1 m/s, climbing 0.2 m/s: tracking errors, saturation"),
                        ("line", "6 m diagonal climbing line at 1 m/s: tracking errors, saturation")):
