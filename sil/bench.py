@@ -282,13 +282,25 @@ def vehicles_at_real_time(counts: list[int], wall_seconds: float) -> list[dict]:
                 _arm_and_take_off(link, k + 1)
             time.sleep(4.0)  # climb
 
-            t0, ms0 = time.monotonic(), [_truth_ms(o) for o in obs]
+            # slope of sim time against the wall time each truth sample arrived: the first
+            # and the last sample of the window, per vehicle (no waiting between the two)
+            first: list = [None] * n
+            last: list = [None] * n
+            for o in obs:
+                _drain(o)
+            t0 = time.monotonic()
             while time.monotonic() - t0 < wall_seconds:
+                for k, o in enumerate(obs):
+                    for m in iter(lambda: o.recv_match(type="LOCAL_POSITION_NED", blocking=False), None):
+                        sample = (time.monotonic(), m.time_boot_ms)
+                        first[k] = first[k] or sample
+                        last[k] = sample
                 for link in links:
                     _drain(link)
-                time.sleep(0.05)
-            ms1, t1 = [_truth_ms(o) for o in obs], time.monotonic()
-            ratios = [(b - a) / 1000.0 / (t1 - t0) for a, b in zip(ms0, ms1)]
+                time.sleep(0.002)
+            if None in first or None in last:
+                raise RuntimeError("a truth stream stopped")
+            ratios = [(b[1] - a[1]) / 1000.0 / (b[0] - a[0]) for a, b in zip(first, last)]
             out.append({"vehicles": n, "min_sim_over_wall": min(ratios), "on_time": min(ratios) >= 0.99})
             _progress(f"  slowest vehicle: {min(ratios):.3f} sim s per wall s")
         finally:
