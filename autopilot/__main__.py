@@ -84,10 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with a key: optional = accept unsigned too; nonlocal = unsigned only from "
                         "loopback (PX4's USB exception); required = signed only (RADIO_STATUS "
                         "excepted) (default: %(default)s)")
-    p.add_argument("--spin-us", type=cli.non_negative_float, default=cli.DEFAULT_SPIN_US,
-                   help="poll this many microseconds for the lockstep peer's message before "
-                        "blocking; saves ~40 us per exchange at the cost of CPU "
-                        "(default: %(default)s; 0 = always block)")
+    cli.add_spin(p)
     p.add_argument("--data-dir", default=None, metavar="DIR",
                    help="where parameters, the mission and flight logs persist (default: "
                         "$XDG_STATE_HOME/sil-quad/vehicle-<id>, i.e. ~/.local/state/...)")

@@ -404,8 +404,7 @@ def register(sub) -> None:
     p.add_argument("--quick", action="store_true", help="short runs, no scaling table (a smoke test)")
     p.add_argument("--seconds", type=cli.positive_float, default=5.0,
                    help="wall seconds of hovering per full-stack measurement (default: 5)")
-    p.add_argument("--spin-us", type=cli.non_negative_float, default=cli.DEFAULT_SPIN_US,
-                   help="lockstep receive spin, as the processes use it (default: %(default)s)")
+    cli.add_spin(p)
     p.add_argument("--capacity", type=int, nargs="+", metavar="N",
                    help="also run N hovering vehicles at --speed 1 for each N given, and report "
                         "whether every sim clock keeps within 1 %% of the wall clock")

@@ -93,6 +93,14 @@ def vehicle_id(text: str) -> int:
     return v
 
 
+def add_spin(parser: argparse.ArgumentParser) -> None:
+    """``--spin-us``: the lockstep receive's polling window (sil.bus.LockstepReceiver)."""
+    parser.add_argument("--spin-us", type=non_negative_float, default=DEFAULT_SPIN_US,
+                        help="poll this many microseconds for the lockstep peer's message before "
+                             "blocking; saves ~40 us per exchange at the cost of CPU "
+                             "(default: %(default)s; 0 = always block)")
+
+
 def add_logging(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--log-level", default="INFO",
                         choices=["DEBUG", "INFO", "WARNING", "ERROR"],

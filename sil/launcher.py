@@ -72,8 +72,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="CPU placement of each simulator/autopilot pair: none (the kernel "
                          "decides), same (both on one CPU: cheaper wake-ups, serial work), split "
                          "(one CPU each); see docs/performance.md (default: none)")
-    up.add_argument("--spin-us", type=cli.non_negative_float, default=cli.DEFAULT_SPIN_US,
-                    help="lockstep receive: poll this long before blocking (default: %(default)s)")
+    cli.add_spin(up)
     cli.add_logging(up)
     from sil.lab import cli as lab_cli  # light: heavy imports only when a lab command runs
     lab_cli.register(sub)

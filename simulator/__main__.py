@@ -79,10 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--peer-timeout", type=cli.positive_float, default=0.5,
                    help="wall seconds without an actuator answer before the autopilot is "
                         "reported missing and the sample re-sent (default: 0.5)")
-    p.add_argument("--spin-us", type=cli.non_negative_float, default=cli.DEFAULT_SPIN_US,
-                   help="poll this many microseconds for the lockstep peer's message before "
-                        "blocking; saves ~40 us per exchange at the cost of CPU "
-                        "(default: %(default)s; 0 = always block)")
+    cli.add_spin(p)
     p.add_argument("--stats-file", default=None, metavar="FILE",
                    help="write lockstep statistics (exchange wait median/p99, real-time factor) "
                         "as JSON to FILE at exit (used by `sil bench`)")

@@ -140,12 +140,18 @@ def test_yaw_filter_takes_the_short_way_round():
     assert abs(math.degrees(p) + 170) < 0.01
 
 
-def test_cascade_flies_the_plant_to_a_waypoint_without_overshoot():
+def hovering(altitude: float = 2.0) -> tuple[World, Controller]:
+    """A world hovering at ``altitude`` and a controller engaged on it."""
     world, ctl = World(AF), Controller(AF)
-    world.X = (0.0,) * 4 + (2.0,) + (0.0,) * 7
+    world.X = (0.0,) * 4 + (altitude,) + (0.0,) * 7
     world.w = (AF.w_hover,) * 4
     world.landed = False
     ctl.reset(world.X)
+    return world, ctl
+
+
+def test_cascade_flies_the_plant_to_a_waypoint_without_overshoot():
+    world, ctl = hovering()
     dt = 1.0 / world.control_rate
     target, peak = (3.0, -2.0, 4.0), 0.0
     for _ in range(int(12.0 / dt)):
@@ -160,11 +166,7 @@ def test_cascade_flies_the_plant_to_a_waypoint_without_overshoot():
 
 def test_feedforward_references_bypass_the_reference_model():
     """A streamed trajectory (pos, vel, acc) is tracked directly: a 1 m/s line, no lag."""
-    world, ctl = World(AF), Controller(AF)
-    world.X = (0.0,) * 4 + (2.0,) + (0.0,) * 7
-    world.w = (AF.w_hover,) * 4
-    world.landed = False
-    ctl.reset(world.X)
+    world, ctl = hovering()
     dt = 1.0 / world.control_rate
     worst = 0.0
     for k in range(int(10.0 / dt)):
