@@ -192,6 +192,7 @@ class Truth:
         self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}")
         self.pos = None
         self.ms = 0
+        self.history: list = []  # every (time_boot_ms, pos) received, in order
         self._stop = threading.Event()
         self._t = threading.Thread(target=self._run, daemon=True)
         self._t.start()
@@ -201,15 +202,21 @@ class Truth:
             m = self.conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.2)
             if m is not None:
                 self.pos, self.ms = (m.x, m.y, m.z), m.time_boot_ms
+                self.history.append((m.time_boot_ms, self.pos))
 
     def wait(self, pred, sim_budget: float, what: str):
-        start = self.ms
+        """Until a truth sample received from now on satisfies ``pred`` (every sample is
+        checked, not only the newest: a fast sim passes a waypoint between two polls)."""
+        start, seen = self.ms, len(self.history)
         end = time.monotonic() + WALL_CAP
         while time.monotonic() < end:
-            if self.pos is not None and pred(self.pos):
-                return self.pos
-            if self.ms - start > sim_budget * 1000:
-                raise AssertionError(f"{what}: not within {sim_budget} s of sim time (at {self.pos})")
+            new = self.history[seen:]
+            seen += len(new)
+            for ms, pos in new:
+                if pred(pos):
+                    return pos
+                if ms - start > sim_budget * 1000:
+                    raise AssertionError(f"{what}: not within {sim_budget} s of sim time (at {pos})")
             time.sleep(0.01)
         raise AssertionError(f"{what}: hang guard")
 

@@ -274,8 +274,10 @@ def test_offboard_stream_survives_loss_and_its_real_loss_triggers_the_failsafe(l
     gcs.wait(lambda: abs(gcs.pos.z + 2.5) < 0.1, sim_budget=15.0, what="takeoff (truth)")
     hold = (gcs.pos.x + 1.0, gcs.pos.y, -2.5)
     gcs.setpoint = (*hold, None)
-    t0 = gcs.truth_ms
-    gcs.wait(lambda: gcs.truth_ms - t0 > 500, what="setpoints streaming")
+    # a client streams on the wall clock: give it half a second (~10 setpoints, 20 % lost)
+    # before asking for OFFBOARD; 0.5 s of sim time is only ~30 ms of wall time at --speed 0
+    wall0 = time.monotonic()
+    gcs.wait(lambda: time.monotonic() - wall0 > 0.5, what="setpoints streaming")
     assert command(gcs, M.MAV_CMD_DO_SET_MODE, 1, 6, 0).result == M.MAV_RESULT_ACCEPTED
     gcs.wait(lambda: gcs.hb.custom_mode == 6 << 16, what="OFFBOARD")
     # the lossy stream keeps it in OFFBOARD and flies it to the setpoint
