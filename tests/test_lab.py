@@ -132,10 +132,11 @@ def test_trajectory_setpoint_is_advanced_along_its_velocity():
     from autopilot.modes import Mode
 
     c = Commander()
+    c.on_state(9.0, (0.0,) * 12, True)
+    c.arm()  # on the ground, then airborne
     c.on_state(10.0, (0.0,) * 4 + (2.0,) + (0.0,) * 7, False)
     c.offboard_setpoint((1.0, 0.0, 2.0), None, 0.0, (1.0, 0.0, 0.0), (0.0, 2.0, 0.0))
     c.set_mode(Mode.OFFBOARD, wall=0.0)
-    c.arm() if False else setattr(c, "armed", True)
     c.on_state(10.1, (0.0,) * 4 + (2.0,) + (0.0,) * 7, False)
     g = c.update(0.004, wall=0.0)
     assert g.pos == pytest.approx((1.1, 0.01, 2.0)) and g.vel == pytest.approx((1.0, 0.2, 0.0))
