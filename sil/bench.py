@@ -244,13 +244,7 @@ def stack_rtf(physics_rate: float, control_rate: float, wall_seconds: float, spi
         ms1 = _truth_ms(truth)
         rtf = (ms1 - ms0) / 1000.0 / (time.monotonic() - t0)
     finally:
-        for p in procs.values():
-            p.terminate()
-        for p in procs.values():
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        cli.stop_processes(procs.values())
         api.close()
         truth.close()
     stats = json.loads(stats_path.read_text()) if stats_path.stat().st_size else {}

@@ -8,8 +8,10 @@ import math
 import os
 import signal
 import socket
+import subprocess
 import sys
 import threading
+import time
 
 DEFAULT_GCS_PORT = 14550  # QGroundControl listens here (PX4 SITL convention)
 DEFAULT_API_PORT = 14540  # MAVSDK / scripts listen here
@@ -91,6 +93,21 @@ def vehicle_id(text: str) -> int:
     if not 1 <= v <= 254:
         raise argparse.ArgumentTypeError(f"vehicle id (MAVLink sysid) must be 1..254, got {v}")
     return v
+
+
+def stop_processes(procs, grace: float = 10.0) -> None:
+    """SIGTERM every child still running, then SIGKILL those not gone after ``grace`` s."""
+    procs = list(procs)
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    end = time.monotonic() + grace
+    for p in procs:
+        try:
+            p.wait(timeout=max(0.0, end - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
 
 
 def add_spin(parser: argparse.ArgumentParser) -> None:

@@ -10,10 +10,8 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import subprocess
 import sys
-import time
 from dataclasses import dataclass
 
 from sil import __version__, bench, bus, cli, compose
@@ -225,19 +223,6 @@ def pin(pid: int, name: str, how: str) -> None:
     os.sched_setaffinity(pid, {cpu})
 
 
-def _stop_all(procs: dict[str, subprocess.Popen]) -> None:
-    for p in procs.values():
-        if p.poll() is None:
-            p.send_signal(signal.SIGTERM)
-    end = time.monotonic() + GRACE_S
-    for p in procs.values():
-        try:
-            p.wait(timeout=max(0.0, end - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
-
-
 def up(args) -> int:
     try:
         airframe_mod.load(args.airframe)  # fail fast, once, before starting anything
@@ -268,7 +253,7 @@ def up(args) -> int:
         print("sil: stopping", flush=True)
         return 0
     finally:
-        _stop_all(procs)
+        cli.stop_processes(procs.values(), GRACE_S)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -15,7 +15,7 @@ from pathlib import Path
 import yaml
 
 from sil import compose
-from sil.cli import free_port
+from sil.cli import free_port, stop_processes
 from tests.stack import ROOT, WALL_CAP
 
 COMPOSE = ROOT / "docker" / "docker-compose.yml"
@@ -78,13 +78,7 @@ def test_each_service_command_runs_and_the_mission_job_flies(tmp_path):
         assert r.returncode == 0, (r.stdout, r.stderr, (tmp_path / "autopilot-1.log").read_text())
         assert "waypoint 4/4 reached" in r.stdout
     finally:
-        for p in procs:
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        stop_processes(procs, grace=15.0)
 
 
 def test_mission_job_exits_non_zero_when_the_flight_fails():

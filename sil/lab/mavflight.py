@@ -13,7 +13,6 @@ shows up here first: the calm-world paths are the ones to check).
 
 from __future__ import annotations
 
-import math
 import os
 import socket
 import subprocess
@@ -25,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from sil import airframe as airframe_mod
+from sil import cli
 from sil.lab.inprocess import Flight
 from sil.lab.trajectory import Scenario
 
@@ -40,12 +40,6 @@ class LabError(RuntimeError):
     """A lab flight that could not be flown (the stack did not come up or answer)."""
 
 
-def _free_port(kind: int = socket.SOCK_DGRAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _nwu(v) -> tuple:
     return (v[0], -v[1], -v[2])
 
@@ -53,8 +47,8 @@ def _nwu(v) -> tuple:
 def fly_mavlink(scenario: Scenario, world: str = "calm", seed: int = 0,
                 controller: str = "backstepping", speed: float = 1.0,
                 log_dir: Path | None = None) -> Flight:
-    ports = {"api": _free_port(), "gcs": _free_port(), "truth": _free_port(),
-             "zenoh": _free_port(socket.SOCK_STREAM)}
+    ports = {"api": cli.free_port(), "gcs": cli.free_port(), "truth": cli.free_port(),
+             "zenoh": cli.free_port(socket.SOCK_STREAM)}
     py = sys.executable
     sim = [py, "-m", "simulator", "--speed", repr(speed), "--truth-port", str(ports["truth"]),
            "--zenoh-port", str(ports["zenoh"]), "--world", world, "--seed", str(seed),
@@ -78,15 +72,7 @@ def fly_mavlink(scenario: Scenario, world: str = "calm", seed: int = 0,
         for c in (link, truth):
             if c is not None:
                 c.close()
-        for p in procs:
-            if p.poll() is None:
-                p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        cli.stop_processes(procs)
 
 
 def _fly(scenario: Scenario, link, truth, procs) -> Flight:
