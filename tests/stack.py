@@ -16,7 +16,7 @@ from pathlib import Path
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
-from sil.cli import free_port  # noqa: E402,F401  (tests import it from here)
+from sil.cli import free_port, stop_processes  # noqa: E402,F401  (tests import free_port from here)
 
 ROOT = Path(__file__).resolve().parent.parent
 WALL_CAP = 120.0  # hang guard for any single wait [wall s]; budgets themselves are sim time
@@ -69,17 +69,9 @@ class Stack:
         self._spawn(name, self.sim_cmd() if name == "simulator" else self.ap_cmd(), append=True)
 
     def stop(self) -> dict[str, int]:
-        codes = {}
-        for name, p in self.procs.items():
-            if p.poll() is None:
-                p.terminate()
-        for name, p in self.procs.items():
-            try:
-                codes[name] = p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                codes[name] = p.wait()
-        return codes
+        """Stop every process; their exit codes by name (0 = clean SIGTERM shutdown)."""
+        stop_processes(self.procs.values())
+        return {name: p.returncode for name, p in self.procs.items()}
 
     def log(self, name: str) -> str:
         return (self.log_dir / f"{name}.log").read_text(errors="replace") if self.log_dir else ""
