@@ -22,15 +22,17 @@ import time
 from pathlib import Path
 
 from autopilot import params as params_mod
-from autopilot.commander import Commander
-from autopilot.controller import Controller
+from autopilot.guidance.commander import Commander
+from autopilot.control.cascade import Controller
 from autopilot.flight import FlightStack, make_controller
-from autopilot.mission import MissionService
-from autopilot.tlog import Tlog, default_name
-from autopilot.vehicle import COMPID, DEFAULT_HOME, Vehicle
-from sil import airframe as airframe_mod
-from sil import bus, cli, signing
-from sil.mavudp import MavUdpLink
+from autopilot.guidance.scripted import ScriptedPilot
+from autopilot.guidance.trajectories import scenario
+from autopilot.mavlink.mission import MissionService
+from autopilot.mavlink.tlog import Tlog, default_name
+from autopilot.mavlink.vehicle import COMPID, DEFAULT_HOME, Vehicle
+from sil_contract import airframe as airframe_mod
+from sil_contract import bus, cli, signing
+from sil_contract.mavudp import MavUdpLink
 
 log = logging.getLogger("autopilot")
 
@@ -103,7 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "lost (default: 0.5)")
     p.add_argument("--controller", choices=["backstepping", "pid"], default="backstepping",
                    help="flight controller: backstepping (the paper's cascade) or pid (a "
-                        "PX4-style cascaded PID baseline, autopilot/pid.py) (default: backstepping)")
+                        "PX4-style cascaded PID baseline, autopilot/control/pid.py) (default: backstepping)")
     p.add_argument("--lab-scenario", default=None, metavar="NAME",
                    help="fly a lab scenario on sim time without a ground station (arm at t=0, "
                         "OFFBOARD): step-x, step-y, step-z, helix, line; for reproducible runs")
@@ -175,8 +177,6 @@ def main(argv: list[str] | None = None) -> int:
              len(missions.items), missions.path)
     script = None
     if args.lab_scenario:
-        from sil.lab.script import ScriptedPilot
-        from sil.lab.trajectory import scenario
         try:
             script = ScriptedPilot(scenario(args.lab_scenario))
         except ValueError as e:

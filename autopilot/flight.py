@@ -3,7 +3,7 @@
 :class:`FlightStack` is what the autopilot process runs per lockstep exchange, and what an
 in-process loop (tests, the lab, benchmarks) runs without Zenoh, so both fly the same code:
 
-- :meth:`FlightStack.control`: one control step for one :class:`~sil.bus.StateSample`
+- :meth:`FlightStack.control`: one control step for one :class:`~sil_contract.bus.StateSample`
   (commander, then controller); deterministic given the sample and what the commander
   was told;
 - :meth:`FlightStack.service`: MAVLink input and telemetry after that step (while the
@@ -18,13 +18,13 @@ import dataclasses
 import logging
 from typing import Callable
 
-from autopilot.commander import Commander, Motors
-from autopilot.controller import Controller
-from autopilot.estimator import StateFilter
-from autopilot.pid import PidController
-from autopilot.vehicle import Vehicle
-from sil import bus
-from sil.mavudp import mavlink
+from autopilot.guidance.commander import Commander, Motors
+from autopilot.control.cascade import Controller
+from autopilot.control.estimator import StateFilter
+from autopilot.control.pid import PidController
+from autopilot.mavlink.vehicle import Vehicle
+from sil_contract import bus
+from sil_contract.mavudp import mavlink
 
 log = logging.getLogger("autopilot")
 

@@ -52,12 +52,12 @@ def _i(name, default, lo, hi, doc, readonly=False):
 
 _GAIN_DOC = "backstepping gain [1/s], paper eqs. 18-37"
 PARAMS: tuple[ParamDef, ...] = (
-    # the paper's twelve gains (autopilot.backstepping.Gains)
+    # the paper's twelve gains (autopilot.control.backstepping.Gains)
     *(_f(f"BS_{k.upper()}", v, 0.01, 200.0, _GAIN_DOC)
       for k, v in (("Cz1", 3.0), ("Cz2", 5.0), ("Cx1", 1.5), ("Cx2", 3.0), ("Cy1", 1.5),
                    ("Cy2", 3.0), ("Cphi1", 12.0), ("Cphi2", 20.0), ("Cth1", 12.0),
                    ("Cth2", 20.0), ("Cpsi1", 4.0), ("Cpsi2", 6.0))),
-    # reference model, command filters, limits (autopilot.controller.Limits)
+    # reference model, command filters, limits (autopilot.control.cascade.Limits)
     _f("BS_WN_XY", 1.2, 0.05, 20.0, "reference model natural frequency x/y [rad/s]"),
     _f("BS_WN_Z", 2.0, 0.05, 20.0, "reference model natural frequency z [rad/s]"),
     _f("BS_WN_ATT", 50.0, 1.0, 500.0, "command filter on phi_d, theta_d [rad/s]"),
@@ -74,7 +74,7 @@ PARAMS: tuple[ParamDef, ...] = (
     _f("MPC_YAWRAUTO_MAX", 90.0, 1.0, 720.0, "yaw reference rate limit [deg/s]"),
     _f("MPC_XY_CRUISE", 2.0, 0.1, 20.0, "mission cruise speed, capped by MPC_XY_VEL_MAX [m/s]"),
     _f("MPC_LAND_SPEED", 0.7, 0.1, 5.0, "AUTO.LAND descent speed [m/s]"),
-    # the controller's nominal model (sil.airframe.Airframe; default = the simulator's)
+    # the controller's nominal model (sil_contract.airframe.Airframe; default = the simulator's)
     _f("MDL_MASS", 0.65, 0.01, 100.0, "nominal mass m [kg]"),
     _f("MDL_ARM_L", 0.23, 0.01, 10.0, "nominal arm length l [m]"),
     _f("MDL_B", 3.13e-5, 1e-9, 1.0, "nominal thrust coefficient b [N s^2]"),
@@ -91,7 +91,7 @@ PARAMS: tuple[ParamDef, ...] = (
     _f("MDL_CAZ", 1.5e-3, 0.0, 10.0, "nominal friction torque yaw [N m s^2]"),
     _f("MDL_W_MIN", 60.0, 0.0, 5000.0, "armed idle rotor speed [rad/s]"),
     _f("MDL_W_MAX", 330.0, 1.0, 5000.0, "fastest rotor speed [rad/s]"),
-    # commander (autopilot.commander.Settings)
+    # commander (autopilot.guidance.commander.Settings)
     _f("MIS_TAKEOFF_ALT", 2.5, 0.2, 100.0, "takeoff altitude above home [m]"),
     _f("RTL_RETURN_ALT", 5.0, 0.5, 500.0, "RTL return altitude above home [m] (PX4: 60)"),
     _f("NAV_ACC_RAD", 0.3, 0.05, 50.0, "waypoint acceptance radius [m]"),
@@ -274,7 +274,7 @@ def model_defaults(airframe) -> dict:
 
 def build(values: dict, airframe, gains, limits, settings):
     """(gains, limits, airframe, settings) for ``values``; :class:`ParamError` if impossible."""
-    from sil.airframe import AirframeError
+    from sil_contract.airframe import AirframeError
 
     v = values
     new_gains = dataclasses.replace(gains, **{k: v[f"BS_{k.upper()}"] for k in _GAINS})

@@ -17,9 +17,9 @@ import logging
 import sys
 import time
 
-from sil import airframe as airframe_mod
-from sil import bus, cli
-from sil.mavudp import MavUdpLink
+from sil_contract import airframe as airframe_mod
+from sil_contract import bus, cli
+from sil_contract.mavudp import MavUdpLink
 from simulator import worldconfig
 from simulator.battery import Battery
 from simulator.lockstep import Lockstep

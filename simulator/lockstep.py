@@ -23,7 +23,7 @@ import logging
 import time
 from enum import Enum
 
-from sil import bus
+from sil_contract import bus
 from simulator.truth import TruthStream
 from simulator.world import World
 

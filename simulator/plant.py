@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from enum import Enum
 
-from sil.airframe import Airframe
+from sil_contract.airframe import Airframe
 
 State = tuple  # 12 floats, paper eq. 15
 Rotors = tuple  # 4 rotor speeds w1..w4 [rad/s]

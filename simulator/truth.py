@@ -9,9 +9,9 @@ the lab measures motor saturation from the simulator's side.
 
 from __future__ import annotations
 
-from sil.frames import state_to_mavlink
-from sil.mavudp import MavUdpLink, mavlink
-from sil.schedule import Periodic
+from sil_contract.frames import state_to_mavlink
+from sil_contract.mavudp import MavUdpLink, mavlink
+from sil_contract.schedule import Periodic
 
 TRUTH_COMPID = mavlink.MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY  # 197: an odometry source, not compid 1
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sil.airframe import Airframe
+from sil_contract.airframe import Airframe
 from simulator.motors import Motors
 from simulator.plant import HOVER_STATE, Friction, State, ground_contact, rk4_step
 from simulator.sensors import Sensors

@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from sil.airframe import read_toml
+from sil_contract.airframe import read_toml
 from simulator.sensors import NoiseSigma
 from simulator.wind import W20, Gust
 

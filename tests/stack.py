@@ -16,7 +16,7 @@ from pathlib import Path
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
-from sil.cli import free_port, stop_processes  # noqa: E402,F401  (tests import free_port from here)
+from sil_tools.procs import free_port, stop_processes  # noqa: E402,F401  (tests import free_port from here)
 
 ROOT = Path(__file__).resolve().parent.parent
 WALL_CAP = 120.0  # hang guard for any single wait [wall s]; budgets themselves are sim time

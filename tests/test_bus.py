@@ -9,7 +9,7 @@ import time
 import pytest
 import zenoh
 
-from sil import bus
+from sil_contract import bus
 from tests.stack import free_port
 import socket
 
@@ -84,7 +84,7 @@ def test_loopback_config_listens_only_where_told():
 
 def test_bench_pieces_measure_real_round_trips():
     """`sil bench` building blocks run against real peer processes (no timing asserted)."""
-    from sil import bench
+    from sil_tools import bench
 
     udp = bench.udp_round_trip(50)
     zen = bench.zenoh_round_trip(50, spin=300e-6)

@@ -10,8 +10,8 @@ import time
 
 import pytest
 
-from sil import airframe
-from sil.launcher import build_parser, child_commands
+from sil_contract import airframe
+from sil_tools.launcher import child_commands, up_options
 from tests.stack import ROOT, free_port
 
 PY = sys.executable
@@ -40,7 +40,7 @@ def test_bad_airframe_files_are_refused(tmp_path, text, match):
 
 
 def _os4_with(**changes) -> str:
-    text = (ROOT / "sil" / "airframes" / "os4.toml").read_text()
+    text = (ROOT / "sil_contract" / "airframes" / "os4.toml").read_text()
     lines = []
     for line in text.splitlines():
         key = line.split("=")[0].strip()
@@ -70,7 +70,7 @@ def test_impossible_airframes_fail_fast_with_one_line_and_exit_2(tmp_path, chang
     ["-m", "simulator", "--no-such-flag"],
     ["-m", "autopilot", "--api-port", "70000"],
     ["-m", "autopilot", "--home", "1,2"],
-    ["-m", "sil", "up", "--speed", "fast"],
+    ["-m", "sil_tools", "up", "--speed", "fast"],
     ["-m", "simulator", "--physics-rate", "1000", "--control-rate", "300"],
 ])
 def test_bad_flags_exit_2_without_traceback(argv):
@@ -80,7 +80,7 @@ def test_bad_flags_exit_2_without_traceback(argv):
 
 
 def test_every_command_has_help():
-    for argv in (["-m", "simulator", "--help"], ["-m", "autopilot", "--help"], ["-m", "sil", "up", "--help"],
+    for argv in (["-m", "simulator", "--help"], ["-m", "autopilot", "--help"], ["-m", "sil_tools", "up", "--help"],
                  [str(ROOT / "gcs_scripts" / "fly_waypoints.py"), "--help"],
                  [str(ROOT / "gcs_scripts" / "takeoff_land.py"), "--help"]):
         r = run(*argv)
@@ -88,7 +88,7 @@ def test_every_command_has_help():
 
 
 def test_launcher_passes_the_ports_to_the_right_process():
-    args = build_parser().parse_args(["up", "--gcs-port", "1", "--api-port", "2", "--truth-port", "3",
+    args = up_options(["--gcs-port", "1", "--api-port", "2", "--truth-port", "3",
                                       "--zenoh-port", "4", "--speed", "0", "--seed", "7"])
     cmds = child_commands(args)
     sim, ap = " ".join(cmds["simulator"]), " ".join(cmds["autopilot"])
@@ -99,7 +99,7 @@ def test_launcher_passes_the_ports_to_the_right_process():
 def test_sil_up_starts_both_reports_a_crash_and_stops_cleanly():
     """`sil up` supervises: a child killed from outside is reported and sil exits non-zero."""
     ports = [str(free_port()) for _ in range(5)]
-    argv = [PY, "-m", "sil", "up", "--speed", "1", "--gcs-port", ports[0], "--api-port", ports[1],
+    argv = [PY, "-m", "sil_tools", "up", "--speed", "1", "--gcs-port", ports[0], "--api-port", ports[1],
             "--truth-port", ports[2], "--gcs-bind-port", "0", "--api-bind-port", "0",
             "--zenoh-port", str(free_port(__import__("socket").SOCK_STREAM))]
     p = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -123,7 +123,7 @@ def test_sil_up_starts_both_reports_a_crash_and_stops_cleanly():
 
 
 def test_sil_up_stops_both_on_sigterm():
-    argv = [PY, "-m", "sil", "up", "--speed", "1", "--gcs-port", str(free_port()),
+    argv = [PY, "-m", "sil_tools", "up", "--speed", "1", "--gcs-port", str(free_port()),
             "--api-port", str(free_port()), "--truth-port", str(free_port()),
             "--gcs-bind-port", "0", "--api-bind-port", "0",
             "--zenoh-port", str(free_port(__import__("socket").SOCK_STREAM))]

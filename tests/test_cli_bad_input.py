@@ -22,7 +22,7 @@ PY = sys.executable
 def files(tmp_path_factory):
     d = tmp_path_factory.mktemp("badinput")
     (d / "bad.toml").write_text("this is = = not toml\n")
-    src = (ROOT / "sil" / "airframes" / "os4.toml").read_text()
+    src = (ROOT / "sil_contract" / "airframes" / "os4.toml").read_text()
     assert "m = 0.65" in src
     (d / "neg.toml").write_text(src.replace("m = 0.65", "m = -0.65"))
     (d / "bad.json").write_text("{ not json")
@@ -32,17 +32,17 @@ def files(tmp_path_factory):
 
 
 CASES = [
-    ["-m", "sil", "--no-such-flag"],
-    ["-m", "sil", "up", "--no-such-flag"],
-    ["-m", "sil", "lab", "step", "--no-such-flag"],
-    ["-m", "sil", "keygen"],
+    ["-m", "sil_tools", "--no-such-flag"],
+    ["-m", "sil_tools", "up", "--no-such-flag"],
+    ["-m", "sil_tools", "lab", "step", "--no-such-flag"],
+    ["-m", "sil_tools", "keygen"],
     ["-m", "simulator", "--no-such-flag"],
     ["-m", "autopilot", "--no-such-flag"],
     ["gcs_scripts/fly_waypoints.py", "--no-such-flag"],
     ["gcs_scripts/params.py"],
     ["gcs_scripts/monitor.py", "--no-such-flag"],
     ["gcs_scripts/takeoff_land.py", "--no-such-flag"],
-    ["-m", "sil", "up", "--airframe", "{d}/bad.toml"],
+    ["-m", "sil_tools", "up", "--airframe", "{d}/bad.toml"],
     ["-m", "simulator", "--world", "{d}/bad.toml"],
     ["-m", "autopilot", "--airframe", "{d}/neg.toml"],
     ["-m", "simulator", "--airframe", "{d}/adir"],

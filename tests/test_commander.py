@@ -6,8 +6,8 @@ import math
 
 import pytest
 
-from autopilot.commander import Commander, Motors, Rejected
-from autopilot.modes import Mode, from_custom_mode, from_main_sub
+from autopilot.guidance.commander import Commander, Motors, Rejected
+from autopilot.guidance.modes import Mode, from_custom_mode, from_main_sub
 
 GROUND = (0.0,) * 12
 

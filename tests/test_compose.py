@@ -12,10 +12,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import yaml
 
-from sil import compose
-from sil.cli import free_port, stop_processes
+from sil_tools import compose
+from sil_tools.procs import free_port, stop_processes
 from tests.stack import ROOT, WALL_CAP
 
 COMPOSE = ROOT / "docker" / "docker-compose.yml"
@@ -26,15 +27,42 @@ def test_committed_compose_file_is_the_generators_output():
     assert COMPOSE.read_text() == compose.render(1), "regenerate: sil compose -o docker/docker-compose.yml"
 
 
+def _services(n: int) -> set[str]:
+    return {"zenoh", "mission"} | {f"{kind}-{i}" for kind in ("simulator", "autopilot") for i in range(1, n + 1)}
+
+
+def test_compose_files_are_well_formed_without_docker_compose():
+    """What can be checked without Debian's docker-compose: the YAML, its anchors, and that
+    every reference (depends_on, profiles, ports, commands) is one compose understands."""
+    for n in (1, 3):
+        doc = yaml.safe_load(compose.render(n))
+        services = doc["services"]
+        assert set(services) == _services(n)
+        for name, svc in services.items():
+            assert "image" in svc, name  # the x-sil anchor merged (build + image), or zenoh's image
+            assert isinstance(svc["command"], list) and all(isinstance(a, str) for a in svc["command"]), name
+            for dep in svc.get("depends_on", []):
+                assert dep in services, (name, dep)
+            for port in svc.get("ports", []):
+                host, _, rest = port.partition(":")
+                container, _, proto = rest.partition("/")
+                assert host.isdigit() and container.isdigit() and proto in ("tcp", "udp"), (name, port)
+        assert services["mission"]["profiles"] == ["mission"]
+        assert services["zenoh"]["image"] == compose.ZENOH_IMAGE
+
+
 def test_compose_files_validate_with_docker_compose():
-    assert shutil.which("docker-compose"), "Debian's docker-compose is needed (.ci/run installs it)"
+    if not shutil.which("docker-compose"):
+        if os.environ.get("CI", "").lower() in ("1", "true", "yes"):
+            pytest.fail("Debian's docker-compose is needed under CI (.ci/run installs it)")
+        pytest.skip("docker-compose not installed: checked the YAML without it only "
+                    "(test_compose_files_are_well_formed_without_docker_compose); "
+                    "`apt-get install docker-compose` runs this check too")
     for n in (1, 3):
         r = subprocess.run(["docker-compose", "-f", "-", "--profile", "mission", "config", "--services"],
                            input=compose.render(n), capture_output=True, text=True, cwd=COMPOSE.parent, timeout=60)
         assert r.returncode == 0, r.stderr
-        services = set(r.stdout.split())
-        assert services == {"zenoh", "mission"} | {f"{kind}-{i}" for kind in ("simulator", "autopilot")
-                                                     for i in range(1, n + 1)}
+        assert set(r.stdout.split()) == _services(n)
     assert compose.ZENOH_IMAGE in COMPOSE.read_text()
 
 
@@ -65,7 +93,7 @@ def test_each_service_command_runs_and_the_mission_job_flies(tmp_path):
     hosts = {"host.docker.internal": "127.0.0.1", "autopilot-1": "127.0.0.1", "zenoh": "127.0.0.1"}
     env = {**os.environ, "SIL_SPEED": "0", "SIL_MISSION_TIMEOUT": str(int(WALL_CAP))}
     assert services["zenoh"]["image"] == compose.ZENOH_IMAGE
-    procs = [subprocess.Popen([sys.executable, "-m", "sil", "router", "--listen", f"tcp/127.0.0.1:{zport}"],
+    procs = [subprocess.Popen([sys.executable, "-m", "sil_tools", "router", "--listen", f"tcp/127.0.0.1:{zport}"],
                               cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
     try:
         for name in ("simulator-1", "autopilot-1"):

@@ -6,12 +6,12 @@ import math
 
 import pytest
 
-from autopilot import backstepping as bs
-from autopilot.controller import Controller
-from autopilot.decoupling import desired_attitude
-from autopilot.mixer import allocate
-from autopilot.reference import CommandFilter, ReferenceModel
-from sil.airframe import load
+from autopilot.control import backstepping as bs
+from autopilot.control.cascade import Controller
+from autopilot.control.decoupling import desired_attitude
+from autopilot.control.mixer import allocate
+from autopilot.control.reference import CommandFilter, ReferenceModel
+from sil_contract.airframe import load
 from simulator.plant import inputs
 from simulator.world import World
 

@@ -19,8 +19,8 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from autopilot import mission as mission_mod
-from autopilot.mission import MissionItem
+from autopilot.mavlink import mission as mission_mod
+from autopilot.mavlink.mission import MissionItem
 from autopilot.params import ParamStore
 from tests.stack import Gcs, Stack
 

@@ -11,14 +11,14 @@ import math
 import pytest
 
 from autopilot import params as P
-from autopilot.commander import Commander
-from autopilot.controller import Controller
+from autopilot.guidance.commander import Commander
+from autopilot.control.cascade import Controller
 from autopilot.flight import FlightStack
-from autopilot.mission import MissionItem, to_nav
-from autopilot.modes import Mode
-from autopilot.navigator import MissionState
-from autopilot.vehicle import DEFAULT_HOME, Vehicle
-from sil import airframe, bus, frames
+from autopilot.mavlink.mission import MissionItem, to_nav
+from autopilot.guidance.modes import Mode
+from autopilot.guidance.navigator import MissionState
+from autopilot.mavlink.vehicle import DEFAULT_HOME, Vehicle
+from sil_contract import airframe, bus, frames
 from simulator.world import World
 
 AF = airframe.load(None)
@@ -121,7 +121,7 @@ def test_offboard_stream_loss_holds_then_lands():
 def test_offboard_needs_a_live_stream_to_enter():
     s = Sim()
     s.takeoff()
-    from autopilot.commander import Rejected
+    from autopilot.guidance.commander import Rejected
     with pytest.raises(Rejected):
         s.cmd.set_mode(Mode.OFFBOARD, s.world.t)
 

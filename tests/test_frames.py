@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from sil import frames
+from sil_contract import frames
 
 T = np.diag([1.0, -1.0, -1.0])
 

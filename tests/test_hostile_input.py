@@ -1,9 +1,9 @@
 """Hostile and malformed MAVLink input, fuzzed with hypothesis on a fixed, derandomized budget.
 
-(a) the link's receive path (:meth:`sil.mavudp.MavUdpLink.receive`, real UDP on loopback):
+(a) the link's receive path (:meth:`sil_contract.mavudp.MavUdpLink.receive`, real UDP on loopback):
     random bytes, truncated frames, bad CRCs, wrong lengths, unknown ids, MAVLink 1 and 2
     mixed, several frames per datagram;
-(b) every handler behind :meth:`autopilot.vehicle.Vehicle.handle`: valid frames built from
+(b) every handler behind :meth:`autopilot.mavlink.vehicle.Vehicle.handle`: valid frames built from
     pymavlink's own message classes and field types, NaN/inf/huge/negative values in every
     field, targeted at us (sysid 1, compid 1 or 0) -- or at somebody else (never acted on).
 
@@ -27,15 +27,15 @@ os.environ.setdefault("MAVLINK20", "1")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from autopilot import mission as mission_mod  # noqa: E402
+from autopilot.mavlink import mission as mission_mod  # noqa: E402
 from autopilot import params as params_mod  # noqa: E402
-from autopilot.commander import Commander  # noqa: E402
+from autopilot.guidance.commander import Commander  # noqa: E402
 from autopilot.flight import make_controller  # noqa: E402
-from autopilot.mission import MissionService  # noqa: E402
-from autopilot.modes import Mode  # noqa: E402
-from autopilot.vehicle import Vehicle  # noqa: E402
-from sil import airframe as airframe_mod  # noqa: E402
-from sil.mavudp import MavUdpLink, mavlink  # noqa: E402
+from autopilot.mavlink.mission import MissionService  # noqa: E402
+from autopilot.guidance.modes import Mode  # noqa: E402
+from autopilot.mavlink.vehicle import Vehicle  # noqa: E402
+from sil_contract import airframe as airframe_mod  # noqa: E402
+from sil_contract.mavudp import MavUdpLink, mavlink  # noqa: E402
 from tests.stack import Gcs, free_port  # noqa: E402
 
 HOME = (47.397742, 8.545594, 488.0)

@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 from pymavlink import mavutil
 
-from autopilot.estimator import StateFilter
-from sil import airframe
-from sil.lab import metrics
-from sil.lab.inprocess import fly
-from sil.lab.trajectory import HOVER, T0, scenario
+from autopilot.control.estimator import StateFilter
+from sil_contract import airframe
+from sil_tools.lab import metrics
+from sil_tools.lab.inprocess import fly
+from autopilot.guidance.trajectories import HOVER, T0, scenario
 from simulator import worldconfig
 from tests.stack import ROOT, Stack
 from tests.test_vehicle_mavlink import rig  # noqa: F401  (fixture)
@@ -128,8 +128,8 @@ def test_controllers_hold_up_under_the_default_noise():
 
 def test_trajectory_setpoint_is_advanced_along_its_velocity():
     """Between two streamed setpoints the commander advances pos along vel and acc."""
-    from autopilot.commander import Commander
-    from autopilot.modes import Mode
+    from autopilot.guidance.commander import Commander
+    from autopilot.guidance.modes import Mode
 
     c = Commander()
     c.on_state(9.0, (0.0,) * 12, True)
@@ -155,7 +155,7 @@ def test_vehicle_accepts_position_velocity_acceleration_setpoints(rig):  # noqa:
 
 
 def test_lab_step_through_the_real_stack_matches_in_process():
-    from sil.lab.mavflight import fly_mavlink
+    from sil_tools.lab.mavflight import fly_mavlink
     # a position step is a constant setpoint: the stack may run at full speed (speed 0)
     f = fly_mavlink(scenario("step-z"), "calm", 1, "backstepping", speed=0.0)
     r = metrics.step_response(f, 2)
@@ -164,7 +164,7 @@ def test_lab_step_through_the_real_stack_matches_in_process():
     assert r["overshoot_pct"] < 2.0 and abs(r["settling_s"] - ref["settling_s"]) < 0.1
 
 
-@pytest.mark.parametrize("argv", [["sil.launcher", "lab", "robustness", "--runs", "0"],
+@pytest.mark.parametrize("argv", [["sil_tools", "lab", "robustness", "--runs", "0"],
                                   ["autopilot", "--controller", "lqr"],
                                   ["autopilot", "--lab-scenario", "loop"]])
 def test_bad_lab_and_controller_input_is_one_line_exit_2(argv):
@@ -176,7 +176,7 @@ def test_bad_lab_and_controller_input_is_one_line_exit_2(argv):
 
 
 def test_lab_figures_are_pngs(tmp_path):
-    from sil.lab import figures
+    from sil_tools.lab import figures
     f = fly(scenario("line"), CALM, 1, t_end=T0 + 2.0)
     p = figures.path_figure({"backstepping": f}, "line", tmp_path / "line.png")
     s = figures.step_figure({"backstepping": {0: f}}, "steps", tmp_path / "steps.png")
@@ -185,8 +185,8 @@ def test_lab_figures_are_pngs(tmp_path):
 
 
 def test_sil_up_passes_world_and_controller_to_the_processes():
-    from sil.launcher import build_parser, child_commands
-    args = build_parser().parse_args(["up", "--world", "moderate", "--controller", "pid"])
+    from sil_tools.launcher import child_commands, up_options
+    args = up_options(["--world", "moderate", "--controller", "pid"])
     cmds = child_commands(args)
     assert cmds["simulator"][-2:] == ["--world", "moderate"]
     i = cmds["autopilot"].index("--controller")

@@ -21,7 +21,7 @@ import pytest
 from pymavlink import mavutil
 
 from autopilot import params as params_mod
-from sil import airframe as airframe_mod
+from sil_contract import airframe as airframe_mod
 from tests.stack import WALL_CAP, Gcs, Stack, free_port
 
 M = mavutil.mavlink

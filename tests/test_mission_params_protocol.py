@@ -11,14 +11,14 @@ import time
 import pytest
 from pymavlink import mavutil
 
-from autopilot import mission as mission_mod
-from autopilot.commander import Commander
-from autopilot.mission import MissionService
-from autopilot.modes import Mode
-from autopilot.navigator import MissionState
+from autopilot.mavlink import mission as mission_mod
+from autopilot.guidance.commander import Commander
+from autopilot.mavlink.mission import MissionService
+from autopilot.guidance.modes import Mode
+from autopilot.guidance.navigator import MissionState
 from autopilot.params import INT32, REAL32, ParamService, ParamStore, decode_value
-from autopilot.vehicle import Vehicle
-from sil.mavudp import MavUdpLink
+from autopilot.mavlink.vehicle import Vehicle
+from sil_contract.mavudp import MavUdpLink
 from tests.stack import free_port
 from tests.test_vehicle_mavlink import command, exchange
 
@@ -262,7 +262,7 @@ def test_hostile_field_values_get_answers_never_exceptions(rig, caplog):
         lambda f: mav.set_mode_send(1, rnd.randrange(0, 256), rnd.randrange(0, 2**32)),
     ]
     import logging
-    caplog.set_level(logging.ERROR, logger="autopilot.vehicle")
+    caplog.set_level(logging.ERROR, logger="autopilot.mavlink.vehicle")
     for i in range(400):
         rnd.choice(senders)(None)
         if i % 20 == 0:

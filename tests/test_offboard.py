@@ -8,8 +8,8 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from autopilot import offboard as ob
-from sil import frames
+from autopilot.guidance import offboard as ob
+from sil_contract import frames
 
 HOME = (47.397742, 8.545594, 488.0)
 

@@ -9,9 +9,9 @@ import os
 import pytest
 
 from autopilot import params as P
-from autopilot.commander import Commander
-from autopilot.controller import Controller
-from sil import airframe
+from autopilot.guidance.commander import Commander
+from autopilot.control.cascade import Controller
+from sil_contract import airframe
 
 
 def test_table_has_every_gain_limit_model_constant_and_px4_name():

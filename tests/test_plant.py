@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from sil.airframe import load
-from sil.frames import rotation_zyx
+from sil_contract.airframe import load
+from sil_contract.frames import rotation_zyx
 from simulator.plant import Friction, derivatives, ground_contact, inputs, rk4_step
 from simulator.world import World
 

@@ -12,7 +12,7 @@ import time
 import pytest
 from pymavlink import mavutil
 
-from sil import signing
+from sil_contract import signing
 from tests.stack import ROOT, Gcs, Stack
 
 M = mavutil.mavlink
@@ -21,7 +21,7 @@ M = mavutil.mavlink
 @pytest.fixture
 def key_file(tmp_path):
     path = tmp_path / "signing.key"
-    r = subprocess.run([sys.executable, "-m", "sil", "keygen", str(path)], cwd=ROOT, capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "sil_tools", "keygen", str(path)], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     return path
 
@@ -29,7 +29,7 @@ def key_file(tmp_path):
 def test_keygen_writes_an_owner_only_key_and_refuses_to_overwrite(key_file):
     assert stat.S_IMODE(os.stat(key_file).st_mode) == 0o600
     assert len(signing.load_key(key_file)) == 32
-    r = subprocess.run([sys.executable, "-m", "sil", "keygen", str(key_file)], cwd=ROOT, capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "sil_tools", "keygen", str(key_file)], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 2 and "exists" in r.stderr
 
 
@@ -97,7 +97,7 @@ def test_bad_key_file_is_a_one_line_error(tmp_path):
 
 def test_link_signing_rules_unit():
     """Verification order: hash before timestamp, so a forged frame cannot poison a stream."""
-    from sil.mavudp import mavlink
+    from sil_contract.mavudp import mavlink
 
     key = bytes(range(32))
     shared = signing.SigningKey(key, "required")

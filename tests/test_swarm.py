@@ -11,7 +11,7 @@ import sys
 import pytest
 from pymavlink import mavutil
 
-from sil.cli import free_port, free_port_range
+from sil_tools.procs import free_port, free_port_range
 from tests.stack import ROOT, Gcs
 
 M = mavutil.mavlink
@@ -25,7 +25,7 @@ OFFBOARD = 6 << 16
 def swarm(tmp_path):
     api, truth = free_port_range(N), free_port_range(N)
     zen = free_port_range(N, socket.SOCK_STREAM)
-    argv = [sys.executable, "-m", "sil", "up", "--vehicles", str(N), "--speed", "0",
+    argv = [sys.executable, "-m", "sil_tools", "up", "--vehicles", str(N), "--speed", "0",
             "--api-port", str(api), "--truth-port", str(truth), "--zenoh-port", str(zen),
             "--gcs-port", str(free_port()), "--gcs-bind-port", "0", "--api-bind-port", "0",
             "--log-level", "WARNING"]
@@ -107,11 +107,11 @@ def test_processes_talk_only_through_a_zenoh_router_when_told(tmp_path):
     listens, so when the router goes, the lockstep stops (sim time freezes)."""
     zport = free_port(socket.SOCK_STREAM)
     ep = f"tcp/127.0.0.1:{zport}"
-    router = subprocess.Popen([sys.executable, "-m", "sil", "router", "--listen", ep], cwd=ROOT,
+    router = subprocess.Popen([sys.executable, "-m", "sil_tools", "router", "--listen", ep], cwd=ROOT,
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     assert "router listening" in router.stdout.readline()
     api, truth = free_port(), free_port()
-    stack = subprocess.Popen([sys.executable, "-m", "sil", "up", "--speed", "0", "--zenoh-connect", ep,
+    stack = subprocess.Popen([sys.executable, "-m", "sil_tools", "up", "--speed", "0", "--zenoh-connect", ep,
                               "--api-port", str(api), "--truth-port", str(truth), "--gcs-port", str(free_port()),
                               "--gcs-bind-port", "0", "--api-bind-port", "0", "--log-level", "WARNING"],
                              cwd=ROOT, stdout=open(tmp_path / "sil.log", "wb"), stderr=subprocess.STDOUT)

@@ -11,10 +11,10 @@ import time
 import pytest
 from pymavlink import mavutil
 
-from autopilot.commander import Commander
-from autopilot.modes import Mode
-from autopilot.vehicle import Vehicle
-from sil.mavudp import MavUdpLink
+from autopilot.guidance.commander import Commander
+from autopilot.guidance.modes import Mode
+from autopilot.mavlink.vehicle import Vehicle
+from sil_contract.mavudp import MavUdpLink
 from tests.stack import free_port
 
 M = mavutil.mavlink
@@ -179,7 +179,7 @@ def test_set_message_interval_changes_a_rate(rig):
 
 
 def test_every_streamed_message_can_be_requested_and_rate_changed(rig):
-    from autopilot.telemetry import DEFAULT_RATES
+    from autopilot.mavlink.telemetry import DEFAULT_RATES
     v, client = rig
     v.battery = (11.8, 5.0, 100.0, 0.95)
     for mid in DEFAULT_RATES:
@@ -215,7 +215,7 @@ def test_kill_disarms_in_the_air(rig):
 
 
 def test_do_reposition_as_command_int_and_long(rig):
-    from sil import frames
+    from sil_contract import frames
     v, client = rig
     v.cmd.arm()
     v.cmd.on_state(1.0, (0.0,) * 4 + (3.0,) + (0.0,) * 7, False)

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from sil import airframe
+from sil_contract import airframe
 from simulator import worldconfig
 from simulator.motors import Motors
 from simulator.wind import W20, Gust, Wind, dryden_scales

@@ -1,0 +1,119 @@
+"""Offboard setpoints: SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT -> commander targets.
+
+Pure parsing (PX4 semantics, MAVLINK.md "Offboard"): every ``type_mask`` combination of
+position, velocity, acceleration (per axis), yaw and yaw rate; a field the mask uses must be
+finite. Refused, with the reason: everything ignored, force (bit 9) or PX4's takeoff/land/
+loiter/idle setpoint types (bits 12-15), unsupported frames.
+
+Frames:
+- MAV_FRAME_LOCAL_NED: as given.
+- MAV_FRAME_BODY_NED: velocity and acceleration are rotated by the vehicle's heading;
+  a position is an offset from where the vehicle is, rotated the same way; yaw stays
+  absolute (PX4).
+- MAV_FRAME_LOCAL_OFFSET_NED, MAV_FRAME_BODY_OFFSET_NED: refused, as PX4 refuses them.
+- GLOBAL_INT frames: MAV_FRAME_GLOBAL(_INT) (altitude AMSL) and
+  MAV_FRAME_GLOBAL_RELATIVE_ALT(_INT) (altitude above home); velocity/acceleration NED.
+All conversions go through :mod:`sil_contract.frames`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from sil_contract import frames
+
+POS_X, POS_Y, POS_Z = 0x001, 0x002, 0x004
+VEL_X, VEL_Y, VEL_Z = 0x008, 0x010, 0x020
+ACC_X, ACC_Y, ACC_Z = 0x040, 0x080, 0x100
+FORCE, YAW, YAW_RATE = 0x200, 0x400, 0x800
+SPECIAL = 0xF000  # PX4 takeoff / land / loiter / idle setpoint types
+IGNORE_ALL = 0x0DFF  # pos, vel, acc, yaw, yaw rate all ignored (0xDFF without force)
+
+F_GLOBAL, F_LOCAL_NED, F_GLOBAL_REL, F_GLOBAL_INT, F_GLOBAL_REL_INT = 0, 1, 3, 5, 6
+F_LOCAL_OFFSET_NED, F_BODY_NED, F_BODY_OFFSET_NED = 7, 8, 9
+
+
+class SetpointError(ValueError):
+    """A setpoint refused; the message is the STATUSTEXT."""
+
+
+@dataclass(frozen=True)
+class Target:
+    pos: tuple  # NWU [m], None per ignored axis
+    vel: tuple  # NWU [m/s], None per ignored axis
+    acc: tuple  # NWU [m/s^2], None per ignored axis
+    yaw: float | None  # paper psi [rad]
+    yaw_rate: float | None  # paper psi rate [rad/s]
+
+
+def _used(mask: int, bits: tuple, values: tuple) -> tuple:
+    out = tuple(None if mask & b else v for b, v in zip(bits, values))
+    for v in out:
+        if v is not None and not (math.isfinite(v) and abs(v) < 1e7):
+            raise SetpointError("Setpoint refused: non-finite or huge value")
+    return out
+
+
+def _common(mask: int, frame_ok: bool, frame: int):
+    if not frame_ok:
+        raise SetpointError(f"Setpoint refused: frame {frame} not supported")
+    if mask & SPECIAL:
+        raise SetpointError(f"Setpoint refused: type_mask 0x{mask:04X} special types unsupported")
+    if mask & FORCE:
+        raise SetpointError("Setpoint refused: force setpoints unsupported")
+    if (mask & IGNORE_ALL) == IGNORE_ALL:
+        raise SetpointError("Setpoint refused: every field ignored")
+
+
+def _vectors(mask: int, msg, pos_ned: tuple):
+    pos = _used(mask, (POS_X, POS_Y, POS_Z), pos_ned)
+    vel = _used(mask, (VEL_X, VEL_Y, VEL_Z), (msg.vx, msg.vy, msg.vz))
+    acc = _used(mask, (ACC_X, ACC_Y, ACC_Z), (msg.afx, msg.afy, msg.afz))
+    yaw, rate = _used(mask, (YAW, YAW_RATE), (msg.yaw, msg.yaw_rate))
+    return pos, vel, acc, yaw, rate
+
+
+def _rotate(v: tuple, convert) -> tuple:
+    """Convert a vector whose items may be None (None items count as 0, stay None)."""
+    if all(x is None for x in v):
+        return v
+    w = convert(tuple(0.0 if x is None else x for x in v))
+    return tuple(None if x is None else y for x, y in zip(v, w))
+
+
+def _yaws(yaw, rate):
+    return (None if yaw is None else frames.yaw_ned_to_paper(yaw),
+            None if rate is None else frames.yaw_rate_ned_to_paper(rate))
+
+
+def parse_local(msg, vehicle_pos: tuple, psi: float) -> Target:
+    """SET_POSITION_TARGET_LOCAL_NED for a vehicle at ``vehicle_pos`` (NWU) heading ``psi``."""
+    mask, frame = msg.type_mask, msg.coordinate_frame
+    _common(mask, frame in (F_LOCAL_NED, F_BODY_NED), frame)
+    pos, vel, acc, yaw, rate = _vectors(mask, msg, (msg.x, msg.y, msg.z))
+    if frame == F_BODY_NED:
+        rot = lambda v: frames.body_ned_to_nwu(v, psi)  # noqa: E731
+        off = _rotate(pos, rot)
+        pos = tuple(None if o is None else vehicle_pos[i] + o for i, o in enumerate(off))
+        vel, acc = _rotate(vel, rot), _rotate(acc, rot)
+    else:
+        pos, vel, acc = (_rotate(v, frames.ned_to_nwu) for v in (pos, vel, acc))
+    return Target(pos, vel, acc, *_yaws(yaw, rate))
+
+
+def parse_global(msg, home_geo: tuple, home_z: float) -> Target:
+    """SET_POSITION_TARGET_GLOBAL_INT; ``home_z``: NWU altitude of home (relative frames)."""
+    mask, frame = msg.type_mask, msg.coordinate_frame
+    _common(mask, frame in (F_GLOBAL, F_GLOBAL_INT, F_GLOBAL_REL, F_GLOBAL_REL_INT), frame)
+    lat, lon = msg.lat_int * 1e-7, msg.lon_int * 1e-7
+    if not mask & (POS_X | POS_Y) and not (-90 <= lat <= 90 and -180 <= lon <= 180):
+        raise SetpointError("Setpoint refused: latitude/longitude out of range")
+    n, e, _ = frames.geodetic_to_ned(home_geo, lat, lon, home_geo[2])
+    pos, vel, acc, yaw, rate = _vectors(mask, msg, (n, e, msg.alt))
+    x, y, alt = pos
+    if alt is not None:
+        alt = home_z + alt if frame in (F_GLOBAL_REL, F_GLOBAL_REL_INT) else alt - home_geo[2]
+    x, y, _ = _rotate((x, y, None), frames.ned_to_nwu)
+    vel, acc = _rotate(vel, frames.ned_to_nwu), _rotate(acc, frames.ned_to_nwu)
+    return Target((x, y, alt), vel, acc, *_yaws(yaw, rate))

@@ -1,0 +1,1 @@
+"""The vehicle's MAVLink face: routing, commands, telemetry, parameter and mission protocols."""

@@ -1,5 +1,0 @@
-import sys
-
-from sil.launcher import main
-
-sys.exit(main())

@@ -1,1 +1,0 @@
-"""Airframe TOML files shipped with the package (``sil.airframe.load("os4")``)."""

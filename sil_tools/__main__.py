@@ -1,0 +1,5 @@
+import sys
+
+from sil_tools.command import main
+
+sys.exit(main())

@@ -1,0 +1,108 @@
+"""``sil lab step|helix|line|robustness|report``: the flight-quality lab's commands.
+
+Scenario commands fly through the real stack and MAVLink by default (``--in-process`` for the
+same code without processes), judge from the simulator's truth, print a table, and write
+metrics (JSON, CSV) and PNG figures to ``--out``. ``report`` runs everything and regenerates
+``docs/results.md``. Heavy imports (numpy, matplotlib, pymavlink) happen only when a lab
+command runs, so ``sil up`` stays light.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from sil_contract import cli
+
+WORLDS = ("calm", "moderate")
+CONTROLLERS = ("backstepping", "pid")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if not 1 <= v <= 100_000:
+        raise argparse.ArgumentTypeError(f"must be 1..100000, got {v}")
+    return v
+
+
+def _common(p: argparse.ArgumentParser, out_default: str = "lab-out") -> None:
+    p.add_argument("--world", choices=[*WORLDS, "both"], default="both",
+                   help="disturbance profile: calm (the paper's world), moderate (noise + 5 m/s "
+                        "wind + light turbulence) or both (default: both)")
+    p.add_argument("--controller", choices=[*CONTROLLERS, "both"], default="both",
+                   help="backstepping, pid (the PX4-style baseline) or both (default: both)")
+    p.add_argument("--seed", type=int, default=1, help="world seed (default: 1)")
+    p.add_argument("--jobs", type=_positive_int, default=2,
+                   help="flights run in parallel (default: 2, one per core)")
+    p.add_argument("--out", default=out_default, metavar="DIR",
+                   help="where metrics and figures go (default: %(default)s)")
+
+
+def _flight_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--in-process", action="store_true",
+                   help="fly the in-process lockstep loop (same code, no processes, no MAVLink) "
+                        "instead of the real stack")
+    p.add_argument("--speed", type=cli.positive_float, default=2.0,
+                   help="sim speed of the real stack, sim seconds per wall second (default: 2)")
+
+
+def register(sub) -> None:
+    """Add ``sil lab ...`` to the ``sil`` command's subparsers."""
+    lab = sub.add_parser("lab", help="flight-quality lab: step, helix, line, robustness, report",
+                         description="Fly the paper's scenarios through the stack, measure them "
+                                     "against the paper's claims and targets, plot them.")
+    lab.set_defaults(run=main)
+    lsub = lab.add_subparsers(dest="lab_command", metavar="SCENARIO", required=True)
+    for name, text in (("step", "1 m steps in x, y, z from hover: rise, 2 %% settling, overshoot, "
+                                "against the thrust-limited minimum time"),
+                       ("helix", "helix r = 2 m, 1 m/s, climbing 0.2 m/s: tracking errors, saturation"),
+                       ("line", "6 m diagonal climbing line at 1 m/s: tracking errors, saturation")):
+        p = lsub.add_parser(name, help=text, description=text)
+        _common(p)
+        _flight_args(p)
+    p = lsub.add_parser("robustness", help="Monte Carlo over mass, inertia, drag and wind (in-process)",
+                        description="Monte Carlo: mass +-20 %, inertia +-30 %, drag x0.5-2, wind "
+                                    "0-8 m/s with light turbulence and sensor noise; the controller "
+                                    "keeps nominal parameters; helix; success = no crash and RMS "
+                                    "under the bound.")
+    _common(p)
+    p.add_argument("--runs", type=_positive_int, default=200, help="runs per controller (default: 200)")
+    p.add_argument("--replay", type=int, default=None, metavar="SEED",
+                   help="fly one run again (a worst case's seed) and plot it")
+    p = lsub.add_parser("report", help="run every scenario and the robustness study, write docs/results.md",
+                        description="Regenerate docs/results.md and docs/results/ (tables, "
+                                    "metrics, figures): every scenario, both worlds, both "
+                                    "controllers, through the real stack, plus the Monte Carlo.")
+    _flight_args(p)
+    p.add_argument("--runs", type=_positive_int, default=200, help="Monte Carlo runs per controller (default: 200)")
+    p.add_argument("--jobs", type=_positive_int, default=2, help="parallel flights (default: 2)")
+    p.add_argument("--seed", type=int, default=1, help="world seed of the scenario flights (default: 1)")
+    p.add_argument("--docs", default="docs", metavar="DIR", help="docs directory (default: docs)")
+
+
+def main(args) -> int:
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        cli.fail("sil lab", "the lab draws figures with matplotlib: pip install -e '.[lab]'")
+    from sil_tools.lab import report, runner
+    try:
+        cmd = args.lab_command
+        if cmd == "step":
+            runner.run_scenarios(args, ["step-x", "step-y", "step-z"])
+        elif cmd in ("helix", "line"):
+            runner.run_scenarios(args, [cmd])
+        elif cmd == "robustness":
+            runner.run_robustness(args)
+        elif cmd == "report":
+            report.write(args)
+        return 0
+    except runner.LabFailure as e:
+        print(f"sil lab: error: {e}", file=sys.stderr)
+        return 1
+    except OSError as e:
+        cli.fail("sil lab", f"{getattr(e, 'filename', '') or ''} {e.strerror or e}".strip())

@@ -1,0 +1,33 @@
+"""``sil router``: a Zenoh router in this Python process (what ``zenohd`` does)."""
+
+from __future__ import annotations
+
+from sil_contract import bus, cli
+
+
+def register(sub) -> None:
+    router = sub.add_parser("router", help="run a Zenoh router (for multi-host or many-vehicle setups)",
+                            description="A Zenoh router in this Python process (what `zenohd` does), "
+                                        "for deployments without the eclipse/zenoh image.")
+    router.add_argument("--listen", action="append", metavar="ENDPOINT",
+                        help="endpoint to listen on (repeatable; default: tcp/127.0.0.1:7447)")
+    router.add_argument("--zenoh-config", metavar="FILE",
+                        help="Zenoh JSON5 config to start from (TLS, authentication: docs/zenoh.md)")
+    cli.add_logging(router)
+    router.set_defaults(run=main)
+
+
+def main(args) -> int:
+    import zenoh  # here, not at import: `sil --help` stays light
+
+    cli.setup_logging(args.log_level, "router")
+    listen = args.listen or [f"tcp/127.0.0.1:{cli.DEFAULT_ZENOH_PORT}"]
+    stop = cli.StopFlag()
+    try:
+        session = zenoh.open(bus.session_config(listen=listen, mode="router", base_file=args.zenoh_config))
+    except zenoh.ZError as e:
+        cli.fail("sil router", f"cannot listen on {listen}: {e}")
+    with session:
+        print(f"zenoh router listening on {', '.join(listen)}; Ctrl-C stops it", flush=True)
+        stop.event.wait()
+    return 0
