@@ -21,15 +21,17 @@ import sys
 import time
 from pathlib import Path
 
-from autopilot import params as params_mod
+from autopilot.control import registry
+from autopilot.flight import FlightStack
 from autopilot.guidance.commander import Commander
-from autopilot.control.cascade import Controller
-from autopilot.flight import FlightStack, make_controller
 from autopilot.guidance.scripted import ScriptedPilot
 from autopilot.guidance.trajectories import scenario
 from autopilot.mavlink.mission import MissionService
+from autopilot.mavlink.params import ParamService
 from autopilot.mavlink.tlog import Tlog, default_name
 from autopilot.mavlink.vehicle import COMPID, DEFAULT_HOME, Vehicle
+from autopilot.params import table
+from autopilot.params.store import ParamStore
 from sil_contract import airframe as airframe_mod
 from sil_contract import bus, cli, signing
 from sil_contract.mavudp import MavUdpLink
@@ -66,8 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="local UDP port of the GCS link (default: %(default)s; 0 = any free)")
     p.add_argument("--api-bind-port", type=cli.port, default=cli.DEFAULT_API_BIND_PORT,
                    help="local UDP port of the API link (default: %(default)s; 0 = any free)")
-    p.add_argument("--zenoh-port", type=cli.port, default=cli.DEFAULT_ZENOH_PORT,
-                   help="TCP port of the simulator's Zenoh peer at 127.0.0.1 (default: %(default)s)")
+    p.add_argument("--zenoh-port", type=cli.port, default=None,
+                   help=f"TCP port of the simulator's Zenoh peer at 127.0.0.1 (default: {cli.DEFAULT_ZENOH_PORT}, "
+                        "or the --zenoh-config file's connect endpoints)")
     p.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT",
                    help="Zenoh router endpoint to connect to instead, e.g. tcp/zenoh:7447 "
                         "(repeatable); the autopilot is then a Zenoh client of that router")
@@ -103,9 +106,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--state-timeout", type=cli.positive_float, default=0.5,
                    help="wall seconds without a state sample before the stream is declared "
                         "lost (default: 0.5)")
-    p.add_argument("--controller", choices=["backstepping", "pid"], default="backstepping",
+    p.add_argument("--controller", choices=registry.NAMES, default=registry.DEFAULT,
                    help="flight controller: backstepping (the paper's cascade) or pid (a "
-                        "PX4-style cascaded PID baseline, autopilot/control/pid.py) (default: backstepping)")
+                        "PX4-style cascaded PID baseline, autopilot/control/pid.py) (default: %(default)s)")
     p.add_argument("--lab-scenario", default=None, metavar="NAME",
                    help="fly a lab scenario on sim time without a ground station (arm at t=0, "
                         "OFFBOARD): step-x, step-y, step-z, helix, line; for reproducible runs")
@@ -146,18 +149,17 @@ def main(argv: list[str] | None = None) -> int:
                        ("mission file", args.mission_file or data_dir / "mission.json"),
                        ("telemetry log", args.tlog)):
         cli.check_file_arg("sil-autopilot", path, what)
-    commander, controller = Commander(), make_controller(args.controller, af)
-    defaults = {"MAV_SYS_ID": args.vehicle_id, **params_mod.model_defaults(af)}
-    store = params_mod.ParamStore(args.param_file or data_dir / "params.json", defaults)
+    commander, controller = Commander(), registry.make(args.controller, af)
+    store = ParamStore(args.param_file or data_dir / "params.json", table.defaults(af, args.vehicle_id))
     for warning in store.load_warnings:
         log.warning("%s", warning)
+    service = ParamService(store, af, commander, controller)
     try:
-        params_mod.configure(store.values, commander, controller)
-    except params_mod.ParamError as e:  # a saved set that no longer fits this airframe
+        service.configure(store.values)
+    except table.ParamError as e:  # a saved set that no longer fits this airframe
         log.warning("saved parameters refused (%s): defaults used", e)
         store.values = dict(store.defaults)
-    service = params_mod.ParamService(
-        store, apply=lambda values: params_mod.configure(values, commander, controller))
+        service.configure(store.values)
     missions = MissionService(commander, args.home, args.mission_file or data_dir / "mission.json",
                               args.vehicle_id)
     vehicle = Vehicle(args.vehicle_id, links, commander, home=args.home, params=service,
@@ -185,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
             cli.fail("sil-autopilot", str(e))
     stop = cli.StopFlag()
     try:
-        return run(args, vehicle, controller, stop, script)
+        return run(args, FlightStack(commander, controller, vehicle, args.state_timeout, script), stop)
     finally:
         for lk in links:
             lk.close()
@@ -198,26 +200,30 @@ def default_data_dir(vehicle_id: int) -> Path:
     return Path(base) / "sil-quad" / f"vehicle-{vehicle_id}"
 
 
-def run(args, vehicle: Vehicle, controller: Controller, stop, script=None) -> int:
+def run(args, stack: FlightStack, stop) -> int:
     import zenoh
 
     vid = args.vehicle_id
-    connect = args.zenoh_connect or [f"tcp/127.0.0.1:{args.zenoh_port}"]
+    # flags win over a --zenoh-config file, the file wins over the defaults
+    given = bool(args.zenoh_connect) or args.zenoh_port is not None
+    explicit = frozenset({"listen", "connect", "mode"}) if given else frozenset()
+    port = cli.DEFAULT_ZENOH_PORT if args.zenoh_port is None else args.zenoh_port
+    connect = args.zenoh_connect or [f"tcp/127.0.0.1:{port}"]
     try:
         mode = "client" if args.zenoh_connect else "peer"  # client of a router, or the sim's peer
         session = zenoh.open(bus.session_config(listen=[], connect=connect, mode=mode,
-                                                base_file=args.zenoh_config))
+                                                base_file=args.zenoh_config, explicit=explicit))
     except zenoh.ZError as e:
         cli.fail("sil-autopilot", f"cannot open the Zenoh session to {connect}: {e}")
     with session:
         token = session.liveliness().declare_token(bus.key_alive(vid, "autopilot"))
         pub = bus.lockstep_publisher(session, bus.key_actuators(vid))
         rx = bus.LockstepReceiver(session, bus.key_state(vid), spin=args.spin_us * 1e-6)
-        gcs, api = vehicle.links
+        gcs, api = stack.vehicle.links
         log.info("autopilot up: sysid %d; GCS link %s:%d -> %s:%d, API link %s:%d -> %s:%d; zenoh %s",
                  vid, *gcs.local_address, *gcs.target, *api.local_address, *api.target, connect)
         try:
-            _loop(FlightStack(vehicle, controller, args.state_timeout, script), pub, rx, stop)
+            _loop(stack, pub, rx, stop)
         finally:
             rx.close()
             pub.undeclare()

@@ -4,63 +4,72 @@
 in-process loop (tests, the lab, benchmarks) runs without Zenoh, so both fly the same code:
 
 - :meth:`FlightStack.control`: one control step for one :class:`~sil_contract.bus.StateSample`
-  (commander, then controller); deterministic given the sample and what the commander
-  was told;
+  (state filter, commander, controller); deterministic given the sample and what the
+  commander was told;
 - :meth:`FlightStack.service`: MAVLink input and telemetry after that step (while the
   simulator integrates);
 - :meth:`FlightStack.idle`: called when no sample came: state-stream watchdog, and MAVLink
-  on the wall clock so ground stations still see the vehicle.
+  on the wall clock so ground stations still see the vehicle;
+- :meth:`FlightStack.configure`: new parameter values (the typed configure step).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 from typing import Callable
 
-from autopilot.guidance.commander import Commander, Motors
-from autopilot.control.cascade import Controller
 from autopilot.control.estimator import StateFilter
-from autopilot.control.pid import PidController
+from autopilot.control.interface import ControlOutput, Controller
+from autopilot.guidance.commander import Commander, Guidance, Motors
+from autopilot.mavlink.telemetry import FlightView
 from autopilot.mavlink.vehicle import Vehicle
+from autopilot.params import table
 from sil_contract import bus
 from sil_contract.mavudp import mavlink
+from sil_contract.state import State
 
 log = logging.getLogger("autopilot")
 
-
-CONTROLLERS = ("backstepping", "pid")
-
-
-def make_controller(kind: str, airframe) -> Controller:
-    """The flight controller by name: the paper's backstepping cascade or the PID baseline."""
-    if kind == "backstepping":
-        return Controller(airframe)
-    if kind == "pid":
-        return PidController(airframe)
-    raise ValueError(f"unknown controller {kind!r} (one of {', '.join(CONTROLLERS)})")
+_OFF = (0.0,) * 4
 
 
 class FlightStack:
-    def __init__(self, vehicle: Vehicle, controller: Controller, state_timeout: float = 0.5,
+    """The state filter, the commander and a controller, stepped on sim time; optionally the
+    MAVLink vehicle that reports them (``vehicle`` None: an in-process loop without links)."""
+
+    def __init__(self, commander: Commander, controller: Controller, vehicle: Vehicle | None = None,
+                 state_timeout: float = 0.5,
                  script: Callable[[Commander, float, float], None] | None = None):
-        self.vehicle = vehicle
+        self.commander = commander
         self.controller = controller
+        self.vehicle = vehicle
         self.estimator = StateFilter(controller.airframe)  # what the controllers see (noise)
         # sim-time-driven input to the commander (the lab's scripted flights), called per
         # sample with (commander, t, wall) after the state reached it, before it decides
         self.script = script
-        self._last_answer: bus.ActuatorCommand | None = None
         self.state_timeout = state_timeout  # wall seconds without a sample = stream lost
-        self._off = (0.0,) * 4
+        self.state_live = False  # samples arrive (set by service, cleared by idle's watchdog)
         self.last_t: float | None = None  # sim time of the previous sample [s]
         self.last_wall: float | None = None  # wall time of the previous sample [s]
         self.clock = 0.0  # telemetry clock: sim time while live, advanced by wall time while stale
         self.flying = False  # the controller is engaged (references initialised)
         self.dt_nominal = 0.004  # last regular control period [s]
-        self.last_output = None  # ControlOutput of the last flying step
+        self.estimate: State | None = None  # the state filter's output of the last sample
+        self.rotors: tuple | None = None  # rotor speeds of the last sample [rad/s]
+        self.battery: tuple | None = None  # battery of the last sample
+        self.guidance: Guidance | None = None  # what the commander asked for, last step
+        self.last_output: ControlOutput | None = None  # the controller's last flying step
+        self._last_answer: bus.ActuatorCommand | None = None
         self._rejected_reported = 0  # signing rejections already reported
         self._rejected_wall = 0.0  # wall time of that report
+
+    def configure(self, tuning: table.Tuning) -> None:
+        """Put new parameter values into effect (commander, controller) at the next step."""
+        table.apply(tuning, self.commander, self.controller)
+
+    def view(self, t: float) -> FlightView:
+        """What telemetry reports at sim time ``t``."""
+        return FlightView(t, self.state_live, self.estimate, self.rotors, self.battery, self.guidance)
 
     def control(self, sample: bus.StateSample, wall: float) -> bus.ActuatorCommand:
         """One control step: the answer to ``sample``.
@@ -69,7 +78,7 @@ class FlightStack:
         autopilot started) gets the same answer without stepping anything twice, so a run
         does not depend on how many repeats the transport delivered.
         """
-        cmd, vehicle, controller = self.vehicle.cmd, self.vehicle, self.controller
+        cmd, controller = self.commander, self.controller
         t = sample.t
         last = self._last_answer
         if last is not None and last.seq == sample.seq and last.t == t:
@@ -89,54 +98,50 @@ class FlightStack:
         cmd.on_state(t, X, sample.landed)
         if self.script is not None:
             self.script(cmd, t, wall)
-        guidance = cmd.update(dt, wall)
-        vehicle.guidance = guidance
-        vehicle.X, vehicle.w = X, sample.w  # telemetry reports the estimate, as PX4
-        vehicle.on_battery(sample.battery)
-        if guidance.motors is Motors.FLY:
-            self._speed_limit(guidance.speed if guidance.speed is not None else cmd.settings.xy_vel_max)
+        cmd.on_battery(sample.battery[3])
+        g = cmd.update(dt, wall)
+        self.estimate, self.rotors, self.battery, self.guidance = X, sample.w, sample.battery, g
+        if g.motors is Motors.FLY:
             if not self.flying:
                 controller.reset(X)
                 self.flying = True
-            out = controller.update(X, sample.w, guidance.pos, guidance.yaw, dt,
-                                    guidance.vel, guidance.acc, self.estimator.disturbance)
+            out = controller.update(X, sample.w, g.pos, g.yaw, dt, g.vel, g.acc,
+                                    self.estimator.disturbance, g.speed)
             self.last_output = out
             w = out.w
         else:
             self.flying = False
-            w = (controller.airframe.w_min,) * 4 if guidance.motors is Motors.IDLE else self._off
+            w = (controller.airframe.w_min,) * 4 if g.motors is Motors.IDLE else _OFF
         self._last_answer = bus.ActuatorCommand(sample.seq, t, w, cmd.armed)
         return self._last_answer
-
-    def _speed_limit(self, v_xy: float) -> None:
-        """The reference model's horizontal speed (mission cruise speed, DO_CHANGE_SPEED)."""
-        lim = self.controller.limits
-        if lim.v_xy_max != v_xy:
-            self.controller.configure(limits=dataclasses.replace(lim, v_xy_max=v_xy))
 
     def service(self, wall: float) -> None:
         """MAVLink input and telemetry after a control step (sim-time rates)."""
         vehicle = self.vehicle
-        if not vehicle.state_live:
-            vehicle.state_live = True
-            vehicle.statustext(None, "State stream from the simulator is live",
-                               mavlink.MAV_SEVERITY_INFO, wall)
+        if not self.state_live:
+            self.state_live = True
+            if vehicle is not None:
+                vehicle.statustext(None, "State stream from the simulator is live",
+                                   mavlink.MAV_SEVERITY_INFO, wall)
             log.info("state stream live at sim t=%.3f s", self.last_t)
         self.clock = self.last_t
-        vehicle.poll(wall)
-        vehicle.stream(self.last_t, wall)
+        if vehicle is None:
+            return
+        vehicle.poll(self.view(self.clock), wall)
+        vehicle.stream(self.view(self.clock), wall)
         self._report_rejections(wall)
 
     def _report_rejections(self, wall: float) -> None:
         """STATUSTEXT (at most every 5 s) when MAVLink signing rejected packets."""
         if wall - self._rejected_wall < 5.0:
             return
-        total = sum(lk.signing.rejected for lk in self.vehicle.links)
+        links = self.vehicle.links
+        total = sum(lk.signing.rejected for lk in links)
         if total > self._rejected_reported:
             self._rejected_wall = wall
             self._rejected_reported = total
             parts = [f"{lk.name} {lk.signing.rejected_unsigned}/{lk.signing.rejected_signature}/"
-                     f"{lk.signing.rejected_replay}" for lk in self.vehicle.links]
+                     f"{lk.signing.rejected_replay}" for lk in links]
             self.vehicle.statustext(None, "Signing rejected unsigned/bad/replay: " + ", ".join(parts),
                                     mavlink.MAV_SEVERITY_WARNING, wall)
 
@@ -145,13 +150,15 @@ class FlightStack:
         vehicle = self.vehicle
         if self.last_wall is None:
             self.last_wall = wall
-        if vehicle.state_live and wall - self.last_wall > self.state_timeout:
-            vehicle.state_live = False
-            vehicle.statustext(None, "State stream lost: simulator not answering",
-                               mavlink.MAV_SEVERITY_CRITICAL, wall)
+        if self.state_live and wall - self.last_wall > self.state_timeout:
+            self.state_live = False
+            if vehicle is not None:
+                vehicle.statustext(None, "State stream lost: simulator not answering",
+                                   mavlink.MAV_SEVERITY_CRITICAL, wall)
             log.warning("state stream lost at sim t=%.3f s", self.last_t or 0.0)
-        if not vehicle.state_live:
+        if not self.state_live:
             self.clock += wall - self.last_wall
             self.last_wall = wall
-            vehicle.poll(wall)
-            vehicle.stream(self.clock, wall)
+            if vehicle is not None:
+                vehicle.poll(self.view(self.clock), wall)
+                vehicle.stream(self.view(self.clock), wall)

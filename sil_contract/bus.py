@@ -21,6 +21,8 @@ import threading
 import time
 from dataclasses import dataclass
 
+from sil_contract.state import State
+
 WIRE_VERSION = 2  # 2: battery fields appended to the state sample
 _MAGIC_STATE = 0x53  # 'S'
 _MAGIC_ACT = 0x41  # 'A'
@@ -60,11 +62,15 @@ class StateSample:
 
     seq: int  # sample number, 0 at simulator start, +1 per control period
     t: float  # sim time of the sample [s]
-    x: tuple  # (x, x', y, y', z, z', phi, phi', theta, theta', psi, psi') (paper eq. 15)
+    x: State  # the state, paper eq. 15 (any 12 floats in its order become a State)
     w: tuple  # rotor speeds w1..w4 [rad/s] (the ones acting during the last period)
     landed: bool = False  # ground contact
     # (voltage [V], current [A], consumed [mAh], remaining [0..1]); NaN = no battery model
     battery: tuple = NO_BATTERY
+
+    def __post_init__(self) -> None:
+        if type(self.x) is not State:
+            object.__setattr__(self, "x", State.of(tuple(self.x)))
 
     def encode(self) -> bytes:
         return _STATE.pack(_MAGIC_STATE, WIRE_VERSION, STATE_FLAG_LANDED if self.landed else 0,
@@ -76,7 +82,7 @@ class StateSample:
             raise CodecError(f"state sample: {len(data)} bytes, expected {_STATE.size}")
         v = _STATE.unpack(data)
         _check_header(v, _MAGIC_STATE, "state sample")
-        return StateSample(seq=v[3], t=v[4], x=v[5:17], w=v[17:21],
+        return StateSample(seq=v[3], t=v[4], x=State.of(v[5:17]), w=v[17:21],
                            landed=bool(v[2] & STATE_FLAG_LANDED), battery=v[21:25])
 
 
@@ -115,7 +121,8 @@ def _check_header(v: tuple, magic: int, what: str) -> None:
 # --- sessions -----------------------------------------------------------------------------
 
 def session_config(listen: list[str] | None = None, connect: list[str] | None = None,
-                   lease_ms: int = 1000, mode: str = "peer", base_file: str | None = None):
+                   lease_ms: int = 1000, mode: str = "peer", base_file: str | None = None,
+                   explicit: frozenset[str] = frozenset({"listen", "connect", "mode"})):
     """A Zenoh config as ARCHITECTURE.md measured it: explicit endpoints, no multicast.
 
     ``listen`` / ``connect`` are Zenoh endpoints such as ``tcp/127.0.0.1:7447``. A session
@@ -124,26 +131,54 @@ def session_config(listen: list[str] | None = None, connect: list[str] | None = 
     process that reaches the other only through a router (a peer that listens nowhere gets
     no traffic routed to it by a Zenoh 1.10 router: measured), "router" for `sil router`.
     ``lease_ms`` bounds how long a frozen peer's liveliness token survives.
+
     ``base_file`` is a Zenoh JSON5 config to start from (``--zenoh-config``): TLS
-    certificates, user/password authentication and any other setting pass through, and
-    only mode, endpoints, scouting, connect retry and lease are set on top of it.
+    certificates, user/password authentication and any other setting pass through.
+    Precedence: a value given on the command line wins over the file, a value in the file
+    wins over these defaults. ``explicit`` names which of ``listen``, ``connect`` and
+    ``mode`` came from the command line; the others, and every other setting made here
+    (scouting, connect retry and timeout, lease), are defaults a file may set otherwise.
     """
     import zenoh
 
     cfg = zenoh.Config.from_file(base_file) if base_file else zenoh.Config()
-    cfg.insert_json5("mode", json.dumps(mode))
-    cfg.insert_json5("scouting/multicast/enabled", "false")
-    cfg.insert_json5("listen/endpoints", json.dumps(list(listen or [])))
-    cfg.insert_json5("connect/endpoints", json.dumps(list(connect or [])))
+    in_file = config_file_keys(base_file) if base_file else set()
+
+    def put(key: str, value: str, flag: str | None = None) -> None:
+        given = any(k == key or k.startswith(key + "/") for k in in_file)  # the file sets it, or part of it
+        if (flag is not None and flag in explicit) or not given:
+            cfg.insert_json5(key, value)
+
+    put("mode", json.dumps(mode), "mode")
+    put("scouting/multicast/enabled", "false")
+    put("listen/endpoints", json.dumps(list(listen or [])), "listen")
+    put("connect/endpoints", json.dumps(list(connect or [])), "connect")
     # Start order must not matter: open() gives up waiting after 1 s (timeout_ms 0 would
     # mean "try once", measured) and Zenoh keeps retrying a connect endpoint that is not up
     # yet, every 250 ms at first and at least once a second, so a restarted peer is found.
-    cfg.insert_json5("connect/timeout_ms", "1000")
-    cfg.insert_json5("connect/exit_on_failure", "false")
-    cfg.insert_json5("connect/retry",
-                     '{"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}')
-    cfg.insert_json5("transport/link/tx/lease", str(int(lease_ms)))
+    put("connect/timeout_ms", "1000")
+    put("connect/exit_on_failure", "false")
+    put("connect/retry", '{"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}')
+    put("transport/link/tx/lease", str(int(lease_ms)))
     return cfg
+
+
+def config_file_keys(path: str) -> set[str]:
+    """Every key path a Zenoh JSON5 config file sets ("listen/endpoints", "mode", ...)."""
+    import json5
+
+    with open(path, encoding="utf-8") as f:
+        data = json5.load(f)
+    out: set[str] = set()
+
+    def walk(node, prefix: str) -> None:
+        if isinstance(node, dict):
+            for k, v in node.items():
+                key = f"{prefix}/{k}" if prefix else str(k)
+                out.add(key)
+                walk(v, key)
+    walk(data, "")
+    return out
 
 
 def lockstep_publisher(session, key: str):

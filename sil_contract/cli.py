@@ -47,9 +47,12 @@ def check_zenoh_config(prog: str, path: str | None) -> None:
         return
     import zenoh
 
+    from sil_contract.bus import config_file_keys
+
     try:
         zenoh.Config.from_file(path)
-    except Exception as e:  # zenoh.ZError, or OSError/ValueError from the binding
+        config_file_keys(path)
+    except Exception as e:  # zenoh.ZError, or OSError/ValueError from the binding or json5
         fail(prog, f"bad --zenoh-config {path}: {e}")
 
 

@@ -111,12 +111,13 @@ def zenoh_round_trip(n: int, spin: float) -> dict:
 
 
 def step_costs(n: int) -> dict:
-    from autopilot.control.cascade import Controller
+    from autopilot.control.cascade import BacksteppingCascade
     from sil_contract.airframe import load
+    from sil_contract.state import State
     from simulator.plant import rk4_step
 
     af = load()
-    X = (0.1, 0.2, 0.3, 0.1, 2.0, 0.1, 0.05, 0.1, -0.04, 0.2, 0.3, 0.1)
+    X = State.of((0.1, 0.2, 0.3, 0.1, 2.0, 0.1, 0.05, 0.1, -0.04, 0.2, 0.3, 0.1))
     w = (226.0, 227.0, 225.0, 226.0)
     out = {}
     samples = []
@@ -125,7 +126,7 @@ def step_costs(n: int) -> dict:
         rk4_step(X, w, 0.001, af)
         samples.append(time.perf_counter() - t0)
     out["plant_rk4_step"] = _summary(samples)
-    ctl = Controller(af)
+    ctl = BacksteppingCascade(af)
     ctl.reset(X)
     samples = []
     for _ in range(n):
@@ -139,16 +140,15 @@ def step_costs(n: int) -> dict:
 def in_process_rtf(physics_rate: float, control_rate: float, sim_seconds: float) -> float:
     """Real-time factor of plant + autopilot step (with the wire codec), no IPC, hovering."""
     from autopilot.guidance.commander import Commander
-    from autopilot.control.cascade import Controller
+    from autopilot.control.cascade import BacksteppingCascade
     from autopilot.flight import FlightStack
-    from autopilot.mavlink.vehicle import Vehicle
     from sil_contract.airframe import load
     from simulator.world import World
 
     af = load()
     world = World(af, physics_rate=physics_rate, control_rate=control_rate)
-    stack = FlightStack(Vehicle(1, [], Commander()), Controller(af))
-    cmd = stack.vehicle.cmd
+    stack = FlightStack(Commander(), BacksteppingCascade(af))
+    cmd = stack.commander
     seq = 0
 
     def step() -> None:

@@ -17,6 +17,7 @@ import subprocess
 import sys
 from dataclasses import dataclass
 
+from autopilot.control import registry
 from sil_contract import airframe as airframe_mod
 from sil_contract import cli
 from sil_tools import procs
@@ -54,7 +55,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--world", default=None, metavar="FILE",
                    help="simulator world TOML or shipped name: calm (default) or moderate "
                         "(noise + 5 m/s wind + light turbulence)")
-    p.add_argument("--controller", choices=["backstepping", "pid"], default="backstepping",
+    p.add_argument("--controller", choices=registry.NAMES, default=registry.DEFAULT,
                    help="flight controller (default: backstepping)")
     p.add_argument("--vehicles", type=_vehicle_count, default=1,
                    help="number of simulator/autopilot pairs, sysid 1..N; API and truth ports "

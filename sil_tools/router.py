@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 from sil_contract import bus, cli
 
 
@@ -10,7 +12,8 @@ def register(sub) -> None:
                             description="A Zenoh router in this Python process (what `zenohd` does), "
                                         "for deployments without the eclipse/zenoh image.")
     router.add_argument("--listen", action="append", metavar="ENDPOINT",
-                        help="endpoint to listen on (repeatable; default: tcp/127.0.0.1:7447)")
+                        help="endpoint to listen on (repeatable; default: the --zenoh-config file's, "
+                             "else tcp/127.0.0.1:7447)")
     router.add_argument("--zenoh-config", metavar="FILE",
                         help="Zenoh JSON5 config to start from (TLS, authentication: docs/zenoh.md)")
     cli.add_logging(router)
@@ -21,10 +24,16 @@ def main(args) -> int:
     import zenoh  # here, not at import: `sil --help` stays light
 
     cli.setup_logging(args.log_level, "router")
+    cli.check_zenoh_config("sil router", args.zenoh_config)
+    # --listen wins over the --zenoh-config file's listen endpoints, which win over the default
     listen = args.listen or [f"tcp/127.0.0.1:{cli.DEFAULT_ZENOH_PORT}"]
+    explicit = frozenset({"mode"} | ({"listen"} if args.listen else set()))
+    if not args.listen and args.zenoh_config and "listen/endpoints" in bus.config_file_keys(args.zenoh_config):
+        listen = json.loads(zenoh.Config.from_file(args.zenoh_config).get_json("listen/endpoints"))
     stop = cli.StopFlag()
     try:
-        session = zenoh.open(bus.session_config(listen=listen, mode="router", base_file=args.zenoh_config))
+        session = zenoh.open(bus.session_config(listen=listen, mode="router", base_file=args.zenoh_config,
+                                                explicit=explicit))
     except zenoh.ZError as e:
         cli.fail("sil router", f"cannot listen on {listen}: {e}")
     with session:

@@ -53,8 +53,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="local UDP port of the truth link (default: 0 = any free port)")
     p.add_argument("--truth-rate", type=cli.non_negative_float, default=50.0,
                    help="ATTITUDE + LOCAL_POSITION_NED rate in sim time [Hz]; 0 = off (default: 50)")
-    p.add_argument("--zenoh-port", type=cli.port, default=cli.DEFAULT_ZENOH_PORT,
-                   help="TCP port the Zenoh peer listens on at 127.0.0.1 (default: %(default)s)")
+    p.add_argument("--zenoh-port", type=cli.port, default=None,
+                   help=f"TCP port the Zenoh peer listens on at 127.0.0.1 (default: {cli.DEFAULT_ZENOH_PORT}, "
+                        "or the --zenoh-config file's listen endpoints)")
     p.add_argument("--zenoh-listen", action="append", metavar="ENDPOINT",
                    help="Zenoh endpoint to listen on instead, e.g. tcp/0.0.0.0:7447 "
                         "(repeatable; default: tcp/127.0.0.1:<zenoh-port>, none with --zenoh-connect)")
@@ -142,9 +143,7 @@ def main(argv: list[str] | None = None) -> int:
                       friction=Friction(args.friction), config=world_config(args), seed=args.seed)
     except (airframe_mod.AirframeError, ValueError) as e:
         cli.fail("sil-sim", str(e))
-    listen = args.zenoh_listen
-    if listen is None:
-        listen = [] if args.zenoh_connect else [f"tcp/127.0.0.1:{args.zenoh_port}"]
+    listen, explicit = zenoh_endpoints(args)
     try:
         truth_link = MavUdpLink("truth", (args.truth_host, args.truth_port),
                                 ("0.0.0.0" if args.truth_host not in ("127.0.0.1", "localhost")
@@ -159,14 +158,27 @@ def main(argv: list[str] | None = None) -> int:
         truth_link.close()
         cli.fail("sil-sim", f"cannot write {args.record!r}: {e.strerror}")
     try:
-        return run(args, world, truth_link, listen, stop, record)
+        return run(args, world, truth_link, listen, stop, record, explicit)
     finally:
         truth_link.close()
         if record is not None:
             record.close()
 
 
-def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop, record=None) -> int:
+def zenoh_endpoints(args) -> tuple[list[str], frozenset]:
+    """Where the simulator listens, and which Zenoh settings the flags gave (they win over a
+    --zenoh-config file; the file wins over the defaults)."""
+    if args.zenoh_listen is not None:
+        return args.zenoh_listen, frozenset({"listen", "connect", "mode"})
+    if args.zenoh_port is not None:
+        return [f"tcp/127.0.0.1:{args.zenoh_port}"], frozenset({"listen", "connect", "mode"})
+    if args.zenoh_connect:  # through a router: a client that listens nowhere
+        return [], frozenset({"listen", "connect", "mode"})
+    return [f"tcp/127.0.0.1:{cli.DEFAULT_ZENOH_PORT}"], frozenset()
+
+
+def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop, record=None,
+        explicit: frozenset = frozenset()) -> int:
     import zenoh
 
     truth = TruthStream(truth_link, args.truth_rate)
@@ -174,7 +186,7 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop, rec
     try:
         mode = "client" if args.zenoh_connect and not listen else "peer"  # client: via a router
         session = zenoh.open(bus.session_config(listen=listen, connect=args.zenoh_connect, mode=mode,
-                                                base_file=args.zenoh_config))
+                                                base_file=args.zenoh_config, explicit=explicit))
     except zenoh.ZError as e:
         cli.fail("sil-sim", f"cannot open the Zenoh session on {listen or args.zenoh_connect}: {e}")
     with session:

@@ -1,8 +1,9 @@
 """The paper's quadrotor plant (PAPER.md "Plant": eqs. 7, 13, 14 with corrections 1-5).
 
 Pure functions over plain floats (an RK4 step of this model costs ~11 us in floats against
-~26 us with small numpy arrays, ARCHITECTURE.md). State, paper eq. 15, world NWU, ZYX Euler:
-``X = (x, x', y, y', z, z', phi, phi', theta, theta', psi, psi')``.
+~26 us with small numpy arrays, ARCHITECTURE.md). The state is paper eq. 15, world NWU, ZYX
+Euler (:class:`~sil_contract.state.State`); any 12 floats in that order are accepted and the
+intermediate RK4 states stay plain sequences (the hot path).
 """
 
 from __future__ import annotations
@@ -11,11 +12,9 @@ import math
 from enum import Enum
 
 from sil_contract.airframe import Airframe
+from sil_contract.state import State
 
-State = tuple  # 12 floats, paper eq. 15
 Rotors = tuple  # 4 rotor speeds w1..w4 [rad/s]
-
-HOVER_STATE: State = (0.0,) * 12
 
 
 class Friction(str, Enum):
@@ -38,12 +37,12 @@ def inputs(w: Rotors, af: Airframe) -> tuple[float, float, float, float, float]:
 
 
 def derivatives(X: State, w: Rotors, af: Airframe, friction: Friction = Friction.QUADRATIC,
-                wind: tuple = (0.0, 0.0, 0.0)) -> State:
+                wind: tuple = (0.0, 0.0, 0.0)) -> tuple:
     """dX/dt of eq. 14 for constant rotor speeds ``w`` and wind ``wind`` (NWU, m/s)."""
     return dynamics(X, inputs(w, af), af, friction is Friction.QUADRATIC, wind)
 
 
-def dynamics(X: State, u: tuple, af: Airframe, quadratic: bool, wind: tuple) -> State:
+def dynamics(X: State, u: tuple, af: Airframe, quadratic: bool, wind: tuple) -> tuple:
     """dX/dt of eq. 14 for inputs ``u = (u1, u2, u3, u4, Omega_r)`` (see :func:`inputs`)."""
     _, dx, _, dy, _, dz, phi, dphi, theta, dtheta, psi, dpsi = X
     u1, u2, u3, u4, omega_r = u
@@ -71,7 +70,7 @@ def dynamics(X: State, u: tuple, af: Airframe, quadratic: bool, wind: tuple) -> 
 
 
 def rk4_step(X: State, w: Rotors, dt: float, af: Airframe,
-             friction: Friction = Friction.QUADRATIC, wind: tuple = (0.0, 0.0, 0.0)) -> State:
+             friction: Friction = Friction.QUADRATIC, wind: tuple = (0.0, 0.0, 0.0)) -> tuple:
     """One classical Runge-Kutta step of ``dt`` seconds with rotor speeds held (ZOH)."""
     u = inputs(w, af)  # constant over the step
     q = friction is Friction.QUADRATIC
@@ -85,7 +84,7 @@ def rk4_step(X: State, w: Rotors, dt: float, af: Airframe,
                   for a, b1, b2, b3, b4 in zip(X, k1, k2, k3, k4)])
 
 
-def ground_contact(X: State, w: Rotors, af: Airframe) -> tuple[State, bool]:
+def ground_contact(X: State, w: Rotors, af: Airframe) -> tuple[tuple, bool]:
     """Correction 5: the ground at z = 0. Returns the constrained state and ``landed``.
 
     The vehicle cannot sink below z = 0. While it touches the ground and its thrust cannot

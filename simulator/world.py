@@ -16,7 +16,8 @@ import numpy as np
 
 from sil_contract.airframe import Airframe
 from simulator.motors import Motors
-from simulator.plant import HOVER_STATE, Friction, State, ground_contact, rk4_step
+from sil_contract.state import REST, State
+from simulator.plant import Friction, ground_contact, rk4_step
 from simulator.sensors import Sensors
 from simulator.wind import Wind
 from simulator.worldconfig import WorldConfig
@@ -30,7 +31,7 @@ class World:
     physics_rate: float = 1000.0  # RK4 steps per sim second [Hz]
     control_rate: float = 250.0  # state samples (and actuator answers) per sim second [Hz]
     friction: Friction = Friction.QUADRATIC
-    X: State = HOVER_STATE  # paper state, eq. 15 (starts resting on the ground at the origin)
+    X: State = REST  # paper state, eq. 15 (starts resting on the ground at the origin)
     w: tuple = (0.0, 0.0, 0.0, 0.0)  # rotor speeds acting now [rad/s]
     landed: bool = True  # ground contact
     step_count: int = 0  # physics steps since start
@@ -82,5 +83,5 @@ class World:
             w = motors.step(w, cmd)
             X = rk4_step(X, w, dt, af, fr, wind)
             X, landed = ground_contact(X, w, af)
-        self.X, self.w, self.landed = X, w, landed
+        self.X, self.w, self.landed = State.of(X), w, landed
         self.step_count += self.substeps

@@ -115,3 +115,49 @@ def test_zenoh_config_file_passes_authentication_through(tmp_path):
             sub.undeclare()
             pub.undeclare()
     assert results == {"right": True, "wrong": False, "none": False}
+
+
+def test_zenoh_config_file_wins_over_defaults_and_flags_win_over_the_file(tmp_path):
+    path = tmp_path / "z.json5"
+    path.write_text("""{ // a deployment's own settings
+      listen: { endpoints: ["tcp/127.0.0.1:17001"] },
+      scouting: { multicast: { enabled: true } },
+      transport: { link: { tx: { lease: 4000 } } },
+    }""")
+    cfg = bus.session_config(listen=["tcp/127.0.0.1:7447"], mode="router", base_file=str(path),
+                             explicit=frozenset({"mode"}))
+    assert cfg.get_json("listen/endpoints") == '["tcp/127.0.0.1:17001"]'  # the file's, not the default
+    assert cfg.get_json("transport/link/tx/lease") == "4000" and cfg.get_json("scouting/multicast/enabled") == "true"
+    assert cfg.get_json("mode") == '"router"' and cfg.get_json("connect/timeout_ms") == "1000"  # not in the file
+    flagged = bus.session_config(listen=["tcp/127.0.0.1:17002"], mode="router", base_file=str(path),
+                                 explicit=frozenset({"mode", "listen"}))
+    assert flagged.get_json("listen/endpoints") == '["tcp/127.0.0.1:17002"]'  # --listen wins
+
+
+def _router_endpoint(argv) -> str:
+    import subprocess
+    import sys
+
+    from tests.stack import ROOT
+    p = subprocess.Popen([sys.executable, "-m", "sil_tools", "router", *argv], cwd=ROOT,
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        line = p.stdout.readline()
+        assert "listening on" in line, line
+        ep = line.split("listening on ", 1)[1].split(";")[0]
+        host, port = ep.removeprefix("tcp/").rsplit(":", 1)
+        with socket.create_connection((host, int(port)), timeout=5):  # really listening there
+            pass
+        return ep
+    finally:
+        p.terminate()
+        p.wait(timeout=10)
+
+
+def test_sil_router_listens_where_its_config_file_says_unless_told_otherwise(tmp_path):
+    port, other = free_port(socket.SOCK_STREAM), free_port(socket.SOCK_STREAM)
+    path = tmp_path / "router.json5"
+    path.write_text(f'{{ listen: {{ endpoints: ["tcp/127.0.0.1:{port}"] }} }}')
+    assert _router_endpoint(["--zenoh-config", str(path)]) == f"tcp/127.0.0.1:{port}"
+    assert _router_endpoint(["--zenoh-config", str(path), "--listen", f"tcp/127.0.0.1:{other}"]) \
+        == f"tcp/127.0.0.1:{other}"

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.params import PARAMS
+from autopilot.params.table import PARAMS
 from tests.stack import Stack, Truth
 
 MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).parent / "mavproxy.py")

@@ -7,9 +7,12 @@ import math
 import pytest
 
 from autopilot.guidance.commander import Commander, Motors, Rejected
+from autopilot.guidance.failsafe import COM_OBL_RC_ACT, GF_ACTION, NAV_DLL_ACT, Action, FailsafeSettings
+from autopilot.params.table import BY_NAME
 from autopilot.guidance.modes import Mode, from_custom_mode, from_main_sub
 
 GROUND = (0.0,) * 12
+PARAM_DEFAULTS = {name: p.default for name, p in BY_NAME.items() if p.default is not None}
 
 
 def at(z: float, x: float = 0.0, y: float = 0.0, vz: float = 0.0) -> tuple:
@@ -134,11 +137,11 @@ def test_rtl_climbs_returns_and_lands():
     assert g.pos[2] < 5.0  # then land
 
 
-def flying_commander(**settings) -> Commander:
-    from dataclasses import replace
+def flying_commander(**failsafe) -> Commander:
+    """Hovering at 2 m in AUTO.LOITER, with these failsafe settings (parameter values)."""
+    from autopilot.params.spec import values_to
 
-    c = Commander()
-    c.settings = replace(c.settings, **settings)
+    c = Commander(failsafe=values_to(FailsafeSettings(), {**PARAM_DEFAULTS, **failsafe}))
     c.on_state(0.0, GROUND, True)
     c.arm()
     c.on_state(1.0, at(2.0), False)
@@ -147,7 +150,7 @@ def flying_commander(**settings) -> Commander:
 
 
 def test_setpoints_and_reposition_outside_the_geofence_are_refused():
-    c = flying_commander(fence_hor=10.0, fence_ver=5.0)
+    c = flying_commander(GF_MAX_HOR_DIST=10.0, GF_MAX_VER_DIST=5.0)
     with pytest.raises(Rejected, match="geofence"):
         c.offboard_setpoint((20.0, 0.0, 2.0), None, wall=0.0)
     with pytest.raises(Rejected, match="above home"):
@@ -161,7 +164,7 @@ def test_setpoints_and_reposition_outside_the_geofence_are_refused():
 
 @pytest.mark.parametrize("action,mode", [(3, Mode.RTL), (5, Mode.LAND), (2, Mode.LOITER)])
 def test_a_geofence_breach_in_flight_triggers_the_configured_action(action, mode):
-    c = flying_commander(fence_hor=10.0, fence_action=action)
+    c = flying_commander(GF_MAX_HOR_DIST=10.0, GF_ACTION=action)
     c.set_mode(Mode.POSCTL)
     c.on_state(2.0, at(2.0, x=12.0), False)  # blown outside
     c.update(0.004)
@@ -169,7 +172,7 @@ def test_a_geofence_breach_in_flight_triggers_the_configured_action(action, mode
 
 
 def test_geofence_terminate_cuts_the_motors():
-    c = flying_commander(fence_ver=3.0, fence_action=4)
+    c = flying_commander(GF_MAX_VER_DIST=3.0, GF_ACTION=4)
     c.on_state(2.0, at(4.0), False)
     assert c.update(0.004).motors is Motors.OFF and not c.armed
 
@@ -183,7 +186,7 @@ def test_data_link_loss_is_off_by_default_like_px4():
 
 
 def test_data_link_loss_needs_both_clocks_then_acts_and_recovers():
-    c = flying_commander(dl_loss_action=2, dl_loss_timeout=5.0)  # RTL
+    c = flying_commander(NAV_DLL_ACT=2, COM_DL_LOSS_T=5)  # RTL
     c.gcs_heartbeat(wall=0.0)
     c.on_state(20.0, at(2.0, x=3.0), False)  # 19 s of sim time, but only 1 s of wall time
     c.update(0.004, wall=1.0)
@@ -203,3 +206,56 @@ def test_a_stamped_trajectory_setpoint_is_advanced_from_its_stamp_not_its_arriva
     assert c.update(0.004, wall=0.0).pos[0] == pytest.approx(1.2)  # 0.1 s of transport delay
     c.offboard_setpoint((1.0, 0.0, 2.0), None, 0.0, (2.0, 0.0, 0.0), (0.0,) * 3, stamp=123.0)
     assert c.update(0.004, wall=0.0).pos[0] == pytest.approx(1.0)  # implausible stamp: arrival
+
+
+@pytest.mark.parametrize("name,table", [("GF_ACTION", GF_ACTION), ("NAV_DLL_ACT", NAV_DLL_ACT),
+                                        ("COM_OBL_RC_ACT", COM_OBL_RC_ACT)])
+def test_every_value_of_a_failsafe_parameter_means_an_action_in_its_own_numbering(name, table):
+    p = BY_NAME[name]
+    assert sorted(table) == list(range(int(p.lo), int(p.hi) + 1))
+    assert GF_ACTION[4] is Action.TERMINATE and COM_OBL_RC_ACT[4] is Action.LAND  # PX4's clash
+
+
+def test_offboard_loss_holds_then_lands_after_sil_obl_land_t():
+    c = flying_commander(SIL_OBL_LAND_T=2.0)
+    c.offboard_setpoint((0.0, 0.0, 2.0), None, wall=0.0)
+    c.set_mode(Mode.OFFBOARD, wall=0.0)
+    c.on_state(3.0, at(2.0), False)  # 2 s of silence on both clocks
+    c.update(0.004, wall=3.0)
+    assert c.mode is Mode.LOITER and "Failsafe: offboard lost, Mode AUTO.LOITER" in c.events
+    c.on_state(4.5, at(2.0), False)
+    c.update(0.004, wall=4.5)
+    assert c.mode is Mode.LOITER  # 1.5 s into the hold
+    c.on_state(5.1, at(2.0), False)
+    c.update(0.004, wall=5.1)
+    assert c.mode is Mode.LAND
+
+
+def test_a_new_mode_during_the_offboard_loss_hold_cancels_the_landing():
+    c = flying_commander(SIL_OBL_LAND_T=2.0)
+    c.offboard_setpoint((0.0, 0.0, 2.0), None, wall=0.0)
+    c.set_mode(Mode.OFFBOARD, wall=0.0)
+    c.on_state(3.0, at(2.0), False)
+    c.update(0.004, wall=3.0)
+    c.set_mode(Mode.POSCTL)
+    c.on_state(9.0, at(2.0), False)
+    c.update(0.004, wall=9.0)
+    assert c.mode is Mode.POSCTL
+
+
+def test_battery_levels_warn_once_each():
+    c = flying_commander()
+    c.drain()
+    for remaining in (0.5, 0.14, 0.13, 0.06, 0.04, 0.04):
+        c.on_battery(remaining)
+    assert c.events == ["Low battery: 14% remaining", "Critical battery: 6% remaining",
+                        "Emergency battery: 4% remaining"]
+    assert c.failsafes.battery_level == 3
+
+
+def test_events_are_drained_once_with_the_navigators():
+    c = flying_commander()
+    c.drain()
+    c.nav.events.append("Mission finished, holding")
+    ev = c.drain()
+    assert ev.texts == ["Mission finished, holding"] and c.drain().texts == []

@@ -7,11 +7,14 @@ import math
 import pytest
 
 from autopilot.control import backstepping as bs
-from autopilot.control.cascade import Controller
+from autopilot.control import registry
+from autopilot.control.cascade import BacksteppingCascade
+from autopilot.control.interface import Controller
 from autopilot.control.decoupling import desired_attitude
 from autopilot.control.mixer import allocate
 from autopilot.control.reference import CommandFilter, ReferenceModel
 from sil_contract.airframe import load
+from sil_contract.state import State
 from simulator.plant import inputs
 from simulator.world import World
 
@@ -57,9 +60,8 @@ def test_attitude_law_inverts_the_rotational_plant_exactly():
     """Plant angular accelerations under (u2, u3, u4) equal the demanded accelerations."""
     from simulator.plant import derivatives
 
-    X = (0, 0, 0, 0, 5.0, 0, 0.1, 0.6, -0.1, -0.3, 0.4, 0.8)
+    X = State.of((0, 0, 0, 0, 5.0, 0, 0.1, 0.6, -0.1, -0.3, 0.4, 0.8))
     v = (1.5, -2.0, 0.7)
-    w_hover = (AF.w_hover,) * 4
     u2, u3, u4 = bs.attitude_torques(v, X, 0.0, AF)
     mix = allocate(AF.m * AF.g, u2, u3, u4, AF)
     assert not mix.saturated
@@ -68,7 +70,6 @@ def test_attitude_law_inverts_the_rotational_plant_exactly():
     mix = allocate(AF.m * AF.g, u2, u3, u4, AF)
     d = derivatives(X, mix.w, AF)
     assert (d[7], d[9], d[11]) == pytest.approx(v, rel=1e-3)
-    assert w_hover  # noqa
 
 
 def test_decoupling_inverts_eq_17_directions():
@@ -119,6 +120,14 @@ def test_reference_model_is_smooth_limited_and_does_not_overshoot():
     assert p[2] == pytest.approx(1.0, abs=1e-3)
 
 
+def test_reference_model_takes_the_commanders_speed_cap_per_step():
+    rm = ReferenceModel()
+    rm.reset((0.0, 0.0, 0.0))
+    for _ in range(1000):
+        _, v, _ = rm.update((10.0, 10.0, 0.0), 0.004, v_xy_max=0.7)  # cruise 0.7 m/s
+    assert math.hypot(v[0], v[1]) == pytest.approx(0.7, rel=1e-9)
+
+
 def test_command_filter_tracks_with_consistent_derivatives():
     f = CommandFilter(50.0)
     f.reset(0.0)
@@ -140,10 +149,10 @@ def test_yaw_filter_takes_the_short_way_round():
     assert abs(math.degrees(p) + 170) < 0.01
 
 
-def hovering(altitude: float = 2.0) -> tuple[World, Controller]:
+def hovering(altitude: float = 2.0) -> tuple[World, BacksteppingCascade]:
     """A world hovering at ``altitude`` and a controller engaged on it."""
-    world, ctl = World(AF), Controller(AF)
-    world.X = (0.0,) * 4 + (altitude,) + (0.0,) * 7
+    world, ctl = World(AF), BacksteppingCascade(AF)
+    world.X = State.of((0.0,) * 4 + (altitude,) + (0.0,) * 7)
     world.w = (AF.w_hover,) * 4
     world.landed = False
     ctl.reset(world.X)
@@ -182,13 +191,35 @@ def test_feedforward_references_bypass_the_reference_model():
 
 
 def test_configure_changes_gains_live_and_keeps_filter_state():
-    ctl = Controller(AF)
-    X = (0.0,) * 4 + (2.0,) + (0.0,) * 7
+    ctl = BacksteppingCascade(AF)
+    X = State.of((0.0,) * 4 + (2.0,) + (0.0,) * 7)
     ctl.reset(X)
     ctl.update(X, (AF.w_hover,) * 4, (1.0, 0.0, 2.0), 0.0, 0.004)
-    before = ctl.ref.axes[0].v
+    before = ctl.refs.model.axes[0].v
     soft = bs.Gains(Cx1=0.5, Cx2=1.0)
     from dataclasses import replace
-    ctl.configure(gains=soft, limits=replace(ctl.limits, v_xy_max=0.5))
-    assert ctl.gains.Cx1 == 0.5 and ctl.ref.v_xy_max == 0.5
-    assert ctl.ref.axes[0].v == before  # the reference keeps going from where it was
+    ctl.configure(gains=soft, limits=replace(ctl.limits, wn_xy=0.5))
+    assert ctl.gains.Cx1 == 0.5 and ctl.refs.model.wn_xy == 0.5
+    assert ctl.refs.model.axes[0].v == before  # the reference keeps going from where it was
+
+
+@pytest.mark.parametrize("name", registry.NAMES)
+def test_every_registered_controller_has_the_controller_interface(name):
+    """The Protocol's members with the Protocol's signatures (no base class to inherit)."""
+    import inspect
+
+    ctl = registry.make(name, AF)
+    assert type(ctl).name == name and ctl.airframe is AF
+    for member in ("configure", "reset", "update"):
+        want = inspect.signature(getattr(Controller, member))
+        got = inspect.signature(getattr(type(ctl), member))
+        assert list(got.parameters) == list(want.parameters), (name, member)
+    world, _ = hovering()
+    ctl.reset(world.X)
+    out = ctl.update(world.X, world.w, (0.0, 0.0, 2.0), 0.0, 0.004)
+    assert len(out.w) == 4 and all(AF.w_min <= w <= AF.w_max for w in out.w)
+
+
+def test_unknown_controller_is_refused_with_the_list():
+    with pytest.raises(ValueError, match="one of backstepping, pid"):
+        registry.make("lqr", AF)

@@ -21,7 +21,7 @@ from pymavlink import mavutil
 
 from autopilot.mavlink import mission as mission_mod
 from autopilot.mavlink.mission import MissionItem
-from autopilot.params import ParamStore
+from autopilot.params.store import ParamStore
 from tests.stack import Gcs, Stack
 
 M = mavutil.mavlink
@@ -167,7 +167,7 @@ def test_tlog_is_readable_to_the_end_after_kill_9_mid_flight(tmp_path):
 
 
 def test_a_write_cleans_up_temp_files_left_by_a_killed_writer(tmp_path):
-    from autopilot.params import atomic_write_json
+    from autopilot.persist import atomic_write_json
 
     path = tmp_path / "params.json"
     (tmp_path / "params.json.abc123.tmp").write_text('{"half": ')  # a kill -9 mid-write left it

@@ -10,10 +10,15 @@ import math
 
 import pytest
 
-from autopilot import params as P
-from autopilot.guidance.commander import Commander
-from autopilot.control.cascade import Controller
+from dataclasses import replace
+
+from autopilot.control.cascade import BacksteppingCascade
 from autopilot.flight import FlightStack
+from autopilot.guidance.commander import Commander
+from autopilot.guidance.failsafe import COM_OBL_RC_ACT
+from autopilot.mavlink.params import ParamService
+from autopilot.params import table
+from autopilot.params.store import ParamStore
 from autopilot.mavlink.mission import MissionItem, to_nav
 from autopilot.guidance.modes import Mode
 from autopilot.guidance.navigator import MissionState
@@ -28,10 +33,9 @@ class Sim:
     def __init__(self):
         self.world = World(AF)
         self.cmd = Commander()
-        self.ctl = Controller(AF)
+        self.ctl = BacksteppingCascade(AF)
         self.vehicle = Vehicle(1, [], self.cmd, airframe=AF)
-        self.vehicle.state_live = True
-        self.stack = FlightStack(self.vehicle, self.ctl)
+        self.stack = FlightStack(self.cmd, self.ctl, self.vehicle)
         self.seq = 0
         self.run(0.1)
 
@@ -50,6 +54,11 @@ class Sim:
                 every(self)
             w.advance(out.w)
             self.seq += 1
+
+    def set_params(self, **values):
+        """PARAM_SETs as the vehicle applies them: validated, built, applied (all or nothing)."""
+        store = ParamStore(defaults=table.defaults(AF))
+        store.set_many(values, validate=ParamService(store, AF, self.cmd, self.ctl).configure)
 
     def takeoff(self, alt=2.5):
         self.cmd.arm()
@@ -103,7 +112,7 @@ def test_body_frame_velocity_follows_the_heading_and_yaw_rate_turns():
 def test_offboard_stream_loss_holds_then_lands():
     s = Sim()
     s.takeoff()
-    s.cmd.settings.offboard_loss_land_delay = 3.0
+    s.set_params(SIL_OBL_LAND_T=3.0)
     send = s.stream(pos=(1.0, 0.0, 2.5))
     send(s)
     s.cmd.set_mode(Mode.OFFBOARD, s.world.t)
@@ -156,7 +165,7 @@ def test_mission_takes_off_flies_jumps_waits_changes_speed_and_lands():
     s.cmd.set_mode(Mode.MISSION)
     s.cmd.arm()
     seen_speed = []
-    s.run(60.0, every=lambda s: seen_speed.append(s.ctl.limits.v_xy_max))
+    s.run(60.0, every=lambda s: seen_speed.append(s.stack.guidance.speed))
     nav = s.cmd.nav
     assert nav.state is MissionState.COMPLETE and s.world.landed and not s.cmd.armed
     assert nav.reached == [0, 1, 2, 3, 2, 3, 6, 7]  # jump flown once; skipped item unreached
@@ -169,8 +178,7 @@ def test_a_parameter_change_changes_the_flight_live():
     climbs = []
     for vmax in (1.5, 0.5):
         s = Sim()
-        store = P.ParamStore(defaults=P.model_defaults(AF))
-        store.set_many({"MPC_Z_VEL_MAX_UP": vmax}, validate=lambda v: P.configure(v, s.cmd, s.ctl))
+        s.set_params(MPC_Z_VEL_MAX_UP=vmax)
         s.cmd.arm()
         s.cmd.takeoff(2.5)
         s.run(2.0)
@@ -182,7 +190,7 @@ def test_a_parameter_change_changes_the_flight_live():
 def test_offboard_loss_action_follows_com_obl_rc_act(action, mode):
     s = Sim()
     s.takeoff()
-    s.cmd.settings.offboard_loss_action = action
+    s.cmd.configure(failsafe=replace(s.cmd.failsafes.settings, offboard_loss_action=COM_OBL_RC_ACT[action]))
     send = s.stream(pos=(2.0, 0.0, 2.5))
     send(s)
     s.cmd.set_mode(Mode.OFFBOARD, s.world.t)
@@ -196,8 +204,7 @@ def test_a_gain_change_changes_the_flight_live():
     lag = []
     for cz1, cz2 in ((3.0, 5.0), (0.6, 1.0)):
         s = Sim()
-        store = P.ParamStore(defaults=P.model_defaults(AF))
-        store.set_many({"BS_CZ1": cz1, "BS_CZ2": cz2}, validate=lambda v: P.configure(v, s.cmd, s.ctl))
+        s.set_params(BS_CZ1=cz1, BS_CZ2=cz2)
         assert (s.ctl.gains.Cz1, s.ctl.gains.Cz2) == (cz1, cz2)
         s.cmd.arm()
         s.cmd.takeoff(2.5)

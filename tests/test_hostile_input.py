@@ -28,9 +28,12 @@ from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from autopilot.mavlink import mission as mission_mod  # noqa: E402
-from autopilot import params as params_mod  # noqa: E402
+from autopilot.control import registry  # noqa: E402
 from autopilot.guidance.commander import Commander  # noqa: E402
-from autopilot.flight import make_controller  # noqa: E402
+from autopilot.mavlink.params import ParamService  # noqa: E402
+from autopilot.mavlink.telemetry import FlightView  # noqa: E402
+from autopilot.params import store as params_mod  # noqa: E402
+from autopilot.params import table  # noqa: E402
 from autopilot.mavlink.mission import MissionService  # noqa: E402
 from autopilot.guidance.modes import Mode  # noqa: E402
 from autopilot.mavlink.vehicle import Vehicle  # noqa: E402
@@ -58,7 +61,7 @@ NASTY = [math.nan, math.inf, -math.inf, 1e38, -1e38, 3.4e38, -1.0, 0.0, 1.0, 2.0
 INT_RANGES = {"int8_t": (-2**7, 2**7 - 1), "uint8_t": (0, 2**8 - 1), "int16_t": (-2**15, 2**15 - 1),
               "uint16_t": (0, 2**16 - 1), "int32_t": (-2**31, 2**31 - 1), "uint32_t": (0, 2**32 - 1),
               "int64_t": (-2**63, 2**63 - 1), "uint64_t": (0, 2**64 - 1)}
-PARAM_NAMES = [p.name.encode() for p in params_mod.PARAMS] + [b"", b"\xff\xfe\x00", b"X" * 16, b"MIS_TAKEOFF_AL"]
+PARAM_NAMES = [p.name.encode() for p in table.PARAMS] + [b"", b"\xff\xfe\x00", b"X" * 16, b"MIS_TAKEOFF_AL"]
 
 
 def _number(ftype: str, name: str):
@@ -137,28 +140,32 @@ class Rig:
         self.link.send = counting_send
         af = airframe_mod.load(None)
         self.cmd = Commander()
-        self.ctl = make_controller("backstepping", af)
-        store = params_mod.ParamStore(d / "params.json", {"MAV_SYS_ID": 1, **params_mod.model_defaults(af)})
-        svc = params_mod.ParamService(store, apply=lambda values: params_mod.configure(values, self.cmd, self.ctl))
+        self.ctl = registry.make("backstepping", af)
+        store = params_mod.ParamStore(d / "params.json", table.defaults(af, 1))
+        svc = ParamService(store, af, self.cmd, self.ctl)
         self.missions = MissionService(self.cmd, HOME, d / "mission.json", 1)
         self.v = Vehicle(1, [self.link], self.cmd, home=HOME, params=svc, missions=self.missions, airframe=af)
-        self.v.state_live = True
         self.t = 0.0
         self.cmd.on_state(0.0, GROUND, True)
-        self.v.X = GROUND
+        self.X = GROUND
         if flying:  # a vehicle hovering at 2.5 m in LOITER
             self.cmd.arm()
             self.cmd.takeoff(2.5)
             self.step(HOVER, landed=False)
             self.cmd.set_mode(Mode.LOITER)
 
+    def view(self) -> FlightView:
+        return FlightView(self.t, True, self.cmd.state, None, None, None)
+
+    def handle(self, msg, addr) -> None:
+        self.v.handle(msg, self.link, addr, time.monotonic(), self.view())
+
     def step(self, X=None, landed=None):
         self.t += 0.004
-        X = X or self.v.X
+        self.X = X = X or self.X
         self.cmd.on_state(self.t, X, self.cmd.landed if landed is None else landed)
-        self.v.X = X
         g = self.cmd.update(0.004, wall=time.monotonic())
-        self.v.stream(self.t)
+        self.v.stream(self.view())
         return g
 
     def close(self):
@@ -191,9 +198,9 @@ def check_consistent(r: Rig, g) -> None:
         val = store.values[p.name]
         assert math.isfinite(val) and (p.readonly or p.lo <= val <= p.hi), (p.name, val)
     assert params_mod.ParamStore(store.path, store.defaults).values == store.values
-    _, limits, af, settings = params_mod.build(store.values, r.ctl.airframe, r.ctl.gains, r.ctl.limits,
-                                               cmd.settings)
-    assert settings == cmd.settings and af == r.ctl.airframe
+    tuning = table.build(store.values, r.ctl.airframe)
+    assert tuning.commander == cmd.settings and tuning.failsafe == cmd.failsafes.settings
+    assert (tuning.gains, tuning.limits, tuning.model) == (r.ctl.gains, r.ctl.limits, r.ctl.airframe)
     # mission: the live one is the saved one, and the one the navigator flies
     saved, warning = mission_mod.load(r.missions.path)
     assert warning is None and saved == r.missions.items
@@ -202,9 +209,10 @@ def check_consistent(r: Rig, g) -> None:
 
 def _snapshot(r: Rig):
     c = r.cmd
-    return (c.mode, c.armed, c.setpoint, c._hold, c._takeoff_target, c.settings, dict(r.v.params.store.values),
+    return (c.mode, c.armed, c.setpoint, c.hold_position, c.takeoff_target, c.settings, c.failsafes.settings,
+            dict(r.v.params.store.values),
             list(r.missions.items), r.missions.upload, c.nav.current,
-            {k: s.period for k, s in r.v.schedules.items()})
+            {k: s.period for k, s in r.v.streams.schedules.items()})
 
 
 @FUZZ
@@ -218,7 +226,7 @@ def test_every_handler_survives_hostile_values_and_stays_consistent(flying, msgs
                 m = _wire(msg, tx)
                 if m is None:
                     continue
-                r.v.handle(m, r.link, ("127.0.0.1", PORT), time.monotonic())  # raises = test fails
+                r.handle(m, ("127.0.0.1", PORT))  # raises = test fails
                 check_consistent(r, r.step())
         finally:
             r.close()
@@ -235,7 +243,7 @@ def test_messages_for_another_system_or_component_are_never_acted_on(flying, msg
             for msg in msgs:
                 m = _wire(msg, tx)
                 if m is not None:
-                    r.v.handle(m, r.link, ("127.0.0.1", PORT), time.monotonic())
+                    r.handle(m, ("127.0.0.1", PORT))
             assert _snapshot(r) == before
             assert r.sent == sent  # not even answered
         finally:

@@ -17,7 +17,9 @@ import pytest
 from pymavlink import mavutil
 
 from autopilot.control.estimator import StateFilter
+from autopilot.control import registry
 from sil_contract import airframe
+from sil_contract.state import State
 from sil_tools.lab import metrics
 from sil_tools.lab.inprocess import fly
 from autopilot.guidance.trajectories import HOVER, T0, scenario
@@ -108,7 +110,7 @@ def test_state_filter_cuts_the_noise_reaching_the_laws():
     truth = (0.0, 0.0, 0.0, 0.0, 2.0, 0.0) + (0.0,) * 6
     est = []
     for k in range(2500):
-        noisy = tuple(np.array(truth) + rng.standard_normal(12) * MODERATE.noise.per_state())
+        noisy = State.of(np.array(truth) + rng.standard_normal(12) * MODERATE.noise.per_state())
         est.append(f.update(noisy, hover, 0.004))
     est = np.array(est[500:])
     assert est[:, 1].std() < 0.3 * MODERATE.noise.vel  # velocity noise cut >3x
@@ -118,7 +120,7 @@ def test_state_filter_cuts_the_noise_reaching_the_laws():
 
 def test_controllers_hold_up_under_the_default_noise():
     # hover in moderate noise but still air: attitude stays calm, motors do not saturate
-    for ctl in ("backstepping", "pid"):
+    for ctl in registry.NAMES:
         f = fly(scenario("step-x"), worldconfig.WorldConfig(noise=MODERATE.noise), 2, ctl, t_end=T0)
         m = f.t > 5.0
         assert np.degrees(np.abs(f.X[m][:, [6, 8]])).max() < 3.0, ctl

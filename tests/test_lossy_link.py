@@ -20,7 +20,9 @@ import time
 import pytest
 from pymavlink import mavutil
 
-from autopilot import params as params_mod
+from autopilot.params import store as params_mod
+from autopilot.params import table
+from autopilot.params.spec import INT32
 from sil_contract import airframe as airframe_mod
 from tests.stack import WALL_CAP, Gcs, Stack, free_port
 
@@ -245,7 +247,7 @@ def test_mission_and_params_complete_through_loss_and_an_abandoned_upload_keeps_
     got = download_params(gcs)
     t_params = time.monotonic() - t_params
     af = airframe_mod.load(None)
-    want = params_mod.ParamStore(None, {"MAV_SYS_ID": 1, **params_mod.model_defaults(af)})
+    want = params_mod.ParamStore(None, table.defaults(af, 1))
     assert got["count"] == len(want) and sorted(got["values"]) == list(range(len(want)))
     for i, p in enumerate(want.defs):
         m = got["values"][i]
@@ -263,7 +265,7 @@ def test_offboard_stream_survives_loss_and_its_real_loss_triggers_the_failsafe(l
     # a lossy PARAM_SET: resend until the echo carries the new value (land on offboard loss)
     for _ in range(30):
         gcs.link.mav.param_set_send(1, 1, b"COM_OBL_RC_ACT", params_mod.encode_value(
-            params_mod.BY_NAME["COM_OBL_RC_ACT"], 4), params_mod.INT32)
+            table.BY_NAME["COM_OBL_RC_ACT"], 4), INT32)
         m = _recv(gcs, ["PARAM_VALUE"], 0.4)
         if m is not None and params_mod.decode_value(m.param_type, m.param_value) == 4:
             break

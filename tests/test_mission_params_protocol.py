@@ -16,15 +16,19 @@ from autopilot.guidance.commander import Commander
 from autopilot.mavlink.mission import MissionService
 from autopilot.guidance.modes import Mode
 from autopilot.guidance.navigator import MissionState
-from autopilot.params import INT32, REAL32, ParamService, ParamStore, decode_value
+from autopilot.mavlink.params import ParamService
+from autopilot.params.spec import INT32, REAL32
+from autopilot.params.store import ParamStore, decode_value
+from sil_contract import airframe
 from autopilot.mavlink.vehicle import Vehicle
 from sil_contract.mavudp import MavUdpLink
 from tests.stack import free_port
-from tests.test_vehicle_mavlink import command, exchange
+from tests.test_vehicle_mavlink import Rig, command, exchange
 
 M = mavutil.mavlink
 GROUND = (0.0,) * 12
 HOME = (47.397742, 8.545594, 488.0)
+AF = airframe.load()
 
 
 def _rig(tmp_path):
@@ -33,11 +37,8 @@ def _rig(tmp_path):
     cmd = Commander()
     missions = MissionService(cmd, HOME, tmp_path / "mission.json")
     store = ParamStore(tmp_path / "params.json")
-    v = Vehicle(1, [link], cmd, home=HOME, params=ParamService(store), missions=missions)
-    v.params.apply = v._apply_settings_only
+    v = Rig(Vehicle(1, [link], cmd, home=HOME, params=ParamService(store, AF, cmd), missions=missions))
     cmd.on_state(0.0, GROUND, True)
-    v.X = GROUND
-    v.state_live = True
     client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
     v.stream(0.0)
     assert client.recv_match(type="HEARTBEAT", blocking=True, timeout=2.0) is not None

@@ -19,7 +19,8 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from autopilot.params import INT32, PARAMS, REAL32
+from autopilot.params.spec import INT32, REAL32
+from autopilot.params.table import PARAMS
 from tests.stack import WALL_CAP, Stack
 
 M = mavutil.mavlink

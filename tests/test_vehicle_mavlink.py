@@ -13,7 +13,9 @@ from pymavlink import mavutil
 
 from autopilot.guidance.commander import Commander
 from autopilot.guidance.modes import Mode
+from autopilot.mavlink.telemetry import FlightView
 from autopilot.mavlink.vehicle import Vehicle
+from sil_contract.state import State
 from sil_contract.mavudp import MavUdpLink
 from tests.stack import free_port
 
@@ -21,14 +23,38 @@ M = mavutil.mavlink
 GROUND = (0.0,) * 12
 
 
+class Rig:
+    """A vehicle polled by hand, with the flight loop's view set by the test (live, on the
+    ground at the origin unless changed); everything else is the vehicle's."""
+
+    def __init__(self, vehicle: Vehicle):
+        self.vehicle = vehicle
+        self.state_live, self.X, self.battery, self.guidance = True, State.of(GROUND), None, None
+
+    def __getattr__(self, name):
+        return getattr(self.vehicle, name)
+
+    def view(self, t: float = 0.0) -> FlightView:
+        return FlightView(t, self.state_live, self.X, None, self.battery, self.guidance)
+
+    def poll(self, wall: float | None = None) -> None:
+        self.vehicle.poll(self.view(self.vehicle.cmd.t), wall)
+
+    def stream(self, t: float) -> None:
+        self.vehicle.stream(self.view(t))
+
+    def on_battery(self, battery: tuple) -> None:
+        """A battery sample as the flight loop hands it on."""
+        self.battery = battery
+        self.vehicle.cmd.on_battery(battery[3])
+
+
 @pytest.fixture
 def rig():
     port = free_port()
     link = MavUdpLink("api", ("127.0.0.1", port), ("127.0.0.1", 0), sysid=1, compid=1)
-    v = Vehicle(1, [link], Commander())
+    v = Rig(Vehicle(1, [link], Commander()))
     v.cmd.on_state(0.0, GROUND, True)
-    v.X = GROUND
-    v.state_live = True
     client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
     v.stream(0.0)  # udpin learns where to answer from the first packet it receives
     assert client.recv_match(type="HEARTBEAT", blocking=True, timeout=2.0) is not None
@@ -224,12 +250,12 @@ def test_do_reposition_as_command_int_and_long(rig):
         1, 1, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 1, 0, math.nan,
         int(round(lat * 1e7)), int(round(lon * 1e7)), 5.0), "COMMAND_ACK")
     assert ack.result == M.MAV_RESULT_ACCEPTED and v.cmd.mode is Mode.LOITER
-    assert v.cmd._hold == pytest.approx((4.0, -2.0, 5.0), abs=0.02)
+    assert v.cmd.hold_position == pytest.approx((4.0, -2.0, 5.0), abs=0.02)
     # COMMAND_LONG, NaN position = keep, only the altitude (AMSL) changes; all-NaN = pause here
     assert command(v, client, M.MAV_CMD_DO_REPOSITION, -1, 0, 0, math.nan, math.nan, math.nan, 488.0 + 6.0).result == 0
-    assert v.cmd._hold == pytest.approx((0.0, 0.0, 6.0), abs=0.02)
+    assert v.cmd.hold_position == pytest.approx((0.0, 0.0, 6.0), abs=0.02)
     assert command(v, client, M.MAV_CMD_DO_REPOSITION, *([math.nan] * 7)).result == 0
-    assert v.cmd._hold == pytest.approx((0.0, 0.0, 3.0), abs=0.02)
+    assert v.cmd.hold_position == pytest.approx((0.0, 0.0, 3.0), abs=0.02)
 
 
 def test_mavlink_ftp_is_nakked_so_clients_fall_back(rig):
@@ -244,11 +270,12 @@ def test_mavlink_ftp_is_nakked_so_clients_fall_back(rig):
 def test_battery_levels_warn_once_and_show_in_sys_status(rig):
     v, client = rig
     v.on_battery((12.1, 5.0, 200.0, 0.9))
-    assert v.battery_level == 0 and not v.cmd.events
+    v.cmd.drain()
+    assert v.cmd.failsafes.battery_level == 0 and not v.cmd.events
     v.on_battery((11.0, 5.0, 1900.0, 0.12))
     v.on_battery((11.0, 5.0, 1901.0, 0.12))
-    assert v.battery_level == 1 and v.cmd.events == ["Low battery: 12% remaining"]
-    v.schedules.clear()
+    assert v.cmd.failsafes.battery_level == 1 and v.cmd.events == ["Low battery: 12% remaining"]
+    v.streams.schedules.clear()
     client.__dict__.setdefault("seen", []).clear()
     while client.recv_match(blocking=False) is not None:  # drop what the rig streamed before
         pass

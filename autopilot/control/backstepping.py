@@ -17,7 +17,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from autopilot.params.spec import param
 from sil_contract.airframe import Airframe
+from sil_contract.state import State
+
+
+def _gain(name: str, default: float, what: str):
+    return param(name, default, 0.01, 200.0, "1/s", what)
 
 
 @dataclass(frozen=True)
@@ -31,18 +37,18 @@ class Gains:
     C1 < C2 keeps zeta >= 0.95 in every loop (no overshoot on the tracking error).
     """
 
-    Cz1: float = 3.0
-    Cz2: float = 5.0
-    Cx1: float = 1.5
-    Cx2: float = 3.0
-    Cy1: float = 1.5
-    Cy2: float = 3.0
-    Cphi1: float = 12.0
-    Cphi2: float = 20.0
-    Cth1: float = 12.0
-    Cth2: float = 20.0
-    Cpsi1: float = 4.0
-    Cpsi2: float = 6.0
+    Cz1: float = _gain("BS_CZ1", 3.0, "altitude C1: position-error gain (eqs. 18, 23, 31)")
+    Cz2: float = _gain("BS_CZ2", 5.0, "altitude C2: velocity-error gain (eqs. 18-31)")
+    Cx1: float = _gain("BS_CX1", 1.5, "x C1: position-error gain (eqs. 32-33)")
+    Cx2: float = _gain("BS_CX2", 3.0, "x C2: velocity-error gain (eqs. 32-33)")
+    Cy1: float = _gain("BS_CY1", 1.5, "y C1: position-error gain (eqs. 32-33)")
+    Cy2: float = _gain("BS_CY2", 3.0, "y C2: velocity-error gain (eqs. 32-33)")
+    Cphi1: float = _gain("BS_CPHI1", 12.0, "roll C1: angle-error gain (eqs. 34-37)")
+    Cphi2: float = _gain("BS_CPHI2", 20.0, "roll C2: rate-error gain (eqs. 34-37)")
+    Cth1: float = _gain("BS_CTH1", 12.0, "pitch C1: angle-error gain (eqs. 34-37)")
+    Cth2: float = _gain("BS_CTH2", 20.0, "pitch C2: rate-error gain (eqs. 34-37)")
+    Cpsi1: float = _gain("BS_CPSI1", 4.0, "yaw C1: angle-error gain (eqs. 34-37)")
+    Cpsi2: float = _gain("BS_CPSI2", 6.0, "yaw C2: rate-error gain (eqs. 34-37)")
 
 
 def errors(q1: float, q2: float, r: float, dr: float, C1: float) -> tuple[float, float]:
@@ -90,14 +96,14 @@ def _friction(rate: float, quadratic: bool) -> float:
     return rate * abs(rate) if quadratic else rate * rate
 
 
-def attitude_torques(v: tuple[float, float, float], X: tuple, omega_r: float, af: Airframe,
+def attitude_torques(v: tuple[float, float, float], X: State, omega_r: float, af: Airframe,
                      quadratic_friction: bool = True) -> tuple[float, float, float]:
     """(u2, u3, u4) of eqs. 34-37: invert the rotational rows of eq. 13 for accelerations v.
 
     Compensates aerodynamic friction (w|w| or the paper's w^2, matching the plant),
     the gyroscopic torque of the rotors (eq. 12) and the inertial coupling (correction 1).
     """
-    dphi, dtheta, dpsi = X[7], X[9], X[11]
+    dphi, dtheta, dpsi = X.dphi, X.dtheta, X.dpsi
     Ix, Iy, Iz, Jr = af.Ix, af.Iy, af.Iz, af.Jr
     u2 = Ix * (v[0] + (af.Cax / Ix) * _friction(dphi, quadratic_friction)
                + (Jr * omega_r / Ix) * dtheta + ((Iz - Iy) / Ix) * dtheta * dpsi)

@@ -27,6 +27,7 @@ import math
 from dataclasses import dataclass
 
 from sil_contract.airframe import Airframe
+from sil_contract.state import State
 
 
 @dataclass(frozen=True)
@@ -46,17 +47,17 @@ class StateFilter:
         self.b = [0.0, 0.0, 0.0]  # acceleration bias [m/s^2]
         self.disturbance = (0.0, 0.0, 0.0)  # b low-passed at wn_dist: what the laws cancel
 
-    def reset(self, X: tuple) -> None:
-        self.q, self.v, self.b = [X[0], X[2], X[4]], [X[1], X[3], X[5]], [0.0, 0.0, 0.0]
+    def reset(self, X: State) -> None:
+        self.q, self.v, self.b = list(X.pos), list(X.vel), [0.0, 0.0, 0.0]
         self.disturbance = (0.0, 0.0, 0.0)
 
-    def update(self, X: tuple, w: tuple, dt: float, landed: bool = False) -> tuple:
-        """Filtered state (paper eq. 15 order) for measured ``X`` and rotor speeds ``w``."""
+    def update(self, X: State, w: tuple, dt: float, landed: bool = False) -> State:
+        """Filtered state for the measured state ``X`` and rotor speeds ``w``."""
         if self.q is None or landed:
             self.reset(X)
             return X
         af, k = self.af, self.gains
-        phi, theta, psi = X[6], X[8], X[10]
+        phi, theta, psi = X.phi, X.theta, X.psi
         u1 = af.b * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2] + w[3] * w[3])
         sphi, cphi = math.sin(phi), math.cos(phi)
         sth, cth = math.sin(theta), math.cos(theta)
@@ -67,15 +68,16 @@ class StateFilter:
                  f * (spsi * sth * cphi - cpsi * sphi) - af.Cdy / af.m * v[1],
                  f * cth * cphi - af.Cdz / af.m * v[2] - af.g)
         out = list(X)
+        pos, vel = X.pos, X.vel
         for i in range(3):
             a = model[i] + self.b[i]
             vp = v[i] + a * dt
             qp = self.q[i] + v[i] * dt + 0.5 * a * dt * dt
-            ev = X[2 * i + 1] - vp
+            ev = vel[i] - vp
             v[i] = vp + k.Lv * dt * ev
             self.b[i] += k.Lb * dt * ev
-            self.q[i] = qp + k.Lq * dt * (X[2 * i] - qp)
+            self.q[i] = qp + k.Lq * dt * (pos[i] - qp)
             out[2 * i], out[2 * i + 1] = self.q[i], v[i]
         k_d = 1.0 - math.exp(-k.wn_dist * dt)
         self.disturbance = tuple(d + k_d * (bi - d) for d, bi in zip(self.disturbance, self.b))
-        return tuple(out)
+        return State.of(out)

@@ -32,12 +32,16 @@ in seconds as the backstepping disturbance estimate does; 2 /s^2 vertical as MPC
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-from autopilot.control.cascade import ControlOutput, Controller
+from autopilot.control.cascade import Limits
 from autopilot.control.decoupling import desired_attitude
+from autopilot.control.interface import ControlOutput
 from autopilot.control.mixer import allocate
+from autopilot.control.reference import References
+from sil_contract.airframe import Airframe
 from sil_contract.frames import wrap_pi
+from sil_contract.state import State
 
 
 def _clamp(v: float, lim: float) -> float:
@@ -81,15 +85,27 @@ class _LowPass:
         return self.y
 
 
-@dataclass
-class PidController(Controller):
-    """Cascaded PID with the backstepping controller's reference model, limits and mixer."""
+class PidCascade:
+    """Cascaded PID with the backstepping cascade's references, limits and mixer (composed:
+    the same :class:`~autopilot.control.reference.References`, nothing inherited)."""
 
-    pid: PidGains = field(default_factory=PidGains)
+    name = "pid"
 
-    def __post_init__(self) -> None:
-        super().__post_init__()
+    def __init__(self, airframe: Airframe, limits: Limits | None = None, pid: PidGains | None = None):
+        self.airframe = airframe  # the nominal model (mass, inertia: torque = I x accel)
+        self.limits = limits or Limits()
+        self.pid = pid or PidGains()
+        self.refs = References(self.limits)
         self._zero()
+
+    def configure(self, *, gains=None, limits: Limits | None = None,
+                  model: Airframe | None = None) -> None:
+        """As the cascade's; ``gains`` (the backstepping gains) do not apply to this controller."""
+        if model is not None:
+            self.airframe = model
+        if limits is not None:
+            self.limits = limits
+            self.refs.configure(limits)
 
     def _zero(self) -> None:
         p = self.pid
@@ -99,21 +115,22 @@ class PidController(Controller):
         self.d_rate = [_LowPass(p.rate_d_cutoff) for _ in range(3)]
         self._saturated = False
 
-    def reset(self, X: tuple) -> None:
-        super().reset(X)
+    def reset(self, X: State) -> None:
+        self.refs.reset(X)
         self._zero()
+        vel, rates = X.vel, X.rates
         for i in range(3):
-            self.d_vel[i].reset(X[2 * i + 1])
-            self.d_rate[i].reset(X[7 + 2 * i])
+            self.d_vel[i].reset(vel[i])
+            self.d_rate[i].reset(rates[i])
 
-    def update(self, X: tuple, w_meas: tuple, target: tuple, yaw: float | None,
+    def update(self, X: State, w_meas: tuple, target: tuple, yaw: float | None,
                dt: float, vel_ff: tuple | None = None, acc_ff: tuple | None = None,
-               acc_bias: tuple | None = None) -> ControlOutput:
-        """As :meth:`Controller.update`; ``acc_bias`` is ignored: the velocity integrator is
-        this cascade's disturbance rejection (PX4 has no disturbance observer)."""
+               acc_bias: tuple | None = None, speed: float | None = None) -> ControlOutput:
+        """As the cascade's; ``acc_bias`` is ignored: the velocity integrator is this
+        cascade's disturbance rejection (PX4 has no disturbance observer)."""
         af, lim, p = self.airframe, self.limits, self.pid
-        rp, rv, ra = self.references(target, dt, vel_ff, acc_ff)
-        pos, vel = (X[0], X[2], X[4]), (X[1], X[3], X[5])
+        rp, rv, ra = self.refs.position(target, dt, vel_ff, acc_ff, speed)
+        pos, vel = X.pos, X.vel
         frozen = self._saturated
 
         acc = [0.0, 0.0, 0.0]
@@ -126,19 +143,20 @@ class PidController(Controller):
                       - p.vel_d[i] * self.d_vel[i].derivative(vel[i], dt))
 
         # thrust vector: collective along body z, direction from (ux, uy) as the decoupling wants
-        phi, theta, psi = X[6], X[8], X[10]
+        phi, theta, psi = X.phi, X.theta, X.psi
         inv = 1.0 / max(math.cos(theta) * math.cos(phi), 1.0 / lim.max_tilt_factor)
         u1 = af.m * inv * (acc[2] + af.g)
         u1 = min(max(u1, lim.min_thrust_ratio * af.m * af.g), af.thrust_max)
         ux, uy = af.m * acc[0] / u1, af.m * acc[1] / u1
         phi_d, theta_d = desired_attitude(ux, uy, psi, lim.max_tilt)
-        psi_r = self.f_psi.update(self.yaw_target(X, target, yaw), dt)
+        psi_r = self.refs.heading(X, target, yaw, dt)
 
         errs = (phi_d - phi, theta_d - theta, wrap_pi(psi_r[0] - psi))
         inertia = (af.Ix, af.Iy, af.Iz)
+        rates = X.rates
         torque = [0.0, 0.0, 0.0]
         for i in range(3):
-            rate = X[7 + 2 * i]
+            rate = rates[i]
             r_sp = _clamp(p.att_p[i] * errs[i] + (psi_r[1] if i == 2 else 0.0), p.rate_max[i])
             er = r_sp - rate
             if not frozen:

@@ -3,6 +3,9 @@
 - :class:`ReferenceModel` turns a step waypoint into a smooth position reference with its
   first two derivatives (q1*, q1*', q1*'' of the backstepping laws): a critically damped
   second-order filter per axis with velocity and acceleration limits.
+- :class:`References` is what every controller starts from: the position references (the
+  reference model, or a streamer's setpoint with its feedforward) and the heading reference
+  (the setpoint's yaw, else eq. 42, through a rate-limited command filter);
 - :class:`CommandFilter` gives the inner loop phi_d', phi_d'' (and theta's, psi's): the
   decoupling outputs angles only, and differentiating them analytically explodes, so each
   passes through a second-order filter whose states are the derivatives
@@ -54,8 +57,12 @@ class ReferenceModel:
         """Start the references at the vehicle's current position and velocity."""
         self.axes = [Axis2(pos[i], vel[i], 0.0) for i in range(3)]
 
-    def update(self, target: tuple, dt: float) -> tuple[tuple, tuple, tuple]:
-        """Advance by ``dt`` toward ``target`` (x, y, z NWU); returns (pos, vel, acc)."""
+    def update(self, target: tuple, dt: float, v_xy_max: float | None = None) -> tuple[tuple, tuple, tuple]:
+        """Advance by ``dt`` toward ``target`` (x, y, z NWU); returns (pos, vel, acc).
+
+        ``v_xy_max`` [m/s] caps the horizontal speed of this step (the commander's speed for
+        the mode: cruise, DO_CHANGE_SPEED, MPC_XY_VEL_MAX); None = the constructor's.
+        """
         ax, ay, az = self.axes
         wx, wz = self.wn_xy, self.wn_z
         accs = [
@@ -68,9 +75,10 @@ class ReferenceModel:
             axis.a = _clamp(accs[i], -limits[i], limits[i])
             axis.v += axis.a * dt
         # speed limits: horizontal as a vector, vertical per direction
+        vmax = self.v_xy_max if v_xy_max is None else v_xy_max
         h = math.hypot(ax.v, ay.v)
-        if h > self.v_xy_max:
-            k = self.v_xy_max / h
+        if h > vmax:
+            k = vmax / h
             ax.v, ay.v = ax.v * k, ay.v * k
             ax.a = ay.a = 0.0  # cruising at the speed limit
         if az.v > self.v_up_max or az.v < -self.v_down_max:
@@ -109,3 +117,61 @@ class CommandFilter:
         if self.angular:
             s.p = wrap_pi(s.p)
         return s.p, s.v, s.a
+
+
+class References:
+    """Position and heading references for a controller (shared by every controller).
+
+    Built from the :class:`~autopilot.control.cascade.Limits` fields it uses (``wn_xy``,
+    ``wn_z``, climb/descent speeds, accelerations, ``wn_yaw_filter``, ``yaw_rate_max``,
+    ``yaw_hold_radius``); :meth:`configure` swaps them keeping the filter states.
+    """
+
+    def __init__(self, limits) -> None:
+        self.limits = limits
+        self.model = self._model(limits)
+        self.yaw = CommandFilter(limits.wn_yaw_filter, rate_max=limits.yaw_rate_max, angular=True)
+        self.psi_hold = 0.0  # heading held when no yaw is given and eq. 42 is undefined
+
+    @staticmethod
+    def _model(lim) -> ReferenceModel:
+        return ReferenceModel(lim.wn_xy, lim.wn_z, 2.0, lim.v_up_max, lim.v_down_max,
+                              lim.a_xy_max, lim.a_z_max)
+
+    def configure(self, limits) -> None:
+        axes, yaw = self.model.axes, self.yaw.s
+        self.limits = limits
+        self.model = self._model(limits)
+        self.yaw = CommandFilter(limits.wn_yaw_filter, rate_max=limits.yaw_rate_max, angular=True)
+        self.model.axes, self.yaw.s = axes, yaw
+
+    def reset(self, X) -> None:
+        """Start at the vehicle's state (a :class:`~sil_contract.state.State`)."""
+        self.model.reset(X.pos, X.vel)
+        self.yaw.reset(X.psi, 0.0)
+        self.psi_hold = X.psi
+
+    def position(self, target: tuple, dt: float, vel_ff: tuple | None, acc_ff: tuple | None,
+                 speed: float | None = None) -> tuple[tuple, tuple, tuple]:
+        """(q1*, q1*', q1*'') per axis: a step through the reference model (at most
+        ``speed`` horizontally), or a streamer's setpoint with its feedforward directly (the
+        reference model then follows it, so that a later step starts from there)."""
+        if vel_ff is None and acc_ff is None:
+            return self.model.update(target, dt, speed)
+        rp = tuple(target)
+        rv = tuple(vel_ff) if vel_ff is not None else (0.0, 0.0, 0.0)
+        ra = tuple(acc_ff) if acc_ff is not None else (0.0, 0.0, 0.0)
+        self.model.reset(rp, rv)
+        return rp, rv, ra
+
+    def heading_target(self, X, target: tuple, yaw: float | None) -> float:
+        """The setpoint's yaw, else eq. 42 (face the target), else hold the last heading."""
+        if yaw is not None:
+            self.psi_hold = yaw
+        elif math.hypot(target[0] - X.x, target[1] - X.y) > self.limits.yaw_hold_radius:
+            self.psi_hold = math.atan2(target[1] - X.y, target[0] - X.x)  # eq. 42
+        return self.psi_hold
+
+    def heading(self, X, target: tuple, yaw: float | None, dt: float) -> tuple[float, float, float]:
+        """(psi*, psi*', psi*'') through the yaw command filter."""
+        return self.yaw.update(self.heading_target(X, target, yaw), dt)

@@ -1,8 +1,8 @@
-"""Offboard setpoints: SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT -> commander targets.
+"""OFFBOARD, wholly: parsing the setpoints, the stream's liveness, and what each step flies.
 
-Pure parsing (PX4 semantics, MAVLINK.md "Offboard"): every ``type_mask`` combination of
-position, velocity, acceleration (per axis), yaw and yaw rate; a field the mask uses must be
-finite. Refused, with the reason: everything ignored, force (bit 9) or PX4's takeoff/land/
+SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT are parsed into a :class:`Target` (PX4
+semantics, MAVLINK.md "Offboard"): every ``type_mask`` combination of position, velocity,
+acceleration (per axis), yaw and yaw rate; a field the mask uses must be finite. Refused, with the reason: everything ignored, force (bit 9) or PX4's takeoff/land/
 loiter/idle setpoint types (bits 12-15), unsupported frames.
 
 Frames:
@@ -14,6 +14,10 @@ Frames:
 - GLOBAL_INT frames: MAV_FRAME_GLOBAL(_INT) (altitude AMSL) and
   MAV_FRAME_GLOBAL_RELATIVE_ALT(_INT) (altitude above home); velocity/acceleration NED.
 All conversions go through :mod:`sil_contract.frames`.
+
+:class:`Offboard` keeps the latest :class:`Setpoint`, says whether the stream is alive
+(``COM_OF_LOSS_T``; what its loss triggers is :mod:`autopilot.guidance.failsafe`) and turns it
+into the target of each control step. Pure, on sim time.
 """
 
 from __future__ import annotations
@@ -117,3 +121,117 @@ def parse_global(msg, home_geo: tuple, home_z: float) -> Target:
     x, y, _ = _rotate((x, y, None), frames.ned_to_nwu)
     vel, acc = _rotate(vel, frames.ned_to_nwu), _rotate(acc, frames.ned_to_nwu)
     return Target((x, y, alt), vel, acc, *_yaws(yaw, rate))
+
+
+# --- the stream and what it flies ------------------------------------------------------
+
+NONE3 = (None, None, None)
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """The latest offboard target; per axis, None = that field is ignored (type_mask)."""
+
+    pos: tuple  # (x, y, z) NWU [m], items may be None
+    yaw: float | None  # psi [rad] or None
+    t: float  # sim time it arrived [s]
+    wall: float  # wall-clock time it arrived [s] (stream liveness, see Offboard.alive)
+    vel: tuple = NONE3  # NWU [m/s], items may be None
+    acc: tuple = NONE3  # NWU [m/s^2], items may be None
+    yaw_rate: float | None = None  # psi rate [rad/s] or None
+    stamp: float | None = None  # sim time the setpoint is valid at (its time_boot_ms), if given
+
+    @property
+    def position_only(self) -> bool:
+        return all(v is None for v in self.vel + self.acc) and self.yaw_rate is None
+
+
+class Offboard:
+    """OFFBOARD flight: the setpoint stream, its liveness, and the target each step flies.
+
+    Per axis the target is the setpoint's position, else its velocity integrated, else its
+    acceleration integrated twice; an ignored axis holds. A position-only setpoint is a step
+    target (it goes through the controller's reference model); a trajectory setpoint
+    (position with feedforward) is advanced along its own velocity and acceleration until the
+    next one arrives, from the client's stamp when it gave one, so a 20-50 Hz streamer and
+    the transport delay add no lag (v / rate) to the position reference.
+    """
+
+    def __init__(self) -> None:
+        self.setpoint: Setpoint | None = None
+        self._pos = [0.0, 0.0, 0.0]  # integrated position target NWU [m]
+        self._vel = [0.0, 0.0, 0.0]  # integrated velocity target NWU [m/s]
+        self._yaw = 0.0  # integrated / held heading [rad]
+
+    def accept(self, pos: tuple, yaw: float | None, t: float, wall: float, vel: tuple | None = None,
+               acc: tuple | None = None, yaw_rate: float | None = None,
+               stamp: float | None = None) -> None:
+        """A new setpoint at sim time ``t``. ``stamp``: the sim time it was computed for, when
+        the client stamped it with the vehicle's clock (time_boot_ms); used only if plausible
+        (not in the future, at most 0.5 s old), else the arrival time counts."""
+        vel = NONE3 if vel is None else tuple(vel)  # None: the whole vector is not given
+        acc = NONE3 if acc is None else tuple(acc)
+        if stamp is not None and not (0.0 <= t - stamp <= 0.5):
+            stamp = None
+        self.setpoint = Setpoint(tuple(pos), yaw, t, wall, vel, acc, yaw_rate, stamp)
+
+    def alive(self, t: float, wall: float | None, timeout: float) -> bool:
+        """Setpoints arrive: one within ``timeout`` (COM_OF_LOSS_T) of sim time, or of wall time.
+
+        Wall time counts too because a client streams at a wall-clock rate: at --speed 0
+        the sim may run 20x faster, and 20 Hz in wall time is 1 Hz in sim time.
+        """
+        sp = self.setpoint
+        if sp is None:
+            return False
+        if t - sp.t <= timeout:
+            return True
+        return wall is not None and wall - sp.wall <= timeout
+
+    def enter(self, pos: tuple, vel: tuple, psi: float) -> None:
+        """Entering OFFBOARD: integration starts where the vehicle is."""
+        self._pos, self._vel, self._yaw = list(pos), list(vel), psi
+
+    def clear(self) -> None:
+        self.setpoint = None
+
+    def fly(self, t: float, dt: float, xy_speed: float, z_speed: float):
+        """(pos, yaw, vel, acc) to fly now; vel and acc are None for a step target.
+
+        ``xy_speed`` / ``z_speed`` [m/s] bound how fast a position axis that comes among
+        feedforward axes is approached.
+        """
+        sp = self.setpoint
+        if sp.position_only and None not in sp.pos:
+            self._pos, self._vel = list(sp.pos), [0.0, 0.0, 0.0]
+            if sp.yaw is not None:
+                self._yaw = sp.yaw
+            return sp.pos, sp.yaw, None, None
+        pos, vel, acc = self._pos, self._vel, [0.0, 0.0, 0.0]
+        tau = min(max(t - (sp.t if sp.stamp is None else sp.stamp), 0.0), 0.5)
+        for i in range(3):
+            if sp.pos[i] is not None:
+                if sp.vel[i] is not None or sp.acc[i] is not None:
+                    v0, a0 = sp.vel[i] or 0.0, sp.acc[i] or 0.0
+                    pos[i] = sp.pos[i] + v0 * tau + 0.5 * a0 * tau * tau
+                    vel[i] = v0 + a0 * tau
+                else:  # a position axis among feedforward axes: approach at a bounded speed
+                    vmax = xy_speed if i < 2 else z_speed
+                    step = max(-vmax * dt, min(vmax * dt, sp.pos[i] - pos[i]))
+                    pos[i], vel[i] = pos[i] + step, step / dt if dt > 0 else 0.0
+                acc[i] = sp.acc[i] or 0.0
+            elif sp.vel[i] is not None:
+                vel[i] = sp.vel[i]
+                acc[i] = sp.acc[i] or 0.0
+                pos[i] += vel[i] * dt
+            elif sp.acc[i] is not None:
+                acc[i] = sp.acc[i]
+                vel[i] += acc[i] * dt
+                pos[i] += vel[i] * dt
+            else:  # ignored axis: hold it
+                vel[i] = 0.0
+        if sp.yaw is not None:
+            self._yaw = sp.yaw
+        elif sp.yaw_rate is not None:
+            self._yaw = math.remainder(self._yaw + sp.yaw_rate * dt, 2 * math.pi)
+        return tuple(pos), self._yaw, tuple(vel), tuple(acc)

@@ -29,7 +29,7 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 from autopilot.guidance import navigator as nv
-from autopilot.params import atomic_write_json
+from autopilot.persist import atomic_write_json
 from sil_contract import frames
 from sil_contract.mavudp import mavlink
 
@@ -234,10 +234,9 @@ class MissionService:
         # MISSION_ACK from a client ends its download: nothing to do
 
     def set_current(self, seq: int, link) -> bool:
-        if not self.cmd.nav.set_current(seq):
+        if not self.cmd.set_mission_current(seq):  # MISSION_CURRENT answers, unchanged
             self.statustext(link, f"Mission set current {seq} refused: {len(self.items)} items",
                             mavlink.MAV_SEVERITY_WARNING)
-            self.cmd.nav.changed = True  # answer with the unchanged MISSION_CURRENT
             return False
         return True
 

@@ -13,10 +13,10 @@ import argparse
 import sys
 from pathlib import Path
 
+from autopilot.control import registry
 from sil_contract import cli
 
 WORLDS = ("calm", "moderate")
-CONTROLLERS = ("backstepping", "pid")
 
 
 def _positive_int(text: str) -> int:
@@ -33,7 +33,7 @@ def _common(p: argparse.ArgumentParser, out_default: str = "lab-out") -> None:
     p.add_argument("--world", choices=[*WORLDS, "both"], default="both",
                    help="disturbance profile: calm (the paper's world), moderate (noise + 5 m/s "
                         "wind + light turbulence) or both (default: both)")
-    p.add_argument("--controller", choices=[*CONTROLLERS, "both"], default="both",
+    p.add_argument("--controller", choices=[*registry.NAMES, "both"], default="both",
                    help="backstepping, pid (the PX4-style baseline) or both (default: both)")
     p.add_argument("--seed", type=int, default=1, help="world seed (default: 1)")
     p.add_argument("--jobs", type=_positive_int, default=2,

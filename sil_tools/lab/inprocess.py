@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from autopilot.guidance.commander import Commander
-from autopilot.flight import FlightStack, make_controller
-from autopilot.mavlink.vehicle import Vehicle
+from autopilot.control import registry
+from autopilot.flight import FlightStack
 from sil_contract import bus
 from sil_contract.airframe import Airframe
 from autopilot.guidance.scripted import ScriptedPilot
@@ -53,10 +53,10 @@ def fly(scenario: Scenario, config: WorldConfig | None = None, seed: int = 0,
     plant = plant or nominal
     world = World(plant, physics_rate=physics_rate, control_rate=control_rate,
                   config=config or WorldConfig(), seed=seed)
-    ctl = make_controller(controller, nominal)
+    ctl = registry.make(controller, nominal)
     if limits is not None:
         ctl.configure(limits=limits)
-    stack = FlightStack(Vehicle(1, [], Commander()), ctl, script=ScriptedPilot(scenario))
+    stack = FlightStack(Commander(), ctl, script=ScriptedPilot(scenario))
     end = scenario.t_end if t_end is None else t_end
     n = int(round(end * control_rate))
     t = np.empty(n + 1)

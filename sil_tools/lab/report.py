@@ -8,7 +8,7 @@ import math
 from pathlib import Path
 
 from sil_tools.lab import robustness
-from sil_tools.lab.runner import ROBUST_COLS, STEP_COLS, TRACK_COLS, run_robustness, run_scenarios, table
+from sil_tools.lab.runner import CONTROLLERS, ROBUST_COLS, STEP_COLS, TRACK_COLS, run_robustness, run_scenarios, table
 
 SCENARIOS = ["step-x", "step-y", "step-z", "helix", "line"]
 
@@ -28,7 +28,7 @@ def _list(rows: list[dict], with_max: bool) -> str:
 def _verdicts(res: dict, rob: dict) -> list[str]:
     steps, track = res["steps"], res["tracking"]
     lines = []
-    for ctl in ("backstepping", "pid"):
+    for ctl in CONTROLLERS:
         s = [r for r in steps if r["controller"] == ctl and r["reference"] == "default"]
         fz = [r for r in steps if r["controller"] == ctl and r["reference"] == "fast"
               and r["axis"] == "z" and r["world"] == "calm"]
@@ -145,7 +145,7 @@ def write(args) -> None:
         "the reference model the autopilot flies (wn 1.2 / 2 rad/s, 3 m/s^2, 2 / 1.5 m/s: "
         "comfort limits); `fast` opens it toward the airframe's limits "
         "(`sil_tools.lab.runner.fast_reference`: z wn 10 rad/s, 9 m/s^2, 4 m/s; x/y wn 3 rad/s, 6 m/s^2, "
-        "3 m/s), flown in-process because the reference limits are not yet a runtime parameter.",
+        "speed capped by MPC_XY_VEL_MAX 2 m/s), flown in-process (the lab sets the limits directly).",
         "",
         table(res["steps"], STEP_COLS),
         "",

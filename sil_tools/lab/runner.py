@@ -9,6 +9,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from autopilot.control import registry
 from sil_contract import airframe as airframe_mod
 from sil_tools.lab import metrics, robustness
 from sil_tools.lab.inprocess import Flight, fly
@@ -16,7 +17,7 @@ from autopilot.guidance.trajectories import scenario
 from simulator import worldconfig
 
 WORLDS = ("calm", "moderate")
-CONTROLLERS = ("backstepping", "pid")
+CONTROLLERS = registry.NAMES
 PAPER_STEP = {"x": "5 s, no overshoot", "y": "5 s, no overshoot", "z": "0.4 s, no overshoot"}
 
 
@@ -24,12 +25,12 @@ def fast_reference():
     """The reference model opened up toward the airframe's limits (default: comfort limits).
 
     z: wn 10 rad/s, 9 m/s^2 (the airframe gives 11.2 up), 4 m/s; x/y: wn 3 rad/s, 6 m/s^2
-    (35 deg tilt gives 6.9), 3 m/s. Shows how close the cascade itself gets to the min-time
-    bound; the default reference (wn 1.2 / 2 rad/s, 3 m/s^2) is what a user's step flies.
+    (35 deg tilt gives 6.9), the speed capped by MPC_XY_VEL_MAX (2 m/s) as in every mode.
+    Shows how close the cascade itself gets to the min-time bound; the default reference
+    (wn 1.2 / 2 rad/s, 3 m/s^2) is what a user's step flies.
     """
     from autopilot.control.cascade import Limits
-    return Limits(wn_xy=3.0, a_xy_max=6.0, v_xy_max=3.0, wn_z=10.0, a_z_max=9.0,
-                  v_up_max=4.0, v_down_max=4.0)
+    return Limits(wn_xy=3.0, a_xy_max=6.0, wn_z=10.0, a_z_max=9.0, v_up_max=4.0, v_down_max=4.0)
 
 
 class LabFailure(RuntimeError):

@@ -1,0 +1,188 @@
+"""Failsafes: what triggers them, what each PX4 parameter's number means, and what follows.
+
+Every failsafe of the vehicle is detected here and answered with an :class:`Action`; the
+commander only applies the action (a mode change, a warning, or motors off). Pure and on
+sim time; wall time counts where a client's own clock does (heartbeats and setpoint
+streams are sent on the wall clock: at ``--speed 0`` sim time may run 20x faster).
+
+PX4 numbers the actions differently per parameter (``GF_ACTION`` 4 is terminate,
+``COM_OBL_RC_ACT`` 4 is land), so each parameter has its own table below, written as PX4
+documents it; values this vehicle cannot fly (manual modes without sticks) say what they
+do instead. The trigger/action/recovery matrix with its tests is ``docs/failsafes.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import Enum
+
+from autopilot.params.spec import param
+
+
+class Action(Enum):
+    """What a failsafe does (the commander applies it)."""
+
+    NONE = "none"  # nothing, not even a message
+    WARN = "warning"  # STATUSTEXT, the flight goes on
+    HOLD = "hold"  # AUTO.LOITER where the vehicle is
+    RTL = "return"  # AUTO.RTL (AUTO.LAND when there is no home)
+    LAND = "land"  # AUTO.LAND where the vehicle is
+    TERMINATE = "terminate"  # motors off at once: the vehicle falls
+
+
+# PX4's numbering, per parameter (PX4 parameter reference, v1.14/1.15)
+GF_ACTION = {0: Action.NONE, 1: Action.WARN, 2: Action.HOLD, 3: Action.RTL, 4: Action.TERMINATE,
+             5: Action.LAND}
+NAV_DLL_ACT = {0: Action.NONE, 1: Action.HOLD, 2: Action.RTL, 3: Action.LAND}
+# PX4: 0 position mode, 1 altitude mode, 2 manual, 3 return, 4 land, 5 hold, 6 terminate,
+# 7 disarm. Without sticks the manual modes hold position here; 6 and 7 hold as well.
+COM_OBL_RC_ACT = {0: Action.HOLD, 1: Action.HOLD, 2: Action.HOLD, 3: Action.RTL, 4: Action.LAND,
+                  5: Action.HOLD, 6: Action.HOLD, 7: Action.HOLD}
+# PX4: 0 warning, 2 land, 3 return at critical and land at emergency; only warnings here
+COM_LOW_BAT_ACT = {0: Action.WARN, 1: Action.WARN, 2: Action.WARN, 3: Action.WARN}
+
+BATTERY_LEVELS = ("ok", "Low battery", "Critical battery", "Emergency battery")
+
+
+@dataclass(frozen=True)
+class FailsafeSettings:
+    """The failsafe parameters (PX4 names and meanings)."""
+
+    offboard_loss_timeout: float = param(
+        "COM_OF_LOSS_T", 1.0, 0.1, 60.0, "s", "offboard setpoint stream loss timeout")
+    offboard_loss_action: Action = param(
+        "COM_OBL_RC_ACT", 5, 0, 7, "", "offboard loss action: 3 RTL, 4 land, others hold "
+        "(PX4 0-2 are manual modes, 6 terminate, 7 disarm: hold here)",
+        integer=True, to_field=COM_OBL_RC_ACT.__getitem__)
+    offboard_loss_land_delay: float = param(
+        "SIL_OBL_LAND_T", 10.0, -1.0, 600.0, "s", "after an offboard-loss hold, land after this "
+        "long; -1 = hold forever")
+    fence_hor: float = param(
+        "GF_MAX_HOR_DIST", 0.0, 0.0, 10000.0, "m", "geofence: max horizontal distance from home "
+        "(0 = off)")
+    fence_ver: float = param(
+        "GF_MAX_VER_DIST", 0.0, 0.0, 10000.0, "m", "geofence: max height above home (0 = off)")
+    fence_action: Action = param(
+        "GF_ACTION", 2, 0, 5, "", "geofence breach action: 0 none, 1 warn, 2 hold, 3 RTL, "
+        "4 terminate, 5 land", integer=True, to_field=GF_ACTION.__getitem__)
+    dl_loss_timeout: float = param(
+        "COM_DL_LOSS_T", 10, 1, 300, "s", "GCS heartbeat silence that counts as data link loss",
+        integer=True, to_field=float)
+    dl_loss_action: Action = param(
+        "NAV_DLL_ACT", 0, 0, 3, "", "data link loss action: 0 none (PX4's default), 1 hold, "
+        "2 RTL, 3 land", integer=True, to_field=NAV_DLL_ACT.__getitem__)
+    battery_low: float = param(
+        "BAT_LOW_THR", 0.15, 0.05, 0.5, "", "low battery warning threshold (remaining fraction)")
+    battery_critical: float = param(
+        "BAT_CRIT_THR", 0.07, 0.05, 0.5, "", "critical battery threshold (remaining fraction)")
+    battery_emergency: float = param(
+        "BAT_EMERGEN_THR", 0.05, 0.03, 0.5, "", "emergency battery threshold (remaining fraction)")
+    battery_action: Action = param(
+        "COM_LOW_BAT_ACT", 0, 0, 3, "", "low battery action (0 = warning only; only warnings "
+        "are flown here)", integer=True, to_field=COM_LOW_BAT_ACT.__getitem__)
+
+
+@dataclass(frozen=True)
+class Trigger:
+    """A failsafe that fired: what to do and why (the start of the STATUSTEXT)."""
+
+    action: Action
+    reason: str
+
+
+@dataclass
+class Failsafes:
+    """The detectors; their state lives here, the commander applies what they return."""
+
+    settings: FailsafeSettings = field(default_factory=FailsafeSettings)
+    fence_breached: bool = False  # outside the fence, action taken (until back inside)
+    gcs_seen: tuple | None = None  # (sim t, wall) of the last GCS heartbeat
+    link_lost: bool = False  # data link declared lost (until a GCS heartbeat returns)
+    hold_since: float | None = None  # sim time an offboard-loss hold began
+    battery_level: int = 0  # 0 ok, 1 low, 2 critical, 3 emergency
+
+    # --- geofence (PX4 GF_*: a cylinder around home) ----------------------------------
+
+    def fence_violation(self, pos: tuple, home: tuple | None) -> str | None:
+        """Why ``pos`` (NWU; None items are not checked) is outside the fence, or None."""
+        s, home = self.settings, home or (0.0, 0.0, 0.0)
+        if s.fence_hor > 0 and pos[0] is not None and pos[1] is not None:
+            d = math.hypot(pos[0] - home[0], pos[1] - home[1])
+            if d > s.fence_hor:
+                return f"{d:.1f} m from home, fence {s.fence_hor:g} m"
+        if s.fence_ver > 0 and pos[2] is not None and pos[2] - home[2] > s.fence_ver:
+            return f"{pos[2] - home[2]:.1f} m above home, fence {s.fence_ver:g} m"
+        return None
+
+    # --- data link (PX4 NAV_DLL_ACT) ----------------------------------------------------
+
+    def gcs_heartbeat(self, t: float, wall: float) -> str | None:
+        """A ground station's HEARTBEAT; returns the event text when the link comes back."""
+        self.gcs_seen = (t, wall)
+        if self.link_lost:
+            self.link_lost = False
+            return "Data link regained"
+        return None
+
+    # --- every control step in flight -------------------------------------------------
+
+    def check(self, t: float, wall: float | None, pos: tuple, home: tuple | None) -> list[Trigger]:
+        """The geofence and data-link failsafes that fire now (call while airborne)."""
+        s, out = self.settings, []
+        why = self.fence_violation(pos, home)
+        if why is None:
+            self.fence_breached = False
+        elif not self.fence_breached and s.fence_action is not Action.NONE:
+            self.fence_breached = True
+            out.append(Trigger(s.fence_action, f"Geofence breached ({why})"))
+        if s.dl_loss_action is not Action.NONE and self.gcs_seen is not None and not self.link_lost:
+            t_seen, wall_seen = self.gcs_seen
+            sim_lost = t - t_seen > s.dl_loss_timeout
+            # clients send heartbeats on the wall clock: lost only when both clocks agree
+            wall_lost = wall is None or wall - wall_seen > s.dl_loss_timeout
+            if sim_lost and wall_lost:
+                self.link_lost = True
+                out.append(Trigger(s.dl_loss_action, "Data link lost"))
+        return out
+
+    # --- offboard setpoint stream (PX4 COM_OF_LOSS_T, COM_OBL_RC_ACT) -----------------
+
+    def offboard_lost(self, t: float) -> Trigger:
+        """The offboard stream stopped: COM_OBL_RC_ACT; a hold lands after SIL_OBL_LAND_T."""
+        action = self.settings.offboard_loss_action
+        self.hold_since = t if action is Action.HOLD else None
+        return Trigger(action, "Failsafe: offboard lost")
+
+    def hold_expired(self, t: float) -> Trigger | None:
+        """An offboard-loss hold that has lasted SIL_OBL_LAND_T: land now."""
+        delay = self.settings.offboard_loss_land_delay
+        if self.hold_since is None or delay < 0 or t - self.hold_since < delay:
+            return None
+        self.hold_since = None
+        return Trigger(Action.LAND, "Failsafe: offboard lost")
+
+    def hold_ended(self) -> None:
+        """The vehicle left the failsafe hold (a new mode, a reposition): no landing later."""
+        self.hold_since = None
+
+    # --- battery (PX4 BAT_*_THR, COM_LOW_BAT_ACT) -------------------------------------
+
+    def battery(self, remaining: float) -> Trigger | None:
+        """A battery sample's remaining charge (0..1, NaN = unknown): a trigger when the
+        level worsens (low, critical, emergency), each level once."""
+        if not math.isfinite(remaining):
+            return None
+        s = self.settings
+        level = (3 if remaining <= s.battery_emergency else 2 if remaining <= s.battery_critical
+                 else 1 if remaining <= s.battery_low else 0)
+        worse = level > self.battery_level
+        self.battery_level = level
+        if not worse:
+            return None
+        return Trigger(s.battery_action, f"{BATTERY_LEVELS[level]}: {remaining * 100:.0f}% remaining")
+
+    def reset(self) -> None:
+        """A new world (the simulator restarted): nothing of the old flight applies."""
+        self.fence_breached = self.link_lost = False
+        self.hold_since = None
