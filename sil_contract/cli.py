@@ -80,24 +80,22 @@ def positive_float(text: str) -> float:
     return v
 
 
-def port(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a port number: {text!r}") from None
-    if not 0 <= v <= 65535:
-        raise argparse.ArgumentTypeError(f"port must be 0..65535, got {v}")
-    return v
+def whole_number(lo: int, hi: int, what: str = "value"):
+    """An argparse type: a whole number ``lo..hi``, refused in one line otherwise."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{what} must be a whole number, got {text!r}") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{what} must be {lo}..{hi}, got {v}")
+        return v
+    parse.__name__ = what.replace(" ", "_")  # argparse names the type in its messages
+    return parse
 
 
-def vehicle_id(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a vehicle id: {text!r}") from None
-    if not 1 <= v <= 254:
-        raise argparse.ArgumentTypeError(f"vehicle id (MAVLink sysid) must be 1..254, got {v}")
-    return v
+port = whole_number(0, 65535, "port")
+vehicle_id = whole_number(1, 254, "vehicle id (MAVLink sysid)")
 
 
 def add_spin(parser: argparse.ArgumentParser) -> None:

@@ -86,14 +86,7 @@ def up_options(argv: list[str]) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def _vehicle_count(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number of vehicles: {text!r}") from None
-    if not 1 <= n <= 254:
-        raise argparse.ArgumentTypeError(f"vehicles must be 1..254, got {n}")
-    return n
+_vehicle_count = cli.whole_number(1, 254, "vehicles")
 
 
 @dataclass(frozen=True)

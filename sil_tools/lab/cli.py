@@ -19,14 +19,7 @@ from sil_contract import cli
 WORLDS = ("calm", "moderate")
 
 
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if not 1 <= v <= 100_000:
-        raise argparse.ArgumentTypeError(f"must be 1..100000, got {v}")
-    return v
+_positive_int = cli.whole_number(1, 100_000, "count")
 
 
 def _common(p: argparse.ArgumentParser, out_default: str = "lab-out") -> None:
