@@ -24,7 +24,7 @@ from pathlib import Path
 from autopilot.control import registry
 from autopilot.flight import FlightStack
 from autopilot.guidance.commander import Commander
-from autopilot.guidance.scripted import ScriptedPilot
+from autopilot.guidance.scripted import pilot
 from autopilot.guidance.trajectories import scenario
 from autopilot.mavlink.mission import MissionService
 from autopilot.mavlink.params import ParamService
@@ -111,7 +111,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "PX4-style cascaded PID baseline, autopilot/control/pid.py) (default: %(default)s)")
     p.add_argument("--lab-scenario", default=None, metavar="NAME",
                    help="fly a lab scenario on sim time without a ground station (arm at t=0, "
-                        "OFFBOARD): step-x, step-y, step-z, helix, line; for reproducible runs")
+                        "OFFBOARD; square: AUTO.MISSION): step-x, step-y, step-z, helix, line, "
+                        "hover-hold, square; for reproducible runs")
+    p.add_argument("--lab-t0", type=cli.positive_float, default=None, metavar="S",
+                   help="sim time the lab scenario proper starts (default: 8, after the takeoff; "
+                        "shorter for a world that starts the vehicle in the air)")
     cli.add_logging(p)
     return p
 
@@ -180,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     script = None
     if args.lab_scenario:
         try:
-            script = ScriptedPilot(scenario(args.lab_scenario))
+            script = pilot(scenario(args.lab_scenario, args.lab_t0))
         except ValueError as e:
             for lk in links:
                 lk.close()

@@ -42,6 +42,10 @@ class Airframe:
     w_min: float  # slowest rotor speed while armed (idle) [rad/s]
     w_max: float  # fastest rotor speed [rad/s]
     g: float = 9.81  # gravity [m/s^2]
+    # centre of mass offset from the rotors' centre, body x (front) / y (left) [m]; a plant
+    # property (simulator/plant.py): the autopilot's nominal model keeps 0
+    com_x: float = 0.0
+    com_y: float = 0.0
 
     @property
     def w_hover(self) -> float:
@@ -72,6 +76,9 @@ class Airframe:
         for key in ("Jr", "Cdx", "Cdy", "Cdz", "Cax", "Cay", "Caz", "w_min"):
             if getattr(self, key) < 0:
                 raise AirframeError(f"airframe {self.name!r}: {key} must be >= 0, got {getattr(self, key)}")
+        if math.hypot(self.com_x, self.com_y) >= 0.5 * self.l:
+            raise AirframeError(f"airframe {self.name!r}: centre of mass offset "
+                                f"({self.com_x:g}, {self.com_y:g}) m must stay within l/2 = {0.5 * self.l:g} m")
         if self.w_max <= self.w_hover * 1.05:
             raise AirframeError(
                 f"airframe {self.name!r}: w_max {self.w_max:g} rad/s cannot lift the vehicle "
@@ -95,7 +102,7 @@ def from_mapping(data: dict, name: str = "custom") -> Airframe:
         raise AirframeError(f"airframe {name!r}: unknown key(s) {', '.join(unknown)}")
     values = dict(data)
     values.setdefault("name", name)
-    missing = sorted(k for k in known - set(values) if k != "g")
+    missing = sorted(k for k in known - set(values) if k not in ("g", "com_x", "com_y"))
     if missing:
         raise AirframeError(f"airframe {name!r}: missing key(s) {', '.join(missing)}")
     return Airframe(**values).validate()

@@ -78,7 +78,8 @@ class Lockstep:
         while not stop and world.t < end_t - 1e-9:
             battery = self.battery.sample() if self.battery else bus.NO_BATTERY
             # the autopilot gets the measured (noisy) state; truth and record stay exact
-            sample = bus.StateSample(self.seq, world.t, world.measure(), world.w, world.landed,
+            X_s, w_s, landed_s = world.sense()
+            sample = bus.StateSample(self.seq, world.t, X_s, w_s, landed_s,
                                      battery).encode()
             self.pub.put(sample)
             t_put = time.perf_counter()

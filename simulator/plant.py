@@ -13,6 +13,7 @@ from enum import Enum
 
 from sil_contract.airframe import Airframe
 from sil_contract.state import State
+from simulator.faults import HEALTHY
 
 Rotors = tuple  # 4 rotor speeds w1..w4 [rad/s]
 
@@ -24,13 +25,20 @@ class Friction(str, Enum):
     PAPER = "paper"  # -Ca w^2: as printed in eq. 11, opposes positive rotation only
 
 
-def inputs(w: Rotors, af: Airframe) -> tuple[float, float, float, float, float]:
-    """Rotor speeds -> (u1, u2, u3, u4, Omega_r) of eq. 17 and eq. 12."""
+def inputs(w: Rotors, af: Airframe, k: tuple = HEALTHY) -> tuple[float, float, float, float, float]:
+    """Rotor speeds -> (u1, u2, u3, u4, Omega_r) of eq. 17 and eq. 12.
+
+    ``k``: efficiency of each rotor (thrust and reaction torque alike, :mod:`simulator.faults`).
+    The thrusts act at the rotors while the state is at the centre of mass, offset by
+    (af.com_x, af.com_y) in the body frame: the torque of the thrusts about it adds
+    -com_y u1 to roll and +com_x u1 to pitch. k = 1 and a zero offset are eq. 17 bit for bit.
+    """
     w1, w2, w3, w4 = w
-    s1, s2, s3, s4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
+    k1, k2, k3, k4 = k
+    s1, s2, s3, s4 = k1 * (w1 * w1), k2 * (w2 * w2), k3 * (w3 * w3), k4 * (w4 * w4)
     u1 = af.b * (s1 + s2 + s3 + s4)
-    u2 = af.l * af.b * (s4 - s2)
-    u3 = af.l * af.b * (s3 - s1)
+    u2 = af.l * af.b * (s4 - s2) - af.com_y * u1
+    u3 = af.l * af.b * (s3 - s1) + af.com_x * u1
     u4 = af.d * (s1 - s2 + s3 - s4)
     omega_r = w1 - w2 + w3 - w4
     return u1, u2, u3, u4, omega_r
@@ -70,9 +78,12 @@ def dynamics(X: State, u: tuple, af: Airframe, quadratic: bool, wind: tuple) -> 
 
 
 def rk4_step(X: State, w: Rotors, dt: float, af: Airframe,
-             friction: Friction = Friction.QUADRATIC, wind: tuple = (0.0, 0.0, 0.0)) -> tuple:
-    """One classical Runge-Kutta step of ``dt`` seconds with rotor speeds held (ZOH)."""
-    u = inputs(w, af)  # constant over the step
+             friction: Friction = Friction.QUADRATIC, wind: tuple = (0.0, 0.0, 0.0),
+             k: tuple = HEALTHY) -> tuple:
+    """One classical Runge-Kutta step of ``dt`` seconds with rotor speeds held (ZOH).
+
+    ``k``: rotor efficiencies during the step (see :func:`inputs`)."""
+    u = inputs(w, af, k)  # constant over the step
     q = friction is Friction.QUADRATIC
     k1 = dynamics(X, u, af, q, wind)
     h = 0.5 * dt
@@ -84,17 +95,19 @@ def rk4_step(X: State, w: Rotors, dt: float, af: Airframe,
                   for a, b1, b2, b3, b4 in zip(X, k1, k2, k3, k4)])
 
 
-def ground_contact(X: State, w: Rotors, af: Airframe) -> tuple[tuple, bool]:
+def ground_contact(X: State, w: Rotors, af: Airframe, k: tuple = HEALTHY) -> tuple[tuple, bool]:
     """Correction 5: the ground at z = 0. Returns the constrained state and ``landed``.
 
     The vehicle cannot sink below z = 0. While it touches the ground and its thrust cannot
     lift it (vertical thrust <= weight), it rests: level, no velocity, no rotation, heading
-    kept. Once thrust exceeds weight the constraint releases and it lifts off.
+    kept. Once thrust exceeds weight the constraint releases and it lifts off. ``k``: rotor
+    efficiencies (see :func:`inputs`).
     """
     x, dx, y, dy, z, dz, phi, dphi, theta, dtheta, psi, dpsi = X
     if z > 0.0:
         return X, False
-    u1 = af.b * sum(wi * wi for wi in w)
+    u1 = af.b * (k[0] * (w[0] * w[0]) + k[1] * (w[1] * w[1]) + k[2] * (w[2] * w[2])
+                 + k[3] * (w[3] * w[3]))  # the thrust the rotors really give
     lifting = u1 * math.cos(phi) * math.cos(theta) > af.m * af.g
     if lifting and dz >= 0.0:
         return (x, dx, y, dy, 0.0, dz, phi, dphi, theta, dtheta, psi, dpsi), False

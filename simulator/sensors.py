@@ -1,6 +1,10 @@
-"""Sensor noise on the state sample the autopilot receives (the truth stream stays exact).
+"""Sensor noise and bias on the state sample the autopilot receives (the truth stream stays exact).
 
-Gaussian, independent per quantity and sample, from a seeded ``numpy`` generator. The sample
+``measure(X) = X + bias + sigma * N(0, 1)``: Gaussian, independent per quantity and sample,
+from a seeded ``numpy`` generator, plus a constant bias per state entry (paper eq. 15 order,
+e.g. a position offset of the position source, an attitude offset of a misaligned IMU).
+The noise draws do not depend on the bias, so switching a bias on leaves the noise
+realisation as it was. The sample
 stands for what a PX4-class estimator outputs (EKF2 fusing IMU + position source), so the
 sigmas are estimator-output levels, not raw-sensor levels; sources of the defaults are in
 ``simulator/worlds/moderate.toml``.
@@ -30,15 +34,37 @@ class NoiseSigma:
         return np.array([p, v, p, v, p, v, a, r, a, r, a, r])
 
 
-class Sensors:
-    """Adds noise to a paper state; identity (and no random draws) when every sigma is 0."""
+NO_BIAS = (0.0,) * 12
 
-    def __init__(self, sigma: NoiseSigma, rng: np.random.Generator | None = None):
+
+def bias_vector(pos: tuple = (0.0, 0.0, 0.0), att: tuple = (0.0, 0.0, 0.0),
+                rate: tuple = (0.0, 0.0, 0.0), vel: tuple = (0.0, 0.0, 0.0)) -> tuple:
+    """A 12-entry bias (paper eq. 15 order) from position, velocity, angle and rate parts (NWU)."""
+    out = []
+    for i in range(3):
+        out += [float(pos[i]), float(vel[i])]
+    for i in range(3):
+        out += [float(att[i]), float(rate[i])]
+    return tuple(out)
+
+
+class Sensors:
+    """Adds noise and bias to a paper state; identity (and no random draws) when every sigma
+    and every bias is 0."""
+
+    def __init__(self, sigma: NoiseSigma, rng: np.random.Generator | None = None,
+                 bias: tuple = NO_BIAS):
+        if len(bias) != 12:
+            raise ValueError(f"sensor bias must have 12 entries (paper state), got {len(bias)}")
         self.sigma = sigma
         self._s = sigma.per_state()
+        self.bias = tuple(float(b) for b in bias)
+        self._biased = any(b != 0.0 for b in self.bias)
         self.rng = rng if rng is not None else np.random.default_rng(0)
 
     def measure(self, X: tuple) -> tuple:
+        if self._biased:
+            X = tuple([x + b for x, b in zip(X, self.bias)])
         if not self.sigma.enabled:
             return X
         n = self.rng.standard_normal(12) * self._s

@@ -4,8 +4,14 @@ Pure (no I/O): the lockstep shell in ``simulator.__main__`` (or the lab's in-pro
 feeds it rotor commands once per control period and publishes what it returns. Disturbances
 come from a :class:`~simulator.worldconfig.WorldConfig`; their random sources are seeded from
 ``seed`` with independent streams (noise, turbulence), so switching one on does not change
-the other's realisation. Per control period the order is fixed: :meth:`World.measure` (the
+the other's realisation. Per control period the order is fixed: :meth:`World.sense` (the
 sample the autopilot gets), then :meth:`World.advance`.
+
+One place per concern: rotor efficiency and failures (:mod:`simulator.faults`), actuator and
+sensing delays (:mod:`simulator.latency`), sensor noise and bias (:mod:`simulator.sensors`),
+wind (:mod:`simulator.wind`), motor lag (:mod:`simulator.motors`); the world wires them
+around the plant and sets the start (``config.start``: airborne at a position and attitude,
+rotors at the plant's hover speed). Each is a no-op at its default, bit for bit.
 """
 
 from __future__ import annotations
@@ -15,6 +21,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sil_contract.airframe import Airframe
+from simulator.faults import RotorHealth
+from simulator.latency import ActuatorDelay, SensingDelay, steps
 from simulator.motors import Motors
 from sil_contract.state import REST, State
 from simulator.plant import Friction, ground_contact, rk4_step
@@ -48,11 +56,22 @@ class World:
         self.dt = 1.0 / self.physics_rate
         c = self.config
         noise_ss, wind_ss = np.random.SeedSequence(self.seed).spawn(2)
-        self.sensors = Sensors(c.noise, np.random.default_rng(noise_ss))
+        self.sensors = Sensors(c.noise, np.random.default_rng(noise_ss), c.sensor_bias)
         self.wind = Wind(c.wind_mean, c.w20, c.turbulence_altitude, c.gust,
                          1.0 / self.control_rate, np.random.default_rng(wind_ss))
         self.motors = Motors(c.tau_m, self.dt)
         self.air = (0.0, 0.0, 0.0)  # air velocity during the last period, NWU [m/s]
+        if c.start is not None:
+            (x, y, z), (phi, theta, psi) = c.start.pos, c.start.att
+            self.X = State.of((x, 0.0, y, 0.0, z, 0.0, phi, 0.0, theta, 0.0, psi, 0.0))
+            if c.start.airborne:
+                self.w = (self.airframe.w_hover,) * 4
+                self.landed = False
+        self.rotors = RotorHealth(c.rotor_efficiency, c.fault, self.dt)
+        self._plain = c.fault is None and all(k == 1.0 for k in c.rotor_efficiency)
+        n_a, n_s = steps(c.actuator_ms, self.physics_rate), steps(c.sensing_ms, self.physics_rate)
+        self.actuator = ActuatorDelay(n_a, self.w) if n_a else None
+        self.sensing = SensingDelay(n_s, (self.X, self.w, self.landed)) if n_s else None
 
     @property
     def t(self) -> float:
@@ -66,7 +85,15 @@ class World:
 
     def measure(self) -> State:
         """The state as the autopilot's sample carries it: truth plus sensor noise."""
-        return self.sensors.measure(self.X)
+        return self.sense()[0]
+
+    def sense(self) -> tuple[State, tuple, bool]:
+        """What the autopilot's sample carries: (state with noise and bias, rotor speeds,
+        ground contact), as they were ``config.sensing_ms`` ago (now without a delay)."""
+        if self.sensing is None:
+            return self.sensors.measure(self.X), self.w, self.landed
+        X, w, landed = self.sensing.oldest()
+        return self.sensors.measure(X), w, landed
 
     def advance(self, w_cmd: tuple, wind: tuple | None = None) -> None:
         """Integrate one control period with ``w_cmd`` held (zero-order hold).
@@ -79,9 +106,21 @@ class World:
         self.air = wind
         af, X, w, dt, fr = self.airframe, self.X, self.w, self.dt, self.friction
         landed, motors = self.landed, self.motors
-        for _ in range(self.substeps):
-            w = motors.step(w, cmd)
-            X = rk4_step(X, w, dt, af, fr, wind)
-            X, landed = ground_contact(X, w, af)
+        if self._plain and self.actuator is None and self.sensing is None:
+            for _ in range(self.substeps):  # the paper's loop (and the fast path)
+                w = motors.step(w, cmd)
+                X = rk4_step(X, w, dt, af, fr, wind)
+                X, landed = ground_contact(X, w, af)
+        else:
+            n0, act, sense, rotors = self.step_count, self.actuator, self.sensing, self.rotors
+            if act is not None:
+                act.push(n0, cmd)
+            for n in range(n0, n0 + self.substeps):
+                k = rotors.at(n)
+                w = motors.step(w, cmd if act is None else act.at(n))
+                X = rk4_step(X, w, dt, af, fr, wind, k)
+                X, landed = ground_contact(X, w, af, k)
+                if sense is not None:
+                    sense.record((X, w, landed))
         self.X, self.w, self.landed = State.of(X), w, landed
         self.step_count += self.substeps

@@ -165,14 +165,15 @@ class Commander:
                 self._has_flown = True
         self.landed = landed
 
-    def arm(self) -> None:
+    def arm(self, force: bool = False) -> None:
+        """Arm on the ground; ``force`` (PX4's force-arm, param2 21196) arms in the air too."""
         if self.armed:
             return
-        if not self.landed:
+        if not self.landed and not force:
             raise Rejected("Arming denied: not landed")
         self.armed = True
-        self._has_flown = False
-        self._landed_since = self.t
+        self._has_flown = not self.landed
+        self._landed_since = self.t if self.landed else None
         self.home = self.pos
         self._enter(self.mode)  # re-capture targets from where the vehicle stands now
         self._event("Armed by external command")

@@ -1,7 +1,10 @@
 """A scripted pilot: feeds a scenario to the commander at fixed sim times (no MAVLink).
 
-Installed as :attr:`autopilot.flight.FlightStack.script`: arms at the first sample, then
-every sample streams the scenario's reference as an offboard setpoint and holds OFFBOARD.
+Installed as :attr:`autopilot.flight.FlightStack.script`: arms at the first sample (a
+force-arm, as PX4's, when the world starts the vehicle in the air), then every sample
+streams the scenario's reference as an offboard setpoint and holds OFFBOARD.
+:class:`MissionPilot` does the same until the scenario's ``t0``, then gives the commander
+the scenario's mission and switches to AUTO.MISSION (the navigator flies it).
 Because it acts on sim time only, the same scenario in-process and in the autopilot process
 (``sil-autopilot --lab-scenario NAME``) gives the same inputs at the same samples.
 """
@@ -10,6 +13,7 @@ from __future__ import annotations
 
 from autopilot.guidance.commander import Commander
 from autopilot.guidance.modes import Mode
+from autopilot.guidance.navigator import NAV_WAYPOINT, NavItem
 from autopilot.guidance.trajectories import Scenario
 
 
@@ -20,7 +24,29 @@ class ScriptedPilot:
     def __call__(self, cmd: Commander, t: float, wall: float) -> None:
         ref = self.scenario.at(t)
         cmd.offboard_setpoint(ref.pos, 0.0, wall, ref.vel, ref.acc)
-        if not cmd.armed and cmd.landed and t < 1.0:
-            cmd.arm()
+        if not cmd.armed and t < 1.0:
+            cmd.arm(force=not cmd.landed)  # started airborne: force-arm
         if cmd.armed and cmd.mode is not Mode.OFFBOARD:
             cmd.set_mode(Mode.OFFBOARD, wall)
+
+
+class MissionPilot(ScriptedPilot):
+    """Offboard hold until ``t0``, then the scenario's corners as an AUTO.MISSION."""
+
+    def __init__(self, scenario: Scenario):
+        super().__init__(scenario)
+        self.started = False
+
+    def __call__(self, cmd: Commander, t: float, wall: float) -> None:
+        if t < self.scenario.t0:
+            return super().__call__(cmd, t, wall)
+        if not self.started and cmd.armed:
+            self.started = True
+            cmd.mission_changed([NavItem(i, NAV_WAYPOINT, x, y, z, False, p4=0.0)
+                                 for i, (x, y, z) in enumerate(self.scenario.corners)])
+            cmd.set_mode(Mode.MISSION, wall)
+
+
+def pilot(scenario: Scenario) -> ScriptedPilot:
+    """The scripted pilot that flies ``scenario`` (missions through the navigator)."""
+    return MissionPilot(scenario) if scenario.mission else ScriptedPilot(scenario)

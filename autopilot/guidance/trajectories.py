@@ -1,12 +1,17 @@
 """The lab's reference scenarios as pure functions of sim time (paper section 5).
 
 Every scenario starts with a takeoff to ``HOVER`` (a step target through the reference
-model, as AUTO.TAKEOFF would fly it) and settles there until ``T0``; then:
+model, as AUTO.TAKEOFF would fly it) and settles there until ``t0`` (``T0`` unless the
+scenario was made with another, e.g. for a run that starts airborne); then:
 
 - ``step-x``/``step-y``/``step-z``: the target jumps 1 m along one axis (no feedforward:
   the step passes through the reference model, as a user's position setpoint would);
 - ``helix``: radius 2 m, 1 m/s along the path, climbing 0.2 m/s (Figs. 5-6), 1.5 turns;
-- ``line``: 6 m straight, diagonal and climbing, at 1 m/s (Fig. 9).
+- ``line``: 6 m straight, diagonal and climbing, at 1 m/s (Fig. 9);
+- ``hover-hold``: hold ``HOVER`` for 15 s (the world brings the gust);
+- ``square``: a 4 m square mission at ``HOVER``'s altitude flown by the commander's
+  navigator (AUTO.MISSION, cruise speed), from ``HOVER`` back to it
+  (:class:`~autopilot.guidance.scripted.MissionPilot` uploads and starts it at ``t0``).
 
 The paths carry velocity and acceleration feedforward and start and stop with a smooth
 speed ramp (a C1 smoothstep over ``RAMP`` s), so no reference jumps. Positions NWU [m].
@@ -45,12 +50,14 @@ def _ramp(tau: float, T: float) -> tuple[float, float, float]:
 
 class Scenario:
     name = "scenario"
-    duration = 20.0  # sim seconds after T0 that are judged
+    duration = 20.0  # sim seconds after t0 that are judged
     feedforward = True
+    mission = False  # flown as an AUTO.MISSION (MissionPilot) rather than offboard setpoints
+    t0 = T0  # sim time the scenario proper starts [s]
 
     @property
     def t_end(self) -> float:
-        return T0 + self.duration
+        return self.t0 + self.duration
 
     def at(self, t: float) -> Reference:  # pragma: no cover - interface
         raise NotImplementedError
@@ -66,7 +73,7 @@ class Step(Scenario):
 
     def at(self, t: float) -> Reference:
         p = list(HOVER)
-        if t >= T0:
+        if t >= self.t0:
             p[self.axis] += STEP
         return Reference(tuple(p), None, None)
 
@@ -85,10 +92,11 @@ class _Path(Scenario):
         raise NotImplementedError
 
     def at(self, t: float) -> Reference:
-        if t < T0:
-            return Reference(HOVER, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)) if t >= T0 - 1.0 \
+        t0 = self.t0
+        if t < t0:
+            return Reference(HOVER, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)) if t >= t0 - 1.0 \
                 else Reference(HOVER, None, None)
-        tau = t - T0
+        tau = t - t0
         V, T = self.speed, RAMP
         t_cruise_end = self.length / V  # ramp-up loses T/2 of distance, ramp-down regains it
         r, R, dr = _ramp(tau, T)
@@ -135,14 +143,58 @@ class Line(_Path):
         return c, self.u, (0.0, 0.0, 0.0)
 
 
-SCENARIOS = ("step-x", "step-y", "step-z", "helix", "line")
+class Hold(Scenario):
+    """Hold ``HOVER`` (a position target, no feedforward); disturbances come from the world."""
+
+    name = "hover-hold"
+    feedforward = False
+    duration = 15.0
+
+    def at(self, t: float) -> Reference:
+        return Reference(HOVER, None, None)
 
 
-def scenario(name: str) -> Scenario:
+class Square(Scenario):
+    """A square mission at ``HOVER``'s altitude: corners ``side`` m apart, back to the start."""
+
+    name = "square"
+    mission = True
+    duration = 20.0
+
+    def __init__(self, side: float = 4.0):
+        x, y, z = HOVER
+        self.corners = ((x + side, y, z), (x + side, y + side, z), (x, y + side, z), (x, y, z))
+
+    @property
+    def path(self) -> tuple:
+        """The polyline flown: HOVER, then each corner [m, NWU]."""
+        return (HOVER, *self.corners)
+
+    def at(self, t: float) -> Reference:
+        # the hold before the mission; afterwards the navigator decides (the figure's
+        # reference is the start and end point)
+        return Reference(HOVER, None, None)
+
+
+SCENARIOS = ("step-x", "step-y", "step-z", "helix", "line", "hover-hold", "square")
+
+
+def scenario(name: str, t0: float | None = None) -> Scenario:
+    """The scenario ``name``; ``t0``: when it proper starts (default ``T0``, after takeoff)."""
     if name.startswith("step-") and name[5:] in ("x", "y", "z") and len(name) == 6:
-        return Step("xyz".index(name[5]))
-    if name == "helix":
-        return Helix()
-    if name == "line":
-        return Line()
-    raise ValueError(f"unknown scenario {name!r} (one of {', '.join(SCENARIOS)})")
+        s = Step("xyz".index(name[5]))
+    elif name == "helix":
+        s = Helix()
+    elif name == "line":
+        s = Line()
+    elif name == "hover-hold":
+        s = Hold()
+    elif name == "square":
+        s = Square()
+    else:
+        raise ValueError(f"unknown scenario {name!r} (one of {', '.join(SCENARIOS)})")
+    if t0 is not None:
+        if not (math.isfinite(t0) and 1.0 <= t0 <= 60.0):
+            raise ValueError(f"scenario start t0 must be 1..60 s, got {t0!r}")
+        s.t0 = float(t0)
+    return s

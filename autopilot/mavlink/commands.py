@@ -132,7 +132,7 @@ def _arm_disarm(c: Command, ctx: Context) -> int:
     force = finite(p[1]) and int(p[1]) == FORCE_MAGIC
     if finite(p[0]) and p[0] >= 0.5:
         _check_can_arm(ctx, force)
-        ctx.commander.arm()
+        ctx.commander.arm(force=force)
     else:
         ctx.commander.disarm(force=force)
     return ACCEPTED

@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from sil_tools.lab.inprocess import Flight  # noqa: E402
-from autopilot.guidance.trajectories import HOVER, T0  # noqa: E402
+from autopilot.guidance.trajectories import HOVER  # noqa: E402
 
 COLORS = {"backstepping": "tab:blue", "pid": "tab:orange"}
 
@@ -23,7 +23,7 @@ def path_figure(flights: dict[str, Flight], title: str, out: Path) -> Path:
     axes = [fig.add_subplot(3, 2, 2 * i + 2) for i in range(3)]
     ref_drawn = False
     for name, f in flights.items():
-        m = f.t >= T0 - 1.0
+        m = f.t >= f.t0 - 1.0
         if not ref_drawn:
             ax3.plot(*f.ref[m].T, "k--", lw=1.2, label="desired")
             for i, a in enumerate(axes):
@@ -57,12 +57,12 @@ def step_figure(flights: dict[str, dict[int, Flight]], title: str, out: Path) ->
             f = per_axis.get(axis)
             if f is None:
                 continue
-            m = f.t >= T0 - 1.0
+            m = f.t >= f.t0 - 1.0
             if not drawn:
-                a.plot(f.t[m] - T0, f.ref[m, axis] - HOVER[axis], "k--", lw=1.2, label="setpoint")
+                a.plot(f.t[m] - f.t0, f.ref[m, axis] - HOVER[axis], "k--", lw=1.2, label="setpoint")
                 a.axhspan(0.98, 1.02, color="0.85", label="2 % band")
                 drawn = True
-            a.plot(f.t[m] - T0, f.pos[m, axis] - HOVER[axis], color=COLORS.get(name), label=name)
+            a.plot(f.t[m] - f.t0, f.pos[m, axis] - HOVER[axis], color=COLORS.get(name), label=name)
         a.set_title(f"{'xyz'[axis]} step")
         a.set_xlabel("time after the step [s]")
         a.grid(alpha=0.3)

@@ -18,8 +18,8 @@ from autopilot.control import registry
 from autopilot.flight import FlightStack
 from sil_contract import bus
 from sil_contract.airframe import Airframe
-from autopilot.guidance.scripted import ScriptedPilot
-from autopilot.guidance.trajectories import Scenario
+from autopilot.guidance.scripted import pilot
+from autopilot.guidance.trajectories import T0, Scenario
 from simulator.world import World
 from simulator.worldconfig import WorldConfig
 
@@ -34,6 +34,8 @@ class Flight:
     ref: np.ndarray  # desired position NWU, (N, 3) [m]
     w_min: float  # motor limits, for the saturation measure [rad/s]
     w_max: float
+    t0: float = T0  # sim time the scenario proper started [s]
+    airborne_start: bool = False  # the world started the vehicle in the air
 
     @property
     def pos(self) -> np.ndarray:
@@ -56,7 +58,7 @@ def fly(scenario: Scenario, config: WorldConfig | None = None, seed: int = 0,
     ctl = registry.make(controller, nominal)
     if limits is not None:
         ctl.configure(limits=limits)
-    stack = FlightStack(Commander(), ctl, script=ScriptedPilot(scenario))
+    stack = FlightStack(Commander(), ctl, script=pilot(scenario))
     end = scenario.t_end if t_end is None else t_end
     n = int(round(end * control_rate))
     t = np.empty(n + 1)
@@ -68,11 +70,14 @@ def fly(scenario: Scenario, config: WorldConfig | None = None, seed: int = 0,
         ref[seq] = scenario.at(world.t).pos
         if seq == n:
             break
-        sample = bus.StateSample(seq, world.t, world.measure(), world.w, world.landed)
+        Xs, ws, landed = world.sense()
+        sample = bus.StateSample(seq, world.t, Xs, ws, landed)
         answer = stack.control(bus.StateSample.decode(sample.encode()), 0.0)
         world.advance(answer.w)
         if not all(abs(v) < 1e4 for v in world.X):  # diverged: stop, the judge sees it
             t, X, w, ref = t[:seq + 2], X[:seq + 2], w[:seq + 2], ref[:seq + 2]
             t[-1], X[-1], w[-1], ref[-1] = world.t, world.X, world.w, scenario.at(world.t).pos
             break
-    return Flight(t, X, w, ref, nominal.w_min, nominal.w_max)
+    start = world.config.start
+    return Flight(t, X, w, ref, nominal.w_min, nominal.w_max, scenario.t0,
+                  start is not None and start.airborne)
