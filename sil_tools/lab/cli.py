@@ -1,4 +1,4 @@
-"""``sil lab step|helix|line|robustness|report``: the flight-quality lab's commands.
+"""``sil lab step|helix|line|robustness|report|campaign|replay``: the flight-quality lab's commands.
 
 Scenario commands fly through the real stack and MAVLink by default (``--in-process`` for the
 same code without processes), judge from the simulator's truth, print a table, and write
@@ -20,6 +20,26 @@ WORLDS = ("calm", "moderate")
 
 
 _positive_int = cli.whole_number(1, 100_000, "count")
+
+
+def _positive_int_big(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if not 1 <= v <= 10_000_000:
+        raise argparse.ArgumentTypeError(f"must be a whole number 1..10000000, got {v}")
+    return v
+
+
+def _index(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
+    return v
 
 
 def _common(p: argparse.ArgumentParser, out_default: str = "lab-out") -> None:
@@ -45,7 +65,7 @@ def _flight_args(p: argparse.ArgumentParser) -> None:
 
 def register(sub) -> None:
     """Add ``sil lab ...`` to the ``sil`` command's subparsers."""
-    lab = sub.add_parser("lab", help="flight-quality lab: step, helix, line, robustness, report",
+    lab = sub.add_parser("lab", help="flight-quality lab: step, helix, line, robustness, report, campaign, replay",
                          description="Fly the paper's scenarios through the stack, measure them "
                                      "against the paper's claims and targets, plot them.")
     lab.set_defaults(run=main)
@@ -75,16 +95,64 @@ def register(sub) -> None:
     p.add_argument("--jobs", type=_positive_int, default=2, help="parallel flights (default: 2)")
     p.add_argument("--seed", type=int, default=1, help="world seed of the scenario flights (default: 1)")
     p.add_argument("--docs", default="docs", metavar="DIR", help="docs directory (default: docs)")
+    p = lsub.add_parser(
+        "campaign", help="robustness campaign from a TOML file: dispersions x scenarios x controllers, "
+                         "locally or on Ray, resumable",
+        description="Fly a campaign file (campaigns/*.toml, or a shipped name: "
+                    "robustness, smoke): every run seeded by its index, rows appended to "
+                    "OUT/runs.csv as they land (an interrupted campaign resumes with the same "
+                    "command), then OUT/summary.json and OUT/report.md with figures.")
+    p.add_argument("file", nargs="?", metavar="FILE", help="campaign TOML file, or a shipped campaign name")
+    p.add_argument("--runs", type=_positive_int_big, default=None,
+                   help="runs 0..N-1 (default: the file's campaign.runs); a larger N extends the campaign")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="output directory (default: lab-out/campaign-NAME); the same DIR resumes")
+    p.add_argument("--jobs", type=_positive_int, default=2,
+                   help="local worker processes, or the CPUs of --ray local (default: 2)")
+    p.add_argument("--ray", default=None, metavar="auto|local|ADDRESS",
+                   help="fly on Ray: auto = the cluster running on this machine, local = a "
+                        "private one with --jobs CPUs, HOST:PORT = that cluster's head (needs "
+                        "the [ray] extra)")
+    p.add_argument("--report-only", action="store_true", help="fly nothing: summary and report from the stored rows")
+    p.add_argument("--docs", default=None, metavar="DIR",
+                   help="also write the robustness section of DIR/results.md (figures in DIR/results/campaign/)")
+    p.add_argument("--list-axes", action="store_true", help="print the dispersion axes and exit")
+    p = lsub.add_parser("replay", help="fly one campaign run again from its index (in-process, or the stack)",
+                        description="Fly run INDEX of a campaign again: in-process with the same result "
+                                    "bit for bit (compared with the stored row when FILE is an output "
+                                    "directory or --out has one), or through the two-process stack.")
+    p.add_argument("file", metavar="FILE", help="campaign TOML file, shipped name, or a campaign output directory")
+    p.add_argument("--run", type=_index, required=True, metavar="INDEX", help="the run's index")
+    p.add_argument("--stack", action="store_true",
+                   help="also fly it through the simulator and autopilot processes (Zenoh lockstep) "
+                        "and compare their truth with the in-process flight")
+    p.add_argument("--speed", type=cli.non_negative_float, default=0.0,
+                   help="--stack: sim speed, sim seconds per wall second; 0 = as fast as possible (default: 0)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="campaign output directory to compare with, and where --stack leaves its files")
 
 
 def main(args) -> int:
+    if args.lab_command == "campaign" and args.list_axes:
+        from sil_tools.lab.campaign import axes
+        print(axes.table())
+        return 0
     try:
         import matplotlib  # noqa: F401
     except ImportError:
         cli.fail("sil lab", "the lab draws figures with matplotlib: pip install -e '.[lab]'")
     from sil_tools.lab import report, runner
+    from sil_tools.lab.campaign import driver
+    from sil_tools.lab.campaign.spec import CampaignError
     try:
         cmd = args.lab_command
+        if cmd in ("campaign", "replay"):
+            if args.file is None:
+                cli.fail(f"sil lab {cmd}", "a campaign FILE is needed (or --list-axes)")
+            try:
+                return driver.run(args) if cmd == "campaign" else driver.replay(args)
+            except CampaignError as e:
+                cli.fail(f"sil lab {cmd}", str(e))
         if cmd == "step":
             runner.run_scenarios(args, ["step-x", "step-y", "step-z"])
         elif cmd in ("helix", "line"):
