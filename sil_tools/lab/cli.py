@@ -122,7 +122,7 @@ def register(sub) -> None:
                                     "bit for bit (compared with the stored row when FILE is an output "
                                     "directory or --out has one), or through the two-process stack.")
     p.add_argument("file", metavar="FILE", help="campaign TOML file, shipped name, or a campaign output directory")
-    p.add_argument("--run", type=_index, required=True, metavar="INDEX", help="the run's index")
+    p.add_argument("--run", dest="index", type=_index, required=True, metavar="INDEX", help="the run's index")
     p.add_argument("--stack", action="store_true",
                    help="also fly it through the simulator and autopilot processes (Zenoh lockstep) "
                         "and compare their truth with the in-process flight")

@@ -32,6 +32,7 @@ class Context:
     world: dict  # world TOML mapping (simulator.worldconfig.from_mapping)
     airframe: dict  # airframe mapping (sil_contract.airframe.from_mapping)
     t0: float  # sim time the scenario proper starts [s]
+    window: float = 20.0  # seconds judged after t0 [s]
     gust_duration: float = 2.0  # set by the gust_duration axis, used by gust_amplitude [s]
     gust: tuple | None = None  # (amplitude, heading, start offset) from gust_amplitude
 
@@ -108,7 +109,13 @@ def _gust_duration(v, aux, ctx):
 
 
 def _gust_aux(rng):
-    return (float(rng.uniform(0.0, 360.0)), float(rng.uniform(1.0, 5.0)))
+    return (float(rng.uniform(0.0, 360.0)), float(rng.random()))
+
+
+def when(ctx: Context, phase: float, length: float = 0.0) -> float:
+    """Sim time of an event at ``phase`` (0..1) of the part of the judged window that leaves
+    1 s before it and 3 s (recovery) after it."""
+    return ctx.t0 + 1.0 + phase * max(0.0, ctx.window - length - 4.0)
 
 
 def _gust(v, aux, ctx):
@@ -120,7 +127,8 @@ def finish(ctx: Context) -> None:
     if ctx.gust is not None:
         a, heading, offset = ctx.gust
         h = math.radians(heading)
-        ctx.world["gust"] = {"enabled": True, "start": ctx.t0 + offset, "duration": ctx.gust_duration,
+        ctx.world["gust"] = {"enabled": True, "start": when(ctx, offset, ctx.gust_duration),
+                             "duration": ctx.gust_duration,
                              "amplitude_ned": [a * math.cos(h), a * math.sin(h), 0.0]}
 
 
@@ -143,12 +151,12 @@ def _rotor_loss(v, aux, ctx):
 
 
 def _fault_aux(rng):
-    return (float(rng.integers(1, 4, endpoint=True)), float(rng.uniform(1.0, 5.0)))
+    return (float(rng.integers(1, 4, endpoint=True)), float(rng.random()))
 
 
 def _fault(v, aux, ctx):
     r = _sec(ctx, "rotors")
-    r["fault_rotor"], r["fault_time"], r["fault_loss"] = int(aux[0]), ctx.t0 + aux[1], v
+    r["fault_rotor"], r["fault_time"], r["fault_loss"] = int(aux[0]), when(ctx, aux[1]), v
 
 
 def _latency(key):
@@ -224,9 +232,9 @@ _LIST = [
          (0.0, 8.0), (0.0, 30.0), 0.0, aux=("wind_heading_deg",), draw_aux=_heading, apply_fn=_wind),
     Axis("turbulence", "m/s", "Dryden turbulence intensity W20 (light 7.7, moderate 15.4, severe 23.2)",
          (0.0, 15.4), (0.0, 30.0), 0.0, apply_fn=_turbulence),
-    Axis("gust_amplitude", "m/s", "1-cosine gust peak, horizontal, uniform heading, starting 1-5 s "
-         "after the scenario's start (aux)", (0.0, 10.0), (0.0, 30.0), 0.0,
-         aux=("gust_heading_deg", "gust_start_s"), draw_aux=_gust_aux, apply_fn=_gust),
+    Axis("gust_amplitude", "m/s", "1-cosine gust peak, horizontal, uniform heading, at a uniform "
+         "phase of the judged window leaving 1 s before and 3 s after it (aux)", (0.0, 10.0), (0.0, 30.0), 0.0,
+         aux=("gust_heading_deg", "gust_phase"), draw_aux=_gust_aux, apply_fn=_gust),
     Axis("gust_duration", "s", "1-cosine gust length (with gust_amplitude; 2 s when off)", (0.5, 4.0),
          (0.1, 10.0), 2.0, apply_fn=_gust_duration),
     Axis("tau_m", "s", "motor time constant (first-order lag of each rotor)", (0.0, 0.05), (0.0, 0.2), 0.0,
@@ -235,8 +243,8 @@ _LIST = [
          "value is the worst rotor's (aux: each rotor's)", (0.0, 0.3), (0.0, 0.9), 0.0,
          aux=("rotor_loss_1", "rotor_loss_2", "rotor_loss_3", "rotor_loss_4"), apply_fn=_rotor_loss),
     Axis("rotor_fault", "", "efficiency one rotor loses when it fails (1 = gone); which rotor and "
-         "when (1-5 s after the start) are aux", (0.3, 1.0), (0.0, 1.0), 0.0,
-         aux=("fault_rotor", "fault_time_s"), draw_aux=_fault_aux, apply_fn=_fault),
+         "when (uniform phase of the judged window, 1 s in, 3 s before its end) are aux", (0.3, 1.0), (0.0, 1.0), 0.0,
+         aux=("fault_rotor", "fault_phase"), draw_aux=_fault_aux, apply_fn=_fault),
     Axis("act_latency", "ms", "actuator delay, sample to rotor command, whole physics steps",
          (0.0, 20.0), (0.0, 100.0), 0.0, ("integer",), apply_fn=_latency("actuator_ms")),
     Axis("sense_latency", "ms", "age of the state a sample carries, whole physics steps",

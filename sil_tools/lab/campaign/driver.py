@@ -119,7 +119,7 @@ def _stored_row(path: str, c: spec.Campaign, index: int, out: str | None) -> dic
 
 def replay(args) -> int:
     c = spec.load(args.file)
-    i = args.run
+    i = args.index
     row = fly_run(c, i)
     cols = columns(c)
     run_ = build(c, i)

@@ -106,15 +106,15 @@ def build(c: Campaign, i: int) -> Run:
     af["name"] = f"{af.get('name', label)}-{c.name}-{i}"
     if c.start == "hover":
         world["initial"] = {"pos_ned": list(axes_mod.HOVER_NED), "attitude_deg": [0.0, 0.0, 0.0]}
-    ctx = axes_mod.Context(world, af, c.t0)
+    sc = make_scenario(p.scenario, c.t0)
+    t_end = sc.t_end if c.max_duration is None else min(sc.t_end, c.t0 + c.max_duration)
+    ctx = axes_mod.Context(world, af, c.t0, t_end - c.t0)
     vals = values(c, p)
     for d in c.dispersions:
         v, aux = vals[d.axis]
         if d.applies(p.scenario) and (p.mode == "mc" or d.axis == p.axis):
             axes_mod.AXES[d.axis].apply(v, aux, ctx)
     axes_mod.finish(ctx)
-    sc = make_scenario(p.scenario, c.t0)
-    t_end = sc.t_end if c.max_duration is None else min(sc.t_end, c.t0 + c.max_duration)
     return Run(p, vals, world, af, world_seed(c.seed, p.draw), c.t0, t_end)
 
 
