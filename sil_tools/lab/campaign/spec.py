@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
-from autopilot.flight import CONTROLLERS
+from autopilot.control.registry import NAMES as CONTROLLERS
 from autopilot.guidance.trajectories import SCENARIOS
 from sil_contract import airframe as airframe_mod
 from simulator import worldconfig
