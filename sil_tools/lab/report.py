@@ -186,5 +186,8 @@ def write(args) -> None:
            *_paper(res), "",
            "Raw data: `results/steps.csv`, `results/tracking.csv`, `results/robustness.csv`, JSON "
            "next to them.", ""]
-    (docs / "results.md").write_text("\n".join(md), encoding="utf-8")
+    from sil_tools.lab.campaign.report import keep_section
+    old = (docs / "results.md").read_text(encoding="utf-8") if (docs / "results.md").exists() else ""
+    # the robustness campaign's section (sil lab campaign --docs) is carried over as it was
+    (docs / "results.md").write_text(keep_section(old, "\n".join(md)), encoding="utf-8")
     print(f"wrote {docs / 'results.md'}")
