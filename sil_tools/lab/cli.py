@@ -22,24 +22,8 @@ WORLDS = ("calm", "moderate")
 _positive_int = cli.whole_number(1, 100_000, "count")
 
 
-def _positive_int_big(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if not 1 <= v <= 10_000_000:
-        raise argparse.ArgumentTypeError(f"must be a whole number 1..10000000, got {v}")
-    return v
-
-
-def _index(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
-    return v
+_runs = cli.whole_number(1, 10_000_000, "runs")
+_index = cli.whole_number(0, 10_000_000, "run index")
 
 
 def _common(p: argparse.ArgumentParser, out_default: str = "lab-out") -> None:
@@ -103,7 +87,7 @@ def register(sub) -> None:
                     "OUT/runs.csv as they land (an interrupted campaign resumes with the same "
                     "command), then OUT/summary.json and OUT/report.md with figures.")
     p.add_argument("file", nargs="?", metavar="FILE", help="campaign TOML file, or a shipped campaign name")
-    p.add_argument("--runs", type=_positive_int_big, default=None,
+    p.add_argument("--runs", type=_runs, default=None,
                    help="runs 0..N-1 (default: the file's campaign.runs); a larger N extends the campaign")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="output directory (default: lab-out/campaign-NAME); the same DIR resumes")
