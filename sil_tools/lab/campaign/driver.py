@@ -56,6 +56,12 @@ def run(args) -> int:
     store = Store(out, c)
     try:
         timing = {}
+        if args.report_only and (out / "summary.json").exists():  # keep how the rows were flown
+            import json
+            try:
+                timing = json.loads((out / "summary.json").read_text(encoding="utf-8")).get("timing") or {}
+            except ValueError:
+                timing = {}
         if not args.report_only:
             todo = store.todo(runs)
             have = store.rows()

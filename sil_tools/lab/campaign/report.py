@@ -147,8 +147,8 @@ def figures(c: Campaign, rows: list[dict], s: dict, out: Path) -> list[Path]:
                     continue
                 x = [(x["from"] + x["to"]) / 2 for x in b]
                 y = [x["rate"] * 100 for x in b]
-                lo = [(x["rate"] - x["ci"][0]) * 100 for x in b]
-                hi = [(x["ci"][1] - x["rate"]) * 100 for x in b]
+                lo = [max(0.0, x["rate"] - x["ci"][0]) * 100 for x in b]  # >= 0 despite rounding at 0 and 1
+                hi = [max(0.0, x["ci"][1] - x["rate"]) * 100 for x in b]
                 a.errorbar(x, y, yerr=[lo, hi], marker="o", ms=3, capsize=2, lw=1,
                            color=COLORS.get(ctl), label=ctl)
             a.axhline(LEVEL * 100, color="r", lw=0.8)
@@ -192,17 +192,20 @@ def figures(c: Campaign, rows: list[dict], s: dict, out: Path) -> list[Path]:
 
 
 def _margin_text(m: dict, unit: str) -> str:
-    def one(v, cautious, side):
+    def side(v, c, op):
         if v is None:
-            return f"safe over the range" if side == "high" else "safe down to the range's end"
-        return f"{side == 'high' and '>= ' or '<= '}{v:g} {unit}".strip() + \
-            (f" (CI: {cautious:g})" if cautious is not None and cautious != v else "")
+            return None
+        return f"{op} {v:g} {unit}".strip() + (f" (CI {c:g})" if c is not None and c != v else "")
     parts = []
-    if m.get("low") is not None or (m.get("two_sided") and m.get("low_cautious") is not None):
-        parts.append("below 95 % at " + one(m["low"], m["low_cautious"], "low"))
-    parts.append("below 95 % at " + one(m["high"], m["high_cautious"], "high")
-                 if m["high"] is not None else "never below 95 % in the range"
-                 + (f" (CI lower bound below from {m['high_cautious']:g})" if m.get("high_cautious") is not None else ""))
+    if m.get("two_sided"):
+        lo = side(m["low"], m["low_cautious"], "<=")
+        parts.append(f"unsafe at {lo}" if lo else "low side safe")
+    hi = side(m["high"], m["high_cautious"], ">=")
+    if hi:
+        parts.append(f"unsafe at {hi}")
+    else:
+        parts.append("safe over the range" + (f" (CI lower bound < 95 % from {m['high_cautious']:g})"
+                                              if m.get("high_cautious") is not None else ""))
     return "; ".join(parts)
 
 
