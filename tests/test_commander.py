@@ -212,7 +212,8 @@ def test_a_stamped_trajectory_setpoint_is_advanced_from_its_stamp_not_its_arriva
                                         ("COM_OBL_RC_ACT", COM_OBL_RC_ACT)])
 def test_every_value_of_a_failsafe_parameter_means_an_action_in_its_own_numbering(name, table):
     p = BY_NAME[name]
-    assert sorted(table) == list(range(int(p.lo), int(p.hi) + 1))
+    allowed = list(p.values) if p.values else list(range(int(p.lo), int(p.hi) + 1))
+    assert sorted(table) == allowed
     assert GF_ACTION[4] is Action.TERMINATE and COM_OBL_RC_ACT[4] is Action.LAND  # PX4's clash
 
 

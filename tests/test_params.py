@@ -51,6 +51,9 @@ def test_int_params_travel_bytewise_in_the_float():
     ("COM_OBL_RC_ACT", 2.5, spec.INT32, "integer"),
     ("SYS_AUTOSTART", 1, spec.INT32, "read-only"),
     ("NO_SUCH_PARAM", 1.0, spec.REAL32, "unknown"),
+    ("COM_LOW_BAT_ACT", 1, spec.INT32, "not one of 0, 2, 3"),  # PX4 1.14+ has no 1
+    ("NAV_DLL_ACT", 4, spec.INT32, "not one of"),
+    ("BAT_LOW_THR", 0.1, spec.REAL32, "range"),  # PX4's minimum is 0.12
 ])
 def test_bad_values_are_refused_and_change_nothing(tmp_path, name, value, ptype, why):
     store = P.ParamStore(tmp_path / "p.json")

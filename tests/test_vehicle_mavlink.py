@@ -256,6 +256,10 @@ def test_do_reposition_as_command_int_and_long(rig):
     assert v.cmd.hold_position == pytest.approx((0.0, 0.0, 6.0), abs=0.02)
     assert command(v, client, M.MAV_CMD_DO_REPOSITION, *([math.nan] * 7)).result == 0
     assert v.cmd.hold_position == pytest.approx((0.0, 0.0, 3.0), abs=0.02)
+    # param4 is a yaw in radians (PX4, MAVSDK goto_location, QGC's change heading): east = pi/2
+    assert command(v, client, M.MAV_CMD_DO_REPOSITION, -1, 1, 0, math.pi / 2, math.nan, math.nan,
+                   math.nan).result == 0
+    assert v.cmd._hold_yaw == pytest.approx(-math.pi / 2)  # paper psi: east is -90 deg
 
 
 def test_mavlink_ftp_is_nakked_so_clients_fall_back(rig):

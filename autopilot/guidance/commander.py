@@ -310,10 +310,10 @@ class Commander:
         if action is Action.WARN:
             self._event(why)
             return
-        if action is Action.TERMINATE:  # flight termination: motors off, the vehicle falls
+        if action in (Action.TERMINATE, Action.DISARM):  # motors off, the vehicle falls
             self.armed = False
             self._leave(self.mode)
-            self._event(f"{why}, flight terminated")
+            self._event(f"{why}, " + ("flight terminated" if action is Action.TERMINATE else "disarmed"))
             return
         target = {Action.HOLD: Mode.LOITER, Action.RTL: Mode.RTL, Action.LAND: Mode.LAND}[action]
         if target is Mode.RTL and self.home is None:

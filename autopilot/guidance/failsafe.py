@@ -29,18 +29,20 @@ class Action(Enum):
     RTL = "return"  # AUTO.RTL (AUTO.LAND when there is no home)
     LAND = "land"  # AUTO.LAND where the vehicle is
     TERMINATE = "terminate"  # motors off at once: the vehicle falls
+    DISARM = "disarm"  # motors off (PX4's disarm action: a kill, the vehicle falls if airborne)
 
 
 # PX4's numbering, per parameter (PX4 parameter reference, v1.14/1.15)
 GF_ACTION = {0: Action.NONE, 1: Action.WARN, 2: Action.HOLD, 3: Action.RTL, 4: Action.TERMINATE,
              5: Action.LAND}
-NAV_DLL_ACT = {0: Action.NONE, 1: Action.HOLD, 2: Action.RTL, 3: Action.LAND}
+NAV_DLL_ACT = {0: Action.NONE, 1: Action.HOLD, 2: Action.RTL, 3: Action.LAND, 5: Action.TERMINATE,
+               6: Action.DISARM}
 # PX4: 0 position mode, 1 altitude mode, 2 manual, 3 return, 4 land, 5 hold, 6 terminate,
 # 7 disarm. Without sticks the manual modes hold position here; 6 and 7 hold as well.
 COM_OBL_RC_ACT = {0: Action.HOLD, 1: Action.HOLD, 2: Action.HOLD, 3: Action.RTL, 4: Action.LAND,
                   5: Action.HOLD, 6: Action.HOLD, 7: Action.HOLD}
-# PX4: 0 warning, 2 land, 3 return at critical and land at emergency; only warnings here
-COM_LOW_BAT_ACT = {0: Action.WARN, 1: Action.WARN, 2: Action.WARN, 3: Action.WARN}
+# PX4 1.14+: 0 warning, 2 land, 3 return at critical and land at emergency (1 is undefined)
+COM_LOW_BAT_ACT = {0: Action.WARN, 2: Action.WARN, 3: Action.WARN}
 
 BATTERY_LEVELS = ("ok", "Low battery", "Critical battery", "Emergency battery")
 
@@ -70,17 +72,19 @@ class FailsafeSettings:
         "COM_DL_LOSS_T", 10, 1, 300, "s", "GCS heartbeat silence that counts as data link loss",
         integer=True, to_field=float)
     dl_loss_action: Action = param(
-        "NAV_DLL_ACT", 0, 0, 3, "", "data link loss action: 0 none (PX4's default), 1 hold, "
-        "2 RTL, 3 land", integer=True, to_field=NAV_DLL_ACT.__getitem__)
+        "NAV_DLL_ACT", 0, 0, 6, "", "data link loss action: 0 none (PX4's default), 1 hold, "
+        "2 RTL, 3 land, 5 terminate, 6 disarm", integer=True, to_field=NAV_DLL_ACT.__getitem__,
+        values=tuple(NAV_DLL_ACT))
     battery_low: float = param(
-        "BAT_LOW_THR", 0.15, 0.05, 0.5, "", "low battery warning threshold (remaining fraction)")
+        "BAT_LOW_THR", 0.15, 0.12, 0.5, "", "low battery warning threshold (remaining fraction)")
     battery_critical: float = param(
         "BAT_CRIT_THR", 0.07, 0.05, 0.5, "", "critical battery threshold (remaining fraction)")
     battery_emergency: float = param(
         "BAT_EMERGEN_THR", 0.05, 0.03, 0.5, "", "emergency battery threshold (remaining fraction)")
     battery_action: Action = param(
         "COM_LOW_BAT_ACT", 0, 0, 3, "", "low battery action (0 = warning only; only warnings "
-        "are flown here)", integer=True, to_field=COM_LOW_BAT_ACT.__getitem__)
+        "are flown here)", integer=True, to_field=COM_LOW_BAT_ACT.__getitem__,
+        values=tuple(COM_LOW_BAT_ACT))
 
 
 @dataclass(frozen=True)
@@ -174,8 +178,9 @@ class Failsafes:
         if not math.isfinite(remaining):
             return None
         s = self.settings
-        level = (3 if remaining <= s.battery_emergency else 2 if remaining <= s.battery_critical
-                 else 1 if remaining <= s.battery_low else 0)
+        # strictly below a threshold, as PX4's battery.cpp determineWarning
+        level = (3 if remaining < s.battery_emergency else 2 if remaining < s.battery_critical
+                 else 1 if remaining < s.battery_low else 0)
         worse = level > self.battery_level
         self.battery_level = level
         if not worse:

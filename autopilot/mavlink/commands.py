@@ -193,7 +193,8 @@ def _set_mode(c: Command, ctx: Context) -> int:
 
 
 def _reposition(c: Command, ctx: Context) -> int:
-    """DO_REPOSITION: p1 speed, p4 yaw [deg], lat/lon/alt (NaN or INT32_MAX: keep)."""
+    """DO_REPOSITION: p1 speed, p4 yaw [rad] (PX4, MAVSDK, QGC and the spec: radians), lat/lon/alt
+    (NaN or INT32_MAX: keep)."""
     frame, p = c.frame, c.params
     if frame not in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT,
                      M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
@@ -215,7 +216,7 @@ def _reposition(c: Command, ctx: Context) -> int:
         z = home_z + alt if relative else alt - home_geo[2]
         if z < home_z:
             raise Rejected("Reposition denied: altitude below home")
-    yaw = frames.yaw_ned_to_paper(math.radians(p[3])) if finite(p[3]) else None
+    yaw = frames.yaw_ned_to_paper(p[3]) if finite(p[3]) else None
     speed = p[0] if finite(p[0]) and p[0] > 0 else None
     ctx.commander.reposition((x, y, z), yaw, speed)
     return ACCEPTED

@@ -37,6 +37,7 @@ class ParamDef:
     readonly: bool = False  # reported, never set over MAVLink
     to_field: Callable[[float], Any] | None = None  # parameter value -> field value (None: as is)
     field: str | None = None  # the dataclass field it sets (filled in by :func:`declared`)
+    values: tuple | None = None  # the only values allowed (an INT32 enum with gaps), None = any in range
 
     def field_value(self, value: float) -> Any:
         if self.to_field is not None:
@@ -46,10 +47,12 @@ class ParamDef:
 
 def param(name: str, default: float, lo: float, hi: float, unit: str, doc: str, *,
           integer: bool = False, to_field: Callable[[float], Any] | None = None,
-          readonly: bool = False):
-    """A dataclass field declared as the MAVLink parameter ``name`` (see the module doc)."""
+          readonly: bool = False, values: tuple | None = None):
+    """A dataclass field declared as the MAVLink parameter ``name`` (see the module doc).
+    ``values``: the allowed values of an enum whose numbering has gaps (PX4's
+    ``COM_LOW_BAT_ACT`` has 0, 2, 3); ``lo``/``hi`` still bound it."""
     spec = ParamDef(name, INT32 if integer else REAL32, int(default) if integer else float(default),
-                    lo, hi, unit, doc, readonly, to_field)
+                    lo, hi, unit, doc, readonly, to_field, values=tuple(values) if values else None)
     return dataclasses.field(default=spec.field_value(spec.default), metadata={"param": spec})
 
 

@@ -82,6 +82,8 @@ class ParamStore:
             value = float(value)
         if not p.lo <= value <= p.hi:
             raise ParamError(f"{name} {value:g} out of range {p.lo:g}..{p.hi:g}")  # one STATUSTEXT
+        if p.values is not None and value not in p.values:
+            raise ParamError(f"{name} {value:g} not one of {', '.join(f'{v:g}' for v in p.values)}")
         return value
 
     def set_many(self, changes: dict, validate=None) -> None:

@@ -142,7 +142,8 @@ def markdown() -> str:
         kind = "INT32" if p.type == INT32 else "FLOAT"
         default = f"airframe ({_num(shipped[p.name])})" if p.default is None else _num(p.default)
         meaning = p.doc + (" (read-only)" if p.readonly else "")
-        rows.append(f"| `{p.name}` | {kind} | {default} | {_num(p.lo)} .. {_num(p.hi)} | "
+        span = ", ".join(_num(v) for v in p.values) if p.values else f"{_num(p.lo)} .. {_num(p.hi)}"
+        rows.append(f"| `{p.name}` | {kind} | {default} | {span} | "
                     f"{p.unit or '-'} | {meaning} |")
     return "\n".join(rows)
 
