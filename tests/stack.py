@@ -185,14 +185,21 @@ class Truth:
         self.pos = None
         self.ms = 0
         self.history: list = []  # every (time_boot_ms, pos) received, in order
+        self.att = None  # last (roll, pitch, yaw, rollspeed, pitchspeed, yawspeed) FRD/NED [rad, rad/s]
+        self.att_history: list = []  # every (time_boot_ms, att) received, in order
         self._stop = threading.Event()
         self._t = threading.Thread(target=self._run, daemon=True)
         self._t.start()
 
     def _run(self):
         while not self._stop.is_set():
-            m = self.conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.2)
-            if m is not None:
+            m = self.conn.recv_match(type=["LOCAL_POSITION_NED", "ATTITUDE"], blocking=True, timeout=0.2)
+            if m is None:
+                continue
+            if m.get_type() == "ATTITUDE":
+                self.att = (m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed)
+                self.att_history.append((m.time_boot_ms, self.att))
+            else:
                 self.pos, self.ms = (m.x, m.y, m.z), m.time_boot_ms
                 self.history.append((m.time_boot_ms, self.pos))
 
@@ -211,6 +218,18 @@ class Truth:
                     raise AssertionError(f"{what}: not within {sim_budget} s of sim time (at {pos})")
             time.sleep(0.01)
         raise AssertionError(f"{what}: hang guard")
+
+    def since(self, ms: int, attitude: bool = False) -> list:
+        """The (time_boot_ms, value) samples from sim time ``ms`` on."""
+        return [h for h in (self.att_history if attitude else self.history) if h[0] >= ms]
+
+    def sleep(self, sim_s: float) -> None:
+        """Wait ``sim_s`` seconds of sim time (truth clock)."""
+        end_ms, wall_end = self.ms + sim_s * 1000, time.monotonic() + WALL_CAP
+        while self.ms < end_ms:
+            if time.monotonic() > wall_end:
+                raise AssertionError("truth clock stalled (hang guard)")
+            time.sleep(0.01)
 
     def close(self):
         self._stop.set()

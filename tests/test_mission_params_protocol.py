@@ -94,13 +94,13 @@ def test_out_of_range_nan_or_mistyped_param_set_echoes_the_unchanged_value(rig, 
     assert "MIS_TAKEOFF_ALT" in exchange(v, client, lambda: None, "STATUSTEXT").text
 
 
-def _item(seq, cmd=M.MAV_CMD_NAV_WAYPOINT, lat=47.3978, lon=8.5456, alt=3.0, frame=6, p1=0.0):
-    return (1, 1, seq, frame, cmd, 0, 1, p1, 0.0, 0.0, math.nan, int(lat * 1e7), int(lon * 1e7), alt, 0)
+def _item(seq, cmd=M.MAV_CMD_NAV_WAYPOINT, lat=47.3978, lon=8.5456, alt=3.0, frame=6, p1=0.0, mtype=0):
+    return (1, 1, seq, frame, cmd, 0, 1, p1, 0.0, 0.0, math.nan, int(lat * 1e7), int(lon * 1e7), alt, mtype)
 
 
-def _upload(v, client, items, drop=(), t0=0.0):
+def _upload(v, client, items, drop=(), t0=0.0, mtype=0):
     """Upload like QGC; ``drop`` = seqs whose first request is ignored (a lost item)."""
-    client.mav.mission_count_send(1, 1, len(items), 0)
+    client.mav.mission_count_send(1, 1, len(items), mtype)
     dropped = set()
     t = t0
     end = time.monotonic() + 10.0
@@ -277,13 +277,80 @@ def test_hostile_field_values_get_answers_never_exceptions(rig, caplog):
     assert not [r for r in caplog.records if "error handling" in r.getMessage()], caplog.text[-3000:]
 
 
-def test_fence_and_rally_are_empty_and_legacy_requests_get_int_items(rig):
+def _fence_items(n=4, half=0.0001):
+    """An inclusion square of ``n`` vertices around home (QGC: frame GLOBAL, param1 = count)
+    and an exclusion circle of 2 m 5 m north."""
+    lat0, lon0 = HOME[0], HOME[1]
+    corners = [(lat0 + half, lon0 + half), (lat0 + half, lon0 - half), (lat0 - half, lon0 - half),
+               (lat0 - half, lon0 + half)][:n]
+    items = [_item(i, 5001, lat, lon, 0.0, 0, p1=n, mtype=1) for i, (lat, lon) in enumerate(corners)]
+    return items + [_item(len(items), 5004, lat0 + 5 / 111195.0, lon0, 0.0, 0, p1=2.0, mtype=1)]
+
+
+def test_fence_and_rally_upload_download_clear_persist_and_legacy_requests(rig, tmp_path):
     v, client = rig
-    for mtype in (M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_TYPE_RALLY):
+    F, R = M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_TYPE_RALLY
+    for mtype in (F, R):
         cnt = exchange(v, client, lambda: client.mav.mission_request_list_send(1, 1, mtype), "MISSION_COUNT")
         assert (cnt.count, cnt.mission_type) == (0, mtype)
-        ack = exchange(v, client, lambda: client.mav.mission_count_send(1, 1, 2, mtype), "MISSION_ACK")
-        assert ack.type == M.MAV_MISSION_UNSUPPORTED
-    assert _upload(v, client, [_item(0), _item(1)]).type == M.MAV_MISSION_ACCEPTED
+    fence = _fence_items()
+    ack = _upload(v, client, fence, mtype=F)
+    assert (ack.type, ack.mission_type) == (M.MAV_MISSION_ACCEPTED, F)
+    rally = [_item(0, 5100, HOME[0] + 15 / 111195.0, HOME[1], 10.0, 3, mtype=R)]
+    assert _upload(v, client, rally, mtype=R).type == M.MAV_MISSION_ACCEPTED
+    assert _upload(v, client, [_item(0), _item(1)]).type == M.MAV_MISSION_ACCEPTED  # the mission stays apart
+    fs = v.cmd.failsafes
+    assert len(fs.fence.polygons) == 1 and len(fs.fence.circles) == 1 and fs.fence_enforced
+    assert fs.fence_violation((0.0, 0.0, 1.0), (0, 0, 0)) is None
+    assert "outside inclusion polygon" in fs.fence_violation((20.0, 0.0, 1.0), (0, 0, 0))
+    assert "inside exclusion circle" in fs.fence_violation((5.0, 0.5, 1.0), (0, 0, 0))
+    assert v.cmd.rally == (pytest.approx((15.0, 0.0), abs=0.01),)
+    # download per type: the items as uploaded
+    cnt = exchange(v, client, lambda: client.mav.mission_request_list_send(1, 1, F), "MISSION_COUNT")
+    assert cnt.count == 5
+    it = exchange(v, client, lambda: client.mav.mission_request_int_send(1, 1, 4, F), "MISSION_ITEM_INT")
+    assert (it.command, it.param1, it.mission_type) == (5004, 2.0, F)
+    # a legacy request gets the INT item
     it = exchange(v, client, lambda: client.mav.mission_request_send(1, 1, 1, 0), "MISSION_ITEM_INT")
     assert it.seq == 1 and it.x == _item(1)[11]
+    # saved side by side, loaded by the next start
+    assert (tmp_path / "fence.json").exists() and (tmp_path / "rally.json").exists()
+    again = MissionService(Commander(), HOME, tmp_path / "mission.json")
+    assert [len(again.lists[t]) for t in (0, F, R)] == [2, 5, 1]
+    # clear one type, then all
+    ack = exchange(v, client, lambda: client.mav.mission_clear_all_send(1, 1, R), "MISSION_ACK")
+    assert (ack.type, ack.mission_type) == (M.MAV_MISSION_ACCEPTED, R) and v.cmd.rally == ()
+    assert len(v.missions.lists[F]) == 5
+    exchange(v, client, lambda: client.mav.mission_clear_all_send(1, 1, M.MAV_MISSION_TYPE_ALL), "MISSION_ACK")
+    assert [len(v.missions.lists[t]) for t in (0, F, R)] == [0, 0, 0] and v.cmd.failsafes.fence.empty
+
+
+@pytest.mark.parametrize("items,mtype,result", [
+    (_fence_items(2), 1, M.MAV_MISSION_INVALID_PARAM1),  # a polygon of 2 vertices (PX4 refuses < 3)
+    (_fence_items()[:3], 1, M.MAV_MISSION_INVALID_PARAM1),  # a 4-vertex polygon cut short
+    ([_item(0, 5003, p1=0.0, frame=0, mtype=1)], 1, M.MAV_MISSION_INVALID_PARAM1),  # radius 0
+    ([_item(0, 5003, p1=3.0, frame=1, mtype=1)], 1, M.MAV_MISSION_UNSUPPORTED_FRAME),
+    ([_item(0, 5003, lat=91.0, p1=3.0, frame=0, mtype=1)], 1, M.MAV_MISSION_INVALID_PARAM5_X),
+    ([_item(0, M.MAV_CMD_NAV_WAYPOINT, mtype=1)], 1, M.MAV_MISSION_UNSUPPORTED),
+    ([_item(0, 5001, mtype=2)], 2, M.MAV_MISSION_UNSUPPORTED),
+    ([_item(0, 5100, lon=200.0, mtype=2)], 2, M.MAV_MISSION_INVALID_PARAM6_Y),
+    ([_item(0), _item(1, 5100)], 0, M.MAV_MISSION_UNSUPPORTED),  # rally point inside a mission
+])
+def test_bad_fence_and_rally_lists_get_their_mission_result_and_change_nothing(rig, items, mtype, result):
+    v, client = rig
+    ack = _upload(v, client, items, mtype=mtype)
+    assert (ack.type, ack.mission_type) == (result, mtype)
+    assert all(not v.missions.lists[t] for t in (0, 1, 2)) and v.cmd.failsafes.fence.empty
+
+
+def test_a_fence_that_does_not_contain_home_is_ignored_as_px4_does(rig):
+    v, client = rig
+    far = [_item(i, 5001, lat, lon, 0.0, 0, p1=3, mtype=1) for i, (lat, lon) in
+           enumerate([(HOME[0] + 0.001, HOME[1]), (HOME[0] + 0.002, HOME[1]), (HOME[0] + 0.0015, HOME[1] + 0.001)])]
+    assert _upload(v, client, far, mtype=1).type == M.MAV_MISSION_ACCEPTED
+    v.stream(1.0)
+    text = exchange(v, client, lambda: None, "STATUSTEXT")
+    while "Geofence invalid" not in text.text:
+        text = exchange(v, client, lambda: None, "STATUSTEXT")
+    assert not v.cmd.failsafes.fence_enforced
+    assert v.cmd.failsafes.fence_violation((0.0, 0.0, 1.0), (0, 0, 0)) is None

@@ -72,6 +72,9 @@ class Settings:
                                 "mission cruise speed, capped by MPC_XY_VEL_MAX")
     xy_vel_max: float = param("MPC_XY_VEL_MAX", 2.0, 0.1, 20.0, "m/s",
                               "horizontal speed cap of every mode (the reference model's)")
+    rtl_type: int = param("RTL_TYPE", 0, 0, 3, "", "RTL destination: 0 closest of home and rally "
+                          "points, 1 the closest rally point (home without one); 2, 3 (mission "
+                          "landing) fly as 0", integer=True)
     takeoff_accept: float = 0.10  # altitude error at which a takeoff is done [m]
     offboard_z_speed: float = 1.0  # a position-only z among feedforward axes moves this fast [m/s]
 
@@ -108,6 +111,8 @@ class Commander:
         self._land_xy: tuple = (0.0, 0.0)
         self._land_z = 0.0  # descending altitude reference in LAND
         self._rtl_phase = 0  # 0 climb, 1 return, 2 land
+        self._rtl_dest: tuple = (0.0, 0.0)  # x/y RTL returns to and lands at (home or a rally point)
+        self.rally: tuple = ()  # rally points ((x, y), ...) NWU (mission type RALLY)
         self._landed_since: float | None = None  # sim time the vehicle was first seen landed
         self._has_flown = False  # since arming
         self._mission_landing = False  # the mission's NAV_LAND is descending
@@ -175,6 +180,9 @@ class Commander:
         self._has_flown = not self.landed
         self._landed_since = self.t if self.landed else None
         self.home = self.pos
+        warning = self.failsafes.check_fence_home(self.home)
+        if warning:
+            self._event(warning)
         self._enter(self.mode)  # re-capture targets from where the vehicle stands now
         self._event("Armed by external command")
 
@@ -239,6 +247,34 @@ class Commander:
         self._hold_yaw = self.psi if yaw is None else yaw
         self._hold_speed = speed
         self._event("Reposition" if tgt != self.pos else "Pause: holding")
+
+    def set_geofence(self, fence) -> None:
+        """A new uploaded fence (:class:`~autopilot.guidance.geofence.Fence`, NWU shapes)."""
+        warning = self.failsafes.set_fence(fence, self.home)
+        if warning:
+            self._event(warning)
+
+    def set_rally(self, points: tuple) -> None:
+        """New rally points ((x, y), ...) NWU; an RTL under way keeps its destination."""
+        self.rally = tuple(points)
+
+    def rtl_destination(self) -> tuple:
+        """Where RTL lands (x, y), as PX4's ``findRtlDestination`` (1.15): RTL_TYPE 0 the
+        closest of home and the rally points, 1 the closest rally point (home if none);
+        rally points within 10 m of home are ignored, and one must be closer by more than
+        2 m than the best so far."""
+        home = self.home or self.pos
+        here = self.pos
+        best, best_d = (home[0], home[1]), math.hypot(here[0] - home[0], here[1] - home[1])
+        prefer_rally = self.settings.rtl_type == 1
+        first = True
+        for x, y in self.rally:
+            if math.hypot(x - home[0], y - home[1]) < 10.0:
+                continue
+            d = math.hypot(here[0] - x, here[1] - y)
+            if (prefer_rally and first) or d < best_d - 2.0:
+                best, best_d, first = (x, y), d, False
+        return best
 
     def change_speed(self, speed: float | None) -> None:
         """DO_CHANGE_SPEED as a command: mission and reposition speed [m/s]; None = cruise."""
@@ -359,6 +395,9 @@ class Commander:
         elif mode is Mode.RTL:
             self._rtl_phase, self._hold_yaw = 0, self.psi
             self._hold = self.pos
+            self._rtl_dest = self.rtl_destination()
+            if self._rtl_dest != ((self.home or self.pos)[0], (self.home or self.pos)[1]):
+                self._event("RTL: landing at rally point %.1f, %.1f" % self._rtl_dest)
         elif mode is Mode.TAKEOFF:
             self._hold_yaw = self.psi
             if self._takeoff_target is None or self.landed:
@@ -479,9 +518,10 @@ class Commander:
                 self._rtl_phase = 1
             return Guidance(tgt, self._hold_yaw, Motors.FLY)
         if self._rtl_phase == 1:
-            tgt = (home[0], home[1], ret_z)
+            dest = self._rtl_dest
+            tgt = (dest[0], dest[1], ret_z)
             if math.dist(self.pos, tgt) < s.acceptance_radius:
                 self._rtl_phase = 2
-                self._land_xy, self._land_z = (home[0], home[1]), self.pos[2]
+                self._land_xy, self._land_z = dest, self.pos[2]
             return Guidance(tgt, None, Motors.FLY)
         return self._land(dt)

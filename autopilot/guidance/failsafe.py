@@ -17,6 +17,7 @@ import math
 from dataclasses import dataclass, field
 from enum import Enum
 
+from autopilot.guidance.geofence import Fence
 from autopilot.params.spec import param
 
 
@@ -105,8 +106,22 @@ class Failsafes:
     link_lost: bool = False  # data link declared lost (until a GCS heartbeat returns)
     hold_since: float | None = None  # sim time an offboard-loss hold began
     battery_level: int = 0  # 0 ok, 1 low, 2 critical, 3 emergency
+    fence: Fence = field(default_factory=Fence)  # uploaded polygons and circles (mission type FENCE)
+    fence_enforced: bool = True  # False: the uploaded fence does not contain home (PX4 ignores it)
 
-    # --- geofence (PX4 GF_*: a cylinder around home) ----------------------------------
+    # --- geofence (PX4 GF_*: a cylinder around home, and the uploaded shapes) ---------
+
+    def set_fence(self, fence: Fence, home: tuple | None) -> str | None:
+        """A new uploaded fence; returns the critical text when it does not contain ``home``
+        (NWU): PX4 then ignores it ("Geofence invalid, doesn't contain Home position")."""
+        self.fence = fence
+        return self.check_fence_home(home)
+
+    def check_fence_home(self, home: tuple | None) -> str | None:
+        """Re-check the uploaded fence against a (new) home; the text when it is ignored."""
+        why = None if home is None or self.fence.empty else self.fence.violation(home[0], home[1])
+        self.fence_enforced = why is None
+        return None if why is None else f"Geofence invalid, doesn't contain Home position ({why}): ignored"
 
     def fence_violation(self, pos: tuple, home: tuple | None) -> str | None:
         """Why ``pos`` (NWU; None items are not checked) is outside the fence, or None."""
@@ -117,6 +132,8 @@ class Failsafes:
                 return f"{d:.1f} m from home, fence {s.fence_hor:g} m"
         if s.fence_ver > 0 and pos[2] is not None and pos[2] - home[2] > s.fence_ver:
             return f"{pos[2] - home[2]:.1f} m above home, fence {s.fence_ver:g} m"
+        if self.fence_enforced and not self.fence.empty and pos[0] is not None and pos[1] is not None:
+            return self.fence.violation(pos[0], pos[1])
         return None
 
     # --- data link (PX4 NAV_DLL_ACT) ----------------------------------------------------

@@ -10,7 +10,12 @@ Protocol (mavlink-devguide services/mission.md, as PX4 serves it):
 - download: MISSION_REQUEST_LIST -> MISSION_COUNT -> MISSION_REQUEST_INT (or legacy
   MISSION_REQUEST, answered with MISSION_ITEM_INT too) -> MISSION_ITEM_INT -> client's ACK.
 - MISSION_CLEAR_ALL (acked), MISSION_SET_CURRENT (answered by MISSION_CURRENT).
-- fence and rally (mission_type 1, 2): none here; lists are empty, only empty uploads succeed.
+- three lists, one per ``mission_type``: MISSION (0), FENCE (1: polygons, circles, return
+  point), RALLY (2: rally points), each uploaded, downloaded, cleared and saved on its own
+  (``mission.json``, ``fence.json``, ``rally.json`` side by side); MISSION_CLEAR_ALL with
+  type ALL (255) clears the three. Fence and rally lists are checked whole
+  (:mod:`autopilot.guidance.geofence`) when the last item arrives; fence or rally commands
+  inside a MISSION upload are refused (as PX4 refuses them).
 
 Timeouts run on the vehicle's clock *and* the wall clock: one expires when both have passed.
 A client answers at wall-clock speed while ``--speed 0`` may run sim time 20x faster than
@@ -28,6 +33,7 @@ import math
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
+from autopilot.guidance import geofence as gf
 from autopilot.guidance import navigator as nv
 from autopilot.persist import atomic_write_json
 from sil_contract import frames
@@ -80,8 +86,31 @@ class MissionError(ValueError):
         self.result = result  # MAV_MISSION_RESULT
 
 
-def check_item(item: MissionItem) -> None:
+MISSION, FENCE, RALLY = (mavlink.MAV_MISSION_TYPE_MISSION, mavlink.MAV_MISSION_TYPE_FENCE,
+                         mavlink.MAV_MISSION_TYPE_RALLY)
+TYPES = (MISSION, FENCE, RALLY)
+TYPE_NAMES = {MISSION: "Mission", FENCE: "Fence", RALLY: "Rally"}
+_FENCE_PARAM_RESULT = {0: mavlink.MAV_MISSION_UNSUPPORTED, 1: mavlink.MAV_MISSION_INVALID_PARAM1,
+                       5: mavlink.MAV_MISSION_INVALID_PARAM5_X, 6: mavlink.MAV_MISSION_INVALID_PARAM6_Y}
+
+
+def check_item(item: MissionItem, mission_type: int = MISSION) -> None:
     """Refuse what cannot be flown or stored (unsupported commands are fine: skipped)."""
+    if mission_type != MISSION:
+        allowed = gf.FENCE_COMMANDS if mission_type == FENCE else gf.RALLY_COMMANDS
+        if item.command not in allowed:
+            raise MissionError(mavlink.MAV_MISSION_UNSUPPORTED,
+                               f"{TYPE_NAMES[mission_type]} item {item.seq}: command {item.command} "
+                               "does not belong in this list")
+        try:
+            gf.check_geo(item, TYPE_NAMES[mission_type])
+        except gf.FenceError as e:
+            result = mavlink.MAV_MISSION_UNSUPPORTED_FRAME if e.param == 0 else _FENCE_PARAM_RESULT[e.param]
+            raise MissionError(result, str(e)) from None
+        return
+    if item.command in gf.FENCE_COMMANDS | gf.RALLY_COMMANDS:
+        raise MissionError(mavlink.MAV_MISSION_UNSUPPORTED,
+                           f"Mission item {item.seq}: fence/rally command {item.command} in a mission")
     if item.command in _POSITION_COMMANDS and item.frame not in _GLOBAL_FRAMES | {F_LOCAL_NED}:
         raise MissionError(mavlink.MAV_MISSION_UNSUPPORTED_FRAME,
                            f"Mission item {item.seq}: frame {item.frame} unsupported")
@@ -129,8 +158,8 @@ def save(path: Path | None, items: list[MissionItem]) -> None:
     atomic_write_json(path, {"format": "sil-quad mission 1", "items": [asdict(it) for it in items]})
 
 
-def load(path: Path | None) -> tuple[list[MissionItem], str | None]:
-    """(items, warning): a missing file is an empty mission, a bad one too (with a warning)."""
+def load(path: Path | None, mission_type: int = MISSION) -> tuple[list[MissionItem], str | None]:
+    """(items, warning): a missing file is an empty list, a bad one too (with a warning)."""
     if path is None or not Path(path).exists():
         return [], None
     try:
@@ -140,10 +169,17 @@ def load(path: Path | None) -> tuple[list[MissionItem], str | None]:
         for i, it in enumerate(items):
             if it.seq != i:
                 raise ValueError(f"item {i} has seq {it.seq}")
-            check_item(it)
+            check_item(it, mission_type)
         return items, None
     except (OSError, ValueError, KeyError, TypeError) as e:
-        return [], f"mission file {path} unreadable ({e}): no mission"
+        return [], f"{TYPE_NAMES[mission_type].lower()} file {path} unreadable ({e}): empty"
+
+
+def side_path(path: Path | None, mission_type: int) -> Path | None:
+    """Where the list of ``mission_type`` is saved, next to the mission file."""
+    if path is None or mission_type == MISSION:
+        return path
+    return Path(path).with_name({FENCE: "fence.json", RALLY: "rally.json"}[mission_type])
 
 
 # --- upload state machine -------------------------------------------------------------------
@@ -170,7 +206,7 @@ class Upload:
         """'request' (ask for next_seq), 'done', or 'ignore'; MissionError refuses the upload."""
         if item.seq != self.next_seq:
             return "request" if item.seq > self.next_seq else "ignore"  # gap / duplicate
-        check_item(item)
+        check_item(item, self.mission_type)
         self.items.append(item)
         self.retries = 0
         return "done" if len(self.items) == self.count else "request"
@@ -180,7 +216,8 @@ class Upload:
 
 
 class MissionService:
-    """The mission protocol on the vehicle's links; the mission flown is the commander's."""
+    """The mission protocol on the vehicle's links; what is flown is the commander's (the
+    mission, the fence, the rally points)."""
 
     def __init__(self, commander, home_geo: tuple, path: Path | None = None, sysid: int = 1,
                  statustext=None):
@@ -188,20 +225,47 @@ class MissionService:
         self.home_geo = home_geo
         self.path = Path(path) if path else None
         self.sysid = sysid
-        self.items: list[MissionItem] = []
+        self.lists: dict[int, list[MissionItem]] = {t: [] for t in TYPES}
         self.upload: Upload | None = None
         self._upload_link = None  # (link, addr) of the upload in progress
         self.statustext = statustext or (lambda link, text, sev: None)
-        items, warning = load(self.path)
-        if warning:
-            log.warning("%s", warning)
-        self._set(items, persist=False)
+        for t in TYPES:
+            items, warning = load(side_path(self.path, t), t)
+            if warning:
+                log.warning("%s", warning)
+            try:
+                self._set(t, items, persist=False)
+            except MissionError as e:
+                log.warning("%s file: %s: empty", TYPE_NAMES[t], e)
+                self._set(t, [], persist=False)
 
-    def _set(self, items: list[MissionItem], persist: bool = True) -> None:
+    @property
+    def items(self) -> list[MissionItem]:
+        """The mission (type MISSION)."""
+        return self.lists[MISSION]
+
+    def _convert(self, mission_type: int, items: list[MissionItem]):
+        """What the commander flies for a complete list; MissionError if it is malformed."""
+        if mission_type == MISSION:
+            return [to_nav(it, self.home_geo) for it in items]
+        try:
+            if mission_type == FENCE:
+                return gf.fence_from_items(items, self.home_geo)
+            return gf.rally_from_items(items, self.home_geo)
+        except gf.FenceError as e:
+            raise MissionError(_FENCE_PARAM_RESULT[e.param], str(e)) from None
+
+    def _set(self, mission_type: int, items: list[MissionItem], persist: bool = True) -> None:
+        flown = self._convert(mission_type, items)  # first: a malformed list changes nothing
         if persist:
-            save(self.path, items)  # first: a failed write keeps the old mission everywhere
-        self.items = items
-        self.cmd.mission_changed([to_nav(it, self.home_geo) for it in items])
+            save(side_path(self.path, mission_type), items)  # then: a failed write keeps the old list
+        self.lists[mission_type] = items
+        if mission_type == MISSION:
+            self.cmd.mission_changed(flown)
+        elif mission_type == FENCE:
+            self.cmd.set_geofence(flown)
+        else:
+            self.cmd.set_rally(flown)
 
     def _ack(self, link, addr, target: tuple, result: int, mission_type: int) -> None:
         link.send(link.mav.mission_ack_encode(target[0], target[1], result, mission_type), to=addr)
@@ -215,23 +279,42 @@ class MissionService:
         kind = msg.get_type()
         src = (msg.get_srcSystem(), msg.get_srcComponent())
         mtype = getattr(msg, "mission_type", 0)
+        if kind == "MISSION_CLEAR_ALL":
+            self._clear(link, addr, src, mtype)
+            return
+        if kind == "MISSION_SET_CURRENT":
+            self.set_current(msg.seq, link)
+            return
+        if kind == "MISSION_ACK":  # a client's ACK ends its download: nothing to do
+            return
+        if mtype not in TYPES:
+            self.statustext(link, f"Mission type {mtype} unknown", mavlink.MAV_SEVERITY_WARNING)
+            self._ack(link, addr, src, mavlink.MAV_MISSION_UNSUPPORTED, mtype)
+            return
         if kind == "MISSION_COUNT":
             self._on_count(msg, link, addr, src, mtype, t, wall)
         elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
-            self._on_item(msg, link, addr, src, t, wall)
+            self._on_item(msg, link, addr, src, mtype, t, wall)
         elif kind == "MISSION_REQUEST_LIST":
-            n = len(self.items) if mtype == mavlink.MAV_MISSION_TYPE_MISSION else 0
-            link.send(link.mav.mission_count_encode(src[0], src[1], n, mtype), to=addr)
+            link.send(link.mav.mission_count_encode(src[0], src[1], len(self.lists[mtype]), mtype), to=addr)
         elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             self._on_request(msg, link, addr, src, mtype)
-        elif kind == "MISSION_CLEAR_ALL":
-            if mtype in (mavlink.MAV_MISSION_TYPE_MISSION, mavlink.MAV_MISSION_TYPE_ALL):
-                self._set([])
-                self.statustext(link, "Mission cleared", mavlink.MAV_SEVERITY_INFO)
-            self._ack(link, addr, src, mavlink.MAV_MISSION_ACCEPTED, mtype)
-        elif kind == "MISSION_SET_CURRENT":
-            self.set_current(msg.seq, link)
-        # MISSION_ACK from a client ends its download: nothing to do
+
+    def _clear(self, link, addr, src, mtype) -> None:
+        types = TYPES if mtype == mavlink.MAV_MISSION_TYPE_ALL else (mtype,) if mtype in TYPES else ()
+        if not types:
+            self._ack(link, addr, src, mavlink.MAV_MISSION_UNSUPPORTED, mtype)
+            return
+        try:
+            for t in types:
+                self._set(t, [])
+        except OSError as e:
+            log.error("cannot save the cleared list: %s", e)
+            self._ack(link, addr, src, mavlink.MAV_MISSION_ERROR, mtype)
+            return
+        what = "Mission, fence and rally" if len(types) > 1 else TYPE_NAMES[types[0]]
+        self.statustext(link, f"{what} cleared", mavlink.MAV_SEVERITY_INFO)
+        self._ack(link, addr, src, mavlink.MAV_MISSION_ACCEPTED, mtype)
 
     def set_current(self, seq: int, link) -> bool:
         if not self.cmd.set_mission_current(seq):  # MISSION_CURRENT answers, unchanged
@@ -242,21 +325,13 @@ class MissionService:
 
     def _on_count(self, msg, link, addr, src, mtype, t, wall) -> None:
         count = msg.count
-        if mtype != mavlink.MAV_MISSION_TYPE_MISSION:
-            if count == 0:
-                self._ack(link, addr, src, mavlink.MAV_MISSION_ACCEPTED, mtype)
-            else:
-                self.statustext(link, f"Mission type {mtype} (fence/rally) not supported",
-                                mavlink.MAV_SEVERITY_WARNING)
-                self._ack(link, addr, src, mavlink.MAV_MISSION_UNSUPPORTED, mtype)
-            return
         if count == 0:
             self.upload = None
-            self._set([])
+            self._set(mtype, [])
             self._ack(link, addr, src, mavlink.MAV_MISSION_ACCEPTED, mtype)
             return
         if count > MAX_ITEMS:
-            self.statustext(link, f"Mission refused: {count} items, at most {MAX_ITEMS}",
+            self.statustext(link, f"{TYPE_NAMES[mtype]} refused: {count} items, at most {MAX_ITEMS}",
                             mavlink.MAV_SEVERITY_WARNING)
             self._ack(link, addr, src, mavlink.MAV_MISSION_NO_SPACE, mtype)
             return
@@ -265,58 +340,62 @@ class MissionService:
         self._upload_link = (link, addr)
         self._request(link, addr, self.upload, t, wall)
 
-    def _on_item(self, msg, link, addr, src, t, wall) -> None:
+    def _on_item(self, msg, link, addr, src, mtype, t, wall) -> None:
         up = self.upload
-        if up is None or src != up.partner:
-            if msg.seq == len(self.items) - 1 and self.items:  # our final ACK was lost
-                self._ack(link, addr, src, mavlink.MAV_MISSION_ACCEPTED, 0)
+        if up is None or src != up.partner or mtype != up.mission_type:
+            done = self.lists[mtype]
+            if done and msg.seq == len(done) - 1:  # our final ACK was lost: ack that list again
+                self._ack(link, addr, src, mavlink.MAV_MISSION_ACCEPTED, mtype)
             return
         try:
             result = up.on_item(MissionItem.from_msg(msg))
+            if result == "done":
+                self.upload = None
+                self._set(up.mission_type, up.items)
         except MissionError as e:
             self.upload = None
             self.statustext(link, str(e), mavlink.MAV_SEVERITY_WARNING)
             self._ack(link, addr, src, e.result, up.mission_type)
             return
+        except OSError as e:
+            self.statustext(link, f"{TYPE_NAMES[up.mission_type]} refused: cannot save it",
+                            mavlink.MAV_SEVERITY_ERROR)
+            log.error("cannot save the %s: %s", TYPE_NAMES[up.mission_type].lower(), e)
+            self._ack(link, addr, src, mavlink.MAV_MISSION_ERROR, up.mission_type)
+            return
         if result == "request":
             self._request(link, addr, up, t, wall)
         elif result == "done":
-            self.upload = None
-            try:
-                self._set(up.items)
-            except OSError as e:
-                self.statustext(link, "Mission refused: cannot save it", mavlink.MAV_SEVERITY_ERROR)
-                log.error("cannot save the mission: %s", e)
-                self._ack(link, addr, src, mavlink.MAV_MISSION_ERROR, up.mission_type)
-                return
             self._ack(link, addr, src, mavlink.MAV_MISSION_ACCEPTED, up.mission_type)
-            skipped = sorted({it.command for it in up.items if it.command not in nv.SUPPORTED})
-            text = f"Mission accepted: {len(up.items)} items"
-            if skipped:
-                text += f", skips cmd {','.join(map(str, skipped))}"
+            text = f"{TYPE_NAMES[up.mission_type]} accepted: {len(up.items)} items"
+            if up.mission_type == MISSION:
+                skipped = sorted({it.command for it in up.items if it.command not in nv.SUPPORTED})
+                if skipped:
+                    text += f", skips cmd {','.join(map(str, skipped))}"
             self.statustext(link, text, mavlink.MAV_SEVERITY_INFO)
 
     def _on_request(self, msg, link, addr, src, mtype) -> None:
         seq = msg.seq
-        if mtype != mavlink.MAV_MISSION_TYPE_MISSION or not 0 <= seq < len(self.items):
+        items = self.lists[mtype]
+        if not 0 <= seq < len(items):
             self._ack(link, addr, src, mavlink.MAV_MISSION_INVALID_SEQUENCE, mtype)
             return
-        it = self.items[seq]
-        current = 1 if seq == self.cmd.nav.current else 0
+        it = items[seq]
+        current = 1 if mtype == MISSION and seq == self.cmd.nav.current else 0
         link.send(link.mav.mission_item_int_encode(
             src[0], src[1], seq, it.frame, it.command, current, it.autocontinue, it.param1,
             it.param2, it.param3, it.param4, it.x, it.y, it.z, mtype), to=addr)
 
     def tick(self, t: float, wall: float) -> None:
-        """Re-request a missing item, or abandon the upload (previous mission kept)."""
+        """Re-request a missing item, or abandon the upload (previous list kept)."""
         up = self.upload
         if up is None or not up.expired(t, wall):
             return
         link, addr = self._upload_link
         if up.retries >= RETRIES:
             self.upload = None
-            self.statustext(link, f"Mission upload timed out at item {up.next_seq}: old mission kept",
-                            mavlink.MAV_SEVERITY_WARNING)
+            self.statustext(link, f"{TYPE_NAMES[up.mission_type]} upload timed out at item "
+                            f"{up.next_seq}: old {TYPE_NAMES[up.mission_type].lower()} kept", mavlink.MAV_SEVERITY_WARNING)
             self._ack(link, addr, up.partner, mavlink.MAV_MISSION_OPERATION_CANCELLED, up.mission_type)
             return
         up.retries += 1

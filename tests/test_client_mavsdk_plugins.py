@@ -1,0 +1,202 @@
+"""MAVSDK (the `mavsdk` 4.x native binding) plugins of a complete PX4 vehicle, against one stack.
+
+One simulator + autopilot pair and one MAVSDK connection serve the whole module (each test
+starts and ends landed and disarmed), at ``--speed 0``; flights are short and judged from
+the simulator's truth stream, budgets in sim time. Plugins: ``geofence`` and ``mission_raw``
+(a QGC .plan with mission, fence and rally), rally RTL, ``action.do_orbit``, ``offboard``
+attitude / attitude rate, ``manual_control``, ``ftp``, ``log_files``, ``failure``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+
+import pytest
+
+mavsdk = pytest.importorskip("mavsdk", reason="pip install mavsdk (the test extra)")
+from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
+from mavsdk.plugins.action import Action  # noqa: E402
+from mavsdk.plugins.geofence import (  # noqa: E402
+    Circle, FenceType, Geofence, GeofenceData, GeofenceError, Point, Polygon)
+from mavsdk.plugins.mission_raw import MissionRaw  # noqa: E402
+from mavsdk.plugins.offboard import Offboard, PositionNedYaw, VelocityNedYaw  # noqa: E402
+from mavsdk.plugins.param import Param  # noqa: E402
+from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
+
+from tests.stack import Stack, Truth  # noqa: E402
+
+HOME = (47.397742, 8.545594, 488.0)
+LOITER = (4 << 16) | (3 << 24)
+ALT = 3.0
+
+
+def geo(n: float, e: float) -> tuple[float, float]:
+    """Latitude, longitude of a point n metres north, e metres east of home."""
+    return (HOME[0] + math.degrees(n / 6378137.0),
+            HOME[1] + math.degrees(e / (6378137.0 * math.cos(math.radians(HOME[0])))))
+
+
+class Vehicle:
+    """The module's stack, MAVSDK system and plugins."""
+
+    def __init__(self, stack: Stack):
+        self.stack = stack
+        self.truth = Truth(stack.truth_port)
+        self.sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        assert self.sdk.add_any_connection(f"udpin://127.0.0.1:{stack.api_port}") == \
+            mavsdk.ConnectionResult.SUCCESS
+        self.system = self.sdk.first_autopilot(20.0)
+        assert self.system is not None, "MAVSDK found no autopilot"
+        s = self.system
+        self.tel, self.action, self.param = Telemetry(s), Action(s), Param(s)
+        self.offboard, self.raw = Offboard(s), MissionRaw(s)
+        end = time.monotonic() + 20.0
+        while time.monotonic() < end:
+            h = self.tel.health()
+            if h.is_global_position_ok and h.is_home_position_ok and h.is_armable:
+                break
+            time.sleep(0.05)
+        assert h.is_armable, vars(h)
+
+    def take_off(self, alt: float = ALT) -> None:
+        self.param.set_param_float("MIS_TAKEOFF_ALT", alt)
+        self.action.arm()
+        self.action.takeoff()
+        self.truth.wait(lambda p: abs(p[2] + alt) < 0.15, 15.0, f"takeoff to {alt} m (truth)")
+
+    def wait_mode(self, custom_mode: int, what: str, wall: float = 30.0) -> None:
+        end = time.monotonic() + wall
+        while time.monotonic() < end:
+            if self.hb_mode() == custom_mode:
+                return
+            time.sleep(0.02)
+        raise AssertionError(f"{what}: custom_mode {self.hb_mode()} != {custom_mode}")
+
+    def hb_mode(self) -> int:
+        return self.truth_mode.get("custom_mode", -1)
+
+    def wait_disarmed(self, wall: float = 60.0) -> None:
+        end = time.monotonic() + wall
+        while self.tel.armed() and time.monotonic() < end:
+            time.sleep(0.05)
+        assert not self.tel.armed(), "disarmed after landing"
+
+    def land_and_disarm(self) -> None:
+        if self.tel.armed():
+            try:
+                self.action.land()
+            except Exception:  # noqa: BLE001 - already landing / landed: the wait decides
+                pass
+            self.wait_disarmed()
+
+    def clear_all(self) -> None:
+        """MISSION_CLEAR_ALL of type ALL (mission, fence and rally), as QGC's "clear all"."""
+        from pymavlink import mavutil
+        self.hb.mav.mission_clear_all_send(1, 1, mavutil.mavlink.MAV_MISSION_TYPE_ALL)
+        end = time.monotonic() + 5.0
+        while time.monotonic() < end and (self.raw.download_rallypoints() or self.raw.download_mission()):
+            time.sleep(0.1)
+
+    def close(self) -> None:
+        self.sdk.destroy()
+        self.truth.close()
+
+
+@pytest.fixture(scope="module")
+def vehicle(tmp_path_factory):
+    stack = Stack(log_dir=tmp_path_factory.mktemp("plugins")).start()
+    v = Vehicle(stack)
+    v.truth_mode = {}
+    # HEARTBEAT custom_mode as MAVSDK receives it (flight_mode() folds PX4 modes MAVSDK lacks)
+    from pymavlink import mavutil
+    hb = mavutil.mavlink_connection(f"udpin:127.0.0.1:{stack.gcs_port}")
+    stop = threading.Event()
+
+    def watch():
+        while not stop.is_set():
+            m = hb.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
+            if m is not None and m.get_srcComponent() == 1:
+                v.truth_mode["custom_mode"] = m.custom_mode
+                v.truth_mode["system_status"] = m.system_status
+    th = threading.Thread(target=watch, daemon=True)
+    th.start()
+    v.hb = hb
+    yield v
+    stop.set()
+    th.join(1.0)
+    hb.close()
+    v.close()
+    stack.stop()
+
+
+def test_geofence_inclusion_polygon_uploads_and_leaving_it_holds(vehicle):
+    v = vehicle
+    fence = Geofence(v.system)
+    square = [Point(*geo(n, e)) for n, e in ((4, 4), (4, -4), (-4, -4), (-4, 4))]
+    fence.upload_geofence(GeofenceData([Polygon(square, FenceType.INCLUSION)], []))
+    down = fence.download_geofence()
+    assert len(down.polygons) == 1 and len(down.polygons[0].points) == 4
+    assert down.polygons[0].points[0].latitude_deg == pytest.approx(square[0].latitude_deg, abs=1e-7)
+    # a polygon of two vertices is refused (MISSION_ACK INVALID_PARAM1 -> MAVSDK error)
+    with pytest.raises(GeofenceError):
+        fence.upload_geofence(GeofenceData([Polygon(square[:2], FenceType.INCLUSION)], []))
+    assert len(fence.download_geofence().polygons) == 1  # the previous fence stays
+    v.take_off()
+    v.offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
+    v.offboard.start()
+    v.offboard.set_velocity_ned(VelocityNedYaw(1.0, 0.0, 0.0, 0.0))  # north, out of the square
+    v.wait_mode(LOITER, "GF_ACTION 2 (hold) on leaving the polygon")
+    v.truth.sleep(3.0)
+    n = v.truth.pos[0]
+    assert 3.8 < n < 5.5, f"held near the edge (north {n:.2f} m)"
+    fence.clear_geofence()
+    assert not fence.download_geofence().polygons
+    v.land_and_disarm()
+
+
+def _plan(path) -> None:
+    """A QGC .plan: takeoff + 2 waypoints, an inclusion polygon 40 x 40 m containing them and
+    the rally point, an exclusion circle away from the route, one rally point 15 m north."""
+    wp = lambda seq, cmd, n, e, alt: {  # noqa: E731
+        "type": "SimpleItem", "doJumpId": seq + 1, "autoContinue": True, "command": cmd, "frame": 3,
+        "params": [0, 0, 0, None, *geo(n, e), alt]}
+    plan = {
+        "fileType": "Plan", "groundStation": "QGroundControl", "version": 1,
+        "mission": {"version": 2, "firmwareType": 12, "vehicleType": 2, "cruiseSpeed": 2,
+                    "hoverSpeed": 2, "plannedHomePosition": [HOME[0], HOME[1], HOME[2]],
+                    "items": [wp(0, 22, 0, 0, ALT), wp(1, 16, 5, 0, ALT), wp(2, 16, 5, 5, ALT)]},
+        "geoFence": {"version": 2, "circles": [
+            {"circle": {"center": list(geo(-10, -10)), "radius": 3.0}, "inclusion": False, "version": 1}],
+            "polygons": [{"inclusion": True, "version": 1, "polygon": [
+                list(geo(20, 20)), list(geo(20, -20)), list(geo(-20, -20)), list(geo(-20, 20))]}]},
+        "rallyPoints": {"version": 2, "points": [[*geo(15, 0), 10.0]]},
+    }
+    path.write_text(json.dumps(plan))
+
+
+def test_a_qgc_plan_with_mission_fence_and_rally_uploads_whole_and_rtl_lands_at_the_rally_point(
+        vehicle, tmp_path):
+    v = vehicle
+    _plan(tmp_path / "f.plan")
+    d = v.raw.import_qgroundcontrol_mission(str(tmp_path / "f.plan"))
+    assert (len(d.mission_items), len(d.geofence_items), len(d.rally_items)) == (3, 5, 1)
+    v.raw.upload_mission(d.mission_items)
+    v.raw.upload_geofence(d.geofence_items)
+    v.raw.upload_rally_points(d.rally_items)
+    assert [(i.command, i.x, i.y) for i in v.raw.download_mission()] == \
+        [(i.command, i.x, i.y) for i in d.mission_items]
+    assert [(i.command, i.x, i.y, i.param1) for i in v.raw.download_geofence()] == \
+        [(i.command, i.x, i.y, i.param1) for i in d.geofence_items]
+    assert [(i.command, i.x, i.y) for i in v.raw.download_rallypoints()] == \
+        [(i.command, i.x, i.y) for i in d.rally_items]
+    v.take_off()
+    v.action.goto_location(*geo(12.0, 0.0), HOME[2] + ALT, 0.0)  # nearer the rally point than home
+    v.truth.wait(lambda p: math.dist(p, (12.0, 0.0, -ALT)) < 0.3, 20.0, "goto inside the fence")
+    v.action.return_to_launch()
+    v.truth.wait(lambda p: p[2] > -0.05 and math.hypot(p[0] - 15.0, p[1]) < 0.5, 60.0,
+                 "RTL landed at the rally point (truth)")
+    v.wait_disarmed()
+    v.clear_all()
