@@ -15,6 +15,7 @@ M = mavutil.mavlink
 RTL = (4 << 16) | (5 << 24)
 LAND = (4 << 16) | (6 << 24)
 OFFBOARD = 6 << 16
+HOME_LAT, HOME_LON = 47.397742, 8.545594
 
 
 @pytest.fixture
@@ -88,3 +89,27 @@ def test_gcs_heartbeat_loss_lands_when_enabled(hovering):
     gcs.wait(lambda: gcs.hb.custom_mode == LAND, what="data link loss -> AUTO.LAND")
     assert any("Data link lost" in t for t in gcs.texts)
     gcs.wait(lambda: not gcs.armed and gcs.pos.z > -0.05, sim_budget=15.0, what="landed (truth)")
+
+
+def test_battery_rtl_at_critical_then_land_at_emergency(tmp_path):
+    """COM_LOW_BAT_ACT 3 with the simulator's battery model, a 25 mAh pack (~18 s of hover)."""
+    stack = Stack(log_dir=tmp_path, extra_sim=["--battery-mah", "25"]).start()
+    gcs = Gcs(stack)
+    try:
+        gcs.wait(lambda: gcs.hb is not None and gcs.pos is not None
+                 and gcs.hb.system_status != M.MAV_STATE_CRITICAL, what="stack up")
+        set_param(gcs, "COM_LOW_BAT_ACT", 3, M.MAV_PARAM_TYPE_INT32)
+        set_param(gcs, "BAT_LOW_THR", 0.5)
+        set_param(gcs, "BAT_CRIT_THR", 0.45)  # RTL after ~55 % of the pack
+        set_param(gcs, "BAT_EMERGEN_THR", 0.1)
+        take_off(gcs)
+        lat, lon = HOME_LAT + math.degrees(4.0 / 6378137.0), HOME_LON
+        gcs.command(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, math.nan, lat, lon, 488.0 + 2.5)
+        gcs.wait(lambda: gcs.hb.custom_mode == RTL, sim_budget=20.0, what="critical battery -> RTL")
+        assert any("Critical battery" in t for t in gcs.texts)
+        gcs.wait(lambda: gcs.hb.custom_mode == LAND, sim_budget=15.0, what="emergency battery -> LAND")
+        assert any("Emergency battery" in t for t in gcs.texts)
+        gcs.wait(lambda: not gcs.armed and gcs.pos.z > -0.05, sim_budget=15.0, what="landed (truth)")
+    finally:
+        gcs.close()
+        stack.stop()

@@ -180,6 +180,7 @@ class Commander:
         self._has_flown = not self.landed
         self._landed_since = self.t if self.landed else None
         self.home = self.pos
+        self.failsafes.armed()
         warning = self.failsafes.check_fence_home(self.home)
         if warning:
             self._event(warning)
@@ -195,17 +196,23 @@ class Commander:
         self._event("Disarmed" + (" (kill)" if force and not self.landed else ""))
 
     def set_mode(self, mode: Mode, wall: float | None = None) -> None:
+        """A mode requested from the ground (the pilot takes over a deferred failsafe)."""
+        self._check_mode(mode, wall)
+        self.failsafes.pilot_took_over()
+        if mode is not self.mode:
+            if mode is Mode.TAKEOFF:
+                self._takeoff_rel = None  # the mode without a command: MIS_TAKEOFF_ALT
+            self._enter(mode)
+            self._event(f"Mode {mode.px4_name}")
+
+    def _check_mode(self, mode: Mode, wall: float | None) -> None:
+        """Refuse a mode that cannot be flown now (:class:`Rejected`)."""
         if mode is Mode.MISSION and not self.nav.items:
             raise Rejected("AUTO.MISSION denied: no mission uploaded")
         if mode is Mode.OFFBOARD and not self.offboard_alive(wall):
             raise Rejected("Switching to OFFBOARD denied: no setpoint stream")
         if mode is Mode.RTL and self.home is None:
             raise Rejected("RTL denied: no home position")
-        if mode is not self.mode:
-            if mode is Mode.TAKEOFF:
-                self._takeoff_rel = None  # the mode without a command: MIS_TAKEOFF_ALT
-            self._enter(mode)
-            self._event(f"Mode {mode.px4_name}")
 
     def takeoff(self, alt_rel: float | None) -> None:
         """Climb to ``alt_rel`` metres above home (None: MIS_TAKEOFF_ALT)."""
@@ -317,9 +324,9 @@ class Commander:
 
     def on_battery(self, remaining: float) -> None:
         """The battery's remaining charge (0..1, NaN = unknown) from the latest sample."""
-        trigger = self.failsafes.battery(remaining)
+        trigger = self.failsafes.battery(remaining, self.armed and not self.landed)
         if trigger is not None:
-            self.apply(trigger)
+            self.apply(self.failsafes.defer(trigger, self.t))
 
     def new_world(self) -> None:
         """The simulator restarted (its clock went back): the vehicle is somewhere new.
@@ -423,6 +430,9 @@ class Commander:
             return Guidance(self.pos, self.psi, Motors.OFF)
         if not self.landed:
             for trigger in self.failsafes.check(self.t, wall, self.pos, self.home):
+                self.apply(trigger)
+            trigger = self.failsafes.due(self.t)
+            if trigger is not None:
                 self.apply(trigger)
         if not self.armed:  # terminated
             return Guidance(self.pos, self.psi, Motors.OFF)

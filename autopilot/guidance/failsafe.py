@@ -42,8 +42,11 @@ NAV_DLL_ACT = {0: Action.NONE, 1: Action.HOLD, 2: Action.RTL, 3: Action.LAND, 5:
 # 7 disarm. Without sticks the manual modes hold position here; 6 and 7 hold as well.
 COM_OBL_RC_ACT = {0: Action.HOLD, 1: Action.HOLD, 2: Action.HOLD, 3: Action.RTL, 4: Action.LAND,
                   5: Action.HOLD, 6: Action.HOLD, 7: Action.HOLD}
-# PX4 1.14+: 0 warning, 2 land, 3 return at critical and land at emergency (1 is undefined)
-COM_LOW_BAT_ACT = {0: Action.WARN, 2: Action.WARN, 3: Action.WARN}
+# PX4 1.14+ (failsafe.cpp fromBatteryWarningActParam), per level (low, critical, emergency):
+# 0 warning, 2 land at critical, 3 return at critical and land at emergency (1 is undefined)
+COM_LOW_BAT_ACT = {0: (Action.WARN, Action.WARN, Action.WARN),
+                   2: (Action.WARN, Action.LAND, Action.LAND),
+                   3: (Action.WARN, Action.RTL, Action.LAND)}
 
 BATTERY_LEVELS = ("ok", "Low battery", "Critical battery", "Emergency battery")
 
@@ -82,10 +85,13 @@ class FailsafeSettings:
         "BAT_CRIT_THR", 0.07, 0.05, 0.5, "", "critical battery threshold (remaining fraction)")
     battery_emergency: float = param(
         "BAT_EMERGEN_THR", 0.05, 0.03, 0.5, "", "emergency battery threshold (remaining fraction)")
-    battery_action: Action = param(
-        "COM_LOW_BAT_ACT", 0, 0, 3, "", "low battery action (0 = warning only; only warnings "
-        "are flown here)", integer=True, to_field=COM_LOW_BAT_ACT.__getitem__,
+    battery_action: tuple = param(
+        "COM_LOW_BAT_ACT", 0, 0, 3, "", "battery failsafe: 0 warning only, 2 land at critical, "
+        "3 RTL at critical and land at emergency", integer=True, to_field=COM_LOW_BAT_ACT.__getitem__,
         values=tuple(COM_LOW_BAT_ACT))
+    action_delay: float = param(
+        "COM_FAIL_ACT_T", 0.0, 0.0, 25.0, "s", "hold this long before a deferrable failsafe action "
+        "(battery, manual-control loss) takes over (PX4: 5; 0 = at once)")
 
 
 @dataclass(frozen=True)
@@ -106,6 +112,8 @@ class Failsafes:
     link_lost: bool = False  # data link declared lost (until a GCS heartbeat returns)
     hold_since: float | None = None  # sim time an offboard-loss hold began
     battery_level: int = 0  # 0 ok, 1 low, 2 critical, 3 emergency
+    battery_level_armed: int = 0  # the level at arming: only worse levels act (PX4)
+    deferred: tuple | None = None  # (Trigger, sim t due): a deferrable action held for COM_FAIL_ACT_T
     fence: Fence = field(default_factory=Fence)  # uploaded polygons and circles (mission type FENCE)
     fence_enforced: bool = True  # False: the uploaded fence does not contain home (PX4 ignores it)
 
@@ -189,9 +197,11 @@ class Failsafes:
 
     # --- battery (PX4 BAT_*_THR, COM_LOW_BAT_ACT) -------------------------------------
 
-    def battery(self, remaining: float) -> Trigger | None:
+    def battery(self, remaining: float, flying: bool = True) -> Trigger | None:
         """A battery sample's remaining charge (0..1, NaN = unknown): a trigger when the
-        level worsens (low, critical, emergency), each level once."""
+        level worsens (low, critical, emergency), each level once. The action is
+        ``COM_LOW_BAT_ACT``'s for that level, only in flight and only for a level worse than
+        at arming (PX4: arming while low is allowed, later escalations act); else a warning."""
         if not math.isfinite(remaining):
             return None
         s = self.settings
@@ -202,9 +212,41 @@ class Failsafes:
         self.battery_level = level
         if not worse:
             return None
-        return Trigger(s.battery_action, f"{BATTERY_LEVELS[level]}: {remaining * 100:.0f}% remaining")
+        action = s.battery_action[level - 1]
+        if not flying or level <= self.battery_level_armed:
+            action = Action.WARN
+        return Trigger(action, f"{BATTERY_LEVELS[level]}: {remaining * 100:.0f}% remaining")
+
+    def armed(self) -> None:
+        """Arming: the battery level now is the reference later levels are compared with."""
+        self.battery_level_armed = self.battery_level
+        self.deferred = None
+
+    # --- deferral (PX4 COM_FAIL_ACT_T) ------------------------------------------------
+
+    def defer(self, trigger: Trigger, t: float) -> Trigger:
+        """A deferrable trigger: at once without COM_FAIL_ACT_T, else a hold now and the
+        action when the delay has passed (:meth:`due`), unless the pilot takes over."""
+        delay = self.settings.action_delay
+        if delay <= 0 or trigger.action in (Action.NONE, Action.WARN, Action.HOLD):
+            return trigger
+        self.deferred = (trigger, t + delay)
+        return Trigger(Action.HOLD, f"{trigger.reason}: {trigger.action.value} in {delay:g} s")
+
+    def due(self, t: float) -> Trigger | None:
+        """The deferred action whose delay has passed, once."""
+        if self.deferred is None or t < self.deferred[1]:
+            return None
+        trigger, self.deferred = self.deferred[0], None
+        return trigger
+
+    def pilot_took_over(self) -> None:
+        """A mode requested from the ground: a deferred action is dropped (as PX4's user
+        takeover during the hold)."""
+        self.deferred = None
 
     def reset(self) -> None:
         """A new world (the simulator restarted): nothing of the old flight applies."""
         self.fence_breached = self.link_lost = False
         self.hold_since = None
+        self.deferred = None
