@@ -106,7 +106,7 @@ class FlightStack:
                 controller.reset(X)
                 self.flying = True
             out = controller.update(X, sample.w, g.pos, g.yaw, dt, g.vel, g.acc,
-                                    self.estimator.disturbance, g.speed)
+                                    self.estimator.disturbance, g.speed, g.yaw_rate)
             self.last_output = out
             w = out.w
         else:

@@ -92,6 +92,20 @@ class Vehicle:
                 pass
             self.wait_disarmed()
 
+    def long(self, cmd: int, *params: float) -> int:
+        """COMMAND_LONG from a QGC-like client on the GCS link; its COMMAND_ACK result."""
+        p = list(params) + [0.0] * (7 - len(params))
+        for attempt in range(3):
+            self.acks.clear()
+            self.hb.mav.command_long_send(1, 1, cmd, attempt, *p)
+            end = time.monotonic() + 1.0
+            while time.monotonic() < end:
+                for a in list(self.acks):
+                    if a.command == cmd:
+                        return a.result
+                time.sleep(0.01)
+        raise AssertionError(f"no COMMAND_ACK for {cmd}")
+
     def clear_all(self) -> None:
         """MISSION_CLEAR_ALL of type ALL (mission, fence and rally), as QGC's "clear all"."""
         from pymavlink import mavutil
@@ -109,7 +123,7 @@ class Vehicle:
 def vehicle(tmp_path_factory):
     stack = Stack(log_dir=tmp_path_factory.mktemp("plugins")).start()
     v = Vehicle(stack)
-    v.truth_mode = {}
+    v.truth_mode, v.msgs, v.acks, v.texts = {}, {}, [], []
     # HEARTBEAT custom_mode as MAVSDK receives it (flight_mode() folds PX4 modes MAVSDK lacks)
     from pymavlink import mavutil
     hb = mavutil.mavlink_connection(f"udpin:127.0.0.1:{stack.gcs_port}")
@@ -117,10 +131,18 @@ def vehicle(tmp_path_factory):
 
     def watch():
         while not stop.is_set():
-            m = hb.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
-            if m is not None and m.get_srcComponent() == 1:
+            m = hb.recv_match(blocking=True, timeout=0.2)
+            if m is None or m.get_srcComponent() != 1:
+                continue
+            kind = m.get_type()
+            v.msgs[kind] = m
+            if kind == "HEARTBEAT":
                 v.truth_mode["custom_mode"] = m.custom_mode
                 v.truth_mode["system_status"] = m.system_status
+            elif kind == "COMMAND_ACK":
+                v.acks.append(m)
+            elif kind == "STATUSTEXT":
+                v.texts.append(m.text)
     th = threading.Thread(target=watch, daemon=True)
     th.start()
     v.hb = hb
@@ -200,3 +222,59 @@ def test_a_qgc_plan_with_mission_fence_and_rally_uploads_whole_and_rtl_lands_at_
                  "RTL landed at the rally point (truth)")
     v.wait_disarmed()
     v.clear_all()
+
+
+ORBIT = (3 << 16) | (1 << 24)  # PX4 POSCTL.ORBIT: 16973824
+
+
+def test_orbit_flies_its_circle_as_px4_reports_it_and_radius_0_is_denied(vehicle):
+    from mavsdk.plugins.action import ActionError, OrbitYawBehavior
+    from pymavlink import mavutil
+    v = vehicle
+    v.take_off()
+    with pytest.raises(ActionError) as e:  # radius 0: COMMAND_ACK DENIED
+        v.action.do_orbit(0.0, 1.0, OrbitYawBehavior.HOLD_FRONT_TO_CIRCLE_CENTER, *geo(3, 0), HOME[2] + ALT)
+    assert e.value.result.name == "COMMAND_DENIED"
+    centre = (3.0, 0.0)
+    v.action.do_orbit(3.0, 1.0, OrbitYawBehavior.HOLD_FRONT_TO_CIRCLE_CENTER, *geo(*centre), HOME[2] + ALT)
+    assert ORBIT == 16973824
+    v.wait_mode(ORBIT, "Mode ORBIT (POSCTL.ORBIT)")
+    v.truth.wait(lambda p: abs(math.hypot(p[0] - centre[0], p[1] - centre[1]) - 3.0) < 0.3, 15.0, "on the circle")
+    v.truth.sleep(4.0)  # let the speed ramp up
+    t0 = v.truth.ms
+    v.truth.sleep(6.0)
+    pos = v.truth.since(t0)
+    r = [math.hypot(p[0] - centre[0], p[1] - centre[1]) for _, p in pos]
+    assert max(abs(x - 3.0) for x in r) < 0.3, (min(r), max(r))
+    path = sum(math.dist(a[1][:2], b[1][:2]) for a, b in zip(pos, pos[1:]))
+    speed = path / ((pos[-1][0] - pos[0][0]) / 1000)
+    assert speed == pytest.approx(1.0, abs=0.15)
+    # clockwise seen from above: the NED angle about the centre grows
+    a0 = math.atan2(pos[0][1][1] - centre[1], pos[0][1][0] - centre[0])
+    a1 = math.atan2(pos[len(pos) // 4][1][1] - centre[1], pos[len(pos) // 4][1][0] - centre[0])
+    assert math.remainder(a1 - a0, 2 * math.pi) > 0
+    # yaw: front to the centre (truth ATTITUDE yaw = bearing from the vehicle to the centre)
+    n, e, _ = v.truth.pos
+    bearing = math.atan2(centre[1] - e, centre[0] - n)
+    assert abs(math.remainder(v.truth.att[2] - bearing, 2 * math.pi)) < math.radians(10)
+    st = v.msgs.get("ORBIT_EXECUTION_STATUS")
+    assert st is not None and st.radius == pytest.approx(3.0) and st.frame == mavutil.mavlink.MAV_FRAME_GLOBAL
+    assert st.x == pytest.approx(geo(*centre)[0] * 1e7, abs=2) and st.z == pytest.approx(HOME[2] + ALT, abs=0.01)
+    # QGC's pause (DO_REPOSITION all NaN) holds, change altitude (DO_REPOSITION p7 AMSL) climbs there
+    M = mavutil.mavlink
+    assert v.long(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, *[math.nan] * 4) == M.MAV_RESULT_ACCEPTED
+    v.wait_mode(LOITER, "paused: AUTO.LOITER")
+    held = v.truth.pos
+    assert v.long(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, math.nan, math.nan, math.nan, HOME[2] + 5.0) == 0
+    v.truth.wait(lambda p: abs(p[2] + 5.0) < 0.15, 10.0, "change altitude to 5 m")
+    assert math.hypot(v.truth.pos[0] - held[0], v.truth.pos[1] - held[1]) < 0.4
+    # ROI east of the vehicle: the hold faces it (yaw 90 deg NED); ROI NONE keeps the heading
+    n, e, _ = v.truth.pos
+    lat, lon = geo(n, e + 20.0)
+    assert v.long(M.MAV_CMD_DO_SET_ROI_LOCATION, 0, 0, 0, 0, lat, lon, HOME[2]) == M.MAV_RESULT_ACCEPTED
+    v.truth.wait(lambda p: abs(math.remainder(v.truth.att[2] - math.pi / 2, 2 * math.pi)) < math.radians(5),
+                 10.0, "yaw toward the ROI (truth)")
+    assert v.long(M.MAV_CMD_DO_SET_ROI_NONE) == M.MAV_RESULT_ACCEPTED
+    v.truth.sleep(2.0)
+    assert abs(math.remainder(v.truth.att[2] - math.pi / 2, 2 * math.pi)) < math.radians(5)
+    v.land_and_disarm()

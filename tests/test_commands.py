@@ -131,3 +131,68 @@ def test_set_message_interval_stops_restores_and_refuses():
     assert s.set_interval(att, 0) == M.MAV_RESULT_ACCEPTED and att in s.due(0.0)
     assert s.set_interval(att, NAN) == M.MAV_RESULT_DENIED
     assert s.set_interval(9999, 1000) == M.MAV_RESULT_UNSUPPORTED
+
+
+def hovering(z: float = 3.0) -> Commander:
+    c = on_ground()
+    c.arm()
+    c.on_state(1.0, State.of((0.0,) * 4 + (z,) + (0.0,) * 7), False)
+    c.set_mode(Mode.LOITER)
+    return c
+
+
+def test_orbit_refuses_bad_radius_and_the_ground_and_starts_px4s_orbit_mode():
+    c = on_ground()
+    with pytest.raises(Rejected, match="not flying"):
+        execute(long(M.MAV_CMD_DO_ORBIT, 3.0, 1.0, 0, NAN, NAN, NAN, NAN), ctx(c))
+    c = hovering()
+    for r in (0.0, 0.5, -0.5, 5000.0):
+        with pytest.raises(Rejected, match="radius"):
+            execute(long(M.MAV_CMD_DO_ORBIT, r, 1.0, 0, NAN, NAN, NAN, NAN), ctx(c))
+    with pytest.raises(Rejected, match="yaw"):
+        execute(long(M.MAV_CMD_DO_ORBIT, 3.0, 1.0, 2.5, NAN, NAN, NAN, NAN), ctx(c))
+    assert c.mode is Mode.LOITER
+    # all NaN but the radius: around here, 1 m/s, MC_ORBIT_YAW_MOD; counter-clockwise
+    assert execute(long(M.MAV_CMD_DO_ORBIT, -2.0, NAN, NAN, NAN, NAN, NAN, NAN), ctx(c)).result == 0
+    o = c.orbit_state
+    assert c.mode is Mode.ORBIT and Mode.ORBIT.custom_mode == 16973824
+    assert (o.radius, o.speed, o.clockwise, o.yaw_mode, o.centre, o.z) == (2.0, 1.0, False, 0, (0.0, 0.0), 3.0)
+    # NaN keeps the running orbit's values; the altitude is AMSL whatever the frame (as PX4)
+    cint = Command(M.MAV_CMD_DO_ORBIT, (NAN, 2.0, 5, NAN, 0.0, 0.0, HOME[2] + 4.0), True,
+                   M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, (255, 190))
+    assert execute(cint, ctx(c)).result == 0
+    assert (c.orbit_state.radius, c.orbit_state.speed, c.orbit_state.z) == (2.0, 2.0, 4.0)
+    assert not c.orbit_state.clockwise  # the kept -2 m radius times +2 m/s: counter-clockwise
+    with pytest.raises(Rejected, match="ORBIT denied"):
+        hovering().set_mode(Mode.ORBIT)
+
+
+def test_pause_continue_change_altitude_and_roi_commands():
+    c = hovering()
+    c.nav.set_mission([NavItem(0, 16, 10.0, 0.0, 3.0, False)])
+    c.set_mode(Mode.MISSION)
+    assert execute(long(M.MAV_CMD_DO_PAUSE_CONTINUE, 0), ctx(c)).result == 0
+    assert c.mode is Mode.LOITER and c.hold_position == (0.0, 0.0, 3.0)
+    assert execute(long(M.MAV_CMD_DO_PAUSE_CONTINUE, 1), ctx(c)).result == 0
+    assert c.mode is Mode.MISSION
+    with pytest.raises(Rejected, match="nothing paused"):
+        execute(long(M.MAV_CMD_DO_PAUSE_CONTINUE, 1), ctx(c))
+    with pytest.raises(Rejected, match="param1"):
+        execute(long(M.MAV_CMD_DO_PAUSE_CONTINUE, NAN), ctx(c))
+    # DO_CHANGE_ALTITUDE: p1 AMSL (PX4), or above home with a relative frame in p2
+    assert execute(long(M.MAV_CMD_DO_CHANGE_ALTITUDE, HOME[2] + 6.0, 0), ctx(c)).result == 0
+    assert c.mode is Mode.LOITER and c.hold_position[2] == pytest.approx(6.0)
+    assert execute(long(M.MAV_CMD_DO_CHANGE_ALTITUDE, 4.0, M.MAV_FRAME_GLOBAL_RELATIVE_ALT), ctx(c)).result == 0
+    assert c.hold_position[2] == pytest.approx(4.0)
+    with pytest.raises(Rejected, match="below home"):
+        execute(long(M.MAV_CMD_DO_CHANGE_ALTITUDE, HOME[2] - 1.0, 0), ctx(c))
+    # ROI: location, next waypoint with an offset, none; legacy DO_SET_ROI; unsupported modes
+    assert execute(long(M.MAV_CMD_DO_SET_ROI_LOCATION, 0, 0, 0, 0, HOME[0], HOME[1] + 0.001, HOME[2]),
+                   ctx(c)).result == 0
+    assert c.nav.roi[1] < -70  # 75 m east = -y
+    assert execute(long(M.MAV_CMD_DO_SET_ROI_WPNEXT_OFFSET, 0, 0, 0, 0, 0, 0, 10.0), ctx(c)).result == 0
+    assert c.nav.roi == ("next waypoint", pytest.approx(-math.radians(10)))
+    assert execute(long(M.MAV_CMD_DO_SET_ROI, 0), ctx(c)).result == 0 and c.nav.roi is None
+    assert execute(long(M.MAV_CMD_DO_SET_ROI, 2), ctx(c)).result == M.MAV_RESULT_UNSUPPORTED
+    with pytest.raises(Rejected, match="no location"):
+        execute(long(M.MAV_CMD_DO_SET_ROI_LOCATION, 0, 0, 0, 0, NAN, NAN, NAN), ctx(c))

@@ -210,7 +210,8 @@ def test_every_streamed_message_can_be_requested_and_rate_changed(rig):
     v.battery = (11.8, 5.0, 100.0, 0.95)
     for mid in DEFAULT_RATES:
         ack = command(v, client, M.MAV_CMD_REQUEST_MESSAGE, mid)
-        if mid == M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:  # no target while on the ground
+        if mid in (M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,  # no target on the ground
+                   M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS):  # nor an orbit
             assert ack.result == M.MAV_RESULT_TEMPORARILY_REJECTED
         else:
             assert ack.result == M.MAV_RESULT_ACCEPTED, mid
@@ -251,9 +252,10 @@ def test_do_reposition_as_command_int_and_long(rig):
         int(round(lat * 1e7)), int(round(lon * 1e7)), 5.0), "COMMAND_ACK")
     assert ack.result == M.MAV_RESULT_ACCEPTED and v.cmd.mode is Mode.LOITER
     assert v.cmd.hold_position == pytest.approx((4.0, -2.0, 5.0), abs=0.02)
-    # COMMAND_LONG, NaN position = keep, only the altitude (AMSL) changes; all-NaN = pause here
+    # COMMAND_LONG, NaN position = keep the held x/y (QGC's change altitude, PX4 keeps its
+    # setpoint), only the altitude (AMSL) changes; all-NaN = pause here
     assert command(v, client, M.MAV_CMD_DO_REPOSITION, -1, 0, 0, math.nan, math.nan, math.nan, 488.0 + 6.0).result == 0
-    assert v.cmd.hold_position == pytest.approx((0.0, 0.0, 6.0), abs=0.02)
+    assert v.cmd.hold_position == pytest.approx((4.0, -2.0, 6.0), abs=0.02)
     assert command(v, client, M.MAV_CMD_DO_REPOSITION, *([math.nan] * 7)).result == 0
     assert v.cmd.hold_position == pytest.approx((0.0, 0.0, 3.0), abs=0.02)
     # param4 is a yaw in radians (PX4, MAVSDK goto_location, QGC's change heading): east = pi/2

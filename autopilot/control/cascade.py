@@ -95,8 +95,10 @@ class BacksteppingCascade:
 
     def update(self, X: State, w_meas: tuple, target: tuple, yaw: float | None,
                dt: float, vel_ff: tuple | None = None, acc_ff: tuple | None = None,
-               acc_bias: tuple | None = None, speed: float | None = None) -> ControlOutput:
-        """One control step toward ``target`` (x, y, z NWU [m]) with heading ``yaw`` [rad].
+               acc_bias: tuple | None = None, speed: float | None = None,
+               yaw_rate: float | None = None) -> ControlOutput:
+        """One control step toward ``target`` (x, y, z NWU [m]) with heading ``yaw`` [rad]
+        (turning at ``yaw_rate`` [rad/s], fed forward, when given).
 
         ``acc_bias`` [m/s^2] is the unmodelled acceleration the state filter estimated
         (:mod:`autopilot.control.estimator`: mostly wind drag): the translational laws cancel
@@ -125,7 +127,7 @@ class BacksteppingCascade:
         phi_d, theta_d = desired_attitude(ux, uy, psi, lim.max_tilt)
         phi_r = self.f_phi.update(phi_d, dt)
         th_r = self.f_theta.update(theta_d, dt)
-        psi_r = self.refs.heading(X, target, yaw, dt)
+        psi_r = self.refs.heading(X, target, yaw, dt, yaw_rate)
 
         # attitude (eqs. 34-37); yaw error wrapped (PAPER.md correction 4)
         v_att = (

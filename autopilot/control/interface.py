@@ -43,9 +43,11 @@ class Controller(Protocol):
 
     def update(self, X: State, w_meas: tuple, target: tuple, yaw: float | None, dt: float,
                vel_ff: tuple | None = None, acc_ff: tuple | None = None,
-               acc_bias: tuple | None = None, speed: float | None = None) -> ControlOutput:
+               acc_bias: tuple | None = None, speed: float | None = None,
+               yaw_rate: float | None = None) -> ControlOutput:
         """One control step toward ``target`` (x, y, z NWU [m]) at heading ``yaw`` [rad]
-        (None: face the target, eq. 42). ``w_meas`` [rad/s]: the rotor speeds acting;
+        (None: face the target, eq. 42), turning at ``yaw_rate`` [rad/s] when given (fed
+        forward through the heading filter). ``w_meas`` [rad/s]: the rotor speeds acting;
         ``vel_ff``/``acc_ff``: a trajectory's feedforward (None: the target is a step through
         the reference model, at most ``speed`` [m/s] horizontally); ``acc_bias`` [m/s^2]: the
         state filter's disturbance estimate (a controller may ignore it)."""

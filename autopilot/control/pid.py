@@ -125,7 +125,8 @@ class PidCascade:
 
     def update(self, X: State, w_meas: tuple, target: tuple, yaw: float | None,
                dt: float, vel_ff: tuple | None = None, acc_ff: tuple | None = None,
-               acc_bias: tuple | None = None, speed: float | None = None) -> ControlOutput:
+               acc_bias: tuple | None = None, speed: float | None = None,
+               yaw_rate: float | None = None) -> ControlOutput:
         """As the cascade's; ``acc_bias`` is ignored: the velocity integrator is this
         cascade's disturbance rejection (PX4 has no disturbance observer)."""
         af, lim, p = self.airframe, self.limits, self.pid
@@ -149,7 +150,7 @@ class PidCascade:
         u1 = min(max(u1, lim.min_thrust_ratio * af.m * af.g), af.thrust_max)
         ux, uy = af.m * acc[0] / u1, af.m * acc[1] / u1
         phi_d, theta_d = desired_attitude(ux, uy, psi, lim.max_tilt)
-        psi_r = self.refs.heading(X, target, yaw, dt)
+        psi_r = self.refs.heading(X, target, yaw, dt, yaw_rate)
 
         errs = (phi_d - phi, theta_d - theta, wrap_pi(psi_r[0] - psi))
         inertia = (af.Ix, af.Iy, af.Iz)

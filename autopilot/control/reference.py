@@ -105,10 +105,12 @@ class CommandFilter:
     def reset(self, value: float, rate: float = 0.0) -> None:
         self.s = Axis2(value, rate, 0.0)
 
-    def update(self, u: float, dt: float) -> tuple[float, float, float]:
+    def update(self, u: float, dt: float, rate_ff: float = 0.0) -> tuple[float, float, float]:
+        """Advance toward ``u``; ``rate_ff``: the input's known rate u' (a ramp is then
+        tracked without the 2 zeta u' / wn lag)."""
         s, wn = self.s, self.wn
         err = wrap_pi(u - s.p) if self.angular else u - s.p
-        s.a = wn * wn * err - 2.0 * self.zeta * wn * s.v
+        s.a = wn * wn * err + 2.0 * self.zeta * wn * (rate_ff - s.v)
         s.v += s.a * dt
         if abs(s.v) > self.rate_max:
             s.v = math.copysign(self.rate_max, s.v)
@@ -172,6 +174,8 @@ class References:
             self.psi_hold = math.atan2(target[1] - X.y, target[0] - X.x)  # eq. 42
         return self.psi_hold
 
-    def heading(self, X, target: tuple, yaw: float | None, dt: float) -> tuple[float, float, float]:
-        """(psi*, psi*', psi*'') through the yaw command filter."""
-        return self.yaw.update(self.heading_target(X, target, yaw), dt)
+    def heading(self, X, target: tuple, yaw: float | None, dt: float,
+                yaw_rate: float | None = None) -> tuple[float, float, float]:
+        """(psi*, psi*', psi*'') through the yaw command filter; ``yaw_rate`` [rad/s]: the
+        heading's own rate when it turns steadily (an orbit), fed forward."""
+        return self.yaw.update(self.heading_target(X, target, yaw), dt, yaw_rate or 0.0)

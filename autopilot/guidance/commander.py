@@ -28,8 +28,9 @@ from enum import Enum
 
 from autopilot.guidance.failsafe import Action, Failsafes, FailsafeSettings, Trigger
 from autopilot.guidance.modes import Mode
-from autopilot.guidance.navigator import MissionState, NavContext, Navigator
+from autopilot.guidance.navigator import ROI_NEXT_WAYPOINT, MissionState, NavContext, Navigator
 from autopilot.guidance.offboard import NONE3, Offboard, Setpoint
+from autopilot.guidance.orbit import YAW_UNCHANGED, Orbit
 from autopilot.params.spec import param
 from sil_contract.state import REST, State
 
@@ -50,6 +51,7 @@ class Guidance:
     vel: tuple | None = None  # velocity feedforward NWU [m/s]; None = reference model
     acc: tuple | None = None  # acceleration feedforward NWU [m/s^2]; None = reference model
     speed: float | None = None  # horizontal reference speed cap [m/s] (set by the commander)
+    yaw_rate: float | None = None  # the heading's rate [rad/s], fed forward (an orbit's turn)
 
 
 class Rejected(Exception):
@@ -75,6 +77,11 @@ class Settings:
     rtl_type: int = param("RTL_TYPE", 0, 0, 3, "", "RTL destination: 0 closest of home and rally "
                           "points, 1 the closest rally point (home without one); 2, 3 (mission "
                           "landing) fly as 0", integer=True)
+    orbit_rad_max: float = param("MC_ORBIT_RAD_MAX", 100.0, 1.0, 10000.0, "m",
+                                 "largest orbit radius (PX4: 1000)")
+    orbit_yaw_mode: int = param("MC_ORBIT_YAW_MOD", 0, 0, 4, "", "orbit yaw when DO_ORBIT says "
+                                "unchanged: 0 front to centre, 1 initial heading, 2 uncontrolled, "
+                                "3 tangent, 4 RC (held)", integer=True)
     takeoff_accept: float = 0.10  # altitude error at which a takeoff is done [m]
     offboard_z_speed: float = 1.0  # a position-only z among feedforward axes moves this fast [m/s]
 
@@ -113,6 +120,8 @@ class Commander:
         self._rtl_phase = 0  # 0 climb, 1 return, 2 land
         self._rtl_dest: tuple = (0.0, 0.0)  # x/y RTL returns to and lands at (home or a rally point)
         self.rally: tuple = ()  # rally points ((x, y), ...) NWU (mission type RALLY)
+        self.orbit_state: Orbit | None = None  # the orbit flown in Mode.ORBIT
+        self._paused_mode: Mode | None = None  # the mode DO_PAUSE_CONTINUE paused
         self._landed_since: float | None = None  # sim time the vehicle was first seen landed
         self._has_flown = False  # since arming
         self._mission_landing = False  # the mission's NAV_LAND is descending
@@ -207,6 +216,10 @@ class Commander:
 
     def _check_mode(self, mode: Mode, wall: float | None) -> None:
         """Refuse a mode that cannot be flown now (:class:`Rejected`)."""
+        if mode is Mode.TERMINATION:
+            raise Rejected("Mode TERMINATION denied: only a failsafe terminates")
+        if mode is Mode.ORBIT and self.mode is not Mode.ORBIT:
+            raise Rejected("Mode ORBIT denied: start an orbit with MAV_CMD_DO_ORBIT")
         if mode is Mode.MISSION and not self.nav.items:
             raise Rejected("AUTO.MISSION denied: no mission uploaded")
         if mode is Mode.OFFBOARD and not self.offboard_alive(wall):
@@ -241,11 +254,16 @@ class Commander:
         self.offboard.accept(pos, yaw, self.t, wall, vel, acc, yaw_rate, stamp)
 
     def reposition(self, pos: tuple, yaw: float | None, speed: float | None = None) -> None:
-        """DO_REPOSITION: hold at ``pos`` (NWU; None items keep the current value)."""
+        """DO_REPOSITION: hold at ``pos`` (NWU; None items keep the current value).
+
+        All None is QGC's pause: hold where the vehicle is. Otherwise a None item keeps the
+        *setpoint* when already holding (QGC's change altitude keeps the held x/y, as PX4
+        keeps its setpoint's lat/lon), the current position in any other mode."""
         if not self.armed or self.landed:
             raise Rejected("Reposition denied: not flying")
         self.check_target(pos)
-        tgt = tuple(self.pos[i] if pos[i] is None else pos[i] for i in range(3))
+        keep = self._hold if self.mode is Mode.LOITER and any(v is not None for v in pos) else self.pos
+        tgt = tuple(keep[i] if pos[i] is None else pos[i] for i in range(3))
         if self.mode is not Mode.LOITER:
             self._enter(Mode.LOITER)
             self._event("Mode AUTO.LOITER")
@@ -254,6 +272,60 @@ class Commander:
         self._hold_yaw = self.psi if yaw is None else yaw
         self._hold_speed = speed
         self._event("Reposition" if tgt != self.pos else "Pause: holding")
+
+    def orbit(self, centre: tuple | None, z: float | None, radius: float | None,
+              speed: float | None, yaw_mode: int | None) -> None:
+        """MAV_CMD_DO_ORBIT: circle ``centre`` (x, y NWU) at altitude ``z`` (NWU), ``radius``
+        [m] (> 0 clockwise) and tangential ``speed`` [m/s]; None keeps the current orbit's
+        value (or PX4's defaults: here, 1 m, 1 m/s, MC_ORBIT_YAW_MOD)."""
+        if not self.armed or self.landed:
+            raise Rejected("Orbit denied: not flying")
+        old = self.orbit_state if self.mode is Mode.ORBIT else None
+        if radius is None:
+            radius = old.signed_radius if old else 1.0
+        if speed is None:
+            speed = old.speed if old else 1.0
+        if not 1.0 <= abs(radius) <= self.settings.orbit_rad_max:
+            raise Rejected(f"Orbit denied: radius {abs(radius):g} m outside 1..{self.settings.orbit_rad_max:g} m")
+        if not 0.0 < abs(speed) <= 50.0:
+            raise Rejected(f"Orbit denied: velocity {speed:g} m/s")
+        if yaw_mode is None or yaw_mode == YAW_UNCHANGED:
+            yaw_mode = old.yaw_mode if old else self.settings.orbit_yaw_mode
+        if not 0 <= yaw_mode <= 4:
+            raise Rejected(f"Orbit denied: yaw behaviour {yaw_mode} unknown")
+        if centre is None:
+            centre = old.centre if old else (self.pos[0], self.pos[1])
+        if z is None:
+            z = old.z if old else self.pos[2]
+        if self.home is not None and z < self.home[2] + 0.5:
+            raise Rejected("Orbit denied: altitude below home")
+        self.check_target((centre[0], centre[1], z))
+        self.orbit_state = Orbit.start(centre, z, radius, speed, yaw_mode, self.pos, self.psi)
+        if self.mode is not Mode.ORBIT:
+            self._enter(Mode.ORBIT)
+            self._event("Mode ORBIT")
+
+    def set_roi(self, roi) -> None:
+        """Region of interest: (x, y, z) NWU to face, :data:`ROI_NEXT_WAYPOINT` (with a yaw
+        offset [rad]: ``(ROI_NEXT_WAYPOINT, offset)``), or None (a hold keeps the heading the
+        ROI gave it)."""
+        if roi is None and self.nav.roi is not None:
+            self._hold_yaw = self.psi
+        self.nav.roi = roi
+
+    def pause(self) -> None:
+        """DO_PAUSE_CONTINUE 0: hold here; continue resumes the mode paused."""
+        mode = self.mode
+        self.reposition((None, None, None), None)
+        if mode is not Mode.LOITER:
+            self._paused_mode = mode
+
+    def resume(self) -> None:
+        """DO_PAUSE_CONTINUE 1: back to the mode the pause interrupted."""
+        mode, self._paused_mode = self._paused_mode, None
+        if mode is None or self.mode is not Mode.LOITER:
+            raise Rejected("Continue denied: nothing paused")
+        self.set_mode(mode)
 
     def set_geofence(self, fence) -> None:
         """A new uploaded fence (:class:`~autopilot.guidance.geofence.Fence`, NWU shapes)."""
@@ -468,7 +540,8 @@ class Commander:
             if trigger is not None:
                 self.apply(trigger)
                 return self._land(dt)
-            return Guidance(self._hold, self._hold_yaw, Motors.FLY, speed=self._speed(self._hold_speed))
+            return Guidance(self._hold, self._roi_yaw(self._hold_yaw), Motors.FLY,
+                            speed=self._speed(self._hold_speed))
         if mode is Mode.LAND:
             return self._land(dt)
         if mode is Mode.RTL:
@@ -482,6 +555,10 @@ class Commander:
             return Guidance(pos, yaw, Motors.FLY, vel=vel, acc=acc)
         if mode is Mode.MISSION:
             return self._mission(dt)
+        if mode is Mode.ORBIT and self.orbit_state is not None:
+            o = self.orbit_state
+            tgt, vel, acc, yaw = o.step(self.pos, dt, s.xy_vel_max, 2.0)
+            return Guidance(tgt, yaw, Motors.FLY, vel=vel, acc=acc, yaw_rate=o.yaw_rate)
         return Guidance(self.pos, self.psi, Motors.FLY)
 
     def _speed(self, want: float | None) -> float:
@@ -507,7 +584,24 @@ class Commander:
                 self._hold_yaw = self.psi
             return self._land(dt)
         self._mission_landing = False
-        return Guidance(out.pos, out.yaw, Motors.FLY, speed=self._speed(out.speed or self.nav.speed))
+        return Guidance(out.pos, self._roi_yaw(out.yaw, out.pos), Motors.FLY,
+                        speed=self._speed(out.speed or self.nav.speed))
+
+    def _roi_yaw(self, yaw: float | None, next_wp: tuple | None = None) -> float | None:
+        """The heading that faces the region of interest (missions and hold), else ``yaw``."""
+        roi = self.nav.roi
+        if roi is None:
+            return yaw
+        if roi[0] == ROI_NEXT_WAYPOINT:
+            if next_wp is None:
+                return yaw
+            target, offset = next_wp, roi[1]
+        else:
+            target, offset = roi, 0.0
+        dx, dy = target[0] - self.pos[0], target[1] - self.pos[1]
+        if math.hypot(dx, dy) < 0.5:
+            return yaw if yaw is not None else self._hold_yaw
+        return math.remainder(math.atan2(dy, dx) + offset, 2 * math.pi)
 
     def _land(self, dt: float) -> Guidance:
         if self.landed:

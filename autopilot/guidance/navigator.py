@@ -16,6 +16,8 @@ flies it. Items:
 - NAV_RETURN_TO_LAUNCH (20): the mission completes and the vehicle switches to AUTO.RTL.
 - DO_CHANGE_SPEED (178): param2 > 0 sets the horizontal speed [m/s], -1 restores cruise.
 - DO_JUMP (177): jump to item param1, param2 times (then continue).
+- DO_SET_ROI_LOCATION (195): face that location from now on; DO_SET_ROI_WPNEXT_OFFSET (196):
+  face the waypoint flown to, plus param7 yaw offset [deg]; DO_SET_ROI_NONE (197): no ROI.
 - anything else: reported as skipped (STATUSTEXT), the mission goes on.
 
 Started on the ground (armed, landed) at an item that is not a takeoff or a landing, the
@@ -33,8 +35,11 @@ from sil_contract.frames import yaw_ned_to_paper
 
 NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RTL, NAV_LAND, NAV_TAKEOFF, NAV_DELAY = 16, 19, 20, 21, 22, 93
 DO_JUMP, DO_CHANGE_SPEED = 177, 178
+DO_SET_ROI_LOCATION, DO_SET_ROI_WPNEXT_OFFSET, DO_SET_ROI_NONE = 195, 196, 197
+ROI_ITEMS = {DO_SET_ROI_LOCATION, DO_SET_ROI_WPNEXT_OFFSET, DO_SET_ROI_NONE}
+ROI_NEXT_WAYPOINT = "next waypoint"  # roi = (ROI_NEXT_WAYPOINT, yaw offset psi [rad])
 SUPPORTED = {NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RTL, NAV_LAND, NAV_TAKEOFF, NAV_DELAY,
-             DO_JUMP, DO_CHANGE_SPEED}
+             DO_JUMP, DO_CHANGE_SPEED} | ROI_ITEMS
 _POSITION_ITEMS = {NAV_WAYPOINT, NAV_LOITER_TIME}
 
 
@@ -93,6 +98,7 @@ class Navigator:
         self.events: list[str] = []  # STATUSTEXT to send (drained by the commander)
         self.changed = False  # current or state changed since last drained (MISSION_CURRENT)
         self.speed: float | None = None  # DO_CHANGE_SPEED [m/s]
+        self.roi = None  # region of interest the heading faces (the commander reads it)
         self._jumps: dict[int, int] = {}  # DO_JUMP seq -> repeats left
         self._item_start: float | None = None  # sim time the active item began
         self._arrived: float | None = None  # sim time the active item's position was reached
@@ -104,6 +110,7 @@ class Navigator:
 
     def set_mission(self, items: list[NavItem]) -> None:
         self.items = list(items)
+        self.roi = None  # a new mission starts without a region of interest (PX4)
         self.state = MissionState.NOT_STARTED if self.items else MissionState.NO_MISSION
         self._restart(0)
 
@@ -184,6 +191,16 @@ class Navigator:
             self._item_start = ctx.t
         if c == DO_CHANGE_SPEED:
             self.speed = item.p2 if item.p2 > 0 else None
+            self._advance(ctx)
+            return self._after(ctx)
+        if c in ROI_ITEMS:
+            if c == DO_SET_ROI_NONE:
+                self.roi = None
+            elif c == DO_SET_ROI_LOCATION:
+                self.roi = self._resolve(item, ctx)
+            else:  # yaw offset in param7 [deg]: held in z by the converter
+                off = item.z if item.z is not None and math.isfinite(item.z) else 0.0
+                self.roi = (ROI_NEXT_WAYPOINT, -math.radians(off))  # NED yaw offset -> paper psi
             self._advance(ctx)
             return self._after(ctx)
         if c == DO_JUMP:

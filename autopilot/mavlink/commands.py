@@ -22,6 +22,7 @@ from typing import Callable
 
 from autopilot.guidance.commander import Commander, Rejected
 from autopilot.guidance.modes import Mode, from_main_sub
+from autopilot.guidance.navigator import ROI_NEXT_WAYPOINT
 from autopilot.mavlink import telemetry
 from sil_contract import frames
 from sil_contract.mavudp import mavlink as M
@@ -192,33 +193,128 @@ def _set_mode(c: Command, ctx: Context) -> int:
     return ACCEPTED
 
 
-def _reposition(c: Command, ctx: Context) -> int:
-    """DO_REPOSITION: p1 speed, p4 yaw [rad] (PX4, MAVSDK, QGC and the spec: radians), lat/lon/alt
-    (NaN or INT32_MAX: keep)."""
-    frame, p = c.frame, c.params
-    if frame not in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT,
-                     M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
-        raise Rejected(f"Reposition denied: frame {frame} unsupported")
-    lat, lon, alt = p[4], p[5], p[6]
+_GLOBAL = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+           M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+_RELATIVE = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+
+
+def _xy(c: Command, ctx: Context, what: str) -> tuple:
+    """(x, y) NWU of the command's latitude/longitude (params 5, 6), or (None, None) when not
+    given (NaN; COMMAND_INT: 0/0 or INT32_MAX)."""
+    if c.frame not in _GLOBAL:
+        raise Rejected(f"{what} denied: frame {c.frame} unsupported")
+    lat, lon = c.params[4], c.params[5]
     if c.is_int:
         keep = (lat == 0 and lon == 0) or _INT32_MAX in (int(lat), int(lon))
         lat, lon = (math.nan, math.nan) if keep else (lat * 1e-7, lon * 1e-7)
-    x = y = z = None
-    home_geo, home = ctx.home_geo, ctx.commander.home
-    if finite(lat) and finite(lon):
-        if not (-90 <= lat <= 90 and -180 <= lon <= 180):
-            raise Rejected("Reposition denied: latitude/longitude out of range")
-        n, e, _ = frames.geodetic_to_ned(home_geo, lat, lon, home_geo[2])
-        x, y, _ = frames.ned_to_nwu((n, e, 0.0))
-    if finite(alt):
-        relative = frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
-        home_z = home[2] if home else 0.0
-        z = home_z + alt if relative else alt - home_geo[2]
-        if z < home_z:
-            raise Rejected("Reposition denied: altitude below home")
+    if not (finite(lat) and finite(lon)):
+        return None, None
+    if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+        raise Rejected(f"{what} denied: latitude/longitude out of range")
+    n, e, _ = frames.geodetic_to_ned(ctx.home_geo, lat, lon, ctx.home_geo[2])
+    x, y, _ = frames.ned_to_nwu((n, e, 0.0))
+    return x, y
+
+
+def _z(alt: float, frame: int, ctx: Context) -> float | None:
+    """NWU altitude of an AMSL (or, in the relative frames, above-home) altitude; None = NaN."""
+    if not finite(alt):
+        return None
+    home = ctx.commander.home
+    home_z = home[2] if home else 0.0
+    return home_z + alt if frame in _RELATIVE else alt - ctx.home_geo[2]
+
+
+def _reposition(c: Command, ctx: Context) -> int:
+    """DO_REPOSITION: p1 speed, p4 yaw [rad] (PX4, MAVSDK, QGC and the spec: radians), lat/lon/alt
+    (NaN or INT32_MAX: keep)."""
+    p = c.params
+    x, y = _xy(c, ctx, "Reposition")
+    z = _z(p[6], c.frame, ctx)
+    home = ctx.commander.home
+    if z is not None and z < (home[2] if home else 0.0):
+        raise Rejected("Reposition denied: altitude below home")
     yaw = frames.yaw_ned_to_paper(p[3]) if finite(p[3]) else None
     speed = p[0] if finite(p[0]) and p[0] > 0 else None
     ctx.commander.reposition((x, y, z), yaw, speed)
+    return ACCEPTED
+
+
+def _change_altitude(c: Command, ctx: Context) -> int:
+    """DO_CHANGE_ALTITUDE: p1 altitude (AMSL as PX4 reads it; above home if p2 is a relative
+    frame); holds at the new altitude (AUTO.LOITER), x/y kept."""
+    frame = int(c.params[1]) if finite(c.params[1]) else M.MAV_FRAME_GLOBAL
+    z = _z(c.params[0], frame, ctx)
+    home = ctx.commander.home
+    if z is None or z < (home[2] if home else 0.0):
+        raise Rejected("Change altitude denied: altitude missing or below home")
+    ctx.commander.reposition((None, None, z), None)
+    return ACCEPTED
+
+
+def _orbit(c: Command, ctx: Context) -> int:
+    """DO_ORBIT: p1 radius [m] (> 0 clockwise, NaN keep), p2 velocity [m/s] (NaN keep),
+    p3 ORBIT_YAW_BEHAVIOUR (NaN or 5: keep / MC_ORBIT_YAW_MOD), p4 orbits (ignored, as PX4),
+    lat/lon the centre (NaN: keep / here), p7 altitude (NaN keep) **AMSL whatever the frame**,
+    as PX4 reads it (MAVSDK 4.1 sends GLOBAL_RELATIVE_ALT with an AMSL altitude). A radius
+    outside 1..MC_ORBIT_RAD_MAX is DENIED (PX4 acks it and then fails in the air)."""
+    p = c.params
+    radius = p[0] if finite(p[0]) else None
+    speed = p[1] if finite(p[1]) else None
+    yaw = int(p[2]) if finite(p[2]) and p[2] == int(p[2]) else None
+    if finite(p[2]) and yaw is None:
+        raise Rejected(f"Orbit denied: yaw behaviour {p[2]} unknown")
+    if radius is not None and abs(radius) < 1.0:
+        raise Rejected(f"Orbit denied: radius {radius:g} m below 1 m")
+    x, y = _xy(c, ctx, "Orbit")
+    z = _z(p[6], M.MAV_FRAME_GLOBAL, ctx)
+    ctx.commander.orbit(None if x is None else (x, y), z, radius, speed, yaw)
+    return ACCEPTED
+
+
+def _roi_location(c: Command, ctx: Context) -> int:
+    """DO_SET_ROI_LOCATION: face lat/lon (missions and hold) until DO_SET_ROI_NONE."""
+    x, y = _xy(c, ctx, "ROI")
+    if x is None:
+        raise Rejected("ROI denied: no location")
+    ctx.commander.set_roi((x, y, _z(c.params[6], c.frame, ctx) or 0.0))
+    return ACCEPTED
+
+
+def _roi_none(c: Command, ctx: Context) -> int:
+    ctx.commander.set_roi(None)
+    return ACCEPTED
+
+
+def _roi_wpnext(c: Command, ctx: Context) -> int:
+    """DO_SET_ROI_WPNEXT_OFFSET: face the waypoint flown to, p7 yaw offset [deg]."""
+    off = c.params[6] if finite(c.params[6]) else 0.0
+    ctx.commander.set_roi((ROI_NEXT_WAYPOINT, -math.radians(off)))
+    return ACCEPTED
+
+
+def _roi_legacy(c: Command, ctx: Context) -> int:
+    """DO_SET_ROI (deprecated): p1 MAV_ROI 0 none, 1 next waypoint, 3 location (p5-p7)."""
+    mode = int(c.params[0]) if finite(c.params[0]) else -1
+    if mode == M.MAV_ROI_NONE:
+        return _roi_none(c, ctx)
+    if mode == M.MAV_ROI_WPNEXT:
+        return _roi_wpnext(c, ctx)
+    if mode == M.MAV_ROI_LOCATION:
+        return _roi_location(c, ctx)
+    return M.MAV_RESULT_UNSUPPORTED  # MAV_ROI_WPINDEX, MAV_ROI_TARGET
+
+
+def _pause_continue(c: Command, ctx: Context) -> int:
+    """DO_PAUSE_CONTINUE (PX4 answers UNSUPPORTED; served here): p1 0 holds here, 1 resumes
+    the mode that was paused."""
+    p1 = c.params[0]
+    if not finite(p1) or p1 not in (0, 1):
+        raise Rejected("Pause/continue denied: param1 must be 0 (pause) or 1 (continue)")
+    if p1 == 0:
+        ctx.commander.pause()
+    else:
+        ctx.commander.resume()
     return ACCEPTED
 
 
@@ -289,6 +385,13 @@ HANDLERS: dict[int, Handler] = {
     M.MAV_CMD_NAV_RETURN_TO_LAUNCH: _rtl,
     M.MAV_CMD_DO_SET_MODE: _set_mode,
     M.MAV_CMD_DO_REPOSITION: _reposition,
+    M.MAV_CMD_DO_CHANGE_ALTITUDE: _change_altitude,
+    M.MAV_CMD_DO_ORBIT: _orbit,
+    M.MAV_CMD_DO_SET_ROI_LOCATION: _roi_location,
+    M.MAV_CMD_DO_SET_ROI_NONE: _roi_none,
+    M.MAV_CMD_DO_SET_ROI_WPNEXT_OFFSET: _roi_wpnext,
+    M.MAV_CMD_DO_SET_ROI: _roi_legacy,
+    M.MAV_CMD_DO_PAUSE_CONTINUE: _pause_continue,
     M.MAV_CMD_MISSION_START: _mission_start,
     M.MAV_CMD_DO_SET_MISSION_CURRENT: _set_mission_current,
     M.MAV_CMD_DO_CHANGE_SPEED: _change_speed,

@@ -49,7 +49,8 @@ F_GLOBAL, F_LOCAL_NED, F_MISSION, F_GLOBAL_REL = 0, 1, 2, 3
 F_GLOBAL_INT, F_GLOBAL_REL_INT = 5, 6
 _GLOBAL_FRAMES = {F_GLOBAL, F_GLOBAL_INT, F_GLOBAL_REL, F_GLOBAL_REL_INT}
 _RELATIVE_FRAMES = {F_GLOBAL_REL, F_GLOBAL_REL_INT}
-_POSITION_COMMANDS = {nv.NAV_WAYPOINT, nv.NAV_LOITER_TIME, nv.NAV_LAND, nv.NAV_TAKEOFF}
+_POSITION_COMMANDS = {nv.NAV_WAYPOINT, nv.NAV_LOITER_TIME, nv.NAV_LAND, nv.NAV_TAKEOFF,
+                      nv.DO_SET_ROI_LOCATION}
 
 
 @dataclass(frozen=True)
@@ -146,6 +147,8 @@ def to_nav(item: MissionItem, home_geo: tuple) -> nv.NavItem:
             x = y = None  # climb where the vehicle is
         if c == nv.NAV_LAND:
             z = None
+    if c == nv.DO_SET_ROI_WPNEXT_OFFSET:
+        z = item.z  # param7: the yaw offset [deg], carried as is
     return nv.NavItem(item.seq, c, x, y, z, rel, item.param1, item.param2, item.param3,
                       item.param4)
 

@@ -34,6 +34,7 @@ DEFAULT_RATES = {
     M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
     M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 10.0,
     M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
+    M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: 2.0,  # only while orbiting
 }
 
 PX4_VERSION = (1, 15, 0)  # advertised flight_sw_version; QGC warns below 1.4.1
@@ -85,6 +86,7 @@ class Snapshot:
     mission_total: int
     mission_state: MissionState
     rx_drops: int  # messages that failed to parse, all links
+    orbit: object = None  # the :class:`~autopilot.guidance.orbit.Orbit` flown in Mode.ORBIT
 
     @property
     def battery_ok(self) -> bool:
@@ -137,6 +139,8 @@ def available(s: Snapshot, mid: int) -> bool:
         return s.battery_ok
     if mid == M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
         return s.target is not None and s.target.motors is Motors.FLY and s.state is not None
+    if mid == M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS:
+        return s.mode is Mode.ORBIT and s.orbit is not None
     if mid in (M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
                M.MAVLINK_MSG_ID_MISSION_CURRENT, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION):
         return True
@@ -161,6 +165,13 @@ def encode(s: Snapshot, mid: int, mav):
         return autopilot_version(s, mav)
     if mid == M.MAVLINK_MSG_ID_BATTERY_STATUS:
         return battery_status(s, mav)
+    if mid == M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS:
+        if not available(s, mid):
+            return None
+        o = s.orbit
+        lat, lon, alt = frames.ned_to_geodetic(s.home_geo, frames.nwu_to_ned((*o.centre, o.z)))
+        return mav.orbit_execution_status_encode(int(s.t * 1e6), o.signed_radius, M.MAV_FRAME_GLOBAL,
+                                                 int(round(lat * 1e7)), int(round(lon * 1e7)), alt)
     if mid == M.MAVLINK_MSG_ID_HOME_POSITION:
         if s.home is None:
             return None

@@ -77,7 +77,7 @@ class Vehicle:
             battery=view.battery, battery_level=c.failsafes.battery_level, home=c.home,
             home_geo=self.home_geo, target=view.guidance, mission_current=nav.current,
             mission_total=len(nav.items), mission_state=nav.state,
-            rx_drops=sum(lk.rx_bad for lk in self.links))
+            rx_drops=sum(lk.rx_bad for lk in self.links), orbit=c.orbit_state)
 
     # --- input --------------------------------------------------------------------------
 
