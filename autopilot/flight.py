@@ -105,8 +105,11 @@ class FlightStack:
             if not self.flying:
                 controller.reset(X)
                 self.flying = True
-            out = controller.update(X, sample.w, g.pos, g.yaw, dt, g.vel, g.acc,
-                                    self.estimator.disturbance, g.speed, g.yaw_rate)
+            if g.att is not None:  # attitude offboard, manual modes: the inner loop alone
+                out = controller.update_attitude(X, sample.w, g.att, dt, g.rates, g.thrust, g.z_ref)
+            else:
+                out = controller.update(X, sample.w, g.pos, g.yaw, dt, g.vel, g.acc,
+                                        self.estimator.disturbance, g.speed, g.yaw_rate)
             self.last_output = out
             w = out.w
         else:

@@ -101,6 +101,25 @@ def euler_from_rotation(rot: tuple[Vec3, Vec3, Vec3]) -> Vec3:
     return (phi, theta, psi)
 
 
+def quat_to_euler_ned(q: tuple) -> Vec3:
+    """MAVLink quaternion (w, x, y, z; Hamilton, body FRD -> world NED) -> ZYX Euler angles
+    (roll, pitch, yaw) in NED/FRD [rad]. ``q`` must be a unit quaternion."""
+    w, x, y, z = q
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2.0 * (w * y - z * x))))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return (roll, pitch, yaw)
+
+
+def euler_ned_to_quat(roll: float, pitch: float, yaw: float) -> tuple:
+    """Inverse of :func:`quat_to_euler_ned`: (w, x, y, z)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+
+
 def state_to_mavlink(X: tuple) -> tuple[Vec3, Vec3, Vec3, Vec3]:
     """Paper state (eq. 15) -> what MAVLink ATTITUDE / LOCAL_POSITION_NED carry.
 

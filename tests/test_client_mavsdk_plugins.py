@@ -278,3 +278,38 @@ def test_orbit_flies_its_circle_as_px4_reports_it_and_radius_0_is_denied(vehicle
     v.truth.sleep(2.0)
     assert abs(math.remainder(v.truth.att[2] - math.pi / 2, 2 * math.pi)) < math.radians(5)
     v.land_and_disarm()
+
+
+def test_offboard_attitude_holds_a_tilt_and_attitude_rate_a_yaw_rate_judged_from_truth(vehicle):
+    from mavsdk.plugins.offboard import Attitude, AttitudeRate
+    v = vehicle
+    hover = v.param.get_param_float("MPC_THR_HOVER")
+    assert 0.4 < hover < 0.55
+    v.take_off()
+    yaw0 = math.degrees(v.truth.att[2])
+    v.offboard.set_attitude(Attitude(0.0, 0.0, yaw0, hover))  # mask 0x07: quaternion + thrust
+    v.offboard.start()
+    tilt = 10.0
+    v.offboard.set_attitude(Attitude(tilt, 0.0, yaw0, hover / math.cos(math.radians(tilt))))
+    v.truth.sleep(1.0)
+    t0, z0 = v.truth.ms, v.truth.pos[2]
+    v.truth.sleep(2.0)
+    rolls = [math.degrees(a[0]) for _, a in v.truth.since(t0, attitude=True)]
+    assert all(abs(r - tilt) < 1.5 for r in rolls), (min(rolls), max(rolls))
+    assert abs(v.truth.pos[2] - z0) < 1.0
+    v.offboard.set_attitude(Attitude(0.0, 0.0, yaw0, hover))  # level again: body rates keep a tilt
+    v.truth.sleep(1.0)
+    v.offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 30.0, hover))  # mask 0x80: body rates
+    v.truth.sleep(1.0)
+    t0, yaw_a = v.truth.ms, v.truth.att[2]
+    v.truth.sleep(3.0)
+    att = v.truth.since(t0, attitude=True)
+    rate = math.degrees(sum(math.remainder(b[1][2] - a[1][2], 2 * math.pi) for a, b in zip(att, att[1:]))) \
+        / ((att[-1][0] - att[0][0]) / 1000)
+    assert rate == pytest.approx(30.0, abs=3.0), rate
+    assert all(abs(a[0]) < math.radians(3) for _, a in att)  # level while yawing
+    here = v.truth.pos
+    v.offboard.set_position_ned(PositionNedYaw(here[0], here[1], -ALT, 0.0))
+    v.truth.sleep(2.0)
+    v.offboard.stop()
+    v.land_and_disarm()

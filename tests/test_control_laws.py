@@ -210,7 +210,7 @@ def test_every_registered_controller_has_the_controller_interface(name):
 
     ctl = registry.make(name, AF)
     assert type(ctl).name == name and ctl.airframe is AF
-    for member in ("configure", "reset", "update"):
+    for member in ("configure", "reset", "update", "update_attitude"):
         want = inspect.signature(getattr(Controller, member))
         got = inspect.signature(getattr(type(ctl), member))
         assert list(got.parameters) == list(want.parameters), (name, member)
@@ -218,6 +218,28 @@ def test_every_registered_controller_has_the_controller_interface(name):
     ctl.reset(world.X)
     out = ctl.update(world.X, world.w, (0.0, 0.0, 2.0), 0.0, 0.004)
     assert len(out.w) == 4 and all(AF.w_min <= w <= AF.w_max for w in out.w)
+
+
+@pytest.mark.parametrize("name", registry.NAMES)
+def test_every_controller_tracks_an_attitude_with_a_thrust_or_an_altitude(name):
+    """The attitude entry: 10 deg of roll held by thrust / cos(tilt), then level at 2 m by the
+    altitude loop (z_ref), from hover, on the plant."""
+    world, _ = hovering()
+    ctl = registry.make(name, AF)
+    ctl.reset(world.X)
+    hover = AF.m * AF.g / AF.thrust_max
+    dt = 0.004
+    for _ in range(500):  # 2 s
+        out = ctl.update_attitude(world.X, world.w, (math.radians(10), 0.0, 0.0), dt,
+                                  thrust=hover / math.cos(math.radians(10)))
+        world.advance(out.w)
+    assert world.X.phi == pytest.approx(math.radians(10), abs=math.radians(0.5))
+    assert abs(world.X.dz) < 0.1
+    for _ in range(1000):  # 4 s
+        out = ctl.update_attitude(world.X, world.w, (0.0, 0.0, 0.3), dt, z_ref=(2.0, 0.0, 0.0))
+        world.advance(out.w)
+    assert abs(world.X.phi) < 0.01 and world.X.psi == pytest.approx(0.3, abs=0.01)
+    assert world.X.z == pytest.approx(2.0, abs=0.05)
 
 
 def test_unknown_controller_is_refused_with_the_list():

@@ -298,3 +298,45 @@ def test_long_statustext_is_sent_in_mavlink2_chunks(rig):
     parts = [exchange(v, client, lambda: None, "STATUSTEXT") for _ in range(2)]
     assert {p.id for p in parts} == {1} and [p.chunk_seq for p in parts] == [0, 1]
     assert "".join(p.text for p in parts) == text
+
+
+@pytest.mark.parametrize("mask,q,thrust,why", [
+    (0x07, [0.0, 0.0, 0.0, 0.0], 0.5, "unit length"),
+    (0x07, [math.nan, 0.0, 0.0, 0.0], 0.5, "unit length"),
+    (0x07, [1.0, 0.0, 0.0, 0.0], math.nan, "thrust"),
+    (0x07, [1.0, 0.0, 0.0, 0.0], 2.0, "thrust"),
+    (0xFF, [1.0, 0.0, 0.0, 0.0], 0.5, "uses nothing"),
+])
+def test_bad_attitude_setpoints_are_refused_with_a_reason_and_change_nothing(rig, mask, q, thrust, why):
+    v, client = rig
+    good = lambda: client.mav.set_attitude_target_send(0, 1, 1, 0x07, [1.0, 0.0, 0.0, 0.0], 0, 0, 0, 0.4)  # noqa: E731
+    good()
+    for _ in range(5):
+        v.poll()
+        time.sleep(0.01)
+    before = v.cmd.offboard.setpoint
+    assert before is not None and before.target.thrust == pytest.approx(0.4)
+    text = exchange(v, client, lambda: client.mav.set_attitude_target_send(0, 1, 1, mask, q, 0, 0, 0, thrust),
+                    "STATUSTEXT")
+    assert why in text.text and v.cmd.offboard.setpoint is before
+
+
+def test_attitude_setpoints_as_mavsdk_sends_them():
+    from autopilot.guidance import offboard
+    from sil_contract import frames
+    ENC = M.MAVLink(None).set_attitude_target_encode  # noqa: N806
+    q = frames.euler_ned_to_quat(math.radians(10), math.radians(-5), math.radians(90))
+    msg = ENC(0, 1, 1, 0x07, q, 0, 0, 0, 0.5)
+    t = offboard.parse_attitude(msg)  # set_attitude: attitude + thrust, rates ignored
+    assert t.att == pytest.approx((math.radians(10), math.radians(5), -math.radians(90)))
+    assert t.thrust == 0.5 and t.rates == (None, None, None)
+    msg = ENC(0, 1, 1, 0x80, [0, 0, 0, 0], 0.1, 0.2, 0.3, 0.45)
+    t = offboard.parse_attitude(msg)  # set_attitude_rate: FRD body rates -> FLU
+    assert t.att is None and t.rates == pytest.approx((0.1, -0.2, -0.3)) and t.thrust == 0.45
+    msg = ENC(0, 1, 1, 0x40 | 0x03, q, 0, 0, 0.3, 0)
+    t = offboard.parse_attitude(msg)  # attitude with a yaw-rate feedforward, throttle ignored
+    assert t.thrust is None and t.rates == (None, None, pytest.approx(-0.3))
+    from types import SimpleNamespace
+    msg = SimpleNamespace(**{k: getattr(msg, k) for k in msg.get_fieldnames()}, thrust_body=[0, 0, -0.6])
+    msg.type_mask = 0x20 | 0x07
+    assert offboard.parse_attitude(msg).thrust == pytest.approx(0.6)  # THRUST_BODY_SET

@@ -140,3 +140,37 @@ class BacksteppingCascade:
         mix: MixerResult = allocate(u1, u2, u3, u4, af)
         return ControlOutput(mix.w, (u1, u2, u3, u4), rp, rv,
                              (phi_r[0], th_r[0], psi_r[0]), mix.saturated)
+
+    def update_attitude(self, X: State, w_meas: tuple, att: tuple, dt: float,
+                        rates_ff: tuple | None = None, thrust: float | None = None,
+                        z_ref: tuple | None = None) -> ControlOutput:
+        """The paper's attitude loop (eqs. 34-37) exposed: ``att`` through the command
+        filters (with ``rates_ff`` fed forward) into the torques; u1 = ``thrust`` times the
+        nominal full thrust (rotor thrust is b w^2: linear in the commanded force), or the
+        altitude law (eq. 31) toward ``z_ref``. No tilt limit (PX4 applies none in offboard
+        attitude); the reference model follows the state."""
+        af, g, lim = self.airframe, self.gains, self.limits
+        x, dx, y, dy, z, dz, phi, dphi, theta, dtheta, psi, dpsi = X
+        ff = rates_ff or (0.0, 0.0, 0.0)
+        if thrust is not None:
+            u1 = min(max(thrust, 0.0), 1.0) * af.thrust_max
+        else:
+            rz, rvz, raz = z_ref
+            vz = bs.virtual_accel(z, dz, rz, rvz, raz, g.Cz1, g.Cz2)
+            u1 = bs.altitude_thrust(vz, dz, phi, theta, af, lim.max_tilt_factor)
+            u1 = min(max(u1, lim.min_thrust_ratio * af.m * af.g), af.thrust_max)
+        phi_r = self.f_phi.update(att[0], dt, ff[0])
+        th_r = self.f_theta.update(att[1], dt, ff[1])
+        psi_r = self.refs.yaw.update(att[2], dt, ff[2])
+        self.refs.psi_hold = att[2]
+        self.refs.model.reset(X.pos, X.vel)
+        v_att = (
+            bs.virtual_accel(phi, dphi, *phi_r, g.Cphi1, g.Cphi2),
+            bs.virtual_accel(theta, dtheta, *th_r, g.Cth1, g.Cth2),
+            bs.virtual_accel(psi, dpsi, *psi_r, g.Cpsi1, g.Cpsi2, e1=wrap_pi(psi - psi_r[0])),
+        )
+        omega_r = w_meas[0] - w_meas[1] + w_meas[2] - w_meas[3]
+        u2, u3, u4 = bs.attitude_torques(v_att, X, omega_r, af, self.quadratic_friction)
+        mix: MixerResult = allocate(u1, u2, u3, u4, af)
+        return ControlOutput(mix.w, (u1, u2, u3, u4), X.pos, X.vel,
+                             (phi_r[0], th_r[0], psi_r[0]), mix.saturated)

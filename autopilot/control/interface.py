@@ -4,7 +4,9 @@ A controller is one module under :mod:`autopilot.control` with a class that has 
 attributes and methods of :class:`Controller` (a ``typing.Protocol``: no base class to
 inherit), registered once in :mod:`autopilot.control.registry`. The flight stack calls
 :meth:`~Controller.reset` when it engages, :meth:`~Controller.update` every control step,
-and :meth:`~Controller.configure` when MAVLink parameters change.
+and :meth:`~Controller.configure` when MAVLink parameters change. Position modes go through
+:meth:`~Controller.update` (the whole cascade); attitude offboard (SET_ATTITUDE_TARGET) and
+the manual modes go through :meth:`~Controller.update_attitude`, the inner loop alone.
 """
 
 from __future__ import annotations
@@ -51,4 +53,14 @@ class Controller(Protocol):
         ``vel_ff``/``acc_ff``: a trajectory's feedforward (None: the target is a step through
         the reference model, at most ``speed`` [m/s] horizontally); ``acc_bias`` [m/s^2]: the
         state filter's disturbance estimate (a controller may ignore it)."""
+        ...
+
+    def update_attitude(self, X: State, w_meas: tuple, att: tuple, dt: float,
+                        rates_ff: tuple | None = None, thrust: float | None = None,
+                        z_ref: tuple | None = None) -> ControlOutput:
+        """One step of the attitude loop alone: track ``att`` = (phi, theta, psi) [rad]
+        (paper frames) with the Euler-angle rates ``rates_ff`` [rad/s] fed forward, and a
+        collective ``thrust`` (fraction of full thrust, 0..1) or, with ``thrust`` None, the
+        altitude loop toward ``z_ref`` = (z, z', z'') [m, m/s, m/s^2]. The position references
+        follow the state, so a later :meth:`update` starts from where the vehicle is."""
         ...

@@ -167,3 +167,39 @@ class PidCascade:
         mix = allocate(u1, *torque, af)
         self._saturated = mix.saturated
         return ControlOutput(mix.w, (u1, *torque), rp, rv, (phi_d, theta_d, psi_r[0]), mix.saturated)
+
+    def update_attitude(self, X: State, w_meas: tuple, att: tuple, dt: float,
+                        rates_ff: tuple | None = None, thrust: float | None = None,
+                        z_ref: tuple | None = None) -> ControlOutput:
+        """As the cascade's: attitude P + rate PID toward ``att`` (``rates_ff`` added to the
+        rate setpoints), u1 from ``thrust`` or the z velocity PID toward ``z_ref``."""
+        af, lim, p = self.airframe, self.limits, self.pid
+        ff = rates_ff or (0.0, 0.0, 0.0)
+        phi, theta = X.phi, X.theta
+        if thrust is not None:
+            u1 = min(max(thrust, 0.0), 1.0) * af.thrust_max
+        else:
+            rz, rvz, raz = z_ref
+            ev = rvz + p.pos_p[2] * (rz - X.z) - X.dz
+            if not self._saturated:
+                self.i_vel[2] = _clamp(self.i_vel[2] + p.vel_i[2] * ev * dt, p.vel_i_max)
+            az = raz + p.vel_p[2] * ev + self.i_vel[2]
+            inv = 1.0 / max(math.cos(theta) * math.cos(phi), 1.0 / lim.max_tilt_factor)
+            u1 = min(max(af.m * inv * (az + af.g), lim.min_thrust_ratio * af.m * af.g), af.thrust_max)
+        psi_r = self.refs.yaw.update(att[2], dt, ff[2])
+        self.refs.psi_hold = att[2]
+        self.refs.model.reset(X.pos, X.vel)
+        errs = (att[0] - phi, att[1] - theta, wrap_pi(psi_r[0] - X.psi))
+        inertia, rates = (af.Ix, af.Iy, af.Iz), X.rates
+        torque = [0.0, 0.0, 0.0]
+        for i in range(3):
+            rff = psi_r[1] if i == 2 else ff[i]
+            r_sp = _clamp(p.att_p[i] * errs[i] + rff, p.rate_max[i])
+            er = r_sp - rates[i]
+            if not self._saturated:
+                self.i_rate[i] = _clamp(self.i_rate[i] + p.rate_i[i] * er * dt, p.rate_i_max)
+            alpha = p.rate_p[i] * er + self.i_rate[i] - p.rate_d[i] * self.d_rate[i].derivative(rates[i], dt)
+            torque[i] = inertia[i] * alpha
+        mix = allocate(u1, *torque, af)
+        self._saturated = mix.saturated
+        return ControlOutput(mix.w, (u1, *torque), X.pos, X.vel, (att[0], att[1], psi_r[0]), mix.saturated)

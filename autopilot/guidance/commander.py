@@ -52,6 +52,13 @@ class Guidance:
     acc: tuple | None = None  # acceleration feedforward NWU [m/s^2]; None = reference model
     speed: float | None = None  # horizontal reference speed cap [m/s] (set by the commander)
     yaw_rate: float | None = None  # the heading's rate [rad/s], fed forward (an orbit's turn)
+    # the inner loop only (attitude offboard, manual modes): attitude (phi, theta, psi) [rad]
+    # with Euler-rate feedforward, and a collective thrust (fraction of full thrust) or, when
+    # thrust is None, the altitude loop toward z_ref = (z, z', z'') [m, m/s, m/s^2]
+    att: tuple | None = None
+    rates: tuple | None = None
+    thrust: float | None = None
+    z_ref: tuple | None = None
 
 
 class Rejected(Exception):
@@ -121,6 +128,7 @@ class Commander:
         self._rtl_dest: tuple = (0.0, 0.0)  # x/y RTL returns to and lands at (home or a rally point)
         self.rally: tuple = ()  # rally points ((x, y), ...) NWU (mission type RALLY)
         self.orbit_state: Orbit | None = None  # the orbit flown in Mode.ORBIT
+        self.hover_thrust = 0.5  # collective thrust fraction that hovers (set from the model)
         self._paused_mode: Mode | None = None  # the mode DO_PAUSE_CONTINUE paused
         self._landed_since: float | None = None  # sim time the vehicle was first seen landed
         self._has_flown = False  # since arming
@@ -252,6 +260,10 @@ class Commander:
         """A new offboard target (refused outside the geofence); see :meth:`Offboard.accept`."""
         self.check_target(pos)
         self.offboard.accept(pos, yaw, self.t, wall, vel, acc, yaw_rate, stamp)
+
+    def offboard_attitude(self, target, wall: float) -> None:
+        """A SET_ATTITUDE_TARGET (:class:`~autopilot.guidance.offboard.AttitudeTarget`)."""
+        self.offboard.accept_attitude(target, self.t, wall)
 
     def reposition(self, pos: tuple, yaw: float | None, speed: float | None = None) -> None:
         """DO_REPOSITION: hold at ``pos`` (NWU; None items keep the current value).
@@ -487,7 +499,7 @@ class Commander:
             if self.armed:
                 self.nav.start()
         elif mode is Mode.OFFBOARD:
-            self.offboard.enter(self.pos, self.state.vel, self.psi)
+            self.offboard.enter(self.pos, self.state.vel, self.psi, self.state.att)
 
     def update(self, dt: float, wall: float | None = None) -> Guidance:
         """Advance one control period; returns what to fly (its ``speed`` always set)."""
@@ -509,7 +521,7 @@ class Commander:
         if not self.armed:  # terminated
             return Guidance(self.pos, self.psi, Motors.OFF)
         g = self._guidance(dt, wall)
-        if self.landed and g.motors is Motors.FLY and g.pos[2] <= self.pos[2] + 0.05:
+        if self.landed and g.motors is Motors.FLY and g.att is None and g.pos[2] <= self.pos[2] + 0.05:
             g = Guidance(self.pos, self.psi, Motors.IDLE)  # nothing above us to fly to
         if self.landed and g.motors is Motors.IDLE and self._landed_since is not None:
             delay = s.disarm_land_delay if self._has_flown else s.disarm_preflight
@@ -551,6 +563,9 @@ class Commander:
                 self.apply(self.failsafes.offboard_lost(self.t))
                 return self._guidance(dt, wall) if self.mode is not Mode.OFFBOARD else \
                     Guidance(self._hold, self._hold_yaw, Motors.FLY)
+            if self.offboard.attitude_mode:
+                att, ff, thrust = self.offboard.fly_attitude(dt, self.hover_thrust)
+                return Guidance(self.pos, att[2], Motors.FLY, att=att, rates=ff, thrust=thrust)
             pos, yaw, vel, acc = self.offboard.fly(self.t, dt, s.xy_vel_max, s.offboard_z_speed)
             return Guidance(pos, yaw, Motors.FLY, vel=vel, acc=acc)
         if mode is Mode.MISSION:

@@ -1,5 +1,9 @@
 """OFFBOARD, wholly: parsing the setpoints, the stream's liveness, and what each step flies.
 
+SET_ATTITUDE_TARGET (MAVSDK ``set_attitude`` / ``set_attitude_rate``) is parsed into an
+:class:`AttitudeTarget` (:func:`parse_attitude`): quaternion and/or body rates with a
+collective thrust, flown by the controller's inner loop (its attitude entry).
+
 SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT are parsed into a :class:`Target` (PX4
 semantics, MAVLINK.md "Offboard"): every ``type_mask`` combination of position, velocity,
 acceleration (per axis), yaw and yaw rate; a field the mask uses must be finite. Refused, with the reason: everything ignored, force (bit 9) or PX4's takeoff/land/
@@ -123,6 +127,60 @@ def parse_global(msg, home_geo: tuple, home_z: float) -> Target:
     return Target((x, y, alt), vel, acc, *_yaws(yaw, rate))
 
 
+# --- SET_ATTITUDE_TARGET -----------------------------------------------------------------
+
+ATT_ROLL_RATE, ATT_PITCH_RATE, ATT_YAW_RATE = 0x01, 0x02, 0x04
+ATT_THRUST_BODY, ATT_THROTTLE_IGNORE, ATT_ATTITUDE_IGNORE = 0x20, 0x40, 0x80
+
+
+@dataclass(frozen=True)
+class AttitudeTarget:
+    """An attitude setpoint in the paper's frames."""
+
+    att: tuple | None  # (phi, theta, psi) [rad], None: rates only
+    rates: tuple  # body rates (p, q, r) FLU [rad/s], None per ignored axis
+    thrust: float | None  # collective thrust, fraction of full thrust (0..1); None: keep the last
+
+
+def parse_attitude(msg) -> AttitudeTarget:
+    """SET_ATTITUDE_TARGET as PX4 reads it (``handle_message_set_attitude_target``):
+    attitude unless ATTITUDE_IGNORE (128); body rates only with roll and pitch rates both given
+    (yaw rate alone is a yaw feedforward of an attitude); thrust = ``thrust`` (0..1) unless
+    THROTTLE_IGNORE (64), ``-thrust_body[2]`` with THRUST_BODY_SET (32). Refused
+    (:class:`SetpointError`): nothing used, a quaternion that is not of unit length (all zero,
+    NaN), a NaN/inf rate, a thrust outside 0..1."""
+    mask = msg.type_mask
+    use_att = not mask & ATT_ATTITUDE_IGNORE
+    use_rates = not mask & ATT_ROLL_RATE and not mask & ATT_PITCH_RATE
+    if not use_att and not use_rates:
+        raise SetpointError(f"Attitude setpoint refused: mask 0x{mask:02X} uses nothing")
+    att = None
+    if use_att:
+        q = tuple(float(v) for v in msg.q)
+        n = math.sqrt(sum(v * v for v in q)) if all(math.isfinite(v) for v in q) else math.nan
+        if not (abs(n - 1.0) < 1e-2):
+            raise SetpointError("Attitude setpoint refused: q not unit length")
+        roll, pitch, yaw = frames.quat_to_euler_ned(tuple(v / n for v in q))
+        att = frames.euler_ned_to_paper(roll, pitch, yaw)
+    frd = (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate)
+    ignored = (mask & ATT_ROLL_RATE, mask & ATT_PITCH_RATE, mask & ATT_YAW_RATE)
+    rates = tuple(None if ign or (use_att and i < 2) else v for i, (ign, v) in enumerate(zip(ignored, frd)))
+    for v in rates:
+        if v is not None and not (math.isfinite(v) and abs(v) < 100.0):
+            raise SetpointError("Attitude setpoint refused: bad body rate")
+    flu = frames.body_rates_flu_to_frd(*(0.0 if v is None else v for v in rates))
+    rates = tuple(None if r is None else f for r, f in zip(rates, flu))
+    thrust = None
+    if not mask & ATT_THROTTLE_IGNORE:
+        body = getattr(msg, "thrust_body", None)  # an extension pymavlink 2.4.50 does not parse
+        if mask & ATT_THRUST_BODY and body is None:
+            raise SetpointError("Attitude setpoint refused: no thrust_body field")
+        thrust = -body[2] if mask & ATT_THRUST_BODY else msg.thrust
+        if not (math.isfinite(thrust) and 0.0 <= thrust <= 1.0):
+            raise SetpointError(f"Attitude setpoint refused: thrust {thrust:.3g} not 0..1")
+    return AttitudeTarget(att, rates, thrust)
+
+
 # --- the stream and what it flies ------------------------------------------------------
 
 NONE3 = (None, None, None)
@@ -146,6 +204,15 @@ class Setpoint:
         return all(v is None for v in self.vel + self.acc) and self.yaw_rate is None
 
 
+@dataclass(frozen=True)
+class AttitudeSetpoint:
+    """The latest attitude setpoint of the stream (its liveness is the setpoint's)."""
+
+    target: AttitudeTarget
+    t: float  # sim time it arrived [s]
+    wall: float  # wall-clock time it arrived [s]
+
+
 class Offboard:
     """OFFBOARD flight: the setpoint stream, its liveness, and the target each step flies.
 
@@ -158,7 +225,9 @@ class Offboard:
     """
 
     def __init__(self) -> None:
-        self.setpoint: Setpoint | None = None
+        self.setpoint: Setpoint | AttitudeSetpoint | None = None
+        self._att = [0.0, 0.0, 0.0]  # attitude reference (phi, theta, psi) of a rate setpoint [rad]
+        self._thrust: float | None = None  # the last thrust given (THROTTLE_IGNORE keeps it)
         self._pos = [0.0, 0.0, 0.0]  # integrated position target NWU [m]
         self._vel = [0.0, 0.0, 0.0]  # integrated velocity target NWU [m/s]
         self._yaw = 0.0  # integrated / held heading [rad]
@@ -175,6 +244,39 @@ class Offboard:
             stamp = None
         self.setpoint = Setpoint(tuple(pos), yaw, t, wall, vel, acc, yaw_rate, stamp)
 
+    def accept_attitude(self, target: AttitudeTarget, t: float, wall: float) -> None:
+        """A new SET_ATTITUDE_TARGET at sim time ``t`` (keeps the stream alive like any)."""
+        if target.thrust is not None:
+            self._thrust = target.thrust
+        self.setpoint = AttitudeSetpoint(target, t, wall)
+
+    @property
+    def attitude_mode(self) -> bool:
+        """The stream carries attitude setpoints (the controller's inner loop flies them)."""
+        return isinstance(self.setpoint, AttitudeSetpoint)
+
+    def fly_attitude(self, dt: float, hover: float):
+        """(att, euler_rates_ff, thrust) to fly now. A rate setpoint integrates the attitude
+        reference from the body rates (through the ZYX kinematics) and feeds the Euler rates
+        forward; an attitude setpoint is flown as given (its yaw rate fed forward). Thrust:
+        the last one given, ``hover`` before any."""
+        tgt = self.setpoint.target
+        if tgt.att is not None:
+            self._att = list(tgt.att)
+        p, q, r = (0.0 if v is None else v for v in tgt.rates)
+        phi, theta = self._att[0], self._att[1]
+        euler = frames.body_rates_to_euler_rates(phi, theta, p, q, r)
+        if tgt.att is None:
+            for i in range(3):
+                if tgt.rates[i] is not None or i == 2 and any(v is not None for v in tgt.rates):
+                    self._att[i] += euler[i] * dt
+            self._att[2] = math.remainder(self._att[2], 2 * math.pi)
+            ff = euler
+        else:
+            ff = (0.0, 0.0, euler[2] if tgt.rates[2] is not None else 0.0)
+        thrust = self._thrust if self._thrust is not None else hover
+        return tuple(self._att), ff, thrust
+
     def alive(self, t: float, wall: float | None, timeout: float) -> bool:
         """Setpoints arrive: one within ``timeout`` (COM_OF_LOSS_T) of sim time, or of wall time.
 
@@ -188,9 +290,10 @@ class Offboard:
             return True
         return wall is not None and wall - sp.wall <= timeout
 
-    def enter(self, pos: tuple, vel: tuple, psi: float) -> None:
-        """Entering OFFBOARD: integration starts where the vehicle is."""
+    def enter(self, pos: tuple, vel: tuple, psi: float, att: tuple | None = None) -> None:
+        """Entering OFFBOARD: integration starts where the vehicle is (and as it is tilted)."""
         self._pos, self._vel, self._yaw = list(pos), list(vel), psi
+        self._att = list(att) if att is not None else [0.0, 0.0, psi]
 
     def clear(self) -> None:
         self.setpoint = None
@@ -202,6 +305,8 @@ class Offboard:
         feedforward axes is approached.
         """
         sp = self.setpoint
+        if isinstance(sp, AttitudeSetpoint):  # switched from attitude to position: hold here
+            return tuple(self._pos), self._yaw, None, None
         if sp.position_only and None not in sp.pos:
             self._pos, self._vel = list(sp.pos), [0.0, 0.0, 0.0]
             if sp.yaw is not None:

@@ -112,6 +112,11 @@ class Vehicle:
             self._command(msg, link, addr, wall, view)
         elif kind in ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT"):
             self._setpoint(msg, link, wall)
+        elif kind == "SET_ATTITUDE_TARGET":
+            try:
+                self.cmd.offboard_attitude(offboard.parse_attitude(msg), wall)
+            except offboard.SetpointError as e:  # the active target stays
+                self.statustext(link, str(e), mavlink.MAV_SEVERITY_WARNING, wall)
         elif kind.startswith("PARAM_"):
             self.params.handle(msg, link, addr)
         elif kind.startswith("MISSION_"):

@@ -76,12 +76,23 @@ class Reported:
                        integer=True, readonly=True)
 
 
+# derived from the nominal model, reported for scripts (attitude offboard needs the hover thrust)
+DERIVED = (
+    ParamDef("MPC_THR_HOVER", REAL32, None, 0.0, 1.0, "", "hover thrust of the nominal model "
+             "(m g / full thrust): SET_ATTITUDE_TARGET's thrust that hovers", readonly=True),
+)
+
 PARAMS: tuple[ParamDef, ...] = (
-    *declared(Gains), *declared(Limits), *MODEL, *declared(Settings), *declared(FailsafeSettings),
-    *declared(Reported),
+    *declared(Gains), *declared(Limits), *MODEL, *DERIVED, *declared(Settings),
+    *declared(FailsafeSettings), *declared(Reported),
 )
 BY_NAME: dict[str, ParamDef] = {p.name: p for p in PARAMS}
 assert len(BY_NAME) == len(PARAMS) and all(len(p.name) <= 16 for p in PARAMS), "parameter names"
+
+
+def hover_thrust(model: Airframe) -> float:
+    """The collective thrust (fraction of full thrust) that holds the nominal model in hover."""
+    return model.m * model.g / model.thrust_max
 
 
 def defaults(airframe: Airframe, sysid: int = 1) -> dict[str, float]:
@@ -89,6 +100,7 @@ def defaults(airframe: Airframe, sysid: int = 1) -> dict[str, float]:
     out = {p.name: p.default for p in PARAMS if p.default is not None}
     out.update({p.name: float(getattr(airframe, p.field)) for p in MODEL})
     out["MAV_SYS_ID"] = sysid
+    out["MPC_THR_HOVER"] = round(hover_thrust(airframe), 4)
     return out
 
 
@@ -122,6 +134,7 @@ def apply(tuning: Tuning, commander, controller=None) -> None:
     """Put ``tuning`` into effect: the commander's settings and failsafes, the controller's
     gains, limits and nominal model (at its next step; filter states carry over)."""
     commander.configure(tuning.commander, tuning.failsafe)
+    commander.hover_thrust = hover_thrust(tuning.model)
     if controller is not None:
         controller.configure(gains=tuning.gains, limits=tuning.limits, model=tuning.model)
 
