@@ -93,9 +93,11 @@ def test_mavproxy_fetches_params_switches_modes_arms_and_takes_off(stack, tmp_pa
         else:
             raise AssertionError("PARAM_SET from MAVProxy never echoed: " + "\n".join(mp.log[-10:]))
 
-        mp.send("long DO_SET_MODE 1 3 0")  # POSCTL
+        mp.send("long DO_SET_MODE 1 3 0")  # POSCTL needs manual control (PX4): none here
+        mp.expect(r"DO_SET_MODE: TEMPORARILY_REJECTED")
+        mp.send("long DO_SET_MODE 1 4 6")  # AUTO.LAND
         mp.expect(r"DO_SET_MODE: ACCEPTED")
-        mp.expect(r"Mode POSCTL")  # the vehicle's STATUSTEXT, shown as "AP: Mode POSCTL"
+        mp.expect(r"Mode AUTO.LAND")  # the vehicle's STATUSTEXT, shown as "AP: Mode AUTO.LAND"
         mp.send("takeoff 3")  # MAVProxy: p7 = 3 m relative (accepted while disarmed, like QGC)
         mp.expect(r"NAV_TAKEOFF: ACCEPTED")
         mp.expect(r"Mode TAKEOFF")

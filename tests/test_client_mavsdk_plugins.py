@@ -313,3 +313,62 @@ def test_offboard_attitude_holds_a_tilt_and_attitude_rate_a_yaw_rate_judged_from
     v.truth.sleep(2.0)
     v.offboard.stop()
     v.land_and_disarm()
+
+
+POSCTL = 3 << 16
+RTL = (4 << 16) | (5 << 24)
+
+
+def test_manual_control_flies_a_box_in_posctl_and_its_loss_returns_home(vehicle):
+    from mavsdk.plugins.manual_control import ManualControl, ManualControlError
+    from mavsdk.plugins.telemetry import FlightMode
+    v = vehicle
+    mc = ManualControl(v.system)
+    with pytest.raises(ManualControlError) as e:  # MAVSDK refuses out-of-range sticks itself
+        mc.set_manual_control_input(2.0, 0.0, 0.5, 0.0)
+    assert e.value.result.name == "INPUT_OUT_OF_RANGE"
+    v.param.set_param_float("MPC_VEL_MANUAL", 1.0)
+    stick = [0.0, 0.0, 0.5, 0.0]  # x pitch, y roll, z throttle (0.5 = centre), r yaw
+    stop = threading.Event()
+
+    def joystick():  # QGC's virtual joystick sends at 25 Hz, MAVSDK's example every 20 ms
+        while not stop.is_set():
+            mc.set_manual_control_input(*stick)
+            time.sleep(0.02)
+    js = threading.Thread(target=joystick, daemon=True)
+    js.start()
+    try:
+        v.take_off()
+        mc.start_position_control()  # DO_SET_MODE POSCTL: accepted with sticks live
+        v.wait_mode(POSCTL, "POSCTL")
+        assert v.tel.flight_mode() == FlightMode.POSCTL
+        assert v.tel.rc_status().is_available  # SYS_STATUS RC_RECEIVER healthy
+        start, t_start = v.truth.pos, v.truth.ms
+        corners = [start]
+        for (x, y), (dn, de) in (((1.0, 0.0), (1, 0)), ((0.0, 1.0), (0, 1)), ((-1.0, 0.0), (-1, 0)),
+                                 ((0.0, -1.0), (0, -1))):
+            p0 = v.truth.pos
+            stick[:2] = [x, y]
+            v.truth.wait(lambda p: (p[0] - p0[0]) * dn + (p[1] - p0[1]) * de > 2.5, 15.0, f"leg {dn},{de}")
+            stick[:2] = [0.0, 0.0]  # centred: brake, then hold
+            v.truth.sleep(3.0)
+            t0 = v.truth.ms
+            v.truth.sleep(1.0)
+            held = v.truth.since(t0)
+            assert math.dist(held[0][1], held[-1][1]) < 0.1, "position held with centred sticks"
+            p1 = v.truth.pos
+            along = (p1[0] - p0[0]) * dn + (p1[1] - p0[1]) * de
+            across = abs((p1[0] - p0[0]) * de - (p1[1] - p0[1]) * dn)
+            assert along > 2.5 and across < 0.3, (along, across)
+            corners.append(p1)
+        assert all(abs(p[2] - start[2]) < 0.3 for _, p in v.truth.since(t_start))  # altitude held
+        assert math.hypot(corners[-1][0] - start[0], corners[-1][1] - start[1]) < 1.0, corners
+    finally:
+        stop.set()
+        js.join(1.0)
+    # the joystick stops: after COM_RC_LOSS_T the vehicle returns (NAV_RCL_ACT 2) and lands
+    v.wait_mode(RTL, "manual control loss -> AUTO.RTL")
+    assert any("Manual control lost" in t for t in v.texts)
+    v.truth.wait(lambda p: p[2] > -0.05 and math.hypot(p[0], p[1]) < 0.5, 60.0, "RTL landed (truth)")
+    v.wait_disarmed()
+    assert not v.tel.rc_status().is_available

@@ -9,6 +9,7 @@ import pytest
 from autopilot.guidance.commander import Commander, Motors, Rejected
 from autopilot.guidance.failsafe import COM_OBL_RC_ACT, GF_ACTION, NAV_DLL_ACT, Action, FailsafeSettings
 from autopilot.params.table import BY_NAME
+from autopilot.guidance.manual import Sticks
 from autopilot.guidance.modes import Mode, from_custom_mode, from_main_sub
 
 GROUND = (0.0,) * 12
@@ -164,8 +165,9 @@ def test_setpoints_and_reposition_outside_the_geofence_are_refused():
 
 @pytest.mark.parametrize("action,mode", [(3, Mode.RTL), (5, Mode.LAND), (2, Mode.LOITER)])
 def test_a_geofence_breach_in_flight_triggers_the_configured_action(action, mode):
-    c = flying_commander(GF_MAX_HOR_DIST=10.0, GF_ACTION=action)
-    c.set_mode(Mode.POSCTL)
+    c = flying_commander(GF_MAX_HOR_DIST=10.0, GF_ACTION=action, COM_RC_LOSS_T=5.0)
+    c.manual_input(Sticks(), wall=1.0)  # POSCTL needs manual control (PX4)
+    c.set_mode(Mode.POSCTL, wall=1.0)
     c.on_state(2.0, at(2.0, x=12.0), False)  # blown outside
     c.update(0.004)
     assert c.mode is mode and any("Geofence breached" in e for e in c.events)
@@ -238,10 +240,10 @@ def test_a_new_mode_during_the_offboard_loss_hold_cancels_the_landing():
     c.set_mode(Mode.OFFBOARD, wall=0.0)
     c.on_state(3.0, at(2.0), False)
     c.update(0.004, wall=3.0)
-    c.set_mode(Mode.POSCTL)
+    c.set_mode(Mode.MISSION) if c.nav.items else c.set_mode(Mode.RTL)
     c.on_state(9.0, at(2.0), False)
     c.update(0.004, wall=9.0)
-    assert c.mode is Mode.POSCTL
+    assert c.mode is Mode.RTL
 
 
 def test_battery_levels_warn_once_each():

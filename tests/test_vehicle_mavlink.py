@@ -340,3 +340,29 @@ def test_attitude_setpoints_as_mavsdk_sends_them():
     msg = SimpleNamespace(**{k: getattr(msg, k) for k in msg.get_fieldnames()}, thrust_body=[0, 0, -0.6])
     msg.type_mask = 0x20 | 0x07
     assert offboard.parse_attitude(msg).thrust == pytest.approx(0.6)  # THRUST_BODY_SET
+
+
+def test_manual_control_out_of_range_is_centred_with_a_statustext_and_posctl_needs_sticks(rig):
+    v, client = rig
+    ack = command(v, client, M.MAV_CMD_DO_SET_MODE, 1, 3, 0)  # POSCTL without sticks
+    assert ack.result == M.MAV_RESULT_TEMPORARILY_REJECTED
+    assert "no manual control" in exchange(v, client, lambda: None, "STATUSTEXT").text
+    text = exchange(v, client, lambda: client.mav.manual_control_send(1, 5000, 0, 500, 32767, 0),
+                    "STATUSTEXT")
+    assert text.text == "MANUAL_CONTROL x=5000 r=32767 invalid: centred"
+    assert (v.cmd.sticks.pitch, v.cmd.sticks.yaw) == (0.0, 0.0)
+    client.mav.manual_control_send(7, 900, 0, 500, 0, 0)  # another system's: ignored
+    client.mav.manual_control_send(1, 300, -200, 750, 100, 0)
+    for _ in range(5):
+        v.poll()
+        time.sleep(0.01)
+    s = v.cmd.sticks
+    assert (s.pitch, s.roll, s.throttle, s.yaw) == pytest.approx((0.3, -0.2, 0.5, 0.1))
+    assert command(v, client, M.MAV_CMD_DO_SET_MODE, 1, 3, 0).result == M.MAV_RESULT_ACCEPTED
+    client.__dict__.setdefault("seen", []).clear()  # SYS_STATUS streamed before the sticks
+    ss = exchange(v, client, lambda: client.mav.command_long_send(
+        1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_SYS_STATUS, 0, 0, 0, 0, 0, 0), "SYS_STATUS")
+    rc = M.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+    assert ss.onboard_control_sensors_present & rc and ss.onboard_control_sensors_health & rc
+    hb = exchange(v, client, lambda: None, "HEARTBEAT", t=1.0)
+    assert hb.custom_mode == 3 << 16 and hb.base_mode & M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field, replace
 from enum import Enum
 
 from autopilot.guidance.failsafe import Action, Failsafes, FailsafeSettings, Trigger
+from autopilot.guidance.manual import ManualFlight, ManualSettings, Sticks
 from autopilot.guidance.modes import Mode
 from autopilot.guidance.navigator import ROI_NEXT_WAYPOINT, MissionState, NavContext, Navigator
 from autopilot.guidance.offboard import NONE3, Offboard, Setpoint
@@ -63,6 +64,11 @@ class Guidance:
 
 class Rejected(Exception):
     """A request refused now; the message is the STATUSTEXT sent to the ground."""
+
+
+class NotNow(Rejected):
+    """Refused for now, possible later (MAV_RESULT_TEMPORARILY_REJECTED): e.g. a manual mode
+    requested before any MANUAL_CONTROL arrived (PX4's mode requirements)."""
 
 
 @dataclass(frozen=True)
@@ -105,9 +111,14 @@ class Events:
 class Commander:
     """Arming and mode logic for one vehicle."""
 
-    def __init__(self, settings: Settings | None = None, failsafe: FailsafeSettings | None = None):
+    def __init__(self, settings: Settings | None = None, failsafe: FailsafeSettings | None = None,
+                 manual: ManualSettings | None = None):
         self.settings = settings or Settings()
         self.failsafes = Failsafes(failsafe or FailsafeSettings())
+        self.manual_settings = manual or ManualSettings()
+        self.sticks = Sticks()  # the latest MANUAL_CONTROL
+        self.manual = ManualFlight()
+        self.climb_limits = (1.5, 1.0)  # MPC_Z_VEL_MAX_UP / _DN [m/s] (set from the controller's)
         self.offboard = Offboard()
         self.nav = Navigator()
         self.armed = False
@@ -166,12 +177,25 @@ class Commander:
 
     # --- inputs -------------------------------------------------------------------------
 
-    def configure(self, settings: Settings | None = None, failsafe: FailsafeSettings | None = None) -> None:
+    def configure(self, settings: Settings | None = None, failsafe: FailsafeSettings | None = None,
+                  manual: ManualSettings | None = None) -> None:
         """New parameter values (the typed configure step)."""
         if settings is not None:
             self.settings = settings
         if failsafe is not None:
             self.failsafes.settings = failsafe
+        if manual is not None:
+            self.manual_settings = manual
+
+    def manual_input(self, sticks: Sticks, wall: float) -> None:
+        """A MANUAL_CONTROL's sticks (:func:`autopilot.guidance.manual.decode`)."""
+        self.sticks = sticks
+        text = self.failsafes.manual_input(self.t, wall)
+        if text:
+            self._event(text)
+
+    def manual_alive(self, wall: float | None) -> bool:
+        return self.failsafes.manual_alive(self.t, wall)
 
     def on_state(self, t: float, X: State, landed: bool) -> None:
         """The latest state sample (a :class:`State`, or any 12 floats in its order)."""
@@ -228,6 +252,8 @@ class Commander:
             raise Rejected("Mode TERMINATION denied: only a failsafe terminates")
         if mode is Mode.ORBIT and self.mode is not Mode.ORBIT:
             raise Rejected("Mode ORBIT denied: start an orbit with MAV_CMD_DO_ORBIT")
+        if mode.manual and not self.manual_alive(wall):
+            raise NotNow(f"Switching to {mode.px4_name} denied: no manual control")
         if mode is Mode.MISSION and not self.nav.items:
             raise Rejected("AUTO.MISSION denied: no mission uploaded")
         if mode is Mode.OFFBOARD and not self.offboard_alive(wall):
@@ -442,6 +468,17 @@ class Commander:
             self._leave(self.mode)
             self._event(f"{why}, " + ("flight terminated" if action is Action.TERMINATE else "disarmed"))
             return
+        if action in (Action.POSCTL, Action.ALTCTL, Action.STABILIZED):
+            if self.manual_alive(None) and not self.failsafes.manual_lost:
+                mode = {Action.POSCTL: Mode.POSCTL, Action.ALTCTL: Mode.ALTCTL,
+                        Action.STABILIZED: Mode.STABILIZED}[action]
+                if self.mode is not mode:
+                    self._enter(mode)
+                self._event(f"{why}, Mode {mode.px4_name}")
+                return
+            # no sticks: the manual-control loss action (PX4's mode fallback)
+            self.apply(Trigger(self.failsafes.settings.rc_loss_action, f"{why}, no manual control"))
+            return
         target = {Action.HOLD: Mode.LOITER, Action.RTL: Mode.RTL, Action.LAND: Mode.LAND}[action]
         if target is Mode.RTL and self.home is None:
             target = Mode.LAND
@@ -479,8 +516,11 @@ class Commander:
         self._leave(self.mode)
         self.mode = mode
         self._hold_speed = None
-        if mode in (Mode.LOITER, Mode.POSCTL):
+        if mode is Mode.LOITER:
             self._hold, self._hold_yaw = self.pos, self.psi
+        elif mode.manual:
+            self._hold, self._hold_yaw = self.pos, self.psi
+            self.manual.reset(self.pos, self.psi)
         elif mode is Mode.LAND:
             self._land_xy, self._land_z, self._hold_yaw = (self.pos[0], self.pos[1]), self.pos[2], self.psi
         elif mode is Mode.RTL:
@@ -515,6 +555,9 @@ class Commander:
         if not self.landed:
             for trigger in self.failsafes.check(self.t, wall, self.pos, self.home):
                 self.apply(trigger)
+            trigger = self.failsafes.manual_check(self.t, wall, self.mode)
+            if trigger is not None:
+                self.apply(self.failsafes.defer(trigger, self.t))
             trigger = self.failsafes.due(self.t)
             if trigger is not None:
                 self.apply(trigger)
@@ -547,7 +590,9 @@ class Commander:
                 self._hold = tgt
                 self._event("Takeoff complete: Mode AUTO.LOITER")
             return Guidance(tgt, self._hold_yaw, Motors.FLY)
-        if mode in (Mode.LOITER, Mode.POSCTL):
+        if mode.manual:
+            return self._manual(dt)
+        if mode is Mode.LOITER:
             trigger = self.failsafes.hold_expired(self.t)
             if trigger is not None:
                 self.apply(trigger)
@@ -575,6 +620,23 @@ class Commander:
             tgt, vel, acc, yaw = o.step(self.pos, dt, s.xy_vel_max, 2.0)
             return Guidance(tgt, yaw, Motors.FLY, vel=vel, acc=acc, yaw_rate=o.yaw_rate)
         return Guidance(self.pos, self.psi, Motors.FLY)
+
+    def _manual(self, dt: float) -> Guidance:
+        """POSCTL / ALTCTL / STABILIZED from the sticks (:mod:`autopilot.guidance.manual`);
+        sticks lost: centred (the loss failsafe decides what follows)."""
+        ms, mf = self.manual_settings, self.manual
+        sticks = self.sticks if not self.failsafes.manual_lost else Sticks()
+        if self.landed and sticks.throttle <= ms.hold_dz:
+            mf.reset(self.pos, self.psi)  # on the ground without throttle: nothing to fly yet
+            return Guidance(self.pos, self.psi, Motors.IDLE)
+        if self.mode is Mode.POSCTL:
+            pos, vel, acc, yaw, rate = mf.posctl(sticks, ms, dt, self.climb_limits, self.settings.xy_vel_max)
+            return Guidance(pos, yaw, Motors.FLY, vel=vel, acc=acc, yaw_rate=rate)
+        if self.mode is Mode.ALTCTL:
+            att, ff, z_ref = mf.altctl(sticks, ms, dt, self.climb_limits)
+            return Guidance(self.pos, att[2], Motors.FLY, att=att, rates=ff, z_ref=z_ref)
+        att, ff, thrust = mf.stabilized(sticks, ms, dt, self.hover_thrust)
+        return Guidance(self.pos, att[2], Motors.FLY, att=att, rates=ff, thrust=thrust)
 
     def _speed(self, want: float | None) -> float:
         """Horizontal reference speed cap: ``want`` (or cruise), never above MPC_XY_VEL_MAX."""

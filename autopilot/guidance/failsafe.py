@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 
 from autopilot.guidance.geofence import Fence
+from autopilot.guidance.modes import Mode
 from autopilot.params.spec import param
 
 
@@ -31,6 +32,9 @@ class Action(Enum):
     LAND = "land"  # AUTO.LAND where the vehicle is
     TERMINATE = "terminate"  # motors off at once: the vehicle falls
     DISARM = "disarm"  # motors off (PX4's disarm action: a kill, the vehicle falls if airborne)
+    POSCTL = "position mode"  # a manual mode, flown from the sticks (only while they are live)
+    ALTCTL = "altitude mode"
+    STABILIZED = "stabilized mode"
 
 
 # PX4's numbering, per parameter (PX4 parameter reference, v1.14/1.15)
@@ -38,10 +42,14 @@ GF_ACTION = {0: Action.NONE, 1: Action.WARN, 2: Action.HOLD, 3: Action.RTL, 4: A
              5: Action.LAND}
 NAV_DLL_ACT = {0: Action.NONE, 1: Action.HOLD, 2: Action.RTL, 3: Action.LAND, 5: Action.TERMINATE,
                6: Action.DISARM}
-# PX4: 0 position mode, 1 altitude mode, 2 manual, 3 return, 4 land, 5 hold, 6 terminate,
-# 7 disarm. Without sticks the manual modes hold position here; 6 and 7 hold as well.
-COM_OBL_RC_ACT = {0: Action.HOLD, 1: Action.HOLD, 2: Action.HOLD, 3: Action.RTL, 4: Action.LAND,
-                  5: Action.HOLD, 6: Action.HOLD, 7: Action.HOLD}
+# PX4: 0 position mode, 1 altitude mode, 2 manual (stabilized here), 3 return, 4 land, 5 hold,
+# 6 terminate, 7 disarm. A manual mode needs live sticks: without them the manual-control
+# loss action NAV_RCL_ACT applies instead (PX4's checkModeFallback).
+COM_OBL_RC_ACT = {0: Action.POSCTL, 1: Action.ALTCTL, 2: Action.STABILIZED, 3: Action.RTL,
+                  4: Action.LAND, 5: Action.HOLD, 6: Action.TERMINATE, 7: Action.DISARM}
+# PX4 1.14/1.15: 1 hold, 2 return, 3 land, 5 terminate, 6 disarm (0 is not offered)
+NAV_RCL_ACT = {k: v for k, v in NAV_DLL_ACT.items() if k != 0}
+RCL_EXCEPT_MISSION, RCL_EXCEPT_HOLD, RCL_EXCEPT_OFFBOARD = 1, 2, 4  # COM_RCL_EXCEPT bits
 # PX4 1.14+ (failsafe.cpp fromBatteryWarningActParam), per level (low, critical, emergency):
 # 0 warning, 2 land at critical, 3 return at critical and land at emergency (1 is undefined)
 COM_LOW_BAT_ACT = {0: (Action.WARN, Action.WARN, Action.WARN),
@@ -58,9 +66,9 @@ class FailsafeSettings:
     offboard_loss_timeout: float = param(
         "COM_OF_LOSS_T", 1.0, 0.1, 60.0, "s", "offboard setpoint stream loss timeout")
     offboard_loss_action: Action = param(
-        "COM_OBL_RC_ACT", 5, 0, 7, "", "offboard loss action: 3 RTL, 4 land, others hold "
-        "(PX4 0-2 are manual modes, 6 terminate, 7 disarm: hold here)",
-        integer=True, to_field=COM_OBL_RC_ACT.__getitem__)
+        "COM_OBL_RC_ACT", 5, 0, 7, "", "offboard loss action: 0 position, 1 altitude, 2 "
+        "stabilized mode (with live sticks, else NAV_RCL_ACT), 3 RTL, 4 land, 5 hold, 6 terminate, "
+        "7 disarm", integer=True, to_field=COM_OBL_RC_ACT.__getitem__)
     offboard_loss_land_delay: float = param(
         "SIL_OBL_LAND_T", 10.0, -1.0, 600.0, "s", "after an offboard-loss hold, land after this "
         "long; -1 = hold forever")
@@ -79,6 +87,16 @@ class FailsafeSettings:
         "NAV_DLL_ACT", 0, 0, 6, "", "data link loss action: 0 none (PX4's default), 1 hold, "
         "2 RTL, 3 land, 5 terminate, 6 disarm", integer=True, to_field=NAV_DLL_ACT.__getitem__,
         values=tuple(NAV_DLL_ACT))
+    rc_loss_timeout: float = param(
+        "COM_RC_LOSS_T", 0.5, 0.0, 35.0, "s", "manual control (MANUAL_CONTROL) silence that counts "
+        "as lost, once it has been seen")
+    rc_loss_action: Action = param(
+        "NAV_RCL_ACT", 2, 1, 6, "", "manual control loss action: 1 hold, 2 RTL, 3 land, "
+        "5 terminate, 6 disarm", integer=True, to_field=NAV_RCL_ACT.__getitem__,
+        values=tuple(NAV_RCL_ACT))
+    rc_loss_except: int = param(
+        "COM_RCL_EXCEPT", 0, 0, 7, "", "modes without the manual control loss failsafe (bits): "
+        "1 mission, 2 hold, 4 offboard", integer=True)
     battery_low: float = param(
         "BAT_LOW_THR", 0.15, 0.12, 0.5, "", "low battery warning threshold (remaining fraction)")
     battery_critical: float = param(
@@ -114,6 +132,8 @@ class Failsafes:
     battery_level: int = 0  # 0 ok, 1 low, 2 critical, 3 emergency
     battery_level_armed: int = 0  # the level at arming: only worse levels act (PX4)
     deferred: tuple | None = None  # (Trigger, sim t due): a deferrable action held for COM_FAIL_ACT_T
+    manual_seen: tuple | None = None  # (sim t, wall) of the last MANUAL_CONTROL (None: never)
+    manual_lost: bool = False  # manual control declared lost (until it returns)
     fence: Fence = field(default_factory=Fence)  # uploaded polygons and circles (mission type FENCE)
     fence_enforced: bool = True  # False: the uploaded fence does not contain home (PX4 ignores it)
 
@@ -153,6 +173,37 @@ class Failsafes:
             self.link_lost = False
             return "Data link regained"
         return None
+
+    # --- manual control (PX4 COM_RC_LOSS_T, NAV_RCL_ACT, COM_RCL_EXCEPT) ---------------
+
+    def manual_input(self, t: float, wall: float) -> str | None:
+        """MANUAL_CONTROL arrived; the event text when it comes back after a loss."""
+        self.manual_seen = (t, wall)
+        if self.manual_lost:
+            self.manual_lost = False
+            return "Manual control regained"
+        return None
+
+    def manual_alive(self, t: float, wall: float | None) -> bool:
+        """Sticks are live: seen within COM_RC_LOSS_T of sim time or of wall time (a client
+        sends them on the wall clock)."""
+        if self.manual_seen is None:
+            return False
+        t_seen, wall_seen = self.manual_seen
+        timeout = self.settings.rc_loss_timeout
+        return t - t_seen <= timeout or (wall is not None and wall - wall_seen <= timeout)
+
+    def manual_check(self, t: float, wall: float | None, mode) -> Trigger | None:
+        """NAV_RCL_ACT once when sticks seen before go silent for COM_RC_LOSS_T (both clocks),
+        unless COM_RCL_EXCEPT exempts the mode (bit 0 mission, 1 hold, 2 offboard)."""
+        if self.manual_seen is None or self.manual_lost or self.manual_alive(t, wall):
+            return None
+        self.manual_lost = True
+        exempt = {Mode.MISSION: RCL_EXCEPT_MISSION, Mode.LOITER: RCL_EXCEPT_HOLD,
+                  Mode.OFFBOARD: RCL_EXCEPT_OFFBOARD}.get(mode, 0)
+        if exempt & self.settings.rc_loss_except:
+            return Trigger(Action.WARN, "Manual control lost")
+        return Trigger(self.settings.rc_loss_action, "Manual control lost")
 
     # --- every control step in flight -------------------------------------------------
 
@@ -250,3 +301,4 @@ class Failsafes:
         self.fence_breached = self.link_lost = False
         self.hold_since = None
         self.deferred = None
+        self.manual_lost = False

@@ -88,6 +88,8 @@ class Snapshot:
     mission_state: MissionState
     rx_drops: int  # messages that failed to parse, all links
     orbit: object = None  # the :class:`~autopilot.guidance.orbit.Orbit` flown in Mode.ORBIT
+    manual_seen: bool = False  # MANUAL_CONTROL has arrived (a joystick is in use)
+    manual_ok: bool = False  # ... and is not lost
 
     @property
     def battery_ok(self) -> bool:
@@ -233,9 +235,8 @@ def base_mode(s: Snapshot) -> int:
     if s.mode.is_auto:
         bm |= (M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
                | M.MAV_MODE_FLAG_GUIDED_ENABLED)
-    else:
-        bm |= (M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
-               | M.MAV_MODE_FLAG_GUIDED_ENABLED)
+    elif s.mode.manual:  # PX4: flag_control_manual_enabled, attitude controlled
+        bm |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
     return bm
 
 
@@ -267,6 +268,10 @@ def sys_status(s: Snapshot, mav):
         health &= ~(S.MAV_SYS_STATUS_PREARM_CHECK | S.MAV_SYS_STATUS_SENSOR_GPS | S.MAV_SYS_STATUS_AHRS)
     if not s.battery_ok or s.battery_level >= 2:  # unknown, critical or emergency
         health &= ~S.MAV_SYS_STATUS_SENSOR_BATTERY
+    if s.manual_seen:  # a joystick in use: present and enabled; healthy while it streams
+        sensors |= S.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+        if s.manual_ok:
+            health |= S.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
     if s.battery_ok:
         volt = min(int(s.battery[0] * 1000), _UINT16_MAX - 1)
         curr = min(int(s.battery[1] * 100), 32767)

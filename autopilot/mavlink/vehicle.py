@@ -20,7 +20,8 @@ import math
 import time
 
 from autopilot.guidance import offboard
-from autopilot.guidance.commander import Commander, Rejected
+from autopilot.guidance import manual
+from autopilot.guidance.commander import Commander, NotNow, Rejected
 from autopilot.guidance.modes import from_custom_mode
 from autopilot.mavlink import commands, telemetry
 from autopilot.mavlink.mission import MissionService
@@ -77,7 +78,9 @@ class Vehicle:
             battery=view.battery, battery_level=c.failsafes.battery_level, home=c.home,
             home_geo=self.home_geo, target=view.guidance, mission_current=nav.current,
             mission_total=len(nav.items), mission_state=nav.state,
-            rx_drops=sum(lk.rx_bad for lk in self.links), orbit=c.orbit_state)
+            rx_drops=sum(lk.rx_bad for lk in self.links), orbit=c.orbit_state,
+            manual_seen=c.failsafes.manual_seen is not None,
+            manual_ok=c.failsafes.manual_seen is not None and not c.failsafes.manual_lost)
 
     # --- input --------------------------------------------------------------------------
 
@@ -112,6 +115,8 @@ class Vehicle:
             self._command(msg, link, addr, wall, view)
         elif kind in ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT"):
             self._setpoint(msg, link, wall)
+        elif kind == "MANUAL_CONTROL":
+            self._manual_control(msg, link, wall)
         elif kind == "SET_ATTITUDE_TARGET":
             try:
                 self.cmd.offboard_attitude(offboard.parse_attitude(msg), wall)
@@ -139,6 +144,16 @@ class Vehicle:
                                                          msg.get_srcComponent(), list(payload)),
                   to=addr)
 
+    def _manual_control(self, msg, link, wall: float) -> None:
+        """MANUAL_CONTROL (QGC's joystick, MAVSDK manual_control): no reply exists; an axis out
+        of range is centred and named in a STATUSTEXT (at most once a second)."""
+        if msg.target not in (0, self.sysid):
+            return
+        sticks, bad = manual.decode(msg.x, msg.y, msg.z, msg.r, msg.buttons)
+        if bad:
+            self.statustext(link, bad, mavlink.MAV_SEVERITY_WARNING, wall)
+        self.cmd.manual_input(sticks, wall)
+
     def _command(self, msg, link: MavUdpLink, addr, wall: float, view: FlightView) -> None:
         c = commands.Command.from_msg(msg)
         snap = self.snapshot(view)
@@ -151,7 +166,8 @@ class Vehicle:
                 out = commands.execute(c, ctx)
             except Rejected as e:
                 self.statustext(link, str(e), mavlink.MAV_SEVERITY_CRITICAL, wall)
-                out = commands.Outcome(mavlink.MAV_RESULT_DENIED)
+                out = commands.Outcome(mavlink.MAV_RESULT_TEMPORARILY_REJECTED if isinstance(e, NotNow)
+                                       else mavlink.MAV_RESULT_DENIED)
             self.retransmissions.record(c, out, self.cmd.t, wall)
         for mid in out.replies:  # REQUEST_MESSAGE answers the message, then the ack (PX4)
             m = telemetry.encode(snap, mid, link.mav)

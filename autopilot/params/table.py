@@ -25,6 +25,7 @@ from autopilot.control.backstepping import Gains
 from autopilot.control.cascade import Limits
 from autopilot.guidance.commander import Settings
 from autopilot.guidance.failsafe import FailsafeSettings
+from autopilot.guidance.manual import ManualSettings
 from autopilot.params.spec import INT32, REAL32, ParamDef, declared, param, values_to
 from sil_contract.airframe import Airframe, AirframeError
 
@@ -84,7 +85,7 @@ DERIVED = (
 
 PARAMS: tuple[ParamDef, ...] = (
     *declared(Gains), *declared(Limits), *MODEL, *DERIVED, *declared(Settings),
-    *declared(FailsafeSettings), *declared(Reported),
+    *declared(FailsafeSettings), *declared(ManualSettings), *declared(Reported),
 )
 BY_NAME: dict[str, ParamDef] = {p.name: p for p in PARAMS}
 assert len(BY_NAME) == len(PARAMS) and all(len(p.name) <= 16 for p in PARAMS), "parameter names"
@@ -117,6 +118,7 @@ class Tuning:
     model: Airframe  # the controller's nominal model
     commander: Settings
     failsafe: FailsafeSettings
+    manual: ManualSettings
 
 
 def build(values: dict, airframe: Airframe) -> Tuning:
@@ -127,14 +129,16 @@ def build(values: dict, airframe: Airframe) -> Tuning:
     except AirframeError as e:
         raise ParamError(f"Params refused: {e}") from None
     return Tuning(values_to(Gains(), values), values_to(Limits(), values), model,
-                  values_to(Settings(), values), values_to(FailsafeSettings(), values))
+                  values_to(Settings(), values), values_to(FailsafeSettings(), values),
+                  values_to(ManualSettings(), values))
 
 
 def apply(tuning: Tuning, commander, controller=None) -> None:
     """Put ``tuning`` into effect: the commander's settings and failsafes, the controller's
     gains, limits and nominal model (at its next step; filter states carry over)."""
-    commander.configure(tuning.commander, tuning.failsafe)
+    commander.configure(tuning.commander, tuning.failsafe, tuning.manual)
     commander.hover_thrust = hover_thrust(tuning.model)
+    commander.climb_limits = (tuning.limits.v_up_max, tuning.limits.v_down_max)
     if controller is not None:
         controller.configure(gains=tuning.gains, limits=tuning.limits, model=tuning.model)
 
