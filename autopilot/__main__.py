@@ -166,8 +166,12 @@ def main(argv: list[str] | None = None) -> int:
         service.configure(store.values)
     missions = MissionService(commander, args.home, args.mission_file or data_dir / "mission.json",
                               args.vehicle_id)
+    try:
+        data_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        cli.fail("sil-autopilot", f"cannot create the data directory {data_dir}: {e.strerror}")
     vehicle = Vehicle(args.vehicle_id, links, commander, home=args.home, params=service,
-                      missions=missions, airframe=af)
+                      missions=missions, airframe=af, ftp_root=data_dir)
     tlog = None
     if not args.no_tlog:
         path = Path(args.tlog) if args.tlog else \

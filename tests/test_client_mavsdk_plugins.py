@@ -372,3 +372,47 @@ def test_manual_control_flies_a_box_in_posctl_and_its_loss_returns_home(vehicle)
     v.truth.wait(lambda p: p[2] > -0.05 and math.hypot(p[0], p[1]) < 0.5, 60.0, "RTL landed (truth)")
     v.wait_disarmed()
     assert not v.tel.rc_status().is_available
+
+
+def _until_done(start, wall: float = 60.0):
+    """Run an async MAVSDK transfer ``start(cb)``; returns (final result, progress seen)."""
+    done, seen, final = threading.Event(), [], []
+
+    def cb(result, data, _ud):
+        seen.append((result.name, data))
+        if result.name != "NEXT":
+            final.append(result)
+            done.set()
+    start(cb)
+    assert done.wait(wall), f"transfer did not finish: {seen[-3:]}"
+    return final[0], seen
+
+
+def test_ftp_lists_downloads_and_refuses_escapes_and_writes(vehicle, tmp_path):
+    from mavsdk.plugins.ftp import Ftp, FtpError
+    v = vehicle
+    f = Ftp(v.system)
+    v.param.set_param_float("MIS_TAKEOFF_ALT", 2.7)  # params.json exists and changed
+    listing = f.list_directory("/")
+    names = {e.name: e for e in listing.entries} if hasattr(listing, "entries") else {}
+    assert "logs" in names and names["logs"].entry_type.name == "DIRECTORY", listing
+    want = (v.stack.data_dir / "params.json").read_bytes()
+    assert names["params.json"].size_bytes == len(want)
+    for burst in (True, False):
+        out = tmp_path / ("burst" if burst else "plain")
+        out.mkdir()  # MAVSDK's burst download does not create the local folder
+        result, progress = _until_done(lambda cb: f.download_async("/params.json", str(out), burst, cb))
+        assert result.name == "SUCCESS", progress[-3:]
+        assert (out / "params.json").read_bytes() == want
+    result, _ = _until_done(lambda cb: f.download_async("/missing.txt", str(tmp_path / "m"), False, cb))
+    assert result.name == "FILE_DOES_NOT_EXIST"
+    (tmp_path / "e").mkdir()
+    result, _ = _until_done(lambda cb: f.download_async("/../../etc/passwd", str(tmp_path / "e"), True, cb))
+    assert result.name == "FILE_PROTECTED"
+    with pytest.raises(FtpError) as e:
+        f.list_directory("/..")
+    assert e.value.result.name == "FILE_PROTECTED"
+    (tmp_path / "up.txt").write_text("x")
+    result, _ = _until_done(lambda cb: f.upload_async(str(tmp_path / "up.txt"), "/", cb))
+    assert result.name == "FILE_PROTECTED"
+    assert not (v.stack.data_dir / "up.txt").exists()

@@ -24,6 +24,7 @@ from autopilot.guidance import manual
 from autopilot.guidance.commander import Commander, NotNow, Rejected
 from autopilot.guidance.modes import from_custom_mode
 from autopilot.mavlink import commands, telemetry
+from autopilot.mavlink.ftp import FtpServer
 from autopilot.mavlink.mission import MissionService
 from autopilot.mavlink.params import ParamService
 from autopilot.mavlink.telemetry import FlightView, Snapshot
@@ -36,8 +37,6 @@ log = logging.getLogger("autopilot.vehicle")
 
 COMPID = mavlink.MAV_COMP_ID_AUTOPILOT1  # 1: only compid 1 creates a vehicle in QGC
 DEFAULT_HOME = (47.397742, 8.545594, 488.0)  # PX4 SITL's default home: Zurich, Irchel park
-_FTP_NAK, _FTP_OPEN_RO = 129, 4
-_FTP_ERR_UNKNOWN_COMMAND, _FTP_ERR_FILE_NOT_FOUND = 7, 10
 NO_VIEW = FlightView(0.0, False, None, None, None, None)  # before the flight loop's first step
 
 
@@ -46,7 +45,7 @@ class Vehicle:
 
     def __init__(self, sysid: int, links: list[MavUdpLink], commander: Commander,
                  home: tuple = DEFAULT_HOME, params: ParamService | None = None,
-                 missions: MissionService | None = None, airframe=None):
+                 missions: MissionService | None = None, airframe=None, ftp_root=None):
         self.sysid = sysid
         self.links = links
         self.cmd = commander
@@ -65,6 +64,7 @@ class Vehicle:
             missions = MissionService(commander, home, None, sysid)
         missions.statustext = self._say
         self.missions = missions
+        self.ftp = FtpServer(ftp_root)  # MAVLink FTP, read-only inside the data directory
 
     def _say(self, link, text: str, severity: int) -> None:
         self.statustext(link, text, severity)
@@ -127,22 +127,7 @@ class Vehicle:
         elif kind.startswith("MISSION_"):
             self.missions.handle(msg, link, addr, self.cmd.t, wall)
         elif kind == "FILE_TRANSFER_PROTOCOL":
-            self._ftp_nak(msg, link, addr)
-
-    def _ftp_nak(self, msg, link, addr) -> None:
-        """No MAVLink FTP here: NAK every request, so MAVProxy falls back to PARAM_* at once."""
-        req = bytes(msg.payload)
-        opcode = req[3] if len(req) > 3 else 0
-        err = _FTP_ERR_FILE_NOT_FOUND if opcode == _FTP_OPEN_RO else _FTP_ERR_UNKNOWN_COMMAND
-        seq = (int.from_bytes(req[0:2], "little") + 1) & 0xFFFF if len(req) >= 2 else 0
-        session = req[2] if len(req) > 2 else 0
-        payload = bytearray(251)
-        payload[0:2] = seq.to_bytes(2, "little")
-        payload[2], payload[3], payload[4], payload[5] = session, _FTP_NAK, 1, opcode
-        payload[12] = err
-        link.send(link.mav.file_transfer_protocol_encode(0, msg.get_srcSystem(),
-                                                         msg.get_srcComponent(), list(payload)),
-                  to=addr)
+            self.ftp.handle(msg, link, addr, wall)
 
     def _manual_control(self, msg, link, wall: float) -> None:
         """MANUAL_CONTROL (QGC's joystick, MAVSDK manual_control): no reply exists; an axis out
@@ -248,6 +233,7 @@ class Vehicle:
         if events.mission_changed:  # MISSION_CURRENT on change, besides its 1 Hz
             self._send_all(snap, mavlink.MAVLINK_MSG_ID_MISSION_CURRENT)
         self.missions.tick(t, time.monotonic() if wall is None else wall)
+        self.ftp.tick()
         for mid in self.streams.due(t):
             self._send_all(snap, mid)
 
