@@ -26,6 +26,7 @@ from autopilot.flight import FlightStack
 from autopilot.guidance.commander import Commander
 from autopilot.guidance.scripted import pilot
 from autopilot.guidance.trajectories import scenario
+from autopilot.mavlink.logs import rotate
 from autopilot.mavlink.mission import MissionService
 from autopilot.mavlink.params import ParamService
 from autopilot.mavlink.tlog import Tlog, default_name
@@ -171,7 +172,8 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as e:
         cli.fail("sil-autopilot", f"cannot create the data directory {data_dir}: {e.strerror}")
     vehicle = Vehicle(args.vehicle_id, links, commander, home=args.home, params=service,
-                      missions=missions, airframe=af, ftp_root=data_dir)
+                      missions=missions, airframe=af, ftp_root=data_dir, log_dir=data_dir / "logs")
+    rotate(data_dir / "logs", vehicle.flightlog.settings)  # before this run's logs exist
     tlog = None
     if not args.no_tlog:
         path = Path(args.tlog) if args.tlog else \
@@ -182,6 +184,7 @@ def main(argv: list[str] | None = None) -> int:
             cli.fail("sil-autopilot", f"cannot open the telemetry log {path}: {e}")
         for lk in links:
             lk.tlog = tlog
+        vehicle.flightlog.keep_open = (path,)
         log.info("telemetry log: %s", path)
     log.info("%d parameters (%s), %d mission items (%s)", len(store), store.path,
              len(missions.items), missions.path)
@@ -197,6 +200,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return run(args, FlightStack(commander, controller, vehicle, args.state_timeout, script), stop)
     finally:
+        vehicle.flightlog.stop()
         for lk in links:
             lk.close()
         if tlog:

@@ -416,3 +416,41 @@ def test_ftp_lists_downloads_and_refuses_escapes_and_writes(vehicle, tmp_path):
     result, _ = _until_done(lambda cb: f.upload_async(str(tmp_path / "up.txt"), "/", cb))
     assert result.name == "FILE_PROTECTED"
     assert not (v.stack.data_dir / "up.txt").exists()
+
+
+def test_log_files_lists_and_downloads_a_flight_ulog_that_pyulog_reads_completely(vehicle, tmp_path):
+    from mavsdk.plugins.log_files import LogFiles, LogFilesError
+    pyulog = pytest.importorskip("pyulog", reason="pip install pyulog (the test extra)")
+    v = vehicle
+    lf = LogFiles(v.system)
+    v.take_off(2.0)  # one short flight of its own
+    v.land_and_disarm()
+    entries = lf.get_entries()
+    assert entries and [e.id for e in entries] == list(range(len(entries)))
+    last = entries[-1]
+    assert last.size_bytes > 10_000 and last.date.startswith("20"), (last.date, last.size_bytes)
+    path = tmp_path / "flight.ulg"
+    result, progress = _until_done(lambda cb: lf.download_log_file_async(last, str(path), cb))
+    assert result.name == "SUCCESS" and path.stat().st_size == last.size_bytes
+    u = pyulog.ULog(str(path))
+    assert not u.file_corruption
+    lp = u.get_dataset("vehicle_local_position").data
+    assert lp["z"].min() == pytest.approx(-2.0, abs=0.15) and abs(lp["z"][-1]) < 0.05
+    assert any("Armed" in m.message for m in u.logged_messages) and "MIS_TAKEOFF_ALT" in u.initial_parameters
+    # the tlog of every packet, over MAVLink FTP, read to its end by pymavlink
+    from mavsdk.plugins.ftp import Ftp
+    from pymavlink import mavutil
+    f = Ftp(v.system)
+    tlog = next(e.name for e in f.list_directory("/logs").entries if e.name.endswith(".tlog"))
+    (tmp_path / "t").mkdir()
+    result, _ = _until_done(lambda cb: f.download_async(f"/logs/{tlog}", str(tmp_path / "t"), True, cb))
+    assert result.name == "SUCCESS"
+    m = mavutil.mavlink_connection(str(tmp_path / "t" / tlog))
+    kinds = set()
+    while (msg := m.recv_match()) is not None:
+        kinds.add(msg.get_type())
+    assert {"HEARTBEAT", "COMMAND_LONG", "COMMAND_ACK", "LOCAL_POSITION_NED"} <= kinds
+    lf.erase_all_log_files()
+    with pytest.raises(LogFilesError) as e:
+        lf.get_entries()
+    assert e.value.result.name == "NO_LOGFILES"

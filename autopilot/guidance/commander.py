@@ -140,6 +140,8 @@ class Commander:
         self.rally: tuple = ()  # rally points ((x, y), ...) NWU (mission type RALLY)
         self.orbit_state: Orbit | None = None  # the orbit flown in Mode.ORBIT
         self.hover_thrust = 0.5  # collective thrust fraction that hovers (set from the model)
+        self.failsafe_active = False  # a failsafe's action is in effect (until the pilot takes over)
+        self.terminated = False  # flight terminated (until armed again)
         self._paused_mode: Mode | None = None  # the mode DO_PAUSE_CONTINUE paused
         self._landed_since: float | None = None  # sim time the vehicle was first seen landed
         self._has_flown = False  # since arming
@@ -222,6 +224,9 @@ class Commander:
         self._landed_since = self.t if self.landed else None
         self.home = self.pos
         self.failsafes.armed()
+        self.failsafe_active = self.terminated = False
+        if self.mode is Mode.TERMINATION:
+            self.mode = Mode.LOITER
         warning = self.failsafes.check_fence_home(self.home)
         if warning:
             self._event(warning)
@@ -240,6 +245,7 @@ class Commander:
         """A mode requested from the ground (the pilot takes over a deferred failsafe)."""
         self._check_mode(mode, wall)
         self.failsafes.pilot_took_over()
+        self.failsafe_active = False
         if mode is not self.mode:
             if mode is Mode.TAKEOFF:
                 self._takeoff_rel = None  # the mode without a command: MIS_TAKEOFF_ALT
@@ -463,9 +469,13 @@ class Commander:
         if action is Action.WARN:
             self._event(why)
             return
+        self.failsafe_active = True
         if action in (Action.TERMINATE, Action.DISARM):  # motors off, the vehicle falls
             self.armed = False
             self._leave(self.mode)
+            if action is Action.TERMINATE:
+                self.terminated = True
+                self.mode = Mode.TERMINATION
             self._event(f"{why}, " + ("flight terminated" if action is Action.TERMINATE else "disarmed"))
             return
         if action in (Action.POSCTL, Action.ALTCTL, Action.STABILIZED):

@@ -48,6 +48,7 @@ MAX_SESSIONS = 4
 SESSION_IDLE = 10.0  # wall seconds
 BURST_BYTES = 150 * DATA_MAX  # one burst (~35 kB, as PX4)
 BURST_PACKETS_PER_TICK = 8
+BURST_PACKETS_PER_SECOND = 1000.0  # wall-clock pace (a client's socket buffer at --speed 0)
 
 
 class FtpError(Exception):
@@ -114,6 +115,8 @@ class FtpServer:
     sessions: dict = field(default_factory=dict)  # id -> Session
     bursts: list = field(default_factory=list)
     _last: dict = field(default_factory=dict)  # sender -> (request seq, reply payload)
+    _tokens: float = float(BURST_PACKETS_PER_TICK)
+    _wall: float | None = None
 
     def __post_init__(self) -> None:
         if self.root is not None:
@@ -262,9 +265,18 @@ class FtpServer:
 
     # --- bursts ---------------------------------------------------------------------------
 
-    def tick(self) -> None:
-        """Send the next packets of the running bursts (a few per call)."""
-        budget = BURST_PACKETS_PER_TICK
+    def tick(self, wall: float | None = None) -> None:
+        """Send the next packets of the running bursts: at most :data:`BURST_PACKETS_PER_TICK`
+        per call and :data:`BURST_PACKETS_PER_SECOND` of wall time."""
+        wall = time.monotonic() if wall is None else wall
+        if self._wall is not None:
+            self._tokens = min(float(BURST_PACKETS_PER_TICK),
+                               self._tokens + (wall - self._wall) * BURST_PACKETS_PER_SECOND)
+        self._wall = wall
+        budget = int(self._tokens)
+        if not self.bursts or budget <= 0:
+            return
+        self._tokens -= budget
         for b in list(self.bursts):
             while budget > 0 and not b.done:
                 budget -= 1

@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 
 from autopilot.params import table
+from autopilot.params.spec import INT32
 from autopilot.params.store import ParamStore, decode_value, encode_value
 from autopilot.params.table import BY_NAME, ParamError
 
@@ -27,10 +28,15 @@ class ParamService:
         self.commander = commander
         self.controller = controller
         self.statustext = statustext or (lambda link, text, sev: None)
+        self.listeners: list = []  # called with each Tuning put into effect (the flight log's settings)
+        self.on_change = lambda name, value, integer: None  # an accepted PARAM_SET (the flight log)
 
     def configure(self, values: dict) -> None:
         """Put a complete value set into effect, or raise :class:`ParamError` (nothing changed)."""
-        table.apply(table.build(values, self.airframe), self.commander, self.controller)
+        tuning = table.build(values, self.airframe)
+        table.apply(tuning, self.commander, self.controller)
+        for listener in self.listeners:
+            listener(tuning)
 
     def value_msg(self, mav, name: str):
         p = BY_NAME[name]
@@ -66,6 +72,7 @@ class ParamService:
             self.store.check(name, value, msg.param_type)
             self.store.set_many({name: value}, validate=self.configure)
             log.info("param %s = %s", name, self.store.get(name))
+            self.on_change(name, self.store.get(name), BY_NAME[name].type == INT32)
         except ParamError as e:
             self.statustext(link, str(e), 4)
         except OSError as e:  # applied, but could not be saved: say so (the value stays live)

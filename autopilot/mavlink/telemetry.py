@@ -91,6 +91,8 @@ class Snapshot:
     orbit: object = None  # the :class:`~autopilot.guidance.orbit.Orbit` flown in Mode.ORBIT
     manual_seen: bool = False  # MANUAL_CONTROL has arrived (a joystick is in use)
     manual_ok: bool = False  # ... and is not lost
+    failsafe: bool = False  # a failsafe action is in effect (HEARTBEAT CRITICAL, as PX4)
+    terminated: bool = False  # flight termination (HEARTBEAT FLIGHT_TERMINATION)
 
     @property
     def battery_ok(self) -> bool:
@@ -242,7 +244,9 @@ def base_mode(s: Snapshot) -> int:
 
 
 def system_status(s: Snapshot) -> int:
-    if not s.state_live:
+    if s.terminated:
+        return M.MAV_STATE_FLIGHT_TERMINATION
+    if not s.state_live or (s.failsafe and s.armed):
         return M.MAV_STATE_CRITICAL
     return M.MAV_STATE_ACTIVE if s.armed else M.MAV_STATE_STANDBY
 

@@ -25,10 +25,12 @@ from autopilot.guidance.commander import Commander, NotNow, Rejected
 from autopilot.guidance.modes import from_custom_mode
 from autopilot.mavlink import commands, telemetry
 from autopilot.mavlink.ftp import FtpServer
+from autopilot.mavlink.logs import FlightLog, LogService, LogSettings
 from autopilot.mavlink.mission import MissionService
 from autopilot.mavlink.params import ParamService
 from autopilot.mavlink.telemetry import FlightView, Snapshot
 from autopilot.params.store import ParamStore
+from autopilot.params.spec import values_to
 from autopilot.params.table import defaults as param_defaults
 from sil_contract import airframe as airframe_mod
 from sil_contract.mavudp import MavUdpLink, mavlink
@@ -45,7 +47,8 @@ class Vehicle:
 
     def __init__(self, sysid: int, links: list[MavUdpLink], commander: Commander,
                  home: tuple = DEFAULT_HOME, params: ParamService | None = None,
-                 missions: MissionService | None = None, airframe=None, ftp_root=None):
+                 missions: MissionService | None = None, airframe=None, ftp_root=None,
+                 log_dir=None):
         self.sysid = sysid
         self.links = links
         self.cmd = commander
@@ -65,6 +68,12 @@ class Vehicle:
         missions.statustext = self._say
         self.missions = missions
         self.ftp = FtpServer(ftp_root)  # MAVLink FTP, read-only inside the data directory
+        self.flightlog = FlightLog(log_dir, sysid, params)  # the ULog of each flight
+        self.flightlog.configure(values_to(LogSettings(), params.store.values))
+        params.listeners.append(lambda tuning: self.flightlog.configure(tuning.logs))
+        params.on_change = lambda name, value, integer: self.flightlog.param_changed(
+            name, value, integer, self.cmd.t)
+        self.logs = LogService(self.flightlog, self._say)  # LOG_* (QGC's Log Download, MAVSDK)
 
     def _say(self, link, text: str, severity: int) -> None:
         self.statustext(link, text, severity)
@@ -80,7 +89,8 @@ class Vehicle:
             mission_total=len(nav.items), mission_state=nav.state,
             rx_drops=sum(lk.rx_bad for lk in self.links), orbit=c.orbit_state,
             manual_seen=c.failsafes.manual_seen is not None,
-            manual_ok=c.failsafes.manual_seen is not None and not c.failsafes.manual_lost)
+            manual_ok=c.failsafes.manual_seen is not None and not c.failsafes.manual_lost,
+            failsafe=c.failsafe_active, terminated=c.terminated)
 
     # --- input --------------------------------------------------------------------------
 
@@ -126,6 +136,8 @@ class Vehicle:
             self.params.handle(msg, link, addr)
         elif kind.startswith("MISSION_"):
             self.missions.handle(msg, link, addr, self.cmd.t, wall)
+        elif kind.startswith("LOG_"):
+            self.logs.handle(msg, link, addr)
         elif kind == "FILE_TRANSFER_PROTOCOL":
             self.ftp.handle(msg, link, addr, wall)
 
@@ -207,6 +219,7 @@ class Vehicle:
             return
         self._status_last[text] = wall
         log.info("STATUSTEXT: %s", text)
+        self.flightlog.text(self.cmd.t, severity, text)
         data = text.encode("utf-8")
         if len(data) <= 50:
             chunks, text_id = [data], 0
@@ -223,6 +236,7 @@ class Vehicle:
     def stream(self, view: FlightView, wall: float | None = None) -> None:
         """Send what is due at the view's sim time on every link, and the commander's events."""
         t = view.t
+        self.flightlog.step(self.snapshot(view))  # first: a log that starts now gets the events
         events = self.cmd.drain()
         for text in events.texts:
             self.statustext(None, text, mavlink.MAV_SEVERITY_INFO, wall, min_interval=0.0)
@@ -233,7 +247,9 @@ class Vehicle:
         if events.mission_changed:  # MISSION_CURRENT on change, besides its 1 Hz
             self._send_all(snap, mavlink.MAVLINK_MSG_ID_MISSION_CURRENT)
         self.missions.tick(t, time.monotonic() if wall is None else wall)
-        self.ftp.tick()
+        wall_now = time.monotonic() if wall is None else wall
+        self.ftp.tick(wall_now)
+        self.logs.tick(wall_now)
         for mid in self.streams.due(t):
             self._send_all(snap, mid)
 

@@ -26,6 +26,7 @@ from autopilot.control.cascade import Limits
 from autopilot.guidance.commander import Settings
 from autopilot.guidance.failsafe import FailsafeSettings
 from autopilot.guidance.manual import ManualSettings
+from autopilot.mavlink.logs import LogSettings
 from autopilot.params.spec import INT32, REAL32, ParamDef, declared, param, values_to
 from sil_contract.airframe import Airframe, AirframeError
 
@@ -85,7 +86,8 @@ DERIVED = (
 
 PARAMS: tuple[ParamDef, ...] = (
     *declared(Gains), *declared(Limits), *MODEL, *DERIVED, *declared(Settings),
-    *declared(FailsafeSettings), *declared(ManualSettings), *declared(Reported),
+    *declared(FailsafeSettings), *declared(ManualSettings), *declared(LogSettings),
+    *declared(Reported),
 )
 BY_NAME: dict[str, ParamDef] = {p.name: p for p in PARAMS}
 assert len(BY_NAME) == len(PARAMS) and all(len(p.name) <= 16 for p in PARAMS), "parameter names"
@@ -119,6 +121,7 @@ class Tuning:
     commander: Settings
     failsafe: FailsafeSettings
     manual: ManualSettings
+    logs: LogSettings
 
 
 def build(values: dict, airframe: Airframe) -> Tuning:
@@ -130,7 +133,7 @@ def build(values: dict, airframe: Airframe) -> Tuning:
         raise ParamError(f"Params refused: {e}") from None
     return Tuning(values_to(Gains(), values), values_to(Limits(), values), model,
                   values_to(Settings(), values), values_to(FailsafeSettings(), values),
-                  values_to(ManualSettings(), values))
+                  values_to(ManualSettings(), values), values_to(LogSettings(), values))
 
 
 def apply(tuning: Tuning, commander, controller=None) -> None:
