@@ -230,23 +230,29 @@ def run(args, stack: FlightStack, stop) -> int:
     with session:
         token = session.liveliness().declare_token(bus.key_alive(vid, "autopilot"))
         pub = bus.lockstep_publisher(session, bus.key_actuators(vid))
+        faults = session.declare_publisher(bus.key_faults(vid))
         rx = bus.LockstepReceiver(session, bus.key_state(vid), spin=args.spin_us * 1e-6)
         gcs, api = stack.vehicle.links
         log.info("autopilot up: sysid %d; GCS link %s:%d -> %s:%d, API link %s:%d -> %s:%d; zenoh %s",
                  vid, *gcs.local_address, *gcs.target, *api.local_address, *api.target, connect)
         try:
-            _loop(stack, pub, rx, stop)
+            _loop(stack, pub, rx, stop, faults)
         finally:
             rx.close()
             pub.undeclare()
+            faults.undeclare()
             token.undeclare()
     return 0
 
 
-def _loop(stack: FlightStack, pub, rx, stop) -> None:
+def _loop(stack: FlightStack, pub, rx, stop, faults=None) -> None:
+    injection = stack.commander.injection
     while not stop:
         payload = rx.recv(0.05)
         wall = time.monotonic()
+        table = injection.outgoing(wall) if faults is not None else None
+        if table is not None:  # injected faults: the whole table, on change and once a second
+            faults.put(table)
         sample = None
         if payload is not None:
             try:

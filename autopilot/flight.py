@@ -95,7 +95,7 @@ class FlightStack:
             self.dt_nominal = dt
         self.last_t, self.last_wall = t, wall
         X = self.estimator.update(sample.x, sample.w, dt, sample.landed)
-        cmd.on_state(t, X, sample.landed)
+        cmd.on_state(t, X, sample.landed, sample.pos_valid)
         if self.script is not None:
             self.script(cmd, t, wall)
         cmd.on_battery(sample.battery[3])

@@ -4,6 +4,9 @@ Keys (``<id>`` is the vehicle id, 1-based, equal to its MAVLink sysid):
 
 - ``sil/<id>/state``      simulator -> autopilot, one :class:`StateSample` per control period
 - ``sil/<id>/actuators``  autopilot -> simulator, one :class:`ActuatorCommand` per sample
+- ``sil/<id>/faults``     autopilot -> simulator, :class:`FaultCommand`: the plant and sensor
+  faults injected (MAV_CMD_INJECT_FAILURE), as a whole table (state, not events), sent on
+  every change and once a second, so a restarted simulator or a lost message converges
 - ``sil/<id>/alive/simulator``, ``sil/<id>/alive/autopilot``  liveliness tokens
 
 Every message is a fixed little-endian ``struct`` layout that starts with a magic byte and a
@@ -34,6 +37,8 @@ _STATE = struct.Struct("<BBHQd12d4d4d")
 _ACT = struct.Struct("<BBHQd4d")
 
 STATE_FLAG_LANDED = 0x0001  # the vehicle rests on the ground (ground contact active)
+STATE_FLAG_POS_INVALID = 0x0002  # the horizontal position/velocity are not measured (GPS off):
+#                                  the sample holds their last values (an injected fault)
 ACT_FLAG_ARMED = 0x0001  # the autopilot is armed (informational; speeds are authoritative)
 
 
@@ -67,14 +72,16 @@ class StateSample:
     landed: bool = False  # ground contact
     # (voltage [V], current [A], consumed [mAh], remaining [0..1]); NaN = no battery model
     battery: tuple = NO_BATTERY
+    pos_valid: bool = True  # False: horizontal position/velocity not measured (STATE_FLAG_POS_INVALID)
 
     def __post_init__(self) -> None:
         if type(self.x) is not State:
             object.__setattr__(self, "x", State.of(tuple(self.x)))
 
     def encode(self) -> bytes:
-        return _STATE.pack(_MAGIC_STATE, WIRE_VERSION, STATE_FLAG_LANDED if self.landed else 0,
-                           self.seq, self.t, *self.x, *self.w, *self.battery)
+        flags = (STATE_FLAG_LANDED if self.landed else 0) | (0 if self.pos_valid else STATE_FLAG_POS_INVALID)
+        return _STATE.pack(_MAGIC_STATE, WIRE_VERSION, flags, self.seq, self.t, *self.x, *self.w,
+                           *self.battery)
 
     @staticmethod
     def decode(data: bytes) -> "StateSample":
@@ -83,7 +90,8 @@ class StateSample:
         v = _STATE.unpack(data)
         _check_header(v, _MAGIC_STATE, "state sample")
         return StateSample(seq=v[3], t=v[4], x=State.of(v[5:17]), w=v[17:21],
-                           landed=bool(v[2] & STATE_FLAG_LANDED), battery=v[21:25])
+                           landed=bool(v[2] & STATE_FLAG_LANDED), battery=v[21:25],
+                           pos_valid=not v[2] & STATE_FLAG_POS_INVALID)
 
 
 @dataclass(frozen=True, slots=True)
@@ -111,11 +119,75 @@ class ActuatorCommand:
         return ActuatorCommand(seq=v[3], t=v[4], w=w, armed=bool(v[2] & ACT_FLAG_ARMED))
 
 
-def _check_header(v: tuple, magic: int, what: str) -> None:
+def _check_header(v: tuple, magic: int, what: str, version: int = WIRE_VERSION) -> None:
     if v[0] != magic:
         raise CodecError(f"{what}: bad magic 0x{v[0]:02x}")
-    if v[1] != WIRE_VERSION:
-        raise CodecError(f"{what}: wire version {v[1]}, this build speaks {WIRE_VERSION}")
+    if v[1] != version:
+        raise CodecError(f"{what}: wire version {v[1]}, this build speaks {version}")
+
+
+def key_faults(vehicle_id: int) -> str:
+    return f"sil/{vehicle_id}/faults"
+
+
+FAULTS_VERSION = 1  # the fault table's own format version (1: motors, GPS, gyro, mag, baro, battery)
+_MAGIC_FAULTS = 0x46  # 'F'
+# magic, version, flags, seq; 4 x (motor mode, motor value); gps mode, gps value;
+# gyro, mag, baro modes; garbage sigma scale; battery mode
+_FAULTS = struct.Struct("<BBHQ" + "Bd" * 4 + "Bd" + "BBB" + "d" + "B")
+
+# fault modes (MAVLink FAILURE_TYPE numbers where they exist)
+FAULT_OK, FAULT_OFF, FAULT_STUCK, FAULT_GARBAGE, FAULT_WRONG = 0, 1, 2, 3, 4
+
+
+@dataclass(frozen=True, slots=True)
+class FaultCommand:
+    """Every plant/sensor fault the autopilot has injected, as one table.
+
+    - ``motors``: per rotor (paper numbering 1..4) ``(mode, value)``: OK; OFF (no thrust);
+      STUCK (the rotor keeps its speed); WRONG (thrust and torque times ``value``, 0..1).
+    - ``gps``: ``(mode, value)``: OFF (horizontal position/velocity not measured: held, flagged
+      STATE_FLAG_POS_INVALID), STUCK (held, not flagged), WRONG (``value`` m north offset).
+    - ``gyro``, ``mag``, ``baro``: modes for the Euler rates, the heading, the altitude of the
+      sample: STUCK (held) or GARBAGE (noise), OFF = STUCK.
+    - ``battery``: OFF = empty (remaining 0).
+    """
+
+    seq: int  # +1 per change; the simulator applies the newest
+    motors: tuple = ((FAULT_OK, 1.0),) * 4
+    gps: tuple = (FAULT_OK, 0.0)
+    gyro: int = FAULT_OK
+    mag: int = FAULT_OK
+    baro: int = FAULT_OK
+    garbage: float = 1.0  # scale of GARBAGE noise (rad/s, rad, m per unit)
+    battery: int = FAULT_OK
+
+    def same_table(self, other: "FaultCommand") -> bool:
+        """The same faults (whatever the seq)."""
+        return (self.motors, self.gps, self.gyro, self.mag, self.baro, self.garbage, self.battery) == \
+            (other.motors, other.gps, other.gyro, other.mag, other.baro, other.garbage, other.battery)
+
+    @property
+    def healthy(self) -> bool:
+        return (all(m == FAULT_OK for m, _ in self.motors) and self.gps[0] == FAULT_OK
+                and self.gyro == self.mag == self.baro == self.battery == FAULT_OK)
+
+    def encode(self) -> bytes:
+        flat = [v for m in self.motors for v in m]
+        return _FAULTS.pack(_MAGIC_FAULTS, FAULTS_VERSION, 0, self.seq, *flat, *self.gps,
+                            self.gyro, self.mag, self.baro, self.garbage, self.battery)
+
+    @staticmethod
+    def decode(data: bytes) -> "FaultCommand":
+        if len(data) != _FAULTS.size:
+            raise CodecError(f"fault command: {len(data)} bytes, expected {_FAULTS.size}")
+        v = _FAULTS.unpack(data)
+        _check_header(v, _MAGIC_FAULTS, "fault command", FAULTS_VERSION)
+        motors = tuple((v[4 + 2 * i], v[5 + 2 * i]) for i in range(4))
+        vals = [x for _, x in motors] + [v[13], v[17]]
+        if not all(math.isfinite(x) for x in vals):
+            raise CodecError("fault command: non-finite value")
+        return FaultCommand(v[3], motors, (v[12], v[13]), v[14], v[15], v[16], v[17], v[18])
 
 
 # --- sessions -----------------------------------------------------------------------------

@@ -198,17 +198,23 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop, rec
                  args.seed, world.physics_rate,
                  world.control_rate, args.speed or "max", listen or args.zenoh_connect,
                  args.truth_host, args.truth_port)
+        faults = session.declare_subscriber(bus.key_faults(vid), zenoh.handlers.FifoChannel(64))
+
+        def poll_faults():
+            s = faults.try_recv()
+            return None if s is None else s.payload.to_bytes()
         clock = Lockstep(world, truth, pub, rx, vehicle_id=vid, speed=args.speed,
                          peer_timeout=args.peer_timeout, esc_timeout=args.esc_timeout,
                          keep_waits=bool(args.stats_file),
                          battery=Battery(args.battery_mah) if args.battery_mah > 0 else None,
-                         record=record)
+                         record=record, faults=poll_faults)
         alive = session.liveliness().declare_subscriber(bus.key_alive(vid, "autopilot"), clock.on_liveliness)
         wall0 = time.monotonic()
         try:
             clock.run(stop, args.duration if args.duration > 0 else float("inf"))
         finally:
             alive.undeclare()
+            faults.undeclare()
             rx.close()
             pub.undeclare()
             token.undeclare()

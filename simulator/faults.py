@@ -14,12 +14,23 @@ today's plant, bit for bit (x * 1.0 == x).
 Physical limit: the hover trim needs T_i = m g / 4 on every rotor, so a rotor with
 efficiency k must spin at w_h / sqrt(k); hover exists only while k >= (w_h / w_max)^2
 (0.468 for the os4 airframe: one rotor may lose up to 53 %).
+
+**Injected at run time** (MAV_CMD_INJECT_FAILURE on the autopilot, sent over the bus as a
+:class:`~sil_contract.bus.FaultCommand`): :meth:`RotorHealth.inject` multiplies the configured
+efficiencies by the injected ones (OFF = 0, WRONG = a factor) and marks rotors STUCK (their
+speed frozen); :class:`SensorFaults` corrupts the sample the autopilot gets (GPS off / stuck /
+offset, gyro / mag / baro stuck or garbage) and the battery (off = empty). The truth stream
+stays exact. One fault model: the dispersions of a campaign and the injected faults compose.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+import numpy as np
+
+from sil_contract import bus
 
 HEALTHY = (1.0, 1.0, 1.0, 1.0)
 
@@ -56,6 +67,8 @@ class RotorHealth:
                  dt: float = 0.001):
         self.base = check_efficiency(efficiency)
         self.fault = fault
+        self.injected = HEALTHY  # run-time efficiency factors (MAV_CMD_INJECT_FAILURE)
+        self.stuck = (False,) * 4  # run-time stuck rotors: their speed is frozen
         self.faulted = self.base
         self.onset = None  # first physics step of the fault
         if fault is not None:
@@ -66,6 +79,83 @@ class RotorHealth:
 
     def at(self, n: int) -> tuple:
         """Efficiencies (k1, k2, k3, k4) acting during physics step ``n``."""
-        if self.onset is not None and n >= self.onset:
-            return self.faulted
-        return self.base
+        k = self.faulted if self.onset is not None and n >= self.onset else self.base
+        if self.injected is not HEALTHY:
+            k = tuple(a * b for a, b in zip(k, self.injected))
+        return k
+
+    def inject(self, motors: tuple) -> None:
+        """The motor part of a :class:`~sil_contract.bus.FaultCommand`: per rotor (mode, value)."""
+        k, stuck = [], []
+        for mode, value in motors:
+            k.append(0.0 if mode == bus.FAULT_OFF else min(max(value, 0.0), 1.0)
+                     if mode == bus.FAULT_WRONG else 1.0)
+            stuck.append(mode == bus.FAULT_STUCK)
+        self.injected = tuple(k) if any(x != 1.0 for x in k) else HEALTHY
+        self.stuck = tuple(stuck)
+
+    @property
+    def plain(self) -> bool:
+        """No fault of any kind: the paper's fast loop applies."""
+        return (self.fault is None and self.base == HEALTHY and self.injected is HEALTHY
+                and not any(self.stuck))
+
+
+GARBAGE_SIGMA = {"gyro": 0.5, "mag": 0.5, "baro": 2.0}  # rad/s, rad, m per unit of garbage scale
+_SENSOR_ENTRIES = {"gyro": (7, 9, 11), "mag": (10,), "baro": (4, 5)}  # paper eq. 15 indices
+
+
+class SensorFaults:
+    """Injected sensor and battery faults on the autopilot's sample (the truth stays exact)."""
+
+    def __init__(self, rng: np.random.Generator | None = None):
+        self.command = bus.FaultCommand(0)
+        self.rng = rng if rng is not None else np.random.default_rng(7)
+        self._held: dict[str, tuple] = {}  # frozen entries per fault (STUCK / GPS OFF)
+
+    def apply(self, command: bus.FaultCommand) -> None:
+        """A newer fault table: what changed starts from the next sample (held values too)."""
+        old, self.command = self.command, command
+        for name, mode in (("gps", command.gps[0]), ("gyro", command.gyro), ("mag", command.mag),
+                           ("baro", command.baro)):
+            before = old.gps[0] if name == "gps" else getattr(old, name)
+            if mode != before:
+                self._held.pop(name, None)
+
+    @property
+    def active(self) -> bool:
+        c = self.command
+        return c.gps[0] != bus.FAULT_OK or c.gyro != bus.FAULT_OK or c.mag != bus.FAULT_OK \
+            or c.baro != bus.FAULT_OK
+
+    def measure(self, X: tuple) -> tuple[tuple, bool]:
+        """(the sample's state, horizontal position valid) for the measured state ``X``."""
+        c = self.command
+        out = list(X)
+        pos_valid = True
+        gps_mode, offset = c.gps
+        if gps_mode in (bus.FAULT_OFF, bus.FAULT_STUCK):
+            held = self._held.setdefault("gps", (X[0], X[2]))
+            out[0], out[2] = held
+            out[1] = out[3] = 0.0  # a position that does not move has no velocity either
+            pos_valid = gps_mode != bus.FAULT_OFF
+        elif gps_mode == bus.FAULT_WRONG:
+            out[0] += offset
+        for name in ("gyro", "mag", "baro"):
+            mode = getattr(c, name)
+            idx = _SENSOR_ENTRIES[name]
+            if mode in (bus.FAULT_STUCK, bus.FAULT_OFF):
+                held = self._held.setdefault(name, tuple(X[i] for i in idx))
+                for i, v in zip(idx, held):
+                    out[i] = v
+            elif mode == bus.FAULT_GARBAGE:
+                sigma = GARBAGE_SIGMA[name] * c.garbage
+                for i in idx:
+                    out[i] += float(self.rng.standard_normal()) * sigma
+        return tuple(out), pos_valid
+
+    def battery(self, sample: tuple) -> tuple:
+        """The battery fields of the sample: OFF = empty (remaining 0, cells at 3.0 V)."""
+        if self.command.battery == bus.FAULT_OFF and math.isfinite(sample[0]):
+            return (min(sample[0], 9.0), sample[1], sample[2], 0.0)
+        return sample

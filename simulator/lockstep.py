@@ -41,10 +41,12 @@ class State(Enum):
 class Lockstep:
     def __init__(self, world: World, truth: TruthStream, pub, rx: bus.LockstepReceiver, *,
                  vehicle_id: int, speed: float, peer_timeout: float, esc_timeout: float = 0.25,
-                 keep_waits: bool = False, battery=None, record=None):
+                 keep_waits: bool = False, battery=None, record=None, faults=None):
         self.world, self.truth, self.pub, self.rx = world, truth, pub, rx
         self.battery = battery  # simulator.battery.Battery or None (no battery model)
         self.record = record  # text file: one CSV line (t, truth state, rotor speeds) per sample
+        self.faults = faults  # poll() -> payload | None: FaultCommands from the autopilot (sil/<id>/faults)
+        self.fault_seq = -1  # seq of the fault table applied
         self.vehicle_id = vehicle_id
         self.speed = speed  # sim seconds per wall second; 0 = as fast as possible
         self.peer_timeout = peer_timeout  # wall seconds without an answer = autopilot lost
@@ -76,11 +78,13 @@ class Lockstep:
     def run(self, stop, end_t: float = float("inf")) -> None:
         world = self.world
         while not stop and world.t < end_t - 1e-9:
+            self._poll_faults()
             battery = self.battery.sample() if self.battery else bus.NO_BATTERY
+            battery = world.injected.battery(battery)
             # the autopilot gets the measured (noisy) state; truth and record stay exact
             X_s, w_s, landed_s = world.sense()
             sample = bus.StateSample(self.seq, world.t, X_s, w_s, landed_s,
-                                     battery).encode()
+                                     battery, world.pos_valid).encode()
             self.pub.put(sample)
             t_put = time.perf_counter()
             self.truth.update(world.t, world.X, world.w)
@@ -97,6 +101,25 @@ class Lockstep:
                 self.battery.step(world.w, 1.0 / world.control_rate, world.airframe)
             self.seq += 1
             self._pace()
+
+    def _poll_faults(self) -> None:
+        """Apply the newest fault table the autopilot sent, when it differs from the one in
+        effect (a table, not events: a restarted autopilot or simulator converges)."""
+        if self.faults is None:
+            return
+        newest = None
+        while (payload := self.faults()) is not None:
+            try:
+                newest = bus.FaultCommand.decode(payload)
+            except bus.CodecError as e:
+                self.bad_payloads += 1
+                log.warning("ignoring bad fault payload: %s", e)
+        if newest is None:
+            return
+        self.fault_seq = newest.seq
+        if not newest.same_table(self.world.injected.command):
+            log.info("faults injected at sim t=%.3f s: %s", self.world.t, newest)
+            self.world.inject(newest)
 
     def _decode(self, payload: bytes) -> bus.ActuatorCommand | None:
         try:

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sil_contract.airframe import Airframe
-from simulator.faults import RotorHealth
+from simulator.faults import RotorHealth, SensorFaults
 from simulator.latency import ActuatorDelay, SensingDelay, steps
 from simulator.motors import Motors
 from sil_contract.state import REST, State
@@ -68,7 +68,9 @@ class World:
                 self.w = (self.airframe.w_hover,) * 4
                 self.landed = False
         self.rotors = RotorHealth(c.rotor_efficiency, c.fault, self.dt)
-        self._plain = c.fault is None and all(k == 1.0 for k in c.rotor_efficiency)
+        self._plain = self.rotors.plain
+        self.injected = SensorFaults(np.random.default_rng(np.random.SeedSequence(self.seed).spawn(3)[2]))
+        self.pos_valid = True  # the last sample's horizontal position was measured
         n_a, n_s = steps(c.actuator_ms, self.physics_rate), steps(c.sensing_ms, self.physics_rate)
         self.actuator = ActuatorDelay(n_a, self.w) if n_a else None
         self.sensing = SensingDelay(n_s, (self.X, self.w, self.landed)) if n_s else None
@@ -89,11 +91,24 @@ class World:
 
     def sense(self) -> tuple[State, tuple, bool]:
         """What the autopilot's sample carries: (state with noise and bias, rotor speeds,
-        ground contact), as they were ``config.sensing_ms`` ago (now without a delay)."""
+        ground contact), as they were ``config.sensing_ms`` ago (now without a delay), with
+        the injected sensor faults (:attr:`pos_valid` says whether the position is measured)."""
         if self.sensing is None:
-            return self.sensors.measure(self.X), self.w, self.landed
-        X, w, landed = self.sensing.oldest()
-        return self.sensors.measure(X), w, landed
+            X, w, landed = self.sensors.measure(self.X), self.w, self.landed
+        else:
+            X, w, landed = self.sensing.oldest()
+            X = self.sensors.measure(X)
+        if self.injected.active:
+            X, self.pos_valid = self.injected.measure(X)
+        else:
+            self.pos_valid = True
+        return X, w, landed
+
+    def inject(self, command) -> None:
+        """A :class:`~sil_contract.bus.FaultCommand` from the autopilot (MAV_CMD_INJECT_FAILURE)."""
+        self.rotors.inject(command.motors)
+        self.injected.apply(command)
+        self._plain = self.rotors.plain
 
     def advance(self, w_cmd: tuple, wind: tuple | None = None) -> None:
         """Integrate one control period with ``w_cmd`` held (zero-order hold).
@@ -115,9 +130,11 @@ class World:
             n0, act, sense, rotors = self.step_count, self.actuator, self.sensing, self.rotors
             if act is not None:
                 act.push(n0, cmd)
+            stuck = rotors.stuck if any(rotors.stuck) else None
             for n in range(n0, n0 + self.substeps):
                 k = rotors.at(n)
-                w = motors.step(w, cmd if act is None else act.at(n))
+                w_new = motors.step(w, cmd if act is None else act.at(n))
+                w = w_new if stuck is None else tuple(a if s else b for a, b, s in zip(w, w_new, stuck))
                 X = rk4_step(X, w, dt, af, fr, wind, k)
                 X, landed = ground_contact(X, w, af, k)
                 if sense is not None:

@@ -161,3 +161,28 @@ def test_sil_router_listens_where_its_config_file_says_unless_told_otherwise(tmp
     assert _router_endpoint(["--zenoh-config", str(path)]) == f"tcp/127.0.0.1:{port}"
     assert _router_endpoint(["--zenoh-config", str(path), "--listen", f"tcp/127.0.0.1:{other}"]) \
         == f"tcp/127.0.0.1:{other}"
+
+
+def test_fault_command_round_trips_and_refuses_foreign_payloads():
+    f = bus.FaultCommand(7, ((bus.FAULT_OFF, 0.0), (bus.FAULT_OK, 1.0), (bus.FAULT_WRONG, 0.5),
+                             (bus.FAULT_STUCK, 1.0)), (bus.FAULT_WRONG, 5.0), bus.FAULT_STUCK,
+                         bus.FAULT_GARBAGE, bus.FAULT_OFF, 1.0, bus.FAULT_OFF)
+    data = f.encode()
+    assert bus.FaultCommand.decode(data) == f and data[0] == 0x46 and data[1] == bus.FAULTS_VERSION
+    assert f.same_table(bus.FaultCommand(99, f.motors, f.gps, f.gyro, f.mag, f.baro, f.garbage, f.battery))
+    assert bus.FaultCommand(0).healthy and not f.healthy
+    for bad, match in ((data[:-1], "bytes"), (data[:1] + b"\x09" + data[2:], "version"),
+                       (b"\x00" + data[1:], "magic")):
+        with pytest.raises(bus.CodecError, match=match):
+            bus.FaultCommand.decode(bad)
+    nan = bytearray(data)
+    nan[13:21] = struct.pack("<d", math.nan)  # motor 1 value
+    with pytest.raises(bus.CodecError, match="non-finite"):
+        bus.FaultCommand.decode(bytes(nan))
+
+
+def test_state_sample_carries_the_position_invalid_flag():
+    s = bus.StateSample(1, 0.5, (0.0,) * 12, (0.0,) * 4, pos_valid=False)
+    d = bus.StateSample.decode(s.encode())
+    assert not d.pos_valid and d.landed is False
+    assert bus.StateSample.decode(bus.StateSample(1, 0.5, (0.0,) * 12, (0.0,) * 4).encode()).pos_valid

@@ -454,3 +454,50 @@ def test_log_files_lists_and_downloads_a_flight_ulog_that_pyulog_reads_completel
     with pytest.raises(LogFilesError) as e:
         lf.get_entries()
     assert e.value.result.name == "NO_LOGFILES"
+
+
+TERMINATION = 10 << 16  # 655360
+
+
+def test_failure_injection_is_gated_and_a_motor_off_terminates_a_gps_loss_descends(vehicle):
+    from mavsdk.plugins.failure import Failure, FailureError, FailureType, FailureUnit
+    from pymavlink import mavutil
+    M = mavutil.mavlink
+    v = vehicle
+    fail = Failure(v.system)
+    assert v.param.get_param_int("SYS_FAILURE_EN") == 0
+    with pytest.raises(FailureError) as e:  # MAVSDK reads SYS_FAILURE_EN and refuses itself
+        fail.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OFF, 1)
+    assert e.value.result.name == "DISABLED"
+    assert v.long(M.MAV_CMD_INJECT_FAILURE, 101, 1, 1) == M.MAV_RESULT_DENIED  # as PX4
+    v.param.set_param_int("SYS_FAILURE_EN", 1)
+    assert v.long(M.MAV_CMD_INJECT_FAILURE, 99, 1, 0) == M.MAV_RESULT_UNSUPPORTED  # unknown unit
+    assert v.long(M.MAV_CMD_INJECT_FAILURE, 101, 7, 1) == M.MAV_RESULT_UNSUPPORTED  # intermittent
+    assert v.long(M.MAV_CMD_INJECT_FAILURE, 101, math.nan, 1) == M.MAV_RESULT_DENIED
+    v.param.set_param_int("CBRK_FLIGHTTERM", 0)  # termination enabled (PX4: 121212 = warn only)
+    v.take_off(5.0)
+    # MAVSDK 4.1's plugin reads SYS_FAILURE_EN when it is created (a later PARAM_SET's echo
+    # does not reach its subscription): create it again after enabling
+    fail = Failure(v.system)
+    fail.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OFF, 1)
+    v.wait_mode(TERMINATION, "attitude failure -> flight termination")
+    assert v.truth_mode["system_status"] == M.MAV_STATE_FLIGHT_TERMINATION
+    assert any("Injected: motor 1 off" in t for t in v.texts)
+    said = "".join(v.texts)  # long texts arrive in chunks
+    assert "Attitude failure" in said and "flight terminated" in said, v.texts[-5:]
+    v.truth.wait(lambda p: p[2] > -0.05, 10.0, "fell to the ground (truth)")
+    v.wait_disarmed(10.0)
+    # motor repaired, off again: a GPS loss in HOLD descends level and lands (PX4's DESCEND)
+    fail.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OK, 0)
+    v.param.set_param_int("CBRK_FLIGHTTERM", 121212)
+    v.truth.sleep(1.0)
+    v.take_off(3.0)
+    fail.inject(FailureUnit.SENSOR_GPS, FailureType.OFF, 0)
+    v.wait_mode((4 << 16) | (6 << 24), "no position -> AUTO.LAND (descend)")
+    assert any("no position" in t for t in v.texts)
+    with pytest.raises(Exception):
+        v.action.hold()  # position modes refused meanwhile
+    v.truth.wait(lambda p: p[2] > -0.05, 15.0, "descended and landed (truth)")
+    v.wait_disarmed(20.0)
+    fail.inject(FailureUnit.SENSOR_GPS, FailureType.OK, 0)
+    v.param.set_param_int("SYS_FAILURE_EN", 0)

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field, replace
 from enum import Enum
 
 from autopilot.guidance.failsafe import Action, Failsafes, FailsafeSettings, Trigger
+from autopilot.guidance.injection import Injection, InjectionError, InjectionSettings
 from autopilot.guidance.manual import ManualFlight, ManualSettings, Sticks
 from autopilot.guidance.modes import Mode
 from autopilot.guidance.navigator import ROI_NEXT_WAYPOINT, MissionState, NavContext, Navigator
@@ -64,6 +65,10 @@ class Guidance:
 
 class Rejected(Exception):
     """A request refused now; the message is the STATUSTEXT sent to the ground."""
+
+
+class Unsupported(Rejected):
+    """Not something this vehicle does (MAV_RESULT_UNSUPPORTED), with the reason."""
 
 
 class NotNow(Rejected):
@@ -112,13 +117,17 @@ class Commander:
     """Arming and mode logic for one vehicle."""
 
     def __init__(self, settings: Settings | None = None, failsafe: FailsafeSettings | None = None,
-                 manual: ManualSettings | None = None):
+                 manual: ManualSettings | None = None, injection: InjectionSettings | None = None):
         self.settings = settings or Settings()
         self.failsafes = Failsafes(failsafe or FailsafeSettings())
         self.manual_settings = manual or ManualSettings()
         self.sticks = Sticks()  # the latest MANUAL_CONTROL
         self.manual = ManualFlight()
         self.climb_limits = (1.5, 1.0)  # MPC_Z_VEL_MAX_UP / _DN [m/s] (set from the controller's)
+        self.injection = Injection()  # failures injected (MAV_CMD_INJECT_FAILURE)
+        self.injection_settings = injection or InjectionSettings()
+        self.pos_valid = True  # the sample's horizontal position is measured (not a GPS loss)
+        self._descend = False  # LAND without position: level descent (PX4's DESCEND)
         self.offboard = Offboard()
         self.nav = Navigator()
         self.armed = False
@@ -180,7 +189,8 @@ class Commander:
     # --- inputs -------------------------------------------------------------------------
 
     def configure(self, settings: Settings | None = None, failsafe: FailsafeSettings | None = None,
-                  manual: ManualSettings | None = None) -> None:
+                  manual: ManualSettings | None = None,
+                  injection: InjectionSettings | None = None) -> None:
         """New parameter values (the typed configure step)."""
         if settings is not None:
             self.settings = settings
@@ -188,7 +198,21 @@ class Commander:
             self.failsafes.settings = failsafe
         if manual is not None:
             self.manual_settings = manual
+        if injection is not None:
+            self.injection_settings = injection
 
+    def inject_failure(self, unit: int, kind: int, instance: int, state_live: bool) -> None:
+        """MAV_CMD_INJECT_FAILURE (:mod:`autopilot.guidance.injection`); a motor failure in
+        flight triggers COM_ACT_FAIL_ACT."""
+        was_failed = self.injection.motor_failed
+        try:
+            text = self.injection.inject(unit, kind, instance, self.injection_settings, state_live)
+        except InjectionError as e:
+            cls = {"denied": Rejected, "unsupported": Unsupported, "later": NotNow}[e.kind]
+            raise cls(str(e)) from None
+        self._event(text)
+        if self.injection.motor_failed and not was_failed and self.armed and not self.landed:
+            self.apply(self.failsafes.motor_failure(text[len("Injected: "):]))
     def manual_input(self, sticks: Sticks, wall: float) -> None:
         """A MANUAL_CONTROL's sticks (:func:`autopilot.guidance.manual.decode`)."""
         self.sticks = sticks
@@ -199,9 +223,13 @@ class Commander:
     def manual_alive(self, wall: float | None) -> bool:
         return self.failsafes.manual_alive(self.t, wall)
 
-    def on_state(self, t: float, X: State, landed: bool) -> None:
-        """The latest state sample (a :class:`State`, or any 12 floats in its order)."""
+    def on_state(self, t: float, X: State, landed: bool, pos_valid: bool = True) -> None:
+        """The latest state sample (a :class:`State`, or any 12 floats in its order);
+        ``pos_valid`` False: its horizontal position is not measured (GPS lost)."""
         self.t = t
+        if pos_valid != self.pos_valid:
+            self.pos_valid = pos_valid
+            self._event("Position regained" if pos_valid else "Position lost (GPS)")
         self.state = X = X if type(X) is State else State.of(X)
         if self.home is None:
             self.home = X.pos
@@ -260,6 +288,8 @@ class Commander:
             raise Rejected("Mode ORBIT denied: start an orbit with MAV_CMD_DO_ORBIT")
         if mode.manual and not self.manual_alive(wall):
             raise NotNow(f"Switching to {mode.px4_name} denied: no manual control")
+        if not self.pos_valid and mode not in (Mode.ALTCTL, Mode.STABILIZED, Mode.LAND, Mode.OFFBOARD):
+            raise NotNow(f"Switching to {mode.px4_name} denied: no position")
         if mode is Mode.MISSION and not self.nav.items:
             raise Rejected("AUTO.MISSION denied: no mission uploaded")
         if mode is Mode.OFFBOARD and not self.offboard_alive(wall):
@@ -532,6 +562,7 @@ class Commander:
             self._hold, self._hold_yaw = self.pos, self.psi
             self.manual.reset(self.pos, self.psi)
         elif mode is Mode.LAND:
+            self._descend = False
             self._land_xy, self._land_z, self._hold_yaw = (self.pos[0], self.pos[1]), self.pos[2], self.psi
         elif mode is Mode.RTL:
             self._rtl_phase, self._hold_yaw = 0, self.psi
@@ -568,6 +599,11 @@ class Commander:
             trigger = self.failsafes.manual_check(self.t, wall, self.mode)
             if trigger is not None:
                 self.apply(self.failsafes.defer(trigger, self.t))
+            trigger = self.failsafes.attitude_check(self.t, self.state.phi, self.state.theta)
+            if trigger is not None:
+                self.apply(trigger)
+            if not self.pos_valid:
+                self._position_lost()
             trigger = self.failsafes.due(self.t)
             if trigger is not None:
                 self.apply(trigger)
@@ -630,6 +666,24 @@ class Commander:
             tgt, vel, acc, yaw = o.step(self.pos, dt, s.xy_vel_max, 2.0)
             return Guidance(tgt, yaw, Motors.FLY, vel=vel, acc=acc, yaw_rate=o.yaw_rate)
         return Guidance(self.pos, self.psi, Motors.FLY)
+
+    def _position_lost(self) -> None:
+        """No horizontal position: a mode that needs it falls to ALTCTL with live sticks, else
+        descends level and lands (PX4's DESCEND, reported AUTO.LAND)."""
+        if not self.armed or self.mode in (Mode.ALTCTL, Mode.STABILIZED, Mode.TERMINATION):
+            return
+        if self.mode is Mode.OFFBOARD and self.offboard.attitude_mode:
+            return
+        if self.mode is Mode.LAND and self._descend:
+            return
+        self.failsafe_active = True
+        if self.manual_alive(None) and not self.failsafes.manual_lost:
+            self._enter(Mode.ALTCTL)
+            self._event("Failsafe: no position, Mode ALTCTL")
+            return
+        self._enter(Mode.LAND)
+        self._descend = True
+        self._event("Failsafe: no position, descending: Mode AUTO.LAND")
 
     def _manual(self, dt: float) -> Guidance:
         """POSCTL / ALTCTL / STABILIZED from the sticks (:mod:`autopilot.guidance.manual`);
@@ -695,6 +749,9 @@ class Commander:
             return Guidance(self.pos, self._hold_yaw, Motors.IDLE)
         # the altitude reference sinks at land_speed, never far below the vehicle
         self._land_z = max(self._land_z - self.settings.land_speed * dt, self.pos[2] - 1.0)
+        if self._descend and not self.pos_valid:  # no position: level, the altitude loop alone
+            return Guidance(self.pos, self._hold_yaw, Motors.FLY, att=(0.0, 0.0, self._hold_yaw),
+                            rates=(0.0, 0.0, 0.0), z_ref=(self._land_z, -self.settings.land_speed, 0.0))
         return Guidance((self._land_xy[0], self._land_xy[1], self._land_z), self._hold_yaw, Motors.FLY)
 
     def _rtl(self, dt: float) -> Guidance:

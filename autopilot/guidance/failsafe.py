@@ -50,6 +50,9 @@ COM_OBL_RC_ACT = {0: Action.POSCTL, 1: Action.ALTCTL, 2: Action.STABILIZED, 3: A
 # PX4 1.14/1.15: 1 hold, 2 return, 3 land, 5 terminate, 6 disarm (0 is not offered)
 NAV_RCL_ACT = {k: v for k, v in NAV_DLL_ACT.items() if k != 0}
 RCL_EXCEPT_MISSION, RCL_EXCEPT_HOLD, RCL_EXCEPT_OFFBOARD = 1, 2, 4  # COM_RCL_EXCEPT bits
+# PX4: 0 disabled (a warning here), 1 hold, 2 land, 3 return, 4 terminate
+COM_ACT_FAIL_ACT = {0: Action.WARN, 1: Action.HOLD, 2: Action.LAND, 3: Action.RTL, 4: Action.TERMINATE}
+CBRK_FLIGHTTERM_OFF = 121212  # the circuit breaker's value that disables flight termination
 # PX4 1.14+ (failsafe.cpp fromBatteryWarningActParam), per level (low, critical, emergency):
 # 0 warning, 2 land at critical, 3 return at critical and land at emergency (1 is undefined)
 COM_LOW_BAT_ACT = {0: (Action.WARN, Action.WARN, Action.WARN),
@@ -97,6 +100,18 @@ class FailsafeSettings:
     rc_loss_except: int = param(
         "COM_RCL_EXCEPT", 0, 0, 7, "", "modes without the manual control loss failsafe (bits): "
         "1 mission, 2 hold, 4 offboard", integer=True)
+    flight_term_breaker: int = param(
+        "CBRK_FLIGHTTERM", 121212, 0, 121212, "", "flight termination circuit breaker: 121212 = "
+        "failsafes never terminate (attitude failure only warns), anything else enables it",
+        integer=True)
+    fd_roll: float = param("FD_FAIL_R", 60, 0, 180, "deg", "attitude failure: roll beyond this "
+                           "(0 = off)", integer=True, to_field=math.radians)
+    fd_pitch: float = param("FD_FAIL_P", 60, 0, 180, "deg", "attitude failure: pitch beyond this "
+                            "(0 = off)", integer=True, to_field=math.radians)
+    fd_time: float = param("FD_FAIL_R_TTRI", 0.3, 0.02, 5.0, "s", "attitude failure: for this long")
+    actuator_action: Action = param(
+        "COM_ACT_FAIL_ACT", 0, 0, 4, "", "motor failure action: 0 warning (PX4: disabled), 1 hold, "
+        "2 land, 3 RTL, 4 terminate", integer=True, to_field=COM_ACT_FAIL_ACT.__getitem__)
     battery_low: float = param(
         "BAT_LOW_THR", 0.15, 0.12, 0.5, "", "low battery warning threshold (remaining fraction)")
     battery_critical: float = param(
@@ -132,6 +147,8 @@ class Failsafes:
     battery_level: int = 0  # 0 ok, 1 low, 2 critical, 3 emergency
     battery_level_armed: int = 0  # the level at arming: only worse levels act (PX4)
     deferred: tuple | None = None  # (Trigger, sim t due): a deferrable action held for COM_FAIL_ACT_T
+    attitude_bad_since: float | None = None  # sim time roll/pitch went beyond FD_FAIL_R/P
+    attitude_failed: bool = False  # the attitude failure fired (until level again)
     manual_seen: tuple | None = None  # (sim t, wall) of the last MANUAL_CONTROL (None: never)
     manual_lost: bool = False  # manual control declared lost (until it returns)
     fence: Fence = field(default_factory=Fence)  # uploaded polygons and circles (mission type FENCE)
@@ -204,6 +221,31 @@ class Failsafes:
         if exempt & self.settings.rc_loss_except:
             return Trigger(Action.WARN, "Manual control lost")
         return Trigger(self.settings.rc_loss_action, "Manual control lost")
+
+    # --- failure detector (PX4 FD_FAIL_R/P, FD_FAIL_R_TTRI, CBRK_FLIGHTTERM) -----------
+
+    def attitude_check(self, t: float, phi: float, theta: float) -> Trigger | None:
+        """Roll or pitch beyond FD_FAIL_R / FD_FAIL_P for FD_FAIL_R_TTRI: terminate, or only warn
+        while CBRK_FLIGHTTERM is 121212 (PX4's default)."""
+        s = self.settings
+        bad = (s.fd_roll > 0 and abs(phi) > s.fd_roll) or (s.fd_pitch > 0 and abs(theta) > s.fd_pitch)
+        if not bad:
+            self.attitude_bad_since = None
+            self.attitude_failed = False
+            return None
+        if self.attitude_bad_since is None:
+            self.attitude_bad_since = t
+        if self.attitude_failed or t - self.attitude_bad_since < s.fd_time:
+            return None
+        self.attitude_failed = True
+        why = f"Attitude failure (roll {math.degrees(phi):.0f}, pitch {math.degrees(theta):.0f} deg)"
+        if s.flight_term_breaker == CBRK_FLIGHTTERM_OFF:
+            return Trigger(Action.WARN, why + ": termination disabled (CBRK_FLIGHTTERM)")
+        return Trigger(Action.TERMINATE, why)
+
+    def motor_failure(self, text: str) -> Trigger:
+        """A motor failure became known (injected: PX4 learns it from ESC telemetry)."""
+        return Trigger(self.settings.actuator_action, f"Motor failure ({text})")
 
     # --- every control step in flight -------------------------------------------------
 

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from autopilot.guidance.commander import Commander, Rejected
+from autopilot.guidance.failsafe import Action, Trigger
 from autopilot.guidance.modes import Mode, from_main_sub
 from autopilot.guidance.navigator import ROI_NEXT_WAYPOINT
 from autopilot.mavlink import telemetry
@@ -318,6 +319,27 @@ def _pause_continue(c: Command, ctx: Context) -> int:
     return ACCEPTED
 
 
+def _inject_failure(c: Command, ctx: Context) -> int:
+    """INJECT_FAILURE: p1 FAILURE_UNIT, p2 FAILURE_TYPE, p3 instance (0 = all). DENIED while
+    SYS_FAILURE_EN is 0 (as PX4), UNSUPPORTED for a unit or type not served (PX4 stays silent),
+    TEMPORARILY_REJECTED for a plant fault without the simulator."""
+    p = c.params
+    if not all(finite(p[i]) and p[i] == int(p[i]) for i in range(3)):
+        raise Rejected("Failure injection denied: unit, type, instance must be integers")
+    ctx.commander.inject_failure(int(p[0]), int(p[1]), int(p[2]), ctx.state_live)
+    return ACCEPTED
+
+
+def _flight_termination(c: Command, ctx: Context) -> int:
+    """DO_FLIGHTTERMINATION: p1 > 0.5 terminates now (motors off), as PX4."""
+    if not (finite(c.params[0]) and c.params[0] > 0.5):
+        return ACCEPTED
+    if not ctx.commander.armed:
+        raise Rejected("Flight termination denied: not armed")
+    ctx.commander.apply(Trigger(Action.TERMINATE, "Flight termination commanded"))
+    return ACCEPTED
+
+
 def _mission_start(c: Command, ctx: Context) -> int:
     """MISSION_START from item param1 (none: the current one) = AUTO.MISSION + arm, as PX4."""
     cmd, p = ctx.commander, c.params
@@ -392,6 +414,8 @@ HANDLERS: dict[int, Handler] = {
     M.MAV_CMD_DO_SET_ROI_WPNEXT_OFFSET: _roi_wpnext,
     M.MAV_CMD_DO_SET_ROI: _roi_legacy,
     M.MAV_CMD_DO_PAUSE_CONTINUE: _pause_continue,
+    M.MAV_CMD_INJECT_FAILURE: _inject_failure,
+    M.MAV_CMD_DO_FLIGHTTERMINATION: _flight_termination,
     M.MAV_CMD_MISSION_START: _mission_start,
     M.MAV_CMD_DO_SET_MISSION_CURRENT: _set_mission_current,
     M.MAV_CMD_DO_CHANGE_SPEED: _change_speed,

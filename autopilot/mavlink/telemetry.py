@@ -47,7 +47,8 @@ CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT  # MAVSDK refuses missions
                 | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE  # QGC's GeoFence editor needs it
                 | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY  # and its Rally editor this
                 | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
-                | M.MAV_PROTOCOL_CAPABILITY_FTP)  # read-only, inside the data directory
+                | M.MAV_PROTOCOL_CAPABILITY_FTP  # read-only, inside the data directory
+                | M.MAV_PROTOCOL_CAPABILITY_FLIGHT_TERMINATION)
 
 _VEL_IGNORE, _ACC_IGNORE, _YAW_IGNORE, _YAW_RATE_IGNORE = 0x038, 0x1C0, 0x400, 0x800
 _UINT16_MAX = 0xFFFF
@@ -93,6 +94,7 @@ class Snapshot:
     manual_ok: bool = False  # ... and is not lost
     failsafe: bool = False  # a failsafe action is in effect (HEARTBEAT CRITICAL, as PX4)
     terminated: bool = False  # flight termination (HEARTBEAT FLIGHT_TERMINATION)
+    pos_valid: bool = True  # the horizontal position is measured (GPS_RAW_INT fix, SYS_STATUS GPS)
 
     @property
     def battery_ok(self) -> bool:
@@ -206,7 +208,8 @@ def encode(s: Snapshot, mid: int, mav):
         cog = int(round(math.degrees(math.atan2(vel[1], vel[0])) * 100)) % 36000 \
             if ground_speed > 0.1 else _UINT16_MAX
         # a healthy simulated 3D fix: HDOP/VDOP 0.8/1.2, 12 satellites, 0.5 m / 0.8 m accuracy
-        return mav.gps_raw_int_encode(int(s.t * 1e6), M.GPS_FIX_TYPE_3D_FIX, int(lat * 1e7),
+        return mav.gps_raw_int_encode(int(s.t * 1e6), M.GPS_FIX_TYPE_3D_FIX if s.pos_valid
+                                      else M.GPS_FIX_TYPE_NO_FIX, int(lat * 1e7),
                                       int(lon * 1e7), int(alt * 1000), 80, 120,
                                       min(int(round(ground_speed * 100)), _UINT16_MAX - 1), cog, 12,
                                       alt_ellipsoid=int(alt * 1000), h_acc=500, v_acc=800,
@@ -273,6 +276,8 @@ def sys_status(s: Snapshot, mav):
         health &= ~(S.MAV_SYS_STATUS_PREARM_CHECK | S.MAV_SYS_STATUS_SENSOR_GPS | S.MAV_SYS_STATUS_AHRS)
     if not s.battery_ok or s.battery_level >= 2:  # unknown, critical or emergency
         health &= ~S.MAV_SYS_STATUS_SENSOR_BATTERY
+    if not s.pos_valid:
+        health &= ~S.MAV_SYS_STATUS_SENSOR_GPS
     if s.manual_seen:  # a joystick in use: present and enabled; healthy while it streams
         sensors |= S.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
         if s.manual_ok:

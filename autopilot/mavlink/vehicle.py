@@ -21,7 +21,7 @@ import time
 
 from autopilot.guidance import offboard
 from autopilot.guidance import manual
-from autopilot.guidance.commander import Commander, NotNow, Rejected
+from autopilot.guidance.commander import Commander, NotNow, Rejected, Unsupported
 from autopilot.guidance.modes import from_custom_mode
 from autopilot.mavlink import commands, telemetry
 from autopilot.mavlink.ftp import FtpServer
@@ -90,7 +90,7 @@ class Vehicle:
             rx_drops=sum(lk.rx_bad for lk in self.links), orbit=c.orbit_state,
             manual_seen=c.failsafes.manual_seen is not None,
             manual_ok=c.failsafes.manual_seen is not None and not c.failsafes.manual_lost,
-            failsafe=c.failsafe_active, terminated=c.terminated)
+            failsafe=c.failsafe_active, terminated=c.terminated, pos_valid=c.pos_valid)
 
     # --- input --------------------------------------------------------------------------
 
@@ -112,7 +112,7 @@ class Vehicle:
     def handle(self, msg, link: MavUdpLink, addr, wall: float, view: FlightView = NO_VIEW) -> None:
         kind = msg.get_type()
         if kind == "HEARTBEAT":  # a ground station's proof of life (data link loss failsafe)
-            if msg.type == mavlink.MAV_TYPE_GCS:
+            if msg.type == mavlink.MAV_TYPE_GCS and not self.cmd.injection.mavlink_off:
                 self.cmd.gcs_heartbeat(wall)
             return
         if kind == "SET_MODE":  # has no target_component
@@ -144,7 +144,7 @@ class Vehicle:
     def _manual_control(self, msg, link, wall: float) -> None:
         """MANUAL_CONTROL (QGC's joystick, MAVSDK manual_control): no reply exists; an axis out
         of range is centred and named in a STATUSTEXT (at most once a second)."""
-        if msg.target not in (0, self.sysid):
+        if msg.target not in (0, self.sysid) or self.cmd.injection.rc_off:
             return
         sticks, bad = manual.decode(msg.x, msg.y, msg.z, msg.r, msg.buttons)
         if bad:
@@ -164,6 +164,7 @@ class Vehicle:
             except Rejected as e:
                 self.statustext(link, str(e), mavlink.MAV_SEVERITY_CRITICAL, wall)
                 out = commands.Outcome(mavlink.MAV_RESULT_TEMPORARILY_REJECTED if isinstance(e, NotNow)
+                                       else mavlink.MAV_RESULT_UNSUPPORTED if isinstance(e, Unsupported)
                                        else mavlink.MAV_RESULT_DENIED)
             self.retransmissions.record(c, out, self.cmd.t, wall)
         for mid in out.replies:  # REQUEST_MESSAGE answers the message, then the ack (PX4)

@@ -25,6 +25,7 @@ from autopilot.control.backstepping import Gains
 from autopilot.control.cascade import Limits
 from autopilot.guidance.commander import Settings
 from autopilot.guidance.failsafe import FailsafeSettings
+from autopilot.guidance.injection import InjectionSettings
 from autopilot.guidance.manual import ManualSettings
 from autopilot.mavlink.logs import LogSettings
 from autopilot.params.spec import INT32, REAL32, ParamDef, declared, param, values_to
@@ -86,7 +87,8 @@ DERIVED = (
 
 PARAMS: tuple[ParamDef, ...] = (
     *declared(Gains), *declared(Limits), *MODEL, *DERIVED, *declared(Settings),
-    *declared(FailsafeSettings), *declared(ManualSettings), *declared(LogSettings),
+    *declared(FailsafeSettings), *declared(ManualSettings), *declared(InjectionSettings),
+    *declared(LogSettings),
     *declared(Reported),
 )
 BY_NAME: dict[str, ParamDef] = {p.name: p for p in PARAMS}
@@ -122,6 +124,7 @@ class Tuning:
     failsafe: FailsafeSettings
     manual: ManualSettings
     logs: LogSettings
+    injection: InjectionSettings
 
 
 def build(values: dict, airframe: Airframe) -> Tuning:
@@ -133,13 +136,14 @@ def build(values: dict, airframe: Airframe) -> Tuning:
         raise ParamError(f"Params refused: {e}") from None
     return Tuning(values_to(Gains(), values), values_to(Limits(), values), model,
                   values_to(Settings(), values), values_to(FailsafeSettings(), values),
-                  values_to(ManualSettings(), values), values_to(LogSettings(), values))
+                  values_to(ManualSettings(), values), values_to(LogSettings(), values),
+                  values_to(InjectionSettings(), values))
 
 
 def apply(tuning: Tuning, commander, controller=None) -> None:
     """Put ``tuning`` into effect: the commander's settings and failsafes, the controller's
     gains, limits and nominal model (at its next step; filter states carry over)."""
-    commander.configure(tuning.commander, tuning.failsafe, tuning.manual)
+    commander.configure(tuning.commander, tuning.failsafe, tuning.manual, tuning.injection)
     commander.hover_thrust = hover_thrust(tuning.model)
     commander.climb_limits = (tuning.limits.v_up_max, tuning.limits.v_down_max)
     if controller is not None:
