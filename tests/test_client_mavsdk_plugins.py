@@ -338,6 +338,7 @@ def test_manual_control_flies_a_box_in_posctl_and_its_loss_returns_home(vehicle)
     js = threading.Thread(target=joystick, daemon=True)
     js.start()
     try:
+        armed_at = v.truth.pos  # home: where it arms
         v.take_off()
         mc.start_position_control()  # DO_SET_MODE POSCTL: accepted with sticks live
         v.wait_mode(POSCTL, "POSCTL")
@@ -345,11 +346,13 @@ def test_manual_control_flies_a_box_in_posctl_and_its_loss_returns_home(vehicle)
         assert v.tel.rc_status().is_available  # SYS_STATUS RC_RECEIVER healthy
         start, t_start = v.truth.pos, v.truth.ms
         corners = [start]
-        for (x, y), (dn, de) in (((1.0, 0.0), (1, 0)), ((0.0, 1.0), (0, 1)), ((-1.0, 0.0), (-1, 0)),
-                                 ((0.0, -1.0), (0, -1))):
+        yaw = v.truth.att[2]  # the sticks are in the heading frame: forward, right
+        fwd, right = (math.cos(yaw), math.sin(yaw)), (-math.sin(yaw), math.cos(yaw))
+        for (x, y) in ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)):
+            dn, de = x * fwd[0] + y * right[0], x * fwd[1] + y * right[1]
             p0 = v.truth.pos
             stick[:2] = [x, y]
-            v.truth.wait(lambda p: (p[0] - p0[0]) * dn + (p[1] - p0[1]) * de > 2.5, 15.0, f"leg {dn},{de}")
+            v.truth.wait(lambda p: (p[0] - p0[0]) * dn + (p[1] - p0[1]) * de > 2.5, 15.0, f"leg {x},{y}")
             stick[:2] = [0.0, 0.0]  # centred: brake, then hold
             v.truth.sleep(3.0)
             t0 = v.truth.ms
@@ -369,7 +372,8 @@ def test_manual_control_flies_a_box_in_posctl_and_its_loss_returns_home(vehicle)
     # the joystick stops: after COM_RC_LOSS_T the vehicle returns (NAV_RCL_ACT 2) and lands
     v.wait_mode(RTL, "manual control loss -> AUTO.RTL")
     assert any("Manual control lost" in t for t in v.texts)
-    v.truth.wait(lambda p: p[2] > -0.05 and math.hypot(p[0], p[1]) < 0.5, 60.0, "RTL landed (truth)")
+    v.truth.wait(lambda p: p[2] > -0.05 and math.hypot(p[0] - armed_at[0], p[1] - armed_at[1]) < 0.5,
+                 60.0, "RTL landed at home (truth)")
     v.wait_disarmed()
     assert not v.tel.rc_status().is_available
 
@@ -443,7 +447,10 @@ def test_log_files_lists_and_downloads_a_flight_ulog_that_pyulog_reads_completel
     f = Ftp(v.system)
     tlog = next(e.name for e in f.list_directory("/logs").entries if e.name.endswith(".tlog"))
     (tmp_path / "t").mkdir()
-    result, _ = _until_done(lambda cb: f.download_async(f"/logs/{tlog}", str(tmp_path / "t"), True, cb))
+    t0 = time.monotonic()
+    result, _ = _until_done(lambda cb: f.download_async(f"/logs/{tlog}", str(tmp_path / "t"), True, cb), 120)
+    size = (tmp_path / "t" / tlog).stat().st_size
+    print(f"tlog over FTP: {size} bytes in {time.monotonic() - t0:.1f} s wall")
     assert result.name == "SUCCESS"
     m = mavutil.mavlink_connection(str(tmp_path / "t" / tlog))
     kinds = set()

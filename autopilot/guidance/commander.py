@@ -37,6 +37,9 @@ from autopilot.params.spec import param
 from sil_contract.state import REST, State
 
 
+NOT_ARMABLE = (Mode.RTL, Mode.LAND, Mode.ORBIT)  # PX4's mode_req_prevent_arming (TERMINATION: re-armable here)
+
+
 class Motors(Enum):
     OFF = 0  # disarmed: rotors stopped
     IDLE = 1  # armed on the ground, nothing to fly yet: rotors at w_min
@@ -247,6 +250,8 @@ class Commander:
             return
         if not self.landed and not force:
             raise Rejected("Arming denied: not landed")
+        if self.mode in NOT_ARMABLE and self.landed:
+            raise Rejected(f"Arming denied: {self.mode.px4_name} is not armable")
         self.armed = True
         self._has_flown = not self.landed
         self._landed_since = self.t if self.landed else None
@@ -268,6 +273,15 @@ class Commander:
             raise Rejected("Disarming denied: not landed (use force to kill)")
         self.armed = False
         self._event("Disarmed" + (" (kill)" if force and not self.landed else ""))
+        self._after_disarm()
+
+    def _after_disarm(self) -> None:
+        """Disarmed in a mode PX4 cannot arm in (RTL, LAND, ORBIT): back to Hold, so the next
+        arm does not climb back out (PX4's user mode intention falls back the same way)."""
+        if self.mode in NOT_ARMABLE:
+            self._leave(self.mode)
+            self.mode = Mode.LOITER
+            self._event("Mode AUTO.LOITER")
 
     def set_mode(self, mode: Mode, wall: float | None = None) -> None:
         """A mode requested from the ground (the pilot takes over a deferred failsafe)."""
@@ -507,6 +521,7 @@ class Commander:
                 self.terminated = True
                 self.mode = Mode.TERMINATION
             self._event(f"{why}, " + ("flight terminated" if action is Action.TERMINATE else "disarmed"))
+            self._after_disarm()
             return
         if action in (Action.POSCTL, Action.ALTCTL, Action.STABILIZED):
             if self.manual_alive(None) and not self.failsafes.manual_lost:
@@ -618,6 +633,7 @@ class Commander:
                 self.armed = False
                 self._leave(self.mode)
                 self._event("Disarmed: " + ("landed" if self._has_flown else "no takeoff"))
+                self._after_disarm()
                 return Guidance(self.pos, self.psi, Motors.OFF)
         return g
 

@@ -47,8 +47,8 @@ WRITES = {CREATE, WRITE, REMOVE, MKDIR, RMDIR, OPEN_WO, TRUNCATE, RENAME}
 MAX_SESSIONS = 4
 SESSION_IDLE = 10.0  # wall seconds
 BURST_BYTES = 150 * DATA_MAX  # one burst (~35 kB, as PX4)
-BURST_PACKETS_PER_TICK = 8
-BURST_PACKETS_PER_SECOND = 1000.0  # wall-clock pace (a client's socket buffer at --speed 0)
+BURST_PACKETS_PER_TICK = 16
+BURST_PACKETS_PER_SECOND = 4000.0  # wall-clock pace (a client's socket buffer at --speed 0)
 
 
 class FtpError(Exception):
