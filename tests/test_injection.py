@@ -52,7 +52,8 @@ def test_injection_is_gated_validated_and_acked_with_the_right_result():
 
 def test_outgoing_sends_the_table_on_change_and_once_a_second():
     inj = fi.Injection()
-    assert inj.outgoing(0.0) is None  # nothing injected yet
+    assert bus.FaultCommand.decode(inj.outgoing(0.0)).healthy  # at start: no faults
+    assert inj.outgoing(0.05) is None
     inj.inject(fi.GPS, fi.WRONG, 0, fi.InjectionSettings(enabled=1), True)
     first = inj.outgoing(0.1)
     assert bus.FaultCommand.decode(first).gps == (bus.FAULT_WRONG, 5.0)

@@ -73,7 +73,8 @@ class Injection:
         self.mavlink_off = False  # GCS heartbeats ignored
         self.seq = 0
         self._sent_wall: float | None = None
-        self._dirty = False  # changed since the last send
+        self._dirty = True  # changed since the last send (at start: tell a simulator that
+        #                     kept an earlier autopilot's faults that there are none now)
 
     def inject(self, unit: int, kind: int, instance: int, settings: InjectionSettings,
                state_live: bool) -> str:
@@ -123,10 +124,9 @@ class Injection:
                                 1.0, self.battery)
 
     def outgoing(self, wall: float) -> bytes | None:
-        """The table to publish now: at once after a change, then once every RESEND s (wall)
-        while a fault is injected (and once more after the last is cleared)."""
-        due = self._dirty or (self._sent_wall is not None and wall - self._sent_wall >= RESEND
-                              and (self.seq > 0))
+        """The table to publish now: at start and at once after a change, then once every
+        RESEND s (wall), so a restarted simulator or autopilot converges."""
+        due = self._dirty or (self._sent_wall is not None and wall - self._sent_wall >= RESEND)
         if not due or not math.isfinite(wall):
             return None
         self._dirty = False
