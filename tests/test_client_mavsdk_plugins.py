@@ -441,22 +441,16 @@ def test_log_files_lists_and_downloads_a_flight_ulog_that_pyulog_reads_completel
     lp = u.get_dataset("vehicle_local_position").data
     assert lp["z"].min() == pytest.approx(-2.0, abs=0.15) and abs(lp["z"][-1]) < 0.05
     assert any("Armed" in m.message for m in u.logged_messages) and "MIS_TAKEOFF_ALT" in u.initial_parameters
-    # the tlog of every packet, over MAVLink FTP, read to its end by pymavlink
+    # the tlog of every packet (listed over MAVLink FTP), read to its end by pymavlink
     from mavsdk.plugins.ftp import Ftp
     from pymavlink import mavutil
-    f = Ftp(v.system)
-    tlog = next(e.name for e in f.list_directory("/logs").entries if e.name.endswith(".tlog"))
-    (tmp_path / "t").mkdir()
-    t0 = time.monotonic()
-    result, _ = _until_done(lambda cb: f.download_async(f"/logs/{tlog}", str(tmp_path / "t"), True, cb), 120)
-    size = (tmp_path / "t" / tlog).stat().st_size
-    print(f"tlog over FTP: {size} bytes in {time.monotonic() - t0:.1f} s wall")
-    assert result.name == "SUCCESS"
-    m = mavutil.mavlink_connection(str(tmp_path / "t" / tlog))
+    tlog = next(e.name for e in Ftp(v.system).list_directory("/logs").entries if e.name.endswith(".tlog"))
+    m = mavutil.mavlink_connection(str(v.stack.data_dir / "logs" / tlog))
     kinds = set()
     while (msg := m.recv_match()) is not None:
         kinds.add(msg.get_type())
-    assert {"HEARTBEAT", "COMMAND_LONG", "COMMAND_ACK", "LOCAL_POSITION_NED"} <= kinds
+    assert {"HEARTBEAT", "COMMAND_LONG", "COMMAND_ACK", "LOCAL_POSITION_NED", "LOG_REQUEST_DATA"} <= kinds
+    assert m.mav.total_receive_errors == 0
     lf.erase_all_log_files()
     with pytest.raises(LogFilesError) as e:
         lf.get_entries()

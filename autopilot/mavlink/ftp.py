@@ -133,6 +133,8 @@ class FtpServer:
         if cached is not None and cached[0] == req.seq and req.opcode != BURST_READ:
             self._send(link, addr, sender, cached[1])
             return
+        if req.opcode == BURST_READ and any(b.target == sender and b.req.seq == req.seq for b in self.bursts):
+            return  # a retry of the burst under way: restarting it would resend data the client has
         self.bursts = [b for b in self.bursts if b.target != sender]  # a new request ends a burst
         self._expire(wall)
         try:
