@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 
@@ -318,3 +319,16 @@ def values_to_fs(**failsafe) -> FailsafeSettings:
     from autopilot.params.spec import values_to
 
     return values_to(FailsafeSettings(), {**PARAM_DEFAULTS, **failsafe})
+
+
+def test_rtl_destination_follows_px4s_rally_rules():
+    c = flying_commander()
+    c.on_state(2.0, at(2.0, x=14.0), False)
+    c.set_rally(((5.0, 0.0), (15.0, 0.0)))  # the first is within 10 m of home: ignored
+    assert c.rtl_destination() == (15.0, 0.0)
+    c.on_state(2.1, at(2.0, x=6.0), False)  # rally 9 m away, home 6 m: home
+    assert c.rtl_destination() == (0.0, 0.0)
+    c.configure(replace(c.settings, rtl_type=1))  # RTL_TYPE 1: a rally point if there is one
+    assert c.rtl_destination() == (15.0, 0.0)
+    c.set_mode(Mode.RTL)
+    assert any("rally point 15.0, 0.0" in e for e in c.events)

@@ -237,14 +237,14 @@ class Vehicle:
     def stream(self, view: FlightView, wall: float | None = None) -> None:
         """Send what is due at the view's sim time on every link, and the commander's events."""
         t = view.t
-        self.flightlog.step(self.snapshot(view))  # first: a log that starts now gets the events
+        snap = self.snapshot(view)
+        self.flightlog.step(snap)  # first: a log that starts now gets the events
         events = self.cmd.drain()
         for text in events.texts:
             self.statustext(None, text, mavlink.MAV_SEVERITY_INFO, wall, min_interval=0.0)
         for seq in events.reached:
             for link in self.links:
                 link.send(link.mav.mission_item_reached_encode(seq))
-        snap = self.snapshot(view)
         if events.mission_changed:  # MISSION_CURRENT on change, besides its 1 Hz
             self._send_all(snap, mavlink.MAVLINK_MSG_ID_MISSION_CURRENT)
         self.missions.tick(t, time.monotonic() if wall is None else wall)
