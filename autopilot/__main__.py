@@ -26,6 +26,7 @@ from autopilot.flight import FlightStack
 from autopilot.guidance.commander import Commander
 from autopilot.guidance.scripted import pilot
 from autopilot.guidance.trajectories import scenario
+from autopilot.mavlink.logs import rotate
 from autopilot.mavlink.mission import MissionService
 from autopilot.mavlink.params import ParamService
 from autopilot.mavlink.tlog import Tlog, default_name
@@ -166,8 +167,13 @@ def main(argv: list[str] | None = None) -> int:
         service.configure(store.values)
     missions = MissionService(commander, args.home, args.mission_file or data_dir / "mission.json",
                               args.vehicle_id)
+    try:
+        data_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        cli.fail("sil-autopilot", f"cannot create the data directory {data_dir}: {e.strerror}")
     vehicle = Vehicle(args.vehicle_id, links, commander, home=args.home, params=service,
-                      missions=missions, airframe=af)
+                      missions=missions, airframe=af, ftp_root=data_dir, log_dir=data_dir / "logs")
+    rotate(data_dir / "logs", vehicle.flightlog.settings)  # before this run's logs exist
     tlog = None
     if not args.no_tlog:
         path = Path(args.tlog) if args.tlog else \
@@ -178,6 +184,7 @@ def main(argv: list[str] | None = None) -> int:
             cli.fail("sil-autopilot", f"cannot open the telemetry log {path}: {e}")
         for lk in links:
             lk.tlog = tlog
+        vehicle.flightlog.keep_open = (path,)
         log.info("telemetry log: %s", path)
     log.info("%d parameters (%s), %d mission items (%s)", len(store), store.path,
              len(missions.items), missions.path)
@@ -193,6 +200,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return run(args, FlightStack(commander, controller, vehicle, args.state_timeout, script), stop)
     finally:
+        vehicle.flightlog.stop()
         for lk in links:
             lk.close()
         if tlog:
@@ -222,23 +230,29 @@ def run(args, stack: FlightStack, stop) -> int:
     with session:
         token = session.liveliness().declare_token(bus.key_alive(vid, "autopilot"))
         pub = bus.lockstep_publisher(session, bus.key_actuators(vid))
+        faults = session.declare_publisher(bus.key_faults(vid))
         rx = bus.LockstepReceiver(session, bus.key_state(vid), spin=args.spin_us * 1e-6)
         gcs, api = stack.vehicle.links
         log.info("autopilot up: sysid %d; GCS link %s:%d -> %s:%d, API link %s:%d -> %s:%d; zenoh %s",
                  vid, *gcs.local_address, *gcs.target, *api.local_address, *api.target, connect)
         try:
-            _loop(stack, pub, rx, stop)
+            _loop(stack, pub, rx, stop, faults)
         finally:
             rx.close()
             pub.undeclare()
+            faults.undeclare()
             token.undeclare()
     return 0
 
 
-def _loop(stack: FlightStack, pub, rx, stop) -> None:
+def _loop(stack: FlightStack, pub, rx, stop, faults=None) -> None:
+    injection = stack.commander.injection
     while not stop:
         payload = rx.recv(0.05)
         wall = time.monotonic()
+        table = injection.outgoing(wall) if faults is not None else None
+        if table is not None:  # injected faults: the whole table, on change and once a second
+            faults.put(table)
         sample = None
         if payload is not None:
             try:

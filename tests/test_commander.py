@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 
 from autopilot.guidance.commander import Commander, Motors, Rejected
 from autopilot.guidance.failsafe import COM_OBL_RC_ACT, GF_ACTION, NAV_DLL_ACT, Action, FailsafeSettings
 from autopilot.params.table import BY_NAME
+from autopilot.guidance.manual import Sticks
 from autopilot.guidance.modes import Mode, from_custom_mode, from_main_sub
 
 GROUND = (0.0,) * 12
@@ -164,8 +166,9 @@ def test_setpoints_and_reposition_outside_the_geofence_are_refused():
 
 @pytest.mark.parametrize("action,mode", [(3, Mode.RTL), (5, Mode.LAND), (2, Mode.LOITER)])
 def test_a_geofence_breach_in_flight_triggers_the_configured_action(action, mode):
-    c = flying_commander(GF_MAX_HOR_DIST=10.0, GF_ACTION=action)
-    c.set_mode(Mode.POSCTL)
+    c = flying_commander(GF_MAX_HOR_DIST=10.0, GF_ACTION=action, COM_RC_LOSS_T=5.0)
+    c.manual_input(Sticks(), wall=1.0)  # POSCTL needs manual control (PX4)
+    c.set_mode(Mode.POSCTL, wall=1.0)
     c.on_state(2.0, at(2.0, x=12.0), False)  # blown outside
     c.update(0.004)
     assert c.mode is mode and any("Geofence breached" in e for e in c.events)
@@ -212,7 +215,8 @@ def test_a_stamped_trajectory_setpoint_is_advanced_from_its_stamp_not_its_arriva
                                         ("COM_OBL_RC_ACT", COM_OBL_RC_ACT)])
 def test_every_value_of_a_failsafe_parameter_means_an_action_in_its_own_numbering(name, table):
     p = BY_NAME[name]
-    assert sorted(table) == list(range(int(p.lo), int(p.hi) + 1))
+    allowed = list(p.values) if p.values else list(range(int(p.lo), int(p.hi) + 1))
+    assert sorted(table) == allowed
     assert GF_ACTION[4] is Action.TERMINATE and COM_OBL_RC_ACT[4] is Action.LAND  # PX4's clash
 
 
@@ -237,10 +241,10 @@ def test_a_new_mode_during_the_offboard_loss_hold_cancels_the_landing():
     c.set_mode(Mode.OFFBOARD, wall=0.0)
     c.on_state(3.0, at(2.0), False)
     c.update(0.004, wall=3.0)
-    c.set_mode(Mode.POSCTL)
+    c.set_mode(Mode.MISSION) if c.nav.items else c.set_mode(Mode.RTL)
     c.on_state(9.0, at(2.0), False)
     c.update(0.004, wall=9.0)
-    assert c.mode is Mode.POSCTL
+    assert c.mode is Mode.RTL
 
 
 def test_battery_levels_warn_once_each():
@@ -259,3 +263,72 @@ def test_events_are_drained_once_with_the_navigators():
     c.nav.events.append("Mission finished, holding")
     ev = c.drain()
     assert ev.texts == ["Mission finished, holding"] and c.drain().texts == []
+
+
+@pytest.mark.parametrize("act,critical,emergency", [
+    (0, Mode.LOITER, Mode.LOITER),  # warnings only
+    (2, Mode.LAND, Mode.LAND),
+    (3, Mode.RTL, Mode.LAND),
+])
+def test_com_low_bat_act_acts_per_level_in_px4_numbering(act, critical, emergency):
+    c = flying_commander(COM_LOW_BAT_ACT=act)
+    c.on_battery(0.9)
+    c.on_battery(0.14)  # low: a warning whatever the action
+    assert c.mode is Mode.LOITER and c.events[-1] == "Low battery: 14% remaining"
+    c.on_battery(0.069)  # strictly below BAT_CRIT_THR 0.07
+    assert c.mode is critical
+    c.on_battery(0.049)
+    assert c.mode is emergency and "Emergency battery: 5% remaining" in c.events[-1]
+
+
+def test_battery_only_acts_on_a_level_worse_than_at_arming_and_in_flight():
+    c = Commander(failsafe=values_to_fs(COM_LOW_BAT_ACT=3))
+    c.on_state(0.0, GROUND, True)
+    c.on_battery(0.06)  # critical on the ground: a warning, and arming is allowed
+    assert c.mode is Mode.LOITER
+    c.arm()
+    c.on_state(1.0, at(2.0), False)
+    c.set_mode(Mode.LOITER)
+    c.on_battery(0.06)
+    assert c.mode is Mode.LOITER  # the level it armed with does not act
+    c.on_battery(0.04)
+    assert c.mode is Mode.LAND  # emergency: worse than at arming
+
+
+def test_com_fail_act_t_holds_before_a_deferrable_action_unless_the_pilot_takes_over():
+    c = flying_commander(COM_LOW_BAT_ACT=3, COM_FAIL_ACT_T=2.0)
+    c.on_battery(0.9)
+    c.on_battery(0.06)
+    assert c.mode is Mode.LOITER and "return in 2 s" in c.events[-1]
+    c.on_state(2.5, at(2.0), False)
+    c.update(0.004)
+    assert c.mode is Mode.LOITER
+    c.on_state(3.1, at(2.0), False)
+    c.update(0.004)
+    assert c.mode is Mode.RTL
+    c = flying_commander(COM_LOW_BAT_ACT=3, COM_FAIL_ACT_T=2.0)
+    c.on_battery(0.9)
+    c.on_battery(0.06)
+    c.set_mode(Mode.LAND)  # the pilot takes over: no RTL later
+    c.on_state(3.5, at(2.0), False)
+    c.update(0.004)
+    assert c.mode is Mode.LAND
+
+
+def values_to_fs(**failsafe) -> FailsafeSettings:
+    from autopilot.params.spec import values_to
+
+    return values_to(FailsafeSettings(), {**PARAM_DEFAULTS, **failsafe})
+
+
+def test_rtl_destination_follows_px4s_rally_rules():
+    c = flying_commander()
+    c.on_state(2.0, at(2.0, x=14.0), False)
+    c.set_rally(((5.0, 0.0), (15.0, 0.0)))  # the first is within 10 m of home: ignored
+    assert c.rtl_destination() == (15.0, 0.0)
+    c.on_state(2.1, at(2.0, x=6.0), False)  # rally 9 m away, home 6 m: home
+    assert c.rtl_destination() == (0.0, 0.0)
+    c.configure(replace(c.settings, rtl_type=1))  # RTL_TYPE 1: a rally point if there is one
+    assert c.rtl_destination() == (15.0, 0.0)
+    c.set_mode(Mode.RTL)
+    assert any("rally point 15.0, 0.0" in e for e in c.events)

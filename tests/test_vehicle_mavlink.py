@@ -210,7 +210,8 @@ def test_every_streamed_message_can_be_requested_and_rate_changed(rig):
     v.battery = (11.8, 5.0, 100.0, 0.95)
     for mid in DEFAULT_RATES:
         ack = command(v, client, M.MAV_CMD_REQUEST_MESSAGE, mid)
-        if mid == M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:  # no target while on the ground
+        if mid in (M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,  # no target on the ground
+                   M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS):  # nor an orbit
             assert ack.result == M.MAV_RESULT_TEMPORARILY_REJECTED
         else:
             assert ack.result == M.MAV_RESULT_ACCEPTED, mid
@@ -251,11 +252,16 @@ def test_do_reposition_as_command_int_and_long(rig):
         int(round(lat * 1e7)), int(round(lon * 1e7)), 5.0), "COMMAND_ACK")
     assert ack.result == M.MAV_RESULT_ACCEPTED and v.cmd.mode is Mode.LOITER
     assert v.cmd.hold_position == pytest.approx((4.0, -2.0, 5.0), abs=0.02)
-    # COMMAND_LONG, NaN position = keep, only the altitude (AMSL) changes; all-NaN = pause here
+    # COMMAND_LONG, NaN position = keep the held x/y (QGC's change altitude, PX4 keeps its
+    # setpoint), only the altitude (AMSL) changes; all-NaN = pause here
     assert command(v, client, M.MAV_CMD_DO_REPOSITION, -1, 0, 0, math.nan, math.nan, math.nan, 488.0 + 6.0).result == 0
-    assert v.cmd.hold_position == pytest.approx((0.0, 0.0, 6.0), abs=0.02)
+    assert v.cmd.hold_position == pytest.approx((4.0, -2.0, 6.0), abs=0.02)
     assert command(v, client, M.MAV_CMD_DO_REPOSITION, *([math.nan] * 7)).result == 0
     assert v.cmd.hold_position == pytest.approx((0.0, 0.0, 3.0), abs=0.02)
+    # param4 is a yaw in radians (PX4, MAVSDK goto_location, QGC's change heading): east = pi/2
+    assert command(v, client, M.MAV_CMD_DO_REPOSITION, -1, 1, 0, math.pi / 2, math.nan, math.nan,
+                   math.nan).result == 0
+    assert v.cmd._hold_yaw == pytest.approx(-math.pi / 2)  # paper psi: east is -90 deg
 
 
 def test_mavlink_ftp_is_nakked_so_clients_fall_back(rig):
@@ -292,3 +298,71 @@ def test_long_statustext_is_sent_in_mavlink2_chunks(rig):
     parts = [exchange(v, client, lambda: None, "STATUSTEXT") for _ in range(2)]
     assert {p.id for p in parts} == {1} and [p.chunk_seq for p in parts] == [0, 1]
     assert "".join(p.text for p in parts) == text
+
+
+@pytest.mark.parametrize("mask,q,thrust,why", [
+    (0x07, [0.0, 0.0, 0.0, 0.0], 0.5, "unit length"),
+    (0x07, [math.nan, 0.0, 0.0, 0.0], 0.5, "unit length"),
+    (0x07, [1.0, 0.0, 0.0, 0.0], math.nan, "thrust"),
+    (0x07, [1.0, 0.0, 0.0, 0.0], 2.0, "thrust"),
+    (0xFF, [1.0, 0.0, 0.0, 0.0], 0.5, "uses nothing"),
+])
+def test_bad_attitude_setpoints_are_refused_with_a_reason_and_change_nothing(rig, mask, q, thrust, why):
+    v, client = rig
+    good = lambda: client.mav.set_attitude_target_send(0, 1, 1, 0x07, [1.0, 0.0, 0.0, 0.0], 0, 0, 0, 0.4)  # noqa: E731
+    good()
+    for _ in range(5):
+        v.poll()
+        time.sleep(0.01)
+    before = v.cmd.offboard.setpoint
+    assert before is not None and before.target.thrust == pytest.approx(0.4)
+    text = exchange(v, client, lambda: client.mav.set_attitude_target_send(0, 1, 1, mask, q, 0, 0, 0, thrust),
+                    "STATUSTEXT")
+    assert why in text.text and v.cmd.offboard.setpoint is before
+
+
+def test_attitude_setpoints_as_mavsdk_sends_them():
+    from autopilot.guidance import offboard
+    from sil_contract import frames
+    ENC = M.MAVLink(None).set_attitude_target_encode  # noqa: N806
+    q = frames.euler_ned_to_quat(math.radians(10), math.radians(-5), math.radians(90))
+    msg = ENC(0, 1, 1, 0x07, q, 0, 0, 0, 0.5)
+    t = offboard.parse_attitude(msg)  # set_attitude: attitude + thrust, rates ignored
+    assert t.att == pytest.approx((math.radians(10), math.radians(5), -math.radians(90)))
+    assert t.thrust == 0.5 and t.rates == (None, None, None)
+    msg = ENC(0, 1, 1, 0x80, [0, 0, 0, 0], 0.1, 0.2, 0.3, 0.45)
+    t = offboard.parse_attitude(msg)  # set_attitude_rate: FRD body rates -> FLU
+    assert t.att is None and t.rates == pytest.approx((0.1, -0.2, -0.3)) and t.thrust == 0.45
+    msg = ENC(0, 1, 1, 0x40 | 0x03, q, 0, 0, 0.3, 0)
+    t = offboard.parse_attitude(msg)  # attitude with a yaw-rate feedforward, throttle ignored
+    assert t.thrust is None and t.rates == (None, None, pytest.approx(-0.3))
+    from types import SimpleNamespace
+    msg = SimpleNamespace(**{k: getattr(msg, k) for k in msg.get_fieldnames()}, thrust_body=[0, 0, -0.6])
+    msg.type_mask = 0x20 | 0x07
+    assert offboard.parse_attitude(msg).thrust == pytest.approx(0.6)  # THRUST_BODY_SET
+
+
+def test_manual_control_out_of_range_is_centred_with_a_statustext_and_posctl_needs_sticks(rig):
+    v, client = rig
+    ack = command(v, client, M.MAV_CMD_DO_SET_MODE, 1, 3, 0)  # POSCTL without sticks
+    assert ack.result == M.MAV_RESULT_TEMPORARILY_REJECTED
+    assert "no manual control" in exchange(v, client, lambda: None, "STATUSTEXT").text
+    text = exchange(v, client, lambda: client.mav.manual_control_send(1, 5000, 0, 500, 32767, 0),
+                    "STATUSTEXT")
+    assert text.text == "MANUAL_CONTROL x=5000 r=32767 invalid: centred"
+    assert (v.cmd.sticks.pitch, v.cmd.sticks.yaw) == (0.0, 0.0)
+    client.mav.manual_control_send(7, 900, 0, 500, 0, 0)  # another system's: ignored
+    client.mav.manual_control_send(1, 300, -200, 750, 100, 0)
+    for _ in range(5):
+        v.poll()
+        time.sleep(0.01)
+    s = v.cmd.sticks
+    assert (s.pitch, s.roll, s.throttle, s.yaw) == pytest.approx((0.3, -0.2, 0.5, 0.1))
+    assert command(v, client, M.MAV_CMD_DO_SET_MODE, 1, 3, 0).result == M.MAV_RESULT_ACCEPTED
+    client.__dict__.setdefault("seen", []).clear()  # SYS_STATUS streamed before the sticks
+    ss = exchange(v, client, lambda: client.mav.command_long_send(
+        1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_SYS_STATUS, 0, 0, 0, 0, 0, 0), "SYS_STATUS")
+    rc = M.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+    assert ss.onboard_control_sensors_present & rc and ss.onboard_control_sensors_health & rc
+    hb = exchange(v, client, lambda: None, "HEARTBEAT", t=1.0)
+    assert hb.custom_mode == 3 << 16 and hb.base_mode & M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED

@@ -17,6 +17,8 @@ import math
 from dataclasses import dataclass, field
 from enum import Enum
 
+from autopilot.guidance.geofence import Fence
+from autopilot.guidance.modes import Mode
 from autopilot.params.spec import param
 
 
@@ -29,18 +31,33 @@ class Action(Enum):
     RTL = "return"  # AUTO.RTL (AUTO.LAND when there is no home)
     LAND = "land"  # AUTO.LAND where the vehicle is
     TERMINATE = "terminate"  # motors off at once: the vehicle falls
+    DISARM = "disarm"  # motors off (PX4's disarm action: a kill, the vehicle falls if airborne)
+    POSCTL = "position mode"  # a manual mode, flown from the sticks (only while they are live)
+    ALTCTL = "altitude mode"
+    STABILIZED = "stabilized mode"
 
 
 # PX4's numbering, per parameter (PX4 parameter reference, v1.14/1.15)
 GF_ACTION = {0: Action.NONE, 1: Action.WARN, 2: Action.HOLD, 3: Action.RTL, 4: Action.TERMINATE,
              5: Action.LAND}
-NAV_DLL_ACT = {0: Action.NONE, 1: Action.HOLD, 2: Action.RTL, 3: Action.LAND}
-# PX4: 0 position mode, 1 altitude mode, 2 manual, 3 return, 4 land, 5 hold, 6 terminate,
-# 7 disarm. Without sticks the manual modes hold position here; 6 and 7 hold as well.
-COM_OBL_RC_ACT = {0: Action.HOLD, 1: Action.HOLD, 2: Action.HOLD, 3: Action.RTL, 4: Action.LAND,
-                  5: Action.HOLD, 6: Action.HOLD, 7: Action.HOLD}
-# PX4: 0 warning, 2 land, 3 return at critical and land at emergency; only warnings here
-COM_LOW_BAT_ACT = {0: Action.WARN, 1: Action.WARN, 2: Action.WARN, 3: Action.WARN}
+NAV_DLL_ACT = {0: Action.NONE, 1: Action.HOLD, 2: Action.RTL, 3: Action.LAND, 5: Action.TERMINATE,
+               6: Action.DISARM}
+# PX4: 0 position mode, 1 altitude mode, 2 manual (stabilized here), 3 return, 4 land, 5 hold,
+# 6 terminate, 7 disarm. A manual mode needs live sticks: without them the manual-control
+# loss action NAV_RCL_ACT applies instead (PX4's checkModeFallback).
+COM_OBL_RC_ACT = {0: Action.POSCTL, 1: Action.ALTCTL, 2: Action.STABILIZED, 3: Action.RTL,
+                  4: Action.LAND, 5: Action.HOLD, 6: Action.TERMINATE, 7: Action.DISARM}
+# PX4 1.14/1.15: 1 hold, 2 return, 3 land, 5 terminate, 6 disarm (0 is not offered)
+NAV_RCL_ACT = {k: v for k, v in NAV_DLL_ACT.items() if k != 0}
+RCL_EXCEPT_MISSION, RCL_EXCEPT_HOLD, RCL_EXCEPT_OFFBOARD = 1, 2, 4  # COM_RCL_EXCEPT bits
+# PX4: 0 disabled (a warning here), 1 hold, 2 land, 3 return, 4 terminate
+COM_ACT_FAIL_ACT = {0: Action.WARN, 1: Action.HOLD, 2: Action.LAND, 3: Action.RTL, 4: Action.TERMINATE}
+CBRK_FLIGHTTERM_OFF = 121212  # the circuit breaker's value that disables flight termination
+# PX4 1.14+ (failsafe.cpp fromBatteryWarningActParam), per level (low, critical, emergency):
+# 0 warning, 2 land at critical, 3 return at critical and land at emergency (1 is undefined)
+COM_LOW_BAT_ACT = {0: (Action.WARN, Action.WARN, Action.WARN),
+                   2: (Action.WARN, Action.LAND, Action.LAND),
+                   3: (Action.WARN, Action.RTL, Action.LAND)}
 
 BATTERY_LEVELS = ("ok", "Low battery", "Critical battery", "Emergency battery")
 
@@ -52,9 +69,9 @@ class FailsafeSettings:
     offboard_loss_timeout: float = param(
         "COM_OF_LOSS_T", 1.0, 0.1, 60.0, "s", "offboard setpoint stream loss timeout")
     offboard_loss_action: Action = param(
-        "COM_OBL_RC_ACT", 5, 0, 7, "", "offboard loss action: 3 RTL, 4 land, others hold "
-        "(PX4 0-2 are manual modes, 6 terminate, 7 disarm: hold here)",
-        integer=True, to_field=COM_OBL_RC_ACT.__getitem__)
+        "COM_OBL_RC_ACT", 5, 0, 7, "", "offboard loss action: 0 position, 1 altitude, 2 "
+        "stabilized mode (with live sticks, else NAV_RCL_ACT), 3 RTL, 4 land, 5 hold, 6 terminate, "
+        "7 disarm", integer=True, to_field=COM_OBL_RC_ACT.__getitem__)
     offboard_loss_land_delay: float = param(
         "SIL_OBL_LAND_T", 10.0, -1.0, 600.0, "s", "after an offboard-loss hold, land after this "
         "long; -1 = hold forever")
@@ -70,17 +87,44 @@ class FailsafeSettings:
         "COM_DL_LOSS_T", 10, 1, 300, "s", "GCS heartbeat silence that counts as data link loss",
         integer=True, to_field=float)
     dl_loss_action: Action = param(
-        "NAV_DLL_ACT", 0, 0, 3, "", "data link loss action: 0 none (PX4's default), 1 hold, "
-        "2 RTL, 3 land", integer=True, to_field=NAV_DLL_ACT.__getitem__)
+        "NAV_DLL_ACT", 0, 0, 6, "", "data link loss action: 0 none (PX4's default), 1 hold, "
+        "2 RTL, 3 land, 5 terminate, 6 disarm", integer=True, to_field=NAV_DLL_ACT.__getitem__,
+        values=tuple(NAV_DLL_ACT))
+    rc_loss_timeout: float = param(
+        "COM_RC_LOSS_T", 0.5, 0.0, 35.0, "s", "manual control (MANUAL_CONTROL) silence that counts "
+        "as lost, once it has been seen")
+    rc_loss_action: Action = param(
+        "NAV_RCL_ACT", 2, 1, 6, "", "manual control loss action: 1 hold, 2 RTL, 3 land, "
+        "5 terminate, 6 disarm", integer=True, to_field=NAV_RCL_ACT.__getitem__,
+        values=tuple(NAV_RCL_ACT))
+    rc_loss_except: int = param(
+        "COM_RCL_EXCEPT", 0, 0, 7, "", "modes without the manual control loss failsafe (bits): "
+        "1 mission, 2 hold, 4 offboard", integer=True)
+    flight_term_breaker: int = param(
+        "CBRK_FLIGHTTERM", 121212, 0, 121212, "", "flight termination circuit breaker: 121212 = "
+        "failsafes never terminate (attitude failure only warns), anything else enables it",
+        integer=True)
+    fd_roll: float = param("FD_FAIL_R", 60, 0, 180, "deg", "attitude failure: roll beyond this "
+                           "(0 = off)", integer=True, to_field=math.radians)
+    fd_pitch: float = param("FD_FAIL_P", 60, 0, 180, "deg", "attitude failure: pitch beyond this "
+                            "(0 = off)", integer=True, to_field=math.radians)
+    fd_time: float = param("FD_FAIL_R_TTRI", 0.3, 0.02, 5.0, "s", "attitude failure: for this long")
+    actuator_action: Action = param(
+        "COM_ACT_FAIL_ACT", 0, 0, 4, "", "motor failure action: 0 warning (PX4: disabled), 1 hold, "
+        "2 land, 3 RTL, 4 terminate", integer=True, to_field=COM_ACT_FAIL_ACT.__getitem__)
     battery_low: float = param(
-        "BAT_LOW_THR", 0.15, 0.05, 0.5, "", "low battery warning threshold (remaining fraction)")
+        "BAT_LOW_THR", 0.15, 0.12, 0.5, "", "low battery warning threshold (remaining fraction)")
     battery_critical: float = param(
         "BAT_CRIT_THR", 0.07, 0.05, 0.5, "", "critical battery threshold (remaining fraction)")
     battery_emergency: float = param(
         "BAT_EMERGEN_THR", 0.05, 0.03, 0.5, "", "emergency battery threshold (remaining fraction)")
-    battery_action: Action = param(
-        "COM_LOW_BAT_ACT", 0, 0, 3, "", "low battery action (0 = warning only; only warnings "
-        "are flown here)", integer=True, to_field=COM_LOW_BAT_ACT.__getitem__)
+    battery_action: tuple = param(
+        "COM_LOW_BAT_ACT", 0, 0, 3, "", "battery failsafe: 0 warning only, 2 land at critical, "
+        "3 RTL at critical and land at emergency", integer=True, to_field=COM_LOW_BAT_ACT.__getitem__,
+        values=tuple(COM_LOW_BAT_ACT))
+    action_delay: float = param(
+        "COM_FAIL_ACT_T", 0.0, 0.0, 25.0, "s", "hold this long before a deferrable failsafe action "
+        "(battery, manual-control loss) takes over (PX4: 5; 0 = at once)")
 
 
 @dataclass(frozen=True)
@@ -101,8 +145,28 @@ class Failsafes:
     link_lost: bool = False  # data link declared lost (until a GCS heartbeat returns)
     hold_since: float | None = None  # sim time an offboard-loss hold began
     battery_level: int = 0  # 0 ok, 1 low, 2 critical, 3 emergency
+    battery_level_armed: int = 0  # the level at arming: only worse levels act (PX4)
+    deferred: tuple | None = None  # (Trigger, sim t due): a deferrable action held for COM_FAIL_ACT_T
+    attitude_bad_since: float | None = None  # sim time roll/pitch went beyond FD_FAIL_R/P
+    attitude_failed: bool = False  # the attitude failure fired (until level again)
+    manual_seen: tuple | None = None  # (sim t, wall) of the last MANUAL_CONTROL (None: never)
+    manual_lost: bool = False  # manual control declared lost (until it returns)
+    fence: Fence = field(default_factory=Fence)  # uploaded polygons and circles (mission type FENCE)
+    fence_enforced: bool = True  # False: the uploaded fence does not contain home (PX4 ignores it)
 
-    # --- geofence (PX4 GF_*: a cylinder around home) ----------------------------------
+    # --- geofence (PX4 GF_*: a cylinder around home, and the uploaded shapes) ---------
+
+    def set_fence(self, fence: Fence, home: tuple | None) -> str | None:
+        """A new uploaded fence; returns the critical text when it does not contain ``home``
+        (NWU): PX4 then ignores it ("Geofence invalid, doesn't contain Home position")."""
+        self.fence = fence
+        return self.check_fence_home(home)
+
+    def check_fence_home(self, home: tuple | None) -> str | None:
+        """Re-check the uploaded fence against a (new) home; the text when it is ignored."""
+        why = None if home is None or self.fence.empty else self.fence.violation(home[0], home[1])
+        self.fence_enforced = why is None
+        return None if why is None else f"Geofence invalid, doesn't contain Home position ({why}): ignored"
 
     def fence_violation(self, pos: tuple, home: tuple | None) -> str | None:
         """Why ``pos`` (NWU; None items are not checked) is outside the fence, or None."""
@@ -113,6 +177,8 @@ class Failsafes:
                 return f"{d:.1f} m from home, fence {s.fence_hor:g} m"
         if s.fence_ver > 0 and pos[2] is not None and pos[2] - home[2] > s.fence_ver:
             return f"{pos[2] - home[2]:.1f} m above home, fence {s.fence_ver:g} m"
+        if self.fence_enforced and not self.fence.empty and pos[0] is not None and pos[1] is not None:
+            return self.fence.violation(pos[0], pos[1])
         return None
 
     # --- data link (PX4 NAV_DLL_ACT) ----------------------------------------------------
@@ -124,6 +190,62 @@ class Failsafes:
             self.link_lost = False
             return "Data link regained"
         return None
+
+    # --- manual control (PX4 COM_RC_LOSS_T, NAV_RCL_ACT, COM_RCL_EXCEPT) ---------------
+
+    def manual_input(self, t: float, wall: float) -> str | None:
+        """MANUAL_CONTROL arrived; the event text when it comes back after a loss."""
+        self.manual_seen = (t, wall)
+        if self.manual_lost:
+            self.manual_lost = False
+            return "Manual control regained"
+        return None
+
+    def manual_alive(self, t: float, wall: float | None) -> bool:
+        """Sticks are live: seen within COM_RC_LOSS_T of sim time or of wall time (a client
+        sends them on the wall clock)."""
+        if self.manual_seen is None:
+            return False
+        t_seen, wall_seen = self.manual_seen
+        timeout = self.settings.rc_loss_timeout
+        return t - t_seen <= timeout or (wall is not None and wall - wall_seen <= timeout)
+
+    def manual_check(self, t: float, wall: float | None, mode) -> Trigger | None:
+        """NAV_RCL_ACT once when sticks seen before go silent for COM_RC_LOSS_T (both clocks),
+        unless COM_RCL_EXCEPT exempts the mode (bit 0 mission, 1 hold, 2 offboard)."""
+        if self.manual_seen is None or self.manual_lost or self.manual_alive(t, wall):
+            return None
+        self.manual_lost = True
+        exempt = {Mode.MISSION: RCL_EXCEPT_MISSION, Mode.LOITER: RCL_EXCEPT_HOLD,
+                  Mode.OFFBOARD: RCL_EXCEPT_OFFBOARD}.get(mode, 0)
+        if exempt & self.settings.rc_loss_except:
+            return Trigger(Action.WARN, "Manual control lost")
+        return Trigger(self.settings.rc_loss_action, "Manual control lost")
+
+    # --- failure detector (PX4 FD_FAIL_R/P, FD_FAIL_R_TTRI, CBRK_FLIGHTTERM) -----------
+
+    def attitude_check(self, t: float, phi: float, theta: float) -> Trigger | None:
+        """Roll or pitch beyond FD_FAIL_R / FD_FAIL_P for FD_FAIL_R_TTRI: terminate, or only warn
+        while CBRK_FLIGHTTERM is 121212 (PX4's default)."""
+        s = self.settings
+        bad = (s.fd_roll > 0 and abs(phi) > s.fd_roll) or (s.fd_pitch > 0 and abs(theta) > s.fd_pitch)
+        if not bad:
+            self.attitude_bad_since = None
+            self.attitude_failed = False
+            return None
+        if self.attitude_bad_since is None:
+            self.attitude_bad_since = t
+        if self.attitude_failed or t - self.attitude_bad_since < s.fd_time:
+            return None
+        self.attitude_failed = True
+        why = f"Attitude failure (roll {math.degrees(phi):.0f}, pitch {math.degrees(theta):.0f} deg)"
+        if s.flight_term_breaker == CBRK_FLIGHTTERM_OFF:
+            return Trigger(Action.WARN, why + ": termination disabled (CBRK_FLIGHTTERM)")
+        return Trigger(Action.TERMINATE, why)
+
+    def motor_failure(self, text: str) -> Trigger:
+        """A motor failure became known (injected: PX4 learns it from ESC telemetry)."""
+        return Trigger(self.settings.actuator_action, f"Motor failure ({text})")
 
     # --- every control step in flight -------------------------------------------------
 
@@ -168,21 +290,57 @@ class Failsafes:
 
     # --- battery (PX4 BAT_*_THR, COM_LOW_BAT_ACT) -------------------------------------
 
-    def battery(self, remaining: float) -> Trigger | None:
+    def battery(self, remaining: float, flying: bool = True) -> Trigger | None:
         """A battery sample's remaining charge (0..1, NaN = unknown): a trigger when the
-        level worsens (low, critical, emergency), each level once."""
+        level worsens (low, critical, emergency), each level once. The action is
+        ``COM_LOW_BAT_ACT``'s for that level, only in flight and only for a level worse than
+        at arming (PX4: arming while low is allowed, later escalations act); else a warning."""
         if not math.isfinite(remaining):
             return None
         s = self.settings
-        level = (3 if remaining <= s.battery_emergency else 2 if remaining <= s.battery_critical
-                 else 1 if remaining <= s.battery_low else 0)
+        # strictly below a threshold, as PX4's battery.cpp determineWarning
+        level = (3 if remaining < s.battery_emergency else 2 if remaining < s.battery_critical
+                 else 1 if remaining < s.battery_low else 0)
         worse = level > self.battery_level
         self.battery_level = level
         if not worse:
             return None
-        return Trigger(s.battery_action, f"{BATTERY_LEVELS[level]}: {remaining * 100:.0f}% remaining")
+        action = s.battery_action[level - 1]
+        if not flying or level <= self.battery_level_armed:
+            action = Action.WARN
+        return Trigger(action, f"{BATTERY_LEVELS[level]}: {remaining * 100:.0f}% remaining")
+
+    def armed(self) -> None:
+        """Arming: the battery level now is the reference later levels are compared with."""
+        self.battery_level_armed = self.battery_level
+        self.deferred = None
+
+    # --- deferral (PX4 COM_FAIL_ACT_T) ------------------------------------------------
+
+    def defer(self, trigger: Trigger, t: float) -> Trigger:
+        """A deferrable trigger: at once without COM_FAIL_ACT_T, else a hold now and the
+        action when the delay has passed (:meth:`due`), unless the pilot takes over."""
+        delay = self.settings.action_delay
+        if delay <= 0 or trigger.action in (Action.NONE, Action.WARN, Action.HOLD):
+            return trigger
+        self.deferred = (trigger, t + delay)
+        return Trigger(Action.HOLD, f"{trigger.reason}: {trigger.action.value} in {delay:g} s")
+
+    def due(self, t: float) -> Trigger | None:
+        """The deferred action whose delay has passed, once."""
+        if self.deferred is None or t < self.deferred[1]:
+            return None
+        trigger, self.deferred = self.deferred[0], None
+        return trigger
+
+    def pilot_took_over(self) -> None:
+        """A mode requested from the ground: a deferred action is dropped (as PX4's user
+        takeover during the hold)."""
+        self.deferred = None
 
     def reset(self) -> None:
         """A new world (the simulator restarted): nothing of the old flight applies."""
         self.fence_breached = self.link_lost = False
         self.hold_since = None
+        self.deferred = None
+        self.manual_lost = False

@@ -34,6 +34,7 @@ DEFAULT_RATES = {
     M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
     M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 10.0,
     M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
+    M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: 2.0,  # only while orbiting
 }
 
 PX4_VERSION = (1, 15, 0)  # advertised flight_sw_version; QGC warns below 1.4.1
@@ -42,7 +43,12 @@ CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT  # MAVSDK refuses missions
                 | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
                 | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
                 | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
-                | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
+                | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+                | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE  # QGC's GeoFence editor needs it
+                | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY  # and its Rally editor this
+                | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+                | M.MAV_PROTOCOL_CAPABILITY_FTP  # read-only, inside the data directory
+                | M.MAV_PROTOCOL_CAPABILITY_FLIGHT_TERMINATION)
 
 _VEL_IGNORE, _ACC_IGNORE, _YAW_IGNORE, _YAW_RATE_IGNORE = 0x038, 0x1C0, 0x400, 0x800
 _UINT16_MAX = 0xFFFF
@@ -83,6 +89,12 @@ class Snapshot:
     mission_total: int
     mission_state: MissionState
     rx_drops: int  # messages that failed to parse, all links
+    orbit: object = None  # the :class:`~autopilot.guidance.orbit.Orbit` flown in Mode.ORBIT
+    manual_seen: bool = False  # MANUAL_CONTROL has arrived (a joystick is in use)
+    manual_ok: bool = False  # ... and is not lost
+    failsafe: bool = False  # a failsafe action is in effect (HEARTBEAT CRITICAL, as PX4)
+    terminated: bool = False  # flight termination (HEARTBEAT FLIGHT_TERMINATION)
+    pos_valid: bool = True  # the horizontal position is measured (GPS_RAW_INT fix, SYS_STATUS GPS)
 
     @property
     def battery_ok(self) -> bool:
@@ -135,6 +147,8 @@ def available(s: Snapshot, mid: int) -> bool:
         return s.battery_ok
     if mid == M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
         return s.target is not None and s.target.motors is Motors.FLY and s.state is not None
+    if mid == M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS:
+        return s.mode is Mode.ORBIT and s.orbit is not None
     if mid in (M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
                M.MAVLINK_MSG_ID_MISSION_CURRENT, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION):
         return True
@@ -159,6 +173,13 @@ def encode(s: Snapshot, mid: int, mav):
         return autopilot_version(s, mav)
     if mid == M.MAVLINK_MSG_ID_BATTERY_STATUS:
         return battery_status(s, mav)
+    if mid == M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS:
+        if not available(s, mid):
+            return None
+        o = s.orbit
+        lat, lon, alt = frames.ned_to_geodetic(s.home_geo, frames.nwu_to_ned((*o.centre, o.z)))
+        return mav.orbit_execution_status_encode(int(s.t * 1e6), o.signed_radius, M.MAV_FRAME_GLOBAL,
+                                                 int(round(lat * 1e7)), int(round(lon * 1e7)), alt)
     if mid == M.MAVLINK_MSG_ID_HOME_POSITION:
         if s.home is None:
             return None
@@ -187,7 +208,8 @@ def encode(s: Snapshot, mid: int, mav):
         cog = int(round(math.degrees(math.atan2(vel[1], vel[0])) * 100)) % 36000 \
             if ground_speed > 0.1 else _UINT16_MAX
         # a healthy simulated 3D fix: HDOP/VDOP 0.8/1.2, 12 satellites, 0.5 m / 0.8 m accuracy
-        return mav.gps_raw_int_encode(int(s.t * 1e6), M.GPS_FIX_TYPE_3D_FIX, int(lat * 1e7),
+        return mav.gps_raw_int_encode(int(s.t * 1e6), M.GPS_FIX_TYPE_3D_FIX if s.pos_valid
+                                      else M.GPS_FIX_TYPE_NO_FIX, int(lat * 1e7),
                                       int(lon * 1e7), int(alt * 1000), 80, 120,
                                       min(int(round(ground_speed * 100)), _UINT16_MAX - 1), cog, 12,
                                       alt_ellipsoid=int(alt * 1000), h_acc=500, v_acc=800,
@@ -219,14 +241,15 @@ def base_mode(s: Snapshot) -> int:
     if s.mode.is_auto:
         bm |= (M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
                | M.MAV_MODE_FLAG_GUIDED_ENABLED)
-    else:
-        bm |= (M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
-               | M.MAV_MODE_FLAG_GUIDED_ENABLED)
+    elif s.mode.manual:  # PX4: flag_control_manual_enabled, attitude controlled
+        bm |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
     return bm
 
 
 def system_status(s: Snapshot) -> int:
-    if not s.state_live:
+    if s.terminated:
+        return M.MAV_STATE_FLIGHT_TERMINATION
+    if not s.state_live or (s.failsafe and s.armed):
         return M.MAV_STATE_CRITICAL
     return M.MAV_STATE_ACTIVE if s.armed else M.MAV_STATE_STANDBY
 
@@ -253,6 +276,12 @@ def sys_status(s: Snapshot, mav):
         health &= ~(S.MAV_SYS_STATUS_PREARM_CHECK | S.MAV_SYS_STATUS_SENSOR_GPS | S.MAV_SYS_STATUS_AHRS)
     if not s.battery_ok or s.battery_level >= 2:  # unknown, critical or emergency
         health &= ~S.MAV_SYS_STATUS_SENSOR_BATTERY
+    if not s.pos_valid:
+        health &= ~S.MAV_SYS_STATUS_SENSOR_GPS
+    if s.manual_seen:  # a joystick in use: present and enabled; healthy while it streams
+        sensors |= S.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
+        if s.manual_ok:
+            health |= S.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
     if s.battery_ok:
         volt = min(int(s.battery[0] * 1000), _UINT16_MAX - 1)
         curr = min(int(s.battery[1] * 100), 32767)

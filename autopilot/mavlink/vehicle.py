@@ -20,13 +20,17 @@ import math
 import time
 
 from autopilot.guidance import offboard
-from autopilot.guidance.commander import Commander, Rejected
+from autopilot.guidance import manual
+from autopilot.guidance.commander import Commander, NotNow, Rejected, Unsupported
 from autopilot.guidance.modes import from_custom_mode
 from autopilot.mavlink import commands, telemetry
+from autopilot.mavlink.ftp import FtpServer
+from autopilot.mavlink.logs import FlightLog, LogService, LogSettings
 from autopilot.mavlink.mission import MissionService
 from autopilot.mavlink.params import ParamService
 from autopilot.mavlink.telemetry import FlightView, Snapshot
 from autopilot.params.store import ParamStore
+from autopilot.params.spec import values_to
 from autopilot.params.table import defaults as param_defaults
 from sil_contract import airframe as airframe_mod
 from sil_contract.mavudp import MavUdpLink, mavlink
@@ -35,8 +39,6 @@ log = logging.getLogger("autopilot.vehicle")
 
 COMPID = mavlink.MAV_COMP_ID_AUTOPILOT1  # 1: only compid 1 creates a vehicle in QGC
 DEFAULT_HOME = (47.397742, 8.545594, 488.0)  # PX4 SITL's default home: Zurich, Irchel park
-_FTP_NAK, _FTP_OPEN_RO = 129, 4
-_FTP_ERR_UNKNOWN_COMMAND, _FTP_ERR_FILE_NOT_FOUND = 7, 10
 NO_VIEW = FlightView(0.0, False, None, None, None, None)  # before the flight loop's first step
 
 
@@ -45,7 +47,8 @@ class Vehicle:
 
     def __init__(self, sysid: int, links: list[MavUdpLink], commander: Commander,
                  home: tuple = DEFAULT_HOME, params: ParamService | None = None,
-                 missions: MissionService | None = None, airframe=None):
+                 missions: MissionService | None = None, airframe=None, ftp_root=None,
+                 log_dir=None):
         self.sysid = sysid
         self.links = links
         self.cmd = commander
@@ -64,6 +67,13 @@ class Vehicle:
             missions = MissionService(commander, home, None, sysid)
         missions.statustext = self._say
         self.missions = missions
+        self.ftp = FtpServer(ftp_root)  # MAVLink FTP, read-only inside the data directory
+        self.flightlog = FlightLog(log_dir, sysid, params)  # the ULog of each flight
+        self.flightlog.configure(values_to(LogSettings(), params.store.values))
+        params.listeners.append(lambda tuning: self.flightlog.configure(tuning.logs))
+        params.on_change = lambda name, value, integer: self.flightlog.param_changed(
+            name, value, integer, self.cmd.t)
+        self.logs = LogService(self.flightlog, self._say)  # LOG_* (QGC's Log Download, MAVSDK)
 
     def _say(self, link, text: str, severity: int) -> None:
         self.statustext(link, text, severity)
@@ -77,7 +87,10 @@ class Vehicle:
             battery=view.battery, battery_level=c.failsafes.battery_level, home=c.home,
             home_geo=self.home_geo, target=view.guidance, mission_current=nav.current,
             mission_total=len(nav.items), mission_state=nav.state,
-            rx_drops=sum(lk.rx_bad for lk in self.links))
+            rx_drops=sum(lk.rx_bad for lk in self.links), orbit=c.orbit_state,
+            manual_seen=c.failsafes.manual_seen is not None,
+            manual_ok=c.failsafes.manual_seen is not None and not c.failsafes.manual_lost,
+            failsafe=c.failsafe_active, terminated=c.terminated, pos_valid=c.pos_valid)
 
     # --- input --------------------------------------------------------------------------
 
@@ -99,7 +112,7 @@ class Vehicle:
     def handle(self, msg, link: MavUdpLink, addr, wall: float, view: FlightView = NO_VIEW) -> None:
         kind = msg.get_type()
         if kind == "HEARTBEAT":  # a ground station's proof of life (data link loss failsafe)
-            if msg.type == mavlink.MAV_TYPE_GCS:
+            if msg.type == mavlink.MAV_TYPE_GCS and not self.cmd.injection.mavlink_off:
                 self.cmd.gcs_heartbeat(wall)
             return
         if kind == "SET_MODE":  # has no target_component
@@ -112,27 +125,31 @@ class Vehicle:
             self._command(msg, link, addr, wall, view)
         elif kind in ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT"):
             self._setpoint(msg, link, wall)
+        elif kind == "MANUAL_CONTROL":
+            self._manual_control(msg, link, wall)
+        elif kind == "SET_ATTITUDE_TARGET":
+            try:
+                self.cmd.offboard_attitude(offboard.parse_attitude(msg), wall)
+            except offboard.SetpointError as e:  # the active target stays
+                self.statustext(link, str(e), mavlink.MAV_SEVERITY_WARNING, wall)
         elif kind.startswith("PARAM_"):
             self.params.handle(msg, link, addr)
         elif kind.startswith("MISSION_"):
             self.missions.handle(msg, link, addr, self.cmd.t, wall)
+        elif kind.startswith("LOG_"):
+            self.logs.handle(msg, link, addr)
         elif kind == "FILE_TRANSFER_PROTOCOL":
-            self._ftp_nak(msg, link, addr)
+            self.ftp.handle(msg, link, addr, wall)
 
-    def _ftp_nak(self, msg, link, addr) -> None:
-        """No MAVLink FTP here: NAK every request, so MAVProxy falls back to PARAM_* at once."""
-        req = bytes(msg.payload)
-        opcode = req[3] if len(req) > 3 else 0
-        err = _FTP_ERR_FILE_NOT_FOUND if opcode == _FTP_OPEN_RO else _FTP_ERR_UNKNOWN_COMMAND
-        seq = (int.from_bytes(req[0:2], "little") + 1) & 0xFFFF if len(req) >= 2 else 0
-        session = req[2] if len(req) > 2 else 0
-        payload = bytearray(251)
-        payload[0:2] = seq.to_bytes(2, "little")
-        payload[2], payload[3], payload[4], payload[5] = session, _FTP_NAK, 1, opcode
-        payload[12] = err
-        link.send(link.mav.file_transfer_protocol_encode(0, msg.get_srcSystem(),
-                                                         msg.get_srcComponent(), list(payload)),
-                  to=addr)
+    def _manual_control(self, msg, link, wall: float) -> None:
+        """MANUAL_CONTROL (QGC's joystick, MAVSDK manual_control): no reply exists; an axis out
+        of range is centred and named in a STATUSTEXT (at most once a second)."""
+        if msg.target not in (0, self.sysid) or self.cmd.injection.rc_off:
+            return
+        sticks, bad = manual.decode(msg.x, msg.y, msg.z, msg.r, msg.buttons)
+        if bad:
+            self.statustext(link, bad, mavlink.MAV_SEVERITY_WARNING, wall)
+        self.cmd.manual_input(sticks, wall)
 
     def _command(self, msg, link: MavUdpLink, addr, wall: float, view: FlightView) -> None:
         c = commands.Command.from_msg(msg)
@@ -146,7 +163,9 @@ class Vehicle:
                 out = commands.execute(c, ctx)
             except Rejected as e:
                 self.statustext(link, str(e), mavlink.MAV_SEVERITY_CRITICAL, wall)
-                out = commands.Outcome(mavlink.MAV_RESULT_DENIED)
+                out = commands.Outcome(mavlink.MAV_RESULT_TEMPORARILY_REJECTED if isinstance(e, NotNow)
+                                       else mavlink.MAV_RESULT_UNSUPPORTED if isinstance(e, Unsupported)
+                                       else mavlink.MAV_RESULT_DENIED)
             self.retransmissions.record(c, out, self.cmd.t, wall)
         for mid in out.replies:  # REQUEST_MESSAGE answers the message, then the ack (PX4)
             m = telemetry.encode(snap, mid, link.mav)
@@ -201,6 +220,7 @@ class Vehicle:
             return
         self._status_last[text] = wall
         log.info("STATUSTEXT: %s", text)
+        self.flightlog.text(self.cmd.t, severity, text)
         data = text.encode("utf-8")
         if len(data) <= 50:
             chunks, text_id = [data], 0
@@ -217,16 +237,20 @@ class Vehicle:
     def stream(self, view: FlightView, wall: float | None = None) -> None:
         """Send what is due at the view's sim time on every link, and the commander's events."""
         t = view.t
+        snap = self.snapshot(view)
+        self.flightlog.step(snap)  # first: a log that starts now gets the events
         events = self.cmd.drain()
         for text in events.texts:
             self.statustext(None, text, mavlink.MAV_SEVERITY_INFO, wall, min_interval=0.0)
         for seq in events.reached:
             for link in self.links:
                 link.send(link.mav.mission_item_reached_encode(seq))
-        snap = self.snapshot(view)
         if events.mission_changed:  # MISSION_CURRENT on change, besides its 1 Hz
             self._send_all(snap, mavlink.MAVLINK_MSG_ID_MISSION_CURRENT)
         self.missions.tick(t, time.monotonic() if wall is None else wall)
+        wall_now = time.monotonic() if wall is None else wall
+        self.ftp.tick(wall_now)
+        self.logs.tick(wall_now)
         for mid in self.streams.due(t):
             self._send_all(snap, mid)
 

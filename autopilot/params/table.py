@@ -25,6 +25,9 @@ from autopilot.control.backstepping import Gains
 from autopilot.control.cascade import Limits
 from autopilot.guidance.commander import Settings
 from autopilot.guidance.failsafe import FailsafeSettings
+from autopilot.guidance.injection import InjectionSettings
+from autopilot.guidance.manual import ManualSettings
+from autopilot.mavlink.logs import LogSettings
 from autopilot.params.spec import INT32, REAL32, ParamDef, declared, param, values_to
 from sil_contract.airframe import Airframe, AirframeError
 
@@ -76,12 +79,25 @@ class Reported:
                        integer=True, readonly=True)
 
 
+# derived from the nominal model, reported for scripts (attitude offboard needs the hover thrust)
+DERIVED = (
+    ParamDef("MPC_THR_HOVER", REAL32, None, 0.0, 1.0, "", "hover thrust of the nominal model "
+             "(m g / full thrust): SET_ATTITUDE_TARGET's thrust that hovers", readonly=True),
+)
+
 PARAMS: tuple[ParamDef, ...] = (
-    *declared(Gains), *declared(Limits), *MODEL, *declared(Settings), *declared(FailsafeSettings),
+    *declared(Gains), *declared(Limits), *MODEL, *DERIVED, *declared(Settings),
+    *declared(FailsafeSettings), *declared(ManualSettings), *declared(InjectionSettings),
+    *declared(LogSettings),
     *declared(Reported),
 )
 BY_NAME: dict[str, ParamDef] = {p.name: p for p in PARAMS}
 assert len(BY_NAME) == len(PARAMS) and all(len(p.name) <= 16 for p in PARAMS), "parameter names"
+
+
+def hover_thrust(model: Airframe) -> float:
+    """The collective thrust (fraction of full thrust) that holds the nominal model in hover."""
+    return model.m * model.g / model.thrust_max
 
 
 def defaults(airframe: Airframe, sysid: int = 1) -> dict[str, float]:
@@ -89,6 +105,7 @@ def defaults(airframe: Airframe, sysid: int = 1) -> dict[str, float]:
     out = {p.name: p.default for p in PARAMS if p.default is not None}
     out.update({p.name: float(getattr(airframe, p.field)) for p in MODEL})
     out["MAV_SYS_ID"] = sysid
+    out["MPC_THR_HOVER"] = round(hover_thrust(airframe), 4)
     return out
 
 
@@ -105,6 +122,9 @@ class Tuning:
     model: Airframe  # the controller's nominal model
     commander: Settings
     failsafe: FailsafeSettings
+    manual: ManualSettings
+    logs: LogSettings
+    injection: InjectionSettings
 
 
 def build(values: dict, airframe: Airframe) -> Tuning:
@@ -115,13 +135,17 @@ def build(values: dict, airframe: Airframe) -> Tuning:
     except AirframeError as e:
         raise ParamError(f"Params refused: {e}") from None
     return Tuning(values_to(Gains(), values), values_to(Limits(), values), model,
-                  values_to(Settings(), values), values_to(FailsafeSettings(), values))
+                  values_to(Settings(), values), values_to(FailsafeSettings(), values),
+                  values_to(ManualSettings(), values), values_to(LogSettings(), values),
+                  values_to(InjectionSettings(), values))
 
 
 def apply(tuning: Tuning, commander, controller=None) -> None:
     """Put ``tuning`` into effect: the commander's settings and failsafes, the controller's
     gains, limits and nominal model (at its next step; filter states carry over)."""
-    commander.configure(tuning.commander, tuning.failsafe)
+    commander.configure(tuning.commander, tuning.failsafe, tuning.manual, tuning.injection)
+    commander.hover_thrust = hover_thrust(tuning.model)
+    commander.climb_limits = (tuning.limits.v_up_max, tuning.limits.v_down_max)
     if controller is not None:
         controller.configure(gains=tuning.gains, limits=tuning.limits, model=tuning.model)
 
@@ -142,7 +166,8 @@ def markdown() -> str:
         kind = "INT32" if p.type == INT32 else "FLOAT"
         default = f"airframe ({_num(shipped[p.name])})" if p.default is None else _num(p.default)
         meaning = p.doc + (" (read-only)" if p.readonly else "")
-        rows.append(f"| `{p.name}` | {kind} | {default} | {_num(p.lo)} .. {_num(p.hi)} | "
+        span = ", ".join(_num(v) for v in p.values) if p.values else f"{_num(p.lo)} .. {_num(p.hi)}"
+        rows.append(f"| `{p.name}` | {kind} | {default} | {span} | "
                     f"{p.unit or '-'} | {meaning} |")
     return "\n".join(rows)
 
