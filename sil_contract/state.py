@@ -25,7 +25,7 @@ class State(NamedTuple):
     dz: float
     phi: float  # roll [rad]
     dphi: float  # roll rate phi' [rad/s]
-    theta: float  # pitch [rad] (nose up positive in FLU: MAVLink pitch is -theta)
+    theta: float  # pitch [rad] (nose down positive in FLU: MAVLink pitch is -theta)
     dtheta: float
     psi: float  # heading [rad], counter-clockwise from North seen from above
     dpsi: float

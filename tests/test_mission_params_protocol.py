@@ -354,3 +354,31 @@ def test_a_fence_that_does_not_contain_home_is_ignored_as_px4_does(rig):
         text = exchange(v, client, lambda: None, "STATUSTEXT")
     assert not v.cmd.failsafes.fence_enforced
     assert v.cmd.failsafes.fence_violation((0.0, 0.0, 1.0), (0, 0, 0)) is None
+
+
+def test_an_accepted_param_set_is_echoed_on_every_link(tmp_path):
+    """PX4 broadcasts a changed value: a ground station on the other link sees it too."""
+    port_a, port_b = free_port(), free_port()
+    links = [MavUdpLink(name, ("127.0.0.1", port), ("127.0.0.1", 0), sysid=1, compid=1)
+             for name, port in (("gcs", port_a), ("api", port_b))]
+    cmd = Commander()
+    v = Rig(Vehicle(1, links, cmd, home=HOME, params=ParamService(ParamStore(tmp_path / "p.json"), AF, cmd)))
+    cmd.on_state(0.0, GROUND, True)
+    a, b = (mavutil.mavlink_connection(f"udpin:127.0.0.1:{p}", source_system=255, source_component=190)
+            for p in (port_a, port_b))
+    try:
+        v.stream(0.0)  # both clients learn where the vehicle is
+        for c in (a, b):
+            assert c.recv_match(type="HEARTBEAT", blocking=True, timeout=2.0) is not None
+        b.mav.param_set_send(1, 1, b"MIS_TAKEOFF_ALT", 4.0, M.MAV_PARAM_TYPE_REAL32)
+        end = time.monotonic() + 2.0
+        seen = None
+        while seen is None and time.monotonic() < end:
+            v.poll()
+            seen = a.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.05)
+        assert seen is not None and _pid(seen) == "MIS_TAKEOFF_ALT" and seen.param_value == 4.0
+    finally:
+        for c in (a, b):
+            c.close()
+        for lk in links:
+            lk.close()

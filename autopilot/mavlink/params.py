@@ -28,6 +28,7 @@ class ParamService:
         self.commander = commander
         self.controller = controller
         self.statustext = statustext or (lambda link, text, sev: None)
+        self.links: list = []  # every link of the vehicle (set by the vehicle): echoes go to all
         self.listeners: list = []  # called with each Tuning put into effect (the flight log's settings)
         self.on_change = lambda name, value, integer: None  # an accepted PARAM_SET (the flight log)
 
@@ -78,8 +79,13 @@ class ParamService:
         except OSError as e:  # applied, but could not be saved: say so (the value stays live)
             log.error("cannot save parameters: %s", e)
             self.statustext(link, f"Param {name} set, but not saved", 3)
-        # echo on every link: QGC and MAVSDK both track values
+        # the echo to the requester, and to every other link's peers: PX4 broadcasts a changed
+        # value, and QGC and MAVSDK on the other link track it (MAVSDK's failure plugin reads
+        # SYS_FAILURE_EN from it)
         link.send(self.value_msg(link.mav, name), to=addr)
+        for other in self.links:
+            if other is not link:
+                other.send(self.value_msg(other.mav, name))
 
 
 def _param_id(raw) -> str:

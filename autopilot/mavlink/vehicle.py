@@ -62,6 +62,7 @@ class Vehicle:
             params = ParamService(ParamStore(defaults=param_defaults(self.airframe, sysid)),
                                   self.airframe, commander)
         params.statustext = self._say
+        params.links = links
         self.params = params
         if missions is None:
             missions = MissionService(commander, home, None, sysid)
