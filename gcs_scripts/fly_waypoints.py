@@ -32,10 +32,10 @@ import time
 from dataclasses import dataclass
 from typing import Optional
 
-try:  # run as `python gcs_scripts/fly_waypoints.py` or as `-m gcs_scripts.fly_waypoints`
-    from . import _mav
-except ImportError:
-    import _mav
+try:  # `python gcs_scripts/fly_waypoints.py` (this folder on sys.path), or the package installed
+    from mavclient import arguments, errors, flight, link, px4, runner
+except ImportError:  # `python -m gcs_scripts.fly_waypoints` without it installed
+    from .mavclient import arguments, errors, flight, link, px4, runner
 
 OFFBOARD_WARMUP_S = 0.5  # PX4 refuses OFFBOARD unless setpoints are already streaming
 OFFBOARD_CONFIRM_S = 3.0  # MAVSDK gives up when HEARTBEAT does not show OFFBOARD in 3 s
@@ -54,9 +54,9 @@ class Waypoint:
     down_m: float
     yaw_deg: Optional[float] = None
 
-    def setpoint(self) -> _mav.Setpoint:
+    def setpoint(self) -> link.Setpoint:
         yaw = None if self.yaw_deg is None else math.radians(self.yaw_deg)
-        return _mav.Setpoint(self.north_m, self.east_m, self.down_m, yaw)
+        return link.Setpoint(self.north_m, self.east_m, self.down_m, yaw)
 
     def __str__(self) -> str:
         yaw = "" if self.yaw_deg is None else f" yaw {self.yaw_deg:g} deg"
@@ -110,26 +110,26 @@ def read_waypoint_file(path: str) -> list[Waypoint]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _mav.Parser(
-        prog="fly_waypoints.py", description=__doc__, epilog=_mav.COMMON_EPILOG,
+    parser = arguments.Parser(
+        prog="fly_waypoints.py", description=__doc__, epilog=arguments.COMMON_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
         allow_abbrev=False)  # exact option names keep negative waypoints unambiguous
     parser.add_argument("waypoints", nargs="*", type=waypoint_arg, metavar="N,E,D[,YAW]",
                         help="waypoints in metres, local NED, optional yaw in degrees")
     parser.add_argument("--file", metavar="F", default=None,
                         help="read waypoints from F instead, one per line")
-    _mav.add_common_arguments(parser)
-    parser.add_argument("--acceptance", type=_mav.positive_float, default=0.15, metavar="R",
+    arguments.add_common_arguments(parser)
+    parser.add_argument("--acceptance", type=arguments.positive_float, default=0.15, metavar="R",
                         help="waypoint acceptance radius in metres (3-D distance) "
                              "(default: %(default)s)")
-    parser.add_argument("--hold", type=_mav.non_negative_float, default=0.5, metavar="S",
+    parser.add_argument("--hold", type=arguments.non_negative_float, default=0.5, metavar="S",
                         help="seconds of vehicle time the position must stay inside the "
                              "acceptance radius before the waypoint counts as reached "
                              "(default: %(default)s)")
-    parser.add_argument("--setpoint-rate", type=_mav.positive_float, default=20.0,
+    parser.add_argument("--setpoint-rate", type=arguments.positive_float, default=20.0,
                         metavar="HZ", help="SET_POSITION_TARGET_LOCAL_NED stream rate "
                                            "(default: %(default)s; PX4 needs > 2 Hz)")
-    parser.add_argument("--wp-timeout", type=_mav.positive_float, default=60.0, metavar="S",
+    parser.add_argument("--wp-timeout", type=arguments.positive_float, default=60.0, metavar="S",
                         help="wall-clock limit per waypoint in seconds "
                              "(default: %(default)s)")
     parser.preprocess = lambda argv: _split_waypoint_tokens(parser, argv)
@@ -187,27 +187,27 @@ def _collect_waypoints(parser: argparse.ArgumentParser, args: argparse.Namespace
     args.waypoints = waypoints
 
 
-def enter_offboard(v: _mav.Vehicle, hold_at: _mav.Setpoint) -> None:
+def enter_offboard(v: link.Vehicle, hold_at: link.Setpoint) -> None:
     """Stream `hold_at`, then DO_SET_MODE OFFBOARD, confirmed by HEARTBEAT custom_mode."""
     v.stream_setpoint(hold_at)
     warm_end = time.monotonic() + OFFBOARD_WARMUP_S
     while time.monotonic() < warm_end:
         v.pump(warm_end - time.monotonic())
-    v.command_long(_mav.mavlink.MAV_CMD_DO_SET_MODE,
-                   [float(_mav.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
-                    float(_mav.PX4_MAIN_OFFBOARD), 0.0], "switch to OFFBOARD")
+    v.command_long(px4.mavlink.MAV_CMD_DO_SET_MODE,
+                   [float(px4.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+                    float(px4.PX4_MAIN_OFFBOARD), 0.0], "switch to OFFBOARD")
     try:
         v.wait_for("HEARTBEAT in OFFBOARD",
                    lambda m: m.get_type() == "HEARTBEAT"
-                   and _mav.px4_mode(m.custom_mode)[0] == _mav.PX4_MAIN_OFFBOARD,
+                   and px4.px4_mode(m.custom_mode)[0] == px4.PX4_MAIN_OFFBOARD,
                    OFFBOARD_CONFIRM_S)
-    except _mav.StepTimeout:
-        raise _mav.FlightError(f"OFFBOARD accepted but HEARTBEAT still shows {v.mode_name} "
-                               f"after {OFFBOARD_CONFIRM_S:.0f} s") from None
+    except errors.StepTimeout:
+        raise errors.FlightError(f"OFFBOARD accepted but HEARTBEAT still shows {v.mode_name} "
+                                 f"after {OFFBOARD_CONFIRM_S:.0f} s") from None
     v.progress.line(f"offboard (streaming setpoints, {v.setpoints_sent} sent so far)")
 
 
-def fly_to(v: _mav.Vehicle, wp: Waypoint, label: str, acceptance: float, hold: float,
+def fly_to(v: link.Vehicle, wp: Waypoint, label: str, acceptance: float, hold: float,
            timeout: float) -> None:
     """Stream `wp` until the vehicle stays within `acceptance` m for `hold` s."""
     v.stream_setpoint(wp.setpoint())
@@ -218,11 +218,11 @@ def fly_to(v: _mav.Vehicle, wp: Waypoint, label: str, acceptance: float, hold: f
     def reached(m) -> bool:
         nonlocal inside_since, last_err
         if m.get_type() == "HEARTBEAT":
-            if not m.base_mode & _mav.SAFETY_ARMED:
-                raise _mav.FlightError(f"vehicle disarmed on the way to {label}")
-            if _mav.px4_mode(m.custom_mode)[0] != _mav.PX4_MAIN_OFFBOARD:
-                raise _mav.FlightError(f"vehicle left OFFBOARD (now {v.mode_name}) "
-                                       f"on the way to {label}")
+            if not m.base_mode & px4.SAFETY_ARMED:
+                raise errors.FlightError(f"vehicle disarmed on the way to {label}")
+            if px4.px4_mode(m.custom_mode)[0] != px4.PX4_MAIN_OFFBOARD:
+                raise errors.FlightError(f"vehicle left OFFBOARD (now {v.mode_name}) "
+                                         f"on the way to {label}")
             return False
         if m.get_type() != "LOCAL_POSITION_NED":
             return False
@@ -237,30 +237,30 @@ def fly_to(v: _mav.Vehicle, wp: Waypoint, label: str, acceptance: float, hold: f
 
     try:
         v.wait_for(label, reached, timeout)
-    except _mav.StepTimeout:
-        raise _mav.FlightError(f"{label} not reached within {timeout:g} s "
-                               f"(last error {last_err:.2f} m, acceptance {acceptance:g} m)"
-                               ) from None
+    except errors.StepTimeout:
+        raise errors.FlightError(f"{label} not reached within {timeout:g} s "
+                                 f"(last error {last_err:.2f} m, acceptance {acceptance:g} m)"
+                                 ) from None
     v.progress.line(f"{label} reached (err {last_err:.2f} m)")
 
 
-def flight(v: _mav.Vehicle, args: argparse.Namespace) -> None:
+def fly(v: link.Vehicle, args: argparse.Namespace) -> None:
     v.setpoint_period_s = 1.0 / args.setpoint_rate
     v.discover(args.timeout)
-    _mav.wait_ready(v, need_home=args.alt is not None)
-    plan = _mav.plan_takeoff(v, args.alt)
-    _mav.arm(v)
-    _mav.takeoff(v, plan)
-    enter_offboard(v, _mav.Setpoint(v.lpos.x, v.lpos.y, plan.target_z))
+    flight.wait_ready(v, need_home=args.alt is not None)
+    plan = flight.plan_takeoff(v, args.alt)
+    flight.arm(v)
+    flight.takeoff(v, plan)
+    enter_offboard(v, link.Setpoint(v.lpos.x, v.lpos.y, plan.target_z))
     total = len(args.waypoints)
     for index, wp in enumerate(args.waypoints, start=1):
         fly_to(v, wp, f"waypoint {index}/{total}", args.acceptance, args.hold,
                args.wp_timeout)
-    _mav.land(v)
+    flight.land(v)
 
 
 def main(argv=None) -> int:
-    return _mav.run(build_parser(), flight, argv)
+    return runner.run(build_parser(), fly, argv)
 
 
 if __name__ == "__main__":

@@ -17,13 +17,13 @@ import argparse
 import sys
 import time
 
-try:
-    from . import _mav
-except ImportError:
-    import _mav
+try:  # `python gcs_scripts/monitor.py` (this folder on sys.path), or the package installed
+    from mavclient import arguments, link, runner
+except ImportError:  # `python -m gcs_scripts.monitor` without it installed
+    from .mavclient import arguments, link, runner
 
 
-def status_line(v: _mav.Vehicle, seen: dict) -> str:
+def status_line(v: link.Vehicle, seen: dict) -> str:
     hb = v.heartbeat
     parts = [f"{v.mode_name:<13}", "ARMED   " if v.armed else "disarmed"]
     lp = v.lpos
@@ -47,21 +47,21 @@ def status_line(v: _mav.Vehicle, seen: dict) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _mav.Parser(prog="monitor.py", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter,
-                                     epilog="exit status: 0 done (Ctrl-C or --lines reached), "
-                                            "1 link lost, 2 bad input.")
-    _mav.add_link_arguments(parser)
-    parser.add_argument("--period", type=_mav.positive_float, default=1.0, metavar="S",
+    parser = arguments.Parser(prog="monitor.py", description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter,
+                              epilog="exit status: 0 done (Ctrl-C or --lines reached), "
+                                     "1 link lost, 2 bad input.")
+    arguments.add_link_arguments(parser)
+    parser.add_argument("--period", type=arguments.positive_float, default=1.0, metavar="S",
                         help="seconds between status lines (default: %(default)s)")
     parser.add_argument("--lines", type=int, default=0, metavar="N",
                         help="exit after N status lines (default: 0 = run until Ctrl-C)")
-    parser.add_argument("--timeout", type=_mav.positive_float, default=10 ** 9, metavar="S",
+    parser.add_argument("--timeout", type=arguments.positive_float, default=10 ** 9, metavar="S",
                         help="overall wall-clock limit in seconds (default: none)")
     return parser
 
 
-def monitor(v: _mav.Vehicle, args) -> None:
+def monitor(v: link.Vehicle, args) -> None:
     v.discover(min(args.timeout, 30.0))
     seen: dict = {}
     tty = sys.stdout.isatty()
@@ -84,7 +84,7 @@ def monitor(v: _mav.Vehicle, args) -> None:
 
 def main(argv=None) -> int:
     try:
-        return _mav.run(build_parser(), monitor, argv, land_on_failure=False)
+        return runner.run(build_parser(), monitor, argv, land_on_failure=False)
     except KeyboardInterrupt:
         return 0
 

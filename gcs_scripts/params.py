@@ -19,18 +19,18 @@ from __future__ import annotations
 import argparse
 import sys
 
-try:
-    from . import _mav
-except ImportError:
-    import _mav
+try:  # `python gcs_scripts/params.py` (this folder on sys.path), or the package installed
+    from mavclient import arguments, errors, link, params, px4, runner
+except ImportError:  # `python -m gcs_scripts.params` without it installed
+    from .mavclient import arguments, errors, link, params, px4, runner
 
-TYPE_NAMES = {_mav.PARAM_INT32: "INT32", _mav.PARAM_REAL32: "REAL32"}
+TYPE_NAMES = {params.PARAM_INT32: "INT32", params.PARAM_REAL32: "REAL32"}
 
 
 def fmt(msg) -> str:
-    value = _mav.param_decode(msg)
-    return f"{_mav.param_name(msg)} = {value:g}" if isinstance(value, float) else \
-        f"{_mav.param_name(msg)} = {value}"
+    value = params.param_decode(msg)
+    return f"{params.param_name(msg)} = {value:g}" if isinstance(value, float) else \
+        f"{params.param_name(msg)} = {value}"
 
 
 def read_params_file(path: str) -> list[tuple[str, str]]:
@@ -51,12 +51,12 @@ def read_params_file(path: str) -> list[tuple[str, str]]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _mav.Parser(prog="params.py", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter,
-                                     epilog="exit status: 0 success, 1 a parameter failed or "
-                                            "the vehicle did not answer, 2 bad input.")
-    _mav.add_link_arguments(parser)
-    parser.add_argument("--timeout", type=_mav.positive_float, default=60.0, metavar="S",
+    parser = arguments.Parser(prog="params.py", description=__doc__,
+                              formatter_class=argparse.RawDescriptionHelpFormatter,
+                              epilog="exit status: 0 success, 1 a parameter failed or "
+                                     "the vehicle did not answer, 2 bad input.")
+    arguments.add_link_arguments(parser)
+    parser.add_argument("--timeout", type=arguments.positive_float, default=60.0, metavar="S",
                         help="overall wall-clock limit in seconds (default: %(default)s)")
     sub = parser.add_subparsers(dest="action", required=True)
     g = sub.add_parser("get", help="print parameters")
@@ -71,40 +71,40 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def action(v: _mav.Vehicle, args) -> None:
+def action(v: link.Vehicle, args) -> None:
     v.discover(args.timeout)
     if args.action == "get":
         for name in args.names:
-            print(fmt(_mav.read_param(v, name)), flush=True)
+            print(fmt(params.read_param(v, name)), flush=True)
     elif args.action == "set":
-        got = _mav.set_param(v, args.name, args.value)
+        got = params.set_param(v, args.name, args.value)
         print(f"{args.name} = {got:g}" if isinstance(got, float) else f"{args.name} = {got}", flush=True)
     elif args.action == "dump":
-        params = _mav.fetch_all_params(v)
+        values = params.fetch_all_params(v)
         lines = ["# Onboard parameters for vehicle %d" % v.sysid, "#",
                  "# Vehicle-Id Component-Id Name Value Type"]
-        for name in sorted(params):
-            m = params[name]
-            value = _mav.param_decode(m)
+        for name in sorted(values):
+            m = values[name]
+            value = params.param_decode(m)
             text = repr(value) if isinstance(value, float) else str(value)
-            lines.append(f"{v.sysid}\t{_mav.VEHICLE_COMPID}\t{name}\t{text}\t{m.param_type}")
+            lines.append(f"{v.sysid}\t{px4.VEHICLE_COMPID}\t{name}\t{text}\t{m.param_type}")
         out = "\n".join(lines) + "\n"
         if args.file == "-":
             sys.stdout.write(out)
         else:
             with open(args.file, "w") as f:
                 f.write(out)
-            v.progress.line(f"wrote {len(params)} parameters to {args.file}")
+            v.progress.line(f"wrote {len(values)} parameters to {args.file}")
     elif args.action == "load":
         failed = []
         for name, value in args.entries:
             try:
-                _mav.set_param(v, name, value)
-            except _mav.FlightError as e:
+                params.set_param(v, name, value)
+            except errors.FlightError as e:
                 failed.append(str(e))
         v.progress.line(f"loaded {len(args.entries) - len(failed)} of {len(args.entries)} parameters")
         if failed:
-            raise _mav.FlightError("; ".join(failed))
+            raise errors.FlightError("; ".join(failed))
 
 
 def main(argv=None) -> int:
@@ -122,7 +122,7 @@ def main(argv=None) -> int:
             except (OSError, ValueError) as e:
                 parser.error(str(e))
     parser.validate = validate
-    return _mav.run(parser, action, argv, land_on_failure=False)
+    return runner.run(parser, action, argv, land_on_failure=False)
 
 
 if __name__ == "__main__":

@@ -21,27 +21,27 @@ import argparse
 import sys
 import time
 
-try:  # run as `python gcs_scripts/takeoff_land.py` or as `-m gcs_scripts.takeoff_land`
-    from . import _mav
-except ImportError:
-    import _mav
+try:  # `python gcs_scripts/takeoff_land.py` (this folder on sys.path), or the package installed
+    from mavclient import arguments, errors, flight, link, px4, runner
+except ImportError:  # `python -m gcs_scripts.takeoff_land` without it installed
+    from .mavclient import arguments, errors, flight, link, px4, runner
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _mav.Parser(
+    parser = arguments.Parser(
         prog="takeoff_land.py",
         description=__doc__,
-        epilog=_mav.COMMON_EPILOG,
+        epilog=arguments.COMMON_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    _mav.add_common_arguments(parser)
-    parser.add_argument("--hover", type=_mav.non_negative_float, default=3.0, metavar="S",
+    arguments.add_common_arguments(parser)
+    parser.add_argument("--hover", type=arguments.non_negative_float, default=3.0, metavar="S",
                         help="seconds to hover at the takeoff altitude before landing, in "
                              "vehicle time (LOCAL_POSITION_NED time_boot_ms; wall clock if "
                              "the vehicle does not send it) (default: %(default)s)")
     return parser
 
 
-def hover(v: _mav.Vehicle, seconds: float) -> None:
+def hover(v: link.Vehicle, seconds: float) -> None:
     """Stay for `seconds` of vehicle time, failing if the vehicle disarms meanwhile."""
     if seconds <= 0:
         return
@@ -49,8 +49,8 @@ def hover(v: _mav.Vehicle, seconds: float) -> None:
     start = v.vehicle_time_s()
 
     def hovered(m):
-        if m.get_type() == "HEARTBEAT" and not m.base_mode & _mav.SAFETY_ARMED:
-            raise _mav.FlightError(f"vehicle disarmed while hovering (mode {v.mode_name})")
+        if m.get_type() == "HEARTBEAT" and not m.base_mode & px4.SAFETY_ARMED:
+            raise errors.FlightError(f"vehicle disarmed while hovering (mode {v.mode_name})")
         return v.vehicle_time_s() - start >= seconds
 
     v.wait_for(f"{seconds:g} s hover", hovered, v.deadline - time.monotonic())
@@ -58,18 +58,18 @@ def hover(v: _mav.Vehicle, seconds: float) -> None:
     v.progress.line(f"hover done{z}")
 
 
-def flight(v: _mav.Vehicle, args: argparse.Namespace) -> None:
+def fly(v: link.Vehicle, args: argparse.Namespace) -> None:
     v.discover(args.timeout)
-    _mav.wait_ready(v, need_home=args.alt is not None)
-    plan = _mav.plan_takeoff(v, args.alt)
-    _mav.arm(v)
-    _mav.takeoff(v, plan)
+    flight.wait_ready(v, need_home=args.alt is not None)
+    plan = flight.plan_takeoff(v, args.alt)
+    flight.arm(v)
+    flight.takeoff(v, plan)
     hover(v, args.hover)
-    _mav.land(v)
+    flight.land(v)
 
 
 def main(argv=None) -> int:
-    return _mav.run(build_parser(), flight, argv)
+    return runner.run(build_parser(), fly, argv)
 
 
 if __name__ == "__main__":

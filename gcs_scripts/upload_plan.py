@@ -20,76 +20,34 @@ example:
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import sys
 import time
 
-try:
-    from . import _mav
-except ImportError:
-    import _mav
+try:  # `python gcs_scripts/upload_plan.py` (this folder on sys.path), or the package installed
+    from mavclient import arguments, errors, flight, link, missions, px4, runner
+except ImportError:  # `python -m gcs_scripts.upload_plan` without it installed
+    from .mavclient import arguments, errors, flight, link, missions, px4, runner
 
-M = _mav.mavlink
+M = px4.mavlink
 MISSION_STATE_COMPLETE = 5
 NAV_LAND, NAV_RTL = 21, 20
 
 
-class PlanError(ValueError):
-    pass
-
-
-def load_plan(path: str) -> list:
-    """The mission items of a QGC .plan file, as _mav.MissionItem."""
-    try:
-        with open(path) as f:
-            plan = json.load(f)
-    except OSError as e:
-        raise PlanError(f"cannot read {path}: {e.strerror}") from None
-    except json.JSONDecodeError as e:
-        raise PlanError(f"{path} is not JSON: {e}") from None
-    if not isinstance(plan, dict) or plan.get("fileType") != "Plan":
-        raise PlanError(f"{path} is not a QGroundControl plan (fileType must be \"Plan\")")
-    raw = plan.get("mission", {}).get("items")
-    if not isinstance(raw, list):
-        raise PlanError(f"{path}: no mission.items list")
-    items = []
-    for i, it in enumerate(raw):
-        kind = it.get("type") if isinstance(it, dict) else None
-        if kind == "ComplexItem":
-            raise PlanError(f"{path}: item {i} is a {it.get('complexItemType', 'complex')} item; "
-                            "export it from QGC as simple items first")
-        if kind != "SimpleItem":
-            raise PlanError(f"{path}: item {i}: unknown type {kind!r}")
-        try:
-            params = [math.nan if p is None else float(p) for p in it["params"]]
-            if len(params) != 7:
-                raise ValueError("params must have 7 entries")
-            items.append(_mav.MissionItem(int(it["command"]), int(it.get("frame", 3)), params[:4],
-                                          params[4], params[5], params[6],
-                                          1 if it.get("autoContinue", True) else 0))
-        except (KeyError, TypeError, ValueError) as e:
-            raise PlanError(f"{path}: item {i}: {e}") from None
-    if not items:
-        raise PlanError(f"{path}: the mission is empty")
-    return items
-
-
 def build_parser() -> argparse.ArgumentParser:
-    parser = _mav.Parser(prog="upload_plan.py", description=__doc__,
-                                     epilog=_mav.COMMON_EPILOG,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    _mav.add_common_arguments(parser)
+    parser = arguments.Parser(prog="upload_plan.py", description=__doc__,
+                              epilog=arguments.COMMON_EPILOG,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    arguments.add_common_arguments(parser)
     parser.add_argument("plan", help="QGroundControl .plan file")
     parser.add_argument("--upload-only", action="store_true",
                         help="upload and stop (do not arm or fly)")
     return parser
 
 
-def fly(v: _mav.Vehicle, items: list) -> None:
+def fly(v: link.Vehicle, items: list) -> None:
     last = items[-1].command
-    _mav.set_mode(v, 4, 4, "AUTO.MISSION")
-    _mav.arm(v)
+    flight.set_mode(v, 4, 4, "AUTO.MISSION")
+    flight.arm(v)
     v.progress.line("mission started")
     state = {"seq": -1}
 
@@ -103,10 +61,10 @@ def fly(v: _mav.Vehicle, items: list) -> None:
                 return True
         elif kind == "MISSION_ITEM_REACHED":
             v.progress.line(f"reached item {m.seq + 1}/{len(items)}")
-        elif kind == "HEARTBEAT" and not m.base_mode & _mav.SAFETY_ARMED:
+        elif kind == "HEARTBEAT" and not m.base_mode & px4.SAFETY_ARMED:
             if last in (NAV_LAND, NAV_RTL):
                 return True
-            raise _mav.FlightError(f"vehicle disarmed during the mission (mode {v.mode_name})")
+            raise errors.FlightError(f"vehicle disarmed during the mission (mode {v.mode_name})")
         return False
 
     v.wait_for("mission completion", done, v.deadline - time.monotonic())
@@ -118,19 +76,19 @@ def main(argv=None) -> int:
 
     def validate(args):
         try:
-            args.items = load_plan(args.plan)
-        except PlanError as e:
+            args.items = missions.load_plan(args.plan)
+        except missions.PlanError as e:
             parser.error(str(e))
     parser.validate = validate
 
-    def flight(v, args):
+    def upload_and_fly(v, args):
         v.discover(args.timeout)
-        _mav.wait_ready(v, need_home=False)
-        _mav.upload_mission(v, args.items)
+        flight.wait_ready(v, need_home=False)
+        missions.upload_mission(v, args.items)
         v.progress.line(f"uploaded {len(args.items)} items")
         if not args.upload_only:
             fly(v, args.items)
-    return _mav.run(parser, flight, argv)
+    return runner.run(parser, upload_and_fly, argv)
 
 
 if __name__ == "__main__":

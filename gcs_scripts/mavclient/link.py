@@ -1,0 +1,279 @@
+"""One vehicle over one pymavlink connection, with the GCS duties QGC performs.
+
+Every wait is bounded twice: by its own step limit and by the overall deadline (a script's
+`--timeout`).  While waiting, `Vehicle.pump()` keeps the link alive the way QGC and MAVSDK
+do: a GCS HEARTBEAT once per second and, in offboard flight, the position setpoint stream
+(PX4 fails safe when it stops for COM_OF_LOSS_T, 1 s by default).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+from typing import Callable, Optional
+
+from .errors import FlightError, StepTimeout
+from .px4 import SAFETY_ARMED, VEHICLE_COMPID, enum_name, mavlink, px4_mode_name
+
+ACK_TIMEOUT_S = 0.5  # MAVSDK's COMMAND_ACK timeout
+ACK_RETRIES = 3  # re-sends after the first attempt (MAVSDK retries 3x)
+GCS_HEARTBEAT_PERIOD_S = 1.0  # QGC sends its heartbeat at 1 Hz
+HEARTBEAT_LOSS_S = 5.0  # no vehicle heartbeat for this long = link lost (wall clock)
+
+# type_mask bits: ignore velocity (3-5), acceleration (6-8) and yaw rate (11) ...
+TYPE_MASK_POSITION_YAW = 0x9F8
+# ... and also yaw (10): position only, the vehicle keeps its heading.
+TYPE_MASK_POSITION = 0xDF8
+
+
+class Progress:
+    """Progress lines `[  3.2s] armed`, time since the script started (wall clock)."""
+
+    def __init__(self) -> None:
+        self.t0 = time.monotonic()
+
+    def elapsed(self) -> float:
+        return time.monotonic() - self.t0
+
+    def line(self, text: str, stream=None) -> None:
+        print(f"[{self.elapsed():5.1f}s] {text}", file=stream or sys.stdout, flush=True)
+
+
+@dataclass
+class Setpoint:
+    """Offboard position target in MAV_FRAME_LOCAL_NED: metres, yaw in rad (None = keep)."""
+
+    north_m: float
+    east_m: float
+    down_m: float
+    yaw_rad: Optional[float] = None
+
+
+class Vehicle:
+    """One vehicle seen over one pymavlink connection, with the GCS duties QGC performs.
+
+    State is updated only from messages of (sysid, compid 1): the simulator's truth
+    stream and other components sharing the sysid are ignored.
+    """
+
+    def __init__(self, conn, progress: Progress, deadline: float, sysid: Optional[int]):
+        self.conn = conn  # pymavlink mavfile
+        self.progress = progress
+        self.deadline = deadline  # time.monotonic() when the overall --timeout expires
+        self.sysid = sysid  # target system; None until discovered
+        self.heartbeat = None  # last HEARTBEAT from the vehicle
+        self.heartbeat_wall = 0.0  # time.monotonic() of that heartbeat
+        self.lpos = None  # last LOCAL_POSITION_NED
+        self.home = None  # last HOME_POSITION
+        self.last_statustext = ""  # most recent vehicle STATUSTEXT, for error messages
+        self._text_chunks: dict = {}  # STATUSTEXT id -> chunks received so far
+        self.setpoint: Optional[Setpoint] = None  # streamed while not None
+        self.setpoint_period_s = 0.05  # 20 Hz, MAVSDK's offboard rate
+        self.setpoints_sent = 0  # count since streaming started
+        self._next_setpoint = 0.0  # monotonic time of the next setpoint
+        self._next_gcs_heartbeat = 0.0  # monotonic time of the next GCS heartbeat
+        self._boot = time.monotonic()  # our time_boot_ms origin
+
+    # ---- link service --------------------------------------------------------------
+
+    def _service(self) -> float:
+        """Send what is due (GCS heartbeat, setpoint); return seconds until the next duty."""
+        now = time.monotonic()
+        if now >= self._next_gcs_heartbeat:
+            self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID,
+                                         0, 0, mavlink.MAV_STATE_ACTIVE)
+            self._next_gcs_heartbeat = now + GCS_HEARTBEAT_PERIOD_S
+        next_due = self._next_gcs_heartbeat
+        if self.setpoint is not None and self.sysid is not None:
+            if now >= self._next_setpoint:
+                self._send_setpoint(self.setpoint)
+                # Keep the cadence without bursts after a slow iteration.
+                self._next_setpoint = max(self._next_setpoint + self.setpoint_period_s, now)
+            next_due = min(next_due, self._next_setpoint)
+        return max(0.0, next_due - now)
+
+    def _send_setpoint(self, sp: Setpoint) -> None:
+        mask = TYPE_MASK_POSITION if sp.yaw_rad is None else TYPE_MASK_POSITION_YAW
+        time_boot_ms = int((time.monotonic() - self._boot) * 1000) & 0xFFFFFFFF
+        self.conn.mav.set_position_target_local_ned_send(
+            time_boot_ms, self.sysid, VEHICLE_COMPID, mavlink.MAV_FRAME_LOCAL_NED, mask,
+            sp.north_m, sp.east_m, sp.down_m, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+            0.0 if sp.yaw_rad is None else sp.yaw_rad, 0.0)
+        self.setpoints_sent += 1
+
+    def stream_setpoint(self, sp: Optional[Setpoint]) -> None:
+        """Start (or retarget) the setpoint stream; None stops it."""
+        if sp is not None and self.setpoint is None:
+            self.setpoints_sent = 0
+            self._next_setpoint = time.monotonic()
+        self.setpoint = sp
+
+    def _from_vehicle(self, msg) -> bool:
+        return msg.get_srcSystem() == self.sysid and msg.get_srcComponent() == VEHICLE_COMPID
+
+    def _absorb(self, msg) -> None:
+        """Update vehicle state from one of its messages, printing what a pilot would see."""
+        kind = msg.get_type()
+        if kind == "HEARTBEAT":
+            old = self.heartbeat
+            self.heartbeat, self.heartbeat_wall = msg, time.monotonic()
+            if old is None or old.custom_mode != msg.custom_mode:
+                self.progress.line(f"mode {px4_mode_name(msg.custom_mode)}")
+        elif kind == "LOCAL_POSITION_NED":
+            self.lpos = msg
+        elif kind == "HOME_POSITION":
+            self.home = msg
+        elif kind == "STATUSTEXT":
+            text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
+            text = text.rstrip("\x00")
+            text_id = getattr(msg, "id", 0)
+            if text_id:  # MAVLink 2 chunks: 50 characters each, a shorter one ends the text
+                parts = self._text_chunks.setdefault(text_id, [])
+                parts.append(text)
+                if len(text) == 50:
+                    return
+                text = "".join(self._text_chunks.pop(text_id))
+            text = text.strip()
+            self.last_statustext = text
+            self.progress.line(f"vehicle {enum_name('MAV_SEVERITY', msg.severity)}: {text}")
+
+    def pump(self, timeout: float):
+        """Receive one vehicle message within `timeout` s, serving the link meanwhile.
+
+        Returns the message or None.  Raises FlightError when the overall deadline has
+        passed or the vehicle's heartbeat has been missing for HEARTBEAT_LOSS_S.
+        """
+        end = time.monotonic() + max(0.0, timeout)
+        while True:
+            now = time.monotonic()
+            if now >= self.deadline:
+                raise FlightError("overall --timeout exceeded")
+            if self.heartbeat is not None and now - self.heartbeat_wall > HEARTBEAT_LOSS_S:
+                raise FlightError(f"no HEARTBEAT from vehicle {self.sysid} for "
+                                  f"{HEARTBEAT_LOSS_S:.0f} s (link lost)")
+            if now >= end:
+                return None
+            slice_s = min(self._service(), end - now, self.deadline - now, 0.1)
+            msg = self.conn.recv_match(blocking=True, timeout=max(slice_s, 0.001))
+            if msg is None or msg.get_type() == "BAD_DATA":
+                continue
+            if self.sysid is None or not self._from_vehicle(msg):
+                continue
+            self._absorb(msg)
+            return msg
+
+    def wait_for(self, what: str, predicate: Callable, timeout: float):
+        """Pump until a vehicle message satisfies `predicate(msg)`; return it.
+
+        `what` names the awaited condition in the error raised after `timeout` s.
+        """
+        end = time.monotonic() + timeout
+        while True:
+            remaining = end - time.monotonic()
+            if remaining <= 0:
+                raise StepTimeout(f"timed out after {timeout:.1f} s waiting for {what}")
+            try:
+                msg = self.pump(remaining)
+            except FlightError as exc:
+                raise FlightError(f"{exc} while waiting for {what}") from None
+            if msg is not None and predicate(msg):
+                return msg
+
+    # ---- discovery -----------------------------------------------------------------
+
+    def discover(self, timeout: float) -> None:
+        """Wait for the vehicle heartbeat: `sysid` if given, else the first autopilot.
+
+        An autopilot is a HEARTBEAT from compid 1 whose autopilot field is not
+        MAV_AUTOPILOT_INVALID (GCSs, cameras and the simulator's truth stream are).
+        """
+        end = min(time.monotonic() + timeout, self.deadline)
+        wanted = self.sysid
+        while time.monotonic() < end:
+            self._service()
+            msg = self.conn.recv_match(type="HEARTBEAT", blocking=True,
+                                       timeout=min(0.1, max(0.001, end - time.monotonic())))
+            if msg is None or msg.get_srcComponent() != VEHICLE_COMPID:
+                continue
+            if msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
+                continue
+            if wanted is not None and msg.get_srcSystem() != wanted:
+                continue
+            self.sysid = msg.get_srcSystem()
+            self.progress.line(
+                f"heartbeat from sysid {self.sysid} "
+                f"({enum_name('MAV_AUTOPILOT', msg.autopilot)} "
+                f"{enum_name('MAV_TYPE', msg.type)}, "
+                f"{'armed' if msg.base_mode & SAFETY_ARMED else 'disarmed'})")
+            self._absorb(msg)
+            return
+        who = f"sysid {wanted}" if wanted is not None else "an autopilot (compid 1)"
+        raise FlightError(f"no HEARTBEAT from {who} within {timeout:.0f} s "
+                          f"(is the vehicle sending to this --connect address?)")
+
+    # ---- state helpers -------------------------------------------------------------
+
+    @property
+    def armed(self) -> bool:
+        return bool(self.heartbeat and self.heartbeat.base_mode & SAFETY_ARMED)
+
+    @property
+    def mode_name(self) -> str:
+        return px4_mode_name(self.heartbeat.custom_mode) if self.heartbeat else "?"
+
+    def vehicle_time_s(self, msg=None) -> float:
+        """Vehicle clock (LOCAL_POSITION_NED time_boot_ms) in s; wall clock if it is 0.
+
+        Hold and hover times use it so they stay correct when the simulation runs
+        faster or slower than real time.
+        """
+        msg = msg if msg is not None else self.lpos
+        if msg is not None and getattr(msg, "time_boot_ms", 0):
+            return msg.time_boot_ms / 1000.0
+        return time.monotonic()
+
+    # ---- commands ------------------------------------------------------------------
+
+    def command_long(self, command: int, params, what: str, timeout_s: float = ACK_TIMEOUT_S,
+                     retries: int = ACK_RETRIES):
+        """Send COMMAND_LONG and wait for COMMAND_ACK ACCEPTED; return the ack.
+
+        Retransmits the same command with `confirmation` incremented when no ack arrives
+        within `timeout_s` (MAVSDK's scheme); IN_PROGRESS extends the wait.  Any other
+        result raises FlightError naming it and the vehicle's last STATUSTEXT.
+        """
+        p = list(params) + [0.0] * (7 - len(params))
+        name = enum_name("MAV_CMD", command)
+        own = self.conn.mav.srcSystem
+
+        def is_ack(m):
+            return (m.get_type() == "COMMAND_ACK" and m.command == command
+                    and getattr(m, "target_system", 0) in (0, own))
+
+        for confirmation in range(retries + 1):
+            self.conn.mav.command_long_send(self.sysid, VEHICLE_COMPID, command,
+                                            confirmation, *p)
+            end = time.monotonic() + timeout_s
+            while True:
+                try:
+                    ack = self.wait_for(f"COMMAND_ACK for {name}", is_ack,
+                                        max(0.0, end - time.monotonic()))
+                except StepTimeout:
+                    break  # no answer: retransmit
+                if ack.result == mavlink.MAV_RESULT_ACCEPTED:
+                    return ack
+                if ack.result == mavlink.MAV_RESULT_IN_PROGRESS:
+                    end = time.monotonic() + 3 * timeout_s
+                    continue
+                reason = f" ({self.last_statustext})" if self.last_statustext else ""
+                raise FlightError(f"{what}: {name} {enum_name('MAV_RESULT', ack.result)}"
+                                  f"{reason}")
+        raise FlightError(f"{what}: no COMMAND_ACK for {name} after {retries + 1} attempts "
+                          f"of {timeout_s:.1f} s")
+
+    def request_message(self, message_id: int) -> None:
+        """MAV_CMD_REQUEST_MESSAGE without waiting for the ack (the message is the answer)."""
+        self.conn.mav.command_long_send(self.sysid, VEHICLE_COMPID,
+                                        mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                                        float(message_id), 0, 0, 0, 0, 0, 0)
