@@ -28,17 +28,13 @@ import argparse
 import math
 import re
 import sys
-import time
 from dataclasses import dataclass
 from typing import Optional
 
 try:  # `python gcs_scripts/fly_waypoints.py` (this folder on sys.path), or the package installed
-    from mavclient import arguments, errors, flight, link, px4, runner
+    from mavclient import arguments, flight, link, runner
 except ImportError:  # `python -m gcs_scripts.fly_waypoints` without it installed
-    from .mavclient import arguments, errors, flight, link, px4, runner
-
-OFFBOARD_WARMUP_S = 0.5  # PX4 refuses OFFBOARD unless setpoints are already streaming
-OFFBOARD_CONFIRM_S = 3.0  # MAVSDK gives up when HEARTBEAT does not show OFFBOARD in 3 s
+    from .mavclient import arguments, flight, link, runner
 
 _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 # A command-line token that is a waypoint (so '-2,0,-2.5' is not taken for an option).
@@ -187,61 +183,10 @@ def _collect_waypoints(parser: argparse.ArgumentParser, args: argparse.Namespace
     args.waypoints = waypoints
 
 
-def enter_offboard(v: link.Vehicle, hold_at: link.Setpoint) -> None:
-    """Stream `hold_at`, then DO_SET_MODE OFFBOARD, confirmed by HEARTBEAT custom_mode."""
-    v.stream_setpoint(hold_at)
-    warm_end = time.monotonic() + OFFBOARD_WARMUP_S
-    while time.monotonic() < warm_end:
-        v.pump(warm_end - time.monotonic())
-    v.command_long(px4.mavlink.MAV_CMD_DO_SET_MODE,
-                   [float(px4.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
-                    float(px4.PX4_MAIN_OFFBOARD), 0.0], "switch to OFFBOARD")
-    try:
-        v.wait_for("HEARTBEAT in OFFBOARD",
-                   lambda m: m.get_type() == "HEARTBEAT"
-                   and px4.px4_mode(m.custom_mode)[0] == px4.PX4_MAIN_OFFBOARD,
-                   OFFBOARD_CONFIRM_S)
-    except errors.StepTimeout:
-        raise errors.FlightError(f"OFFBOARD accepted but HEARTBEAT still shows {v.mode_name} "
-                                 f"after {OFFBOARD_CONFIRM_S:.0f} s") from None
-    v.progress.line(f"offboard (streaming setpoints, {v.setpoints_sent} sent so far)")
-
-
 def fly_to(v: link.Vehicle, wp: Waypoint, label: str, acceptance: float, hold: float,
            timeout: float) -> None:
     """Stream `wp` until the vehicle stays within `acceptance` m for `hold` s."""
-    v.stream_setpoint(wp.setpoint())
-    v.progress.line(f"{label}: flying to {wp}")
-    inside_since: Optional[float] = None  # vehicle time the current stay began
-    last_err = math.inf
-
-    def reached(m) -> bool:
-        nonlocal inside_since, last_err
-        if m.get_type() == "HEARTBEAT":
-            if not m.base_mode & px4.SAFETY_ARMED:
-                raise errors.FlightError(f"vehicle disarmed on the way to {label}")
-            if px4.px4_mode(m.custom_mode)[0] != px4.PX4_MAIN_OFFBOARD:
-                raise errors.FlightError(f"vehicle left OFFBOARD (now {v.mode_name}) "
-                                         f"on the way to {label}")
-            return False
-        if m.get_type() != "LOCAL_POSITION_NED":
-            return False
-        last_err = math.dist((m.x, m.y, m.z), (wp.north_m, wp.east_m, wp.down_m))
-        now = v.vehicle_time_s(m)
-        if last_err > acceptance:
-            inside_since = None
-            return False
-        if inside_since is None:
-            inside_since = now
-        return now - inside_since >= hold
-
-    try:
-        v.wait_for(label, reached, timeout)
-    except errors.StepTimeout:
-        raise errors.FlightError(f"{label} not reached within {timeout:g} s "
-                                 f"(last error {last_err:.2f} m, acceptance {acceptance:g} m)"
-                                 ) from None
-    v.progress.line(f"{label} reached (err {last_err:.2f} m)")
+    flight.fly_to(v, wp.setpoint(), label, acceptance, hold, timeout, shown=str(wp))
 
 
 def fly(v: link.Vehicle, args: argparse.Namespace) -> None:
@@ -251,7 +196,7 @@ def fly(v: link.Vehicle, args: argparse.Namespace) -> None:
     plan = flight.plan_takeoff(v, args.alt)
     flight.arm(v)
     flight.takeoff(v, plan)
-    enter_offboard(v, link.Setpoint(v.lpos.x, v.lpos.y, plan.target_z))
+    flight.enter_offboard(v, link.Setpoint(v.lpos.x, v.lpos.y, plan.target_z))
     total = len(args.waypoints)
     for index, wp in enumerate(args.waypoints, start=1):
         fly_to(v, wp, f"waypoint {index}/{total}", args.acceptance, args.hold,

@@ -19,12 +19,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 
 try:  # `python gcs_scripts/takeoff_land.py` (this folder on sys.path), or the package installed
-    from mavclient import arguments, errors, flight, link, px4, runner
+    from mavclient import arguments, flight, link, runner
 except ImportError:  # `python -m gcs_scripts.takeoff_land` without it installed
-    from .mavclient import arguments, errors, flight, link, px4, runner
+    from .mavclient import arguments, flight, link, runner
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -41,30 +40,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def hover(v: link.Vehicle, seconds: float) -> None:
-    """Stay for `seconds` of vehicle time, failing if the vehicle disarms meanwhile."""
-    if seconds <= 0:
-        return
-    v.progress.line(f"hovering {seconds:g} s")
-    start = v.vehicle_time_s()
-
-    def hovered(m):
-        if m.get_type() == "HEARTBEAT" and not m.base_mode & px4.SAFETY_ARMED:
-            raise errors.FlightError(f"vehicle disarmed while hovering (mode {v.mode_name})")
-        return v.vehicle_time_s() - start >= seconds
-
-    v.wait_for(f"{seconds:g} s hover", hovered, v.deadline - time.monotonic())
-    z = f" (D {v.lpos.z:.2f} m)" if v.lpos is not None else ""
-    v.progress.line(f"hover done{z}")
-
-
 def fly(v: link.Vehicle, args: argparse.Namespace) -> None:
     v.discover(args.timeout)
     flight.wait_ready(v, need_home=args.alt is not None)
     plan = flight.plan_takeoff(v, args.alt)
     flight.arm(v)
     flight.takeoff(v, plan)
-    hover(v, args.hover)
+    flight.hover(v, args.hover)
     flight.land(v)
 
 

@@ -21,17 +21,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 
 try:  # `python gcs_scripts/upload_plan.py` (this folder on sys.path), or the package installed
-    from mavclient import arguments, errors, flight, link, missions, px4, runner
+    from mavclient import arguments, flight, missions, runner
 except ImportError:  # `python -m gcs_scripts.upload_plan` without it installed
-    from .mavclient import arguments, errors, flight, link, missions, px4, runner
-
-M = px4.mavlink
-MISSION_STATE_COMPLETE = 5
-NAV_LAND, NAV_RTL = 21, 20
-
+    from .mavclient import arguments, flight, missions, runner
 
 def build_parser() -> argparse.ArgumentParser:
     parser = arguments.Parser(prog="upload_plan.py", description=__doc__,
@@ -42,33 +36,6 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--upload-only", action="store_true",
                         help="upload and stop (do not arm or fly)")
     return parser
-
-
-def fly(v: link.Vehicle, items: list) -> None:
-    last = items[-1].command
-    flight.set_mode(v, 4, 4, "AUTO.MISSION")
-    flight.arm(v)
-    v.progress.line("mission started")
-    state = {"seq": -1}
-
-    def done(m):
-        kind = m.get_type()
-        if kind == "MISSION_CURRENT":
-            if m.seq != state["seq"]:
-                state["seq"] = m.seq
-                v.progress.line(f"current item {m.seq + 1}/{m.total}")
-            if getattr(m, "mission_state", 0) == MISSION_STATE_COMPLETE and last not in (NAV_LAND, NAV_RTL):
-                return True
-        elif kind == "MISSION_ITEM_REACHED":
-            v.progress.line(f"reached item {m.seq + 1}/{len(items)}")
-        elif kind == "HEARTBEAT" and not m.base_mode & px4.SAFETY_ARMED:
-            if last in (NAV_LAND, NAV_RTL):
-                return True
-            raise errors.FlightError(f"vehicle disarmed during the mission (mode {v.mode_name})")
-        return False
-
-    v.wait_for("mission completion", done, v.deadline - time.monotonic())
-    v.progress.line("mission complete" + (", landed and disarmed" if not v.armed else ", holding"))
 
 
 def main(argv=None) -> int:
@@ -87,7 +54,7 @@ def main(argv=None) -> int:
         missions.upload_mission(v, args.items)
         v.progress.line(f"uploaded {len(args.items)} items")
         if not args.upload_only:
-            fly(v, args.items)
+            flight.fly_mission(v, args.items)
     return runner.run(parser, upload_and_fly, argv)
 
 

@@ -9,11 +9,12 @@ Modules, one concern each:
 
 - ``px4``: PX4 conventions (the vehicle's component id, custom_mode names, enum names)
 - ``errors``: FlightError, StepTimeout
-- ``link``: the connection and its GCS duties (heartbeat, setpoint stream), bounded waits,
-  discovery, commands with retransmission
+- ``link``: the connection and its GCS duties (heartbeat, setpoint stream), bounded waits
+  (on the wall clock or the vehicle's), discovery, commands with retransmission
 - ``params``: the parameter protocol (PX4's bytewise INT32), get / set / fetch all
 - ``missions``: the mission protocol (upload) and QGroundControl ``.plan`` import
-- ``flight``: flight phases (wait_ready, arm, takeoff, land, modes)
+- ``flight``: flight phases (wait_ready, arm, takeoff, modes, offboard legs, hover, missions,
+  land, return to launch)
 - ``arguments``: argparse types and the options the scripts share
 - ``runner``: the scripts' runner and exit codes (0 success, 1 flight failed, 2 bad input)
 """

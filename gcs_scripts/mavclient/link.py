@@ -1,13 +1,18 @@
 """One vehicle over one pymavlink connection, with the GCS duties QGC performs.
 
 Every wait is bounded twice: by its own step limit and by the overall deadline (a script's
-`--timeout`).  While waiting, `Vehicle.pump()` keeps the link alive the way QGC and MAVSDK
-do: a GCS HEARTBEAT once per second and, in offboard flight, the position setpoint stream
-(PX4 fails safe when it stops for COM_OF_LOSS_T, 1 s by default).
+`--timeout`, wall clock).  Step limits are measured on the link's clock: the wall clock
+(the scripts, like QGC and MAVSDK), or the vehicle's own clock (`clock="vehicle"`: the
+`time_boot_ms` of its messages, i.e. sim time on a simulated vehicle), so that a bound
+means the same at any simulation speed.  While waiting, `Vehicle.pump()` keeps the link
+alive the way QGC and MAVSDK do, on the wall clock: a GCS HEARTBEAT once per second and, in
+offboard flight, the position setpoint stream (PX4 fails safe when it stops for
+COM_OF_LOSS_T, 1 s by default).
 """
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from dataclasses import dataclass
@@ -19,7 +24,10 @@ from .px4 import SAFETY_ARMED, VEHICLE_COMPID, enum_name, mavlink, px4_mode_name
 ACK_TIMEOUT_S = 0.5  # MAVSDK's COMMAND_ACK timeout
 ACK_RETRIES = 3  # re-sends after the first attempt (MAVSDK retries 3x)
 GCS_HEARTBEAT_PERIOD_S = 1.0  # QGC sends its heartbeat at 1 Hz
-HEARTBEAT_LOSS_S = 5.0  # no vehicle heartbeat for this long = link lost (wall clock)
+HEARTBEAT_LOSS_S = 5.0  # no vehicle heartbeat for this long = link lost (link clock)
+VEHICLE_CLOCK_SLICE_S = 0.05  # wall seconds between checks of a vehicle-clock bound
+REBOOT_BACKSTEP_MS = 5000  # time_boot_ms this far back: the vehicle restarted (a new world)
+CLOCKS = ("wall", "vehicle")
 
 # type_mask bits: ignore velocity (3-5), acceleration (6-8) and yaw rate (11) ...
 TYPE_MASK_POSITION_YAW = 0x9F8
@@ -57,13 +65,24 @@ class Vehicle:
     stream and other components sharing the sysid are ignored.
     """
 
-    def __init__(self, conn, progress: Progress, deadline: float, sysid: Optional[int]):
+    def __init__(self, conn, progress: Progress, deadline: float, sysid: Optional[int],
+                 clock: str = "wall"):
+        if clock not in CLOCKS:
+            raise ValueError(f"clock must be one of {CLOCKS}, not {clock!r}")
         self.conn = conn  # pymavlink mavfile
         self.progress = progress
         self.deadline = deadline  # time.monotonic() when the overall --timeout expires
+        self.deadline_reason = "overall --timeout exceeded"  # the error when it does
+        self.clock = clock  # what step limits are measured on: "wall" or "vehicle"
+        self.clock_unit = "s" if clock == "wall" else "s of vehicle time"
         self.sysid = sysid  # target system; None until discovered
         self.heartbeat = None  # last HEARTBEAT from the vehicle
         self.heartbeat_wall = 0.0  # time.monotonic() of that heartbeat
+        self.heartbeat_at = 0.0  # self.now() of that heartbeat
+        self.vehicle_s = 0.0  # vehicle clock: time_boot_ms seconds since first heard, monotonic
+        self._last_boot_ms: Optional[int] = None
+        self.last: dict = {}  # message type -> the vehicle's last message of that type
+        self.listeners: list = []  # callables given every message of the vehicle
         self.lpos = None  # last LOCAL_POSITION_NED
         self.home = None  # last HOME_POSITION
         self.last_statustext = ""  # most recent vehicle STATUSTEXT, for error messages
@@ -112,12 +131,33 @@ class Vehicle:
     def _from_vehicle(self, msg) -> bool:
         return msg.get_srcSystem() == self.sysid and msg.get_srcComponent() == VEHICLE_COMPID
 
+    def now(self) -> float:
+        """The link clock in seconds: wall (monotonic) or the vehicle's (0 until it speaks)."""
+        return time.monotonic() if self.clock == "wall" else self.vehicle_s
+
+    def _tick(self, msg) -> None:
+        """Advance the vehicle clock from a message's time_boot_ms (never backwards: across
+        a vehicle restart it keeps counting from where it was)."""
+        ms = getattr(msg, "time_boot_ms", None)
+        if ms is None:
+            return
+        last = self._last_boot_ms
+        if last is not None and ms <= last and last - ms < REBOOT_BACKSTEP_MS:
+            return  # reordered: an older message
+        if last is not None and ms > last:
+            self.vehicle_s += (ms - last) / 1000.0
+        self._last_boot_ms = ms
+
     def _absorb(self, msg) -> None:
         """Update vehicle state from one of its messages, printing what a pilot would see."""
         kind = msg.get_type()
+        self._tick(msg)
+        self.last[kind] = msg
+        for listener in self.listeners:
+            listener(msg)
         if kind == "HEARTBEAT":
             old = self.heartbeat
-            self.heartbeat, self.heartbeat_wall = msg, time.monotonic()
+            self.heartbeat, self.heartbeat_wall, self.heartbeat_at = msg, time.monotonic(), self.now()
             if old is None or old.custom_mode != msg.custom_mode:
                 self.progress.line(f"mode {px4_mode_name(msg.custom_mode)}")
         elif kind == "LOCAL_POSITION_NED":
@@ -148,10 +188,10 @@ class Vehicle:
         while True:
             now = time.monotonic()
             if now >= self.deadline:
-                raise FlightError("overall --timeout exceeded")
-            if self.heartbeat is not None and now - self.heartbeat_wall > HEARTBEAT_LOSS_S:
+                raise FlightError(self.deadline_reason)
+            if self.heartbeat is not None and self.now() - self.heartbeat_at > HEARTBEAT_LOSS_S:
                 raise FlightError(f"no HEARTBEAT from vehicle {self.sysid} for "
-                                  f"{HEARTBEAT_LOSS_S:.0f} s (link lost)")
+                                  f"{HEARTBEAT_LOSS_S:.0f} {self.clock_unit} (link lost)")
             if now >= end:
                 return None
             slice_s = min(self._service(), end - now, self.deadline - now, 0.1)
@@ -166,15 +206,16 @@ class Vehicle:
     def wait_for(self, what: str, predicate: Callable, timeout: float):
         """Pump until a vehicle message satisfies `predicate(msg)`; return it.
 
-        `what` names the awaited condition in the error raised after `timeout` s.
+        `what` names the awaited condition in the error raised after `timeout` s of the
+        link clock (math.inf: only the overall deadline bounds it).
         """
-        end = time.monotonic() + timeout
+        end = self.now() + timeout
         while True:
-            remaining = end - time.monotonic()
+            remaining = end - self.now()
             if remaining <= 0:
-                raise StepTimeout(f"timed out after {timeout:.1f} s waiting for {what}")
+                raise StepTimeout(f"timed out after {timeout:.1f} {self.clock_unit} waiting for {what}")
             try:
-                msg = self.pump(remaining)
+                msg = self.pump(remaining if self.clock == "wall" else VEHICLE_CLOCK_SLICE_S)
             except FlightError as exc:
                 raise FlightError(f"{exc} while waiting for {what}") from None
             if msg is not None and predicate(msg):
@@ -222,6 +263,10 @@ class Vehicle:
     def mode_name(self) -> str:
         return px4_mode_name(self.heartbeat.custom_mode) if self.heartbeat else "?"
 
+    def time_left(self) -> float:
+        """A step limit meaning "until the overall deadline", on the link clock."""
+        return self.deadline - time.monotonic() if self.clock == "wall" else math.inf
+
     def vehicle_time_s(self, msg=None) -> float:
         """Vehicle clock (LOCAL_POSITION_NED time_boot_ms) in s; wall clock if it is 0.
 
@@ -254,17 +299,17 @@ class Vehicle:
         for confirmation in range(retries + 1):
             self.conn.mav.command_long_send(self.sysid, VEHICLE_COMPID, command,
                                             confirmation, *p)
-            end = time.monotonic() + timeout_s
+            end = self.now() + timeout_s
             while True:
                 try:
                     ack = self.wait_for(f"COMMAND_ACK for {name}", is_ack,
-                                        max(0.0, end - time.monotonic()))
+                                        max(0.0, end - self.now()))
                 except StepTimeout:
                     break  # no answer: retransmit
                 if ack.result == mavlink.MAV_RESULT_ACCEPTED:
                     return ack
                 if ack.result == mavlink.MAV_RESULT_IN_PROGRESS:
-                    end = time.monotonic() + 3 * timeout_s
+                    end = self.now() + 3 * timeout_s
                     continue
                 reason = f" ({self.last_statustext})" if self.last_statustext else ""
                 raise FlightError(f"{what}: {name} {enum_name('MAV_RESULT', ack.result)}"

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import struct
-import time
 from typing import Optional
 
 from .errors import FlightError, StepTimeout
@@ -37,23 +36,23 @@ def fetch_all_params(v: Vehicle, timeout: float = 10.0) -> dict:
     """PARAM_REQUEST_LIST; gaps re-requested by index (QGC's way). name -> PARAM_VALUE."""
     v.conn.mav.param_request_list_send(v.sysid, VEHICLE_COMPID)
     by_index, count = {}, None
-    end = time.monotonic() + timeout
-    quiet_until = time.monotonic() + 1.0
-    while time.monotonic() < end:
+    end = v.now() + timeout
+    quiet_until = v.now() + 1.0
+    while v.now() < end:
         m = v.pump(0.1)
         if m is not None and m.get_type() == "PARAM_VALUE":
             count = m.param_count
             by_index[m.param_index] = m
-            quiet_until = time.monotonic() + 1.0
+            quiet_until = v.now() + 1.0
         if count is not None and len(by_index) >= count:
             return {param_name(m): m for m in by_index.values()}
-        if time.monotonic() > quiet_until:  # stalled: ask for what is missing
+        if v.now() > quiet_until:  # stalled: ask for what is missing
             for i in range(count or 0):
                 if i not in by_index:
                     v.conn.mav.param_request_read_send(v.sysid, VEHICLE_COMPID, b"", i)
             if count is None:
                 v.conn.mav.param_request_list_send(v.sysid, VEHICLE_COMPID)
-            quiet_until = time.monotonic() + 1.0
+            quiet_until = v.now() + 1.0
     raise FlightError(f"parameter list incomplete: {len(by_index)} of {count} after {timeout:.0f} s")
 
 
