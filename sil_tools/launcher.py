@@ -63,6 +63,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT",
                    help="connect every process to this Zenoh router (e.g. tcp/host:7447, see "
                         "`sil router`) instead of peer to peer (repeatable)")
+    p.add_argument("--data-dir", default=None, metavar="DIR",
+                   help="keep each autopilot's parameters, mission and flight logs in "
+                        "DIR/vehicle-<sysid> (default: each autopilot's own default, "
+                        "$XDG_STATE_HOME/sil-quad/vehicle-<sysid>)")
     p.add_argument("--pin", choices=["none", "same", "split"], default="none",
                    help="CPU placement of each simulator/autopilot pair: none (the kernel "
                         "decides), same (both on one CPU: cheaper wake-ups, serial work), split "
@@ -145,6 +149,8 @@ def child_commands(args) -> dict[str, list[str]]:
             py, "-m", "autopilot", *common, *ap_zenoh, "--controller", getattr(args, "controller", "backstepping"),
             "--gcs-port", str(v.gcs), "--api-port", str(v.api),
             "--gcs-bind-port", str(v.gcs_bind), "--api-bind-port", str(v.api_bind)]
+        if getattr(args, "data_dir", None):
+            cmds["autopilot" + suffix] += ["--data-dir", os.path.join(args.data_dir, f"vehicle-{v.sysid}")]
     return cmds
 
 

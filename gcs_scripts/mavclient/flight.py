@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 from dataclasses import dataclass
 from typing import Optional
 
@@ -167,9 +166,9 @@ def hover(v: Vehicle, seconds: float, timeout: Optional[float] = None) -> None:
 def enter_offboard(v: Vehicle, hold_at: Setpoint) -> None:
     """Stream `hold_at`, then DO_SET_MODE OFFBOARD, confirmed by HEARTBEAT custom_mode."""
     v.stream_setpoint(hold_at)
-    warm_end = time.monotonic() + OFFBOARD_WARMUP_S
-    while time.monotonic() < warm_end:
-        v.pump(warm_end - time.monotonic())
+    warm_end = v.now() + OFFBOARD_WARMUP_S
+    while v.now() < warm_end:
+        v.pump(warm_end - v.now() if v.clock == "wall" else 0.05)
     v.command_long(mavlink.MAV_CMD_DO_SET_MODE,
                    [float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
                     float(PX4_MAIN_OFFBOARD), 0.0], "switch to OFFBOARD")

@@ -1,0 +1,263 @@
+"""pytest plugin ``sil``: the SIL stack as fixtures (registered by the ``pytest11`` entry point).
+
+Fixtures: ``sil_stack`` (the stack of ``@pytest.mark.sil(...)``, up and ready),
+``sil_stack_factory`` (more stacks, any options), ``sil_vehicle`` (a ground station for
+vehicle 1), ``sil_truth`` (vehicle 1's ground truth), ``sil_mavsdk`` (a connected MAVSDK
+``System``, when ``mavsdk`` is installed). Options: ``--sil-speed``, ``--sil-keep-logs DIR``,
+``--sil-connect URL``, ``--sil-wall-factor``. On failure the report gets a ``sil`` section
+per stack: seed, command lines, each process's last output lines, tlogs, a truth summary.
+See docs/testing.md.
+"""
+
+from __future__ import annotations
+
+import atexit
+import math
+import re
+from pathlib import Path
+
+import pytest
+
+from sil_tools.testing.stack import AttachedStack, SilUsageError, Stack, StackConfig
+from sil_tools.testing.waits import Timing
+
+STACKS = pytest.StashKey[list]()  # the stacks a test started, for its report
+CONFIG = pytest.StashKey[StackConfig]()  # the test's @pytest.mark.sil options, validated
+_LIVE: list = []  # every stack not yet stopped, stopped at exit whatever happens
+URL = re.compile(r"^(udpin|udpout|udp|udpbcast|tcp|tcpin):[^:\s]+:(\d{1,5})$|^(/dev/\S+|COM\d+)(,\d+)?$")
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    group = parser.getgroup("sil", "SIL quadcopter stacks (sil-quad)")
+    group.addoption("--sil-speed", type=float, default=None, metavar="S",
+                    help="stack speed for tests whose @pytest.mark.sil gives none: sim s per wall s, "
+                         "0 = as fast as possible (default: 0)")
+    group.addoption("--sil-keep-logs", default=None, metavar="DIR",
+                    help="keep every stack's process output, parameters, missions and tlogs in "
+                         "DIR/<test>/ (default: pytest's tmp_path)")
+    group.addoption("--sil-connect", default=None, metavar="URL",
+                    help="attach to an external MAVLink vehicle (PX4/ArduPilot SITL, hardware) instead "
+                         "of starting processes, e.g. udpin:0.0.0.0:14540; truth assertions are skipped")
+    group.addoption("--sil-wall-factor", type=float, default=1.0, metavar="F",
+                    help="scale the wall-clock safety nets of sim-time waits (default: 1)")
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line(
+        "markers", "sil(world=None, seed=0, speed=None, airframe=None, controller='backstepping', "
+                   "vehicles=1, params={}, mission=None, sim_args=[], autopilot_args=[], up_args=[]): "
+                   "the options of the test's SIL stack (those of `sil up`; docs/testing.md)")
+    url = config.getoption("--sil-connect")
+    if url is not None and not URL.match(url):
+        raise pytest.UsageError(f"--sil-connect {url!r}: not a MAVLink connection URL (udpin:HOST:PORT, "
+                                "udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT or a serial device "
+                                "/dev/ttyX[,BAUD])")
+    if url is not None and not 0 < int(URL.match(url).group(2) or 1) < 65536:
+        raise pytest.UsageError(f"--sil-connect {url!r}: port must be 1..65535")
+    speed = config.getoption("--sil-speed")
+    if speed is not None and not (math.isfinite(speed) and speed >= 0):
+        raise pytest.UsageError(f"--sil-speed {speed}: must be a finite number >= 0")
+    factor = config.getoption("--sil-wall-factor")
+    if not (math.isfinite(factor) and factor > 0):
+        raise pytest.UsageError(f"--sil-wall-factor {factor}: must be a finite number > 0")
+
+
+def pytest_report_header(config: pytest.Config) -> str:
+    url = config.getoption("--sil-connect")
+    if url:
+        return f"sil: attached to {url} (no processes started, no ground truth)"
+    speed = config.getoption("--sil-speed")
+    keep = config.getoption("--sil-keep-logs")
+    return (f"sil: stacks at speed {0 if speed is None else speed:g} unless marked, on leased ports; "
+            f"logs {'kept in ' + keep if keep else 'in tmp_path'}")
+
+
+def _config(item: pytest.Item) -> StackConfig:
+    """The test's stack options: @pytest.mark.sil over --sil-speed over the defaults."""
+    if CONFIG in item.stash:
+        return item.stash[CONFIG]
+    options: dict = {}
+    for mark in reversed(list(item.iter_markers("sil"))):  # closest (function) mark wins
+        if mark.args:
+            raise SilUsageError("@pytest.mark.sil takes keyword arguments only, e.g. "
+                                "@pytest.mark.sil(world='moderate', seed=3)")
+        options.update(mark.kwargs)
+    if "speed" not in options and item.config.getoption("--sil-speed") is not None:
+        options["speed"] = item.config.getoption("--sil-speed")
+    cfg = StackConfig.from_options("@pytest.mark.sil", **options)
+    item.stash[CONFIG] = cfg
+    return cfg
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    if item.get_closest_marker("sil") is None:
+        return
+    try:
+        _config(item)
+    except SilUsageError as e:
+        pytest.fail(str(e), pytrace=False)
+
+
+def _log_dir(request: pytest.FixtureRequest, tmp_path: Path, index: int) -> Path:
+    keep = request.config.getoption("--sil-keep-logs")
+    suffix = f"stack-{index}"
+    if not keep:
+        return tmp_path / suffix
+    name = re.sub(r"[^\w.-]+", "_", request.node.nodeid).strip("_")[-120:]
+    return Path(keep).resolve() / name / suffix
+
+
+def _stop(stack) -> dict:
+    if stack in _LIVE:
+        _LIVE.remove(stack)
+    return stack.stop()
+
+
+@pytest.fixture
+def sil_stack_factory(request: pytest.FixtureRequest, tmp_path: Path):
+    """``factory(**options) -> Stack``: start a stack with the options of ``sil up`` (world,
+    seed, airframe, controller, vehicles, speed, params, mission, ...), wait until it is
+    ready; stopped and reaped at teardown. With ``--sil-connect``: the external vehicle."""
+    config = request.config
+    url = config.getoption("--sil-connect")
+    factor = config.getoption("--sil-wall-factor")
+    started: list = request.node.stash.setdefault(STACKS, [])
+    own: list = []
+
+    def factory(link: str = "api", **options):
+        if "speed" not in options and config.getoption("--sil-speed") is not None:
+            options["speed"] = config.getoption("--sil-speed")
+        try:
+            cfg = StackConfig.from_options("sil_stack_factory", **options)
+        except SilUsageError as e:
+            pytest.fail(str(e), pytrace=False)
+        timing = Timing(cfg.speed, factor)
+        if url:
+            if own:
+                pytest.skip("--sil-connect attaches to one vehicle: this test starts more than one stack")
+            stack = AttachedStack(url, timing, cfg)
+        else:
+            if cfg.vehicles > 1 and link == "gcs":
+                pytest.fail("a MAVSDK System with several vehicles: sil_vehicle needs the API links",
+                            pytrace=False)
+            try:
+                stack = Stack(cfg, log_dir=_log_dir(request, tmp_path, len(own) + 1), timing=timing,
+                              link=link, label=f"stack {len(own) + 1}" if own else "stack")
+            except SilUsageError as e:
+                pytest.fail(str(e), pytrace=False)
+        own.append(stack)
+        started.append(stack)
+        _LIVE.append(stack)
+        try:
+            stack.up()
+        except SilUsageError as e:
+            _stop(stack)
+            pytest.fail(str(e), pytrace=False)
+        return stack
+
+    yield factory
+    problems = []
+    for stack in own:
+        codes = _stop(stack)
+        killed = getattr(stack, "killed", set())
+        for name, code in codes.items():
+            if code != 0 and name not in killed and name not in getattr(stack, "_expected_exits", ()):
+                running = name in getattr(stack, "stopped_running", set())
+                problems.append(f"{name} {'did not shut down cleanly on SIGTERM' if running else 'exited during the test'} "
+                                f"(exit code {code}); its last lines:\n    " + "\n    ".join(stack.tail(name, 8)))
+    if problems:
+        pytest.fail(f"{stack.label}: " + "\n".join(problems), pytrace=False)
+
+
+@pytest.fixture
+def sil_stack(request: pytest.FixtureRequest, sil_stack_factory):
+    """The test's stack, as ``@pytest.mark.sil(...)`` and ``--sil-speed`` configure it."""
+    try:
+        cfg = _config(request.node)
+    except SilUsageError as e:
+        pytest.fail(str(e), pytrace=False)
+    link = "gcs" if "sil_mavsdk" in request.fixturenames else "api"
+    options = {f: getattr(cfg, f) for f in StackConfig.names()}
+    return sil_stack_factory(link=link, **options)
+
+
+@pytest.fixture
+def sil_vehicle(request: pytest.FixtureRequest, sil_stack):
+    """A ground station for vehicle 1 (mavclient, the gcs_scripts' client, on sim time)."""
+    if isinstance(sil_stack, AttachedStack) and "sil_mavsdk" in request.fixturenames:
+        pytest.skip("--sil-connect gives one link: sil_vehicle and sil_mavsdk cannot share it")
+    return sil_stack.vehicle(1)
+
+
+@pytest.fixture
+def sil_truth(sil_stack):
+    """Vehicle 1's ground truth (with --sil-connect: its own estimate, assertions skipped)."""
+    return sil_stack.truth(1)
+
+
+@pytest.fixture
+def sil_mavsdk(request: pytest.FixtureRequest, sil_stack):
+    """A MAVSDK ``System`` connected to vehicle 1's API link (``pip install mavsdk``, 4.x)."""
+    mavsdk = pytest.importorskip("mavsdk", reason="sil_mavsdk needs MAVSDK: pip install mavsdk")
+    from mavsdk import ComponentType, Configuration, Mavsdk
+
+    if isinstance(sil_stack, AttachedStack):
+        url = sil_stack.url
+        kind, host, port = url.split(":")
+        target = f"{kind}://{host}:{port}"
+    else:
+        target = f"udpin://127.0.0.1:{sil_stack.api_port}"
+    sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    try:
+        result = sdk.add_any_connection(target)
+        if result != mavsdk.ConnectionResult.SUCCESS:
+            pytest.fail(f"MAVSDK cannot connect to {target}: {result}", pytrace=False)
+        system = sdk.first_autopilot(30.0 * sil_stack.timing.wall_factor)
+        if system is None:
+            pytest.fail(f"MAVSDK found no autopilot on {target} within 30 s", pytrace=False)
+        yield system
+    finally:
+        sdk.destroy()
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call):
+    outcome = yield
+    report = outcome.get_result()
+    if not report.failed or report.when not in ("setup", "call"):
+        return
+    stacks = item.stash.get(STACKS, [])
+    if not stacks:
+        return
+    cfg = item.stash.get(CONFIG, None)
+    rerun = f"rerun: pytest {item.nodeid!r}"
+    url = item.config.getoption("--sil-connect")
+    if url:
+        rerun += f" --sil-connect {url}"
+    elif cfg is not None:
+        rerun += f"  (seed {cfg.seed} from its @pytest.mark.sil)"
+    for stack in stacks:
+        try:
+            text = stack.describe()
+        except Exception as e:  # a report must never hide the failure itself
+            text = f"(no stack description: {e!r})"
+        report.sections.append((f"sil: {stack.label}", f"{rerun}\n{text}"))
+
+
+def pytest_keyboard_interrupt(excinfo) -> None:
+    _stop_all()
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    _stop_all()
+
+
+def _stop_all() -> None:
+    for stack in list(_LIVE):
+        try:
+            _stop(stack)
+        except Exception:
+            pass
+
+
+atexit.register(_stop_all)

@@ -1,0 +1,444 @@
+"""The SIL stack for a test: simulator and autopilot processes on leased ports.
+
+The children's command lines come from the launcher (``child_commands(up_options(...))``, the
+one source ``sil up`` uses too), so a stack here is exactly what ``sil up`` with the same
+options starts. Ports come from a :class:`~sil_tools.testing.ports.PortLease`, so parallel
+workers never collide. Each child's output goes to ``<log_dir>/<name>.log``; each autopilot
+keeps its parameters, mission and tlog in ``<log_dir>/vehicle-<sysid>``.
+
+Children are stopped (SIGTERM, then SIGKILL) and reaped by :meth:`Stack.stop`; should the
+test process die first, Linux's parent-death signal stops them too.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import shlex
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Optional, Union
+
+from sil_contract import airframe as airframe_mod
+from sil_tools import launcher, procs
+from sil_tools.testing.ports import PortLease, PortsUnavailable, port_free
+from sil_tools.testing.truth import TruthSeries
+from sil_tools.testing.vehicle import M, FlightFailed, Vehicle
+from sil_tools.testing.waits import Timing
+from simulator import worldconfig
+
+STOP_GRACE_S = 10.0  # a child's time to exit after SIGTERM before SIGKILL
+START_WALL_S = 60.0  # wall seconds for processes to start and the vehicle to become ready
+TAIL_LINES = 15  # lines of each process's output in a failure report
+MAV_STATE_CRITICAL = M.MAV_STATE_CRITICAL  # the autopilot's state stream is not live (yet)
+
+# Linux: the child gets SIGTERM when the process that started it dies (even by kill -9), so
+# a test run that is killed leaves no simulator or autopilot behind. Then exec the real argv.
+_EXEC_WITH_PARENT_DEATH_SIGNAL = (
+    "import ctypes, os, signal, sys\n"
+    "ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG\n"
+    "if os.getppid() != int(sys.argv[1]): sys.exit(1)  # the parent is already gone\n"
+    "os.execv(sys.argv[2], sys.argv[2:])\n")
+
+
+class SilUsageError(Exception):
+    """Bad stack options (unknown name, bad value, port in use): one line for the user."""
+
+
+@dataclass
+class StackConfig:
+    """The options of ``sil up`` a test may set (marker, factory keywords), plus preloads."""
+
+    world: Optional[str] = None  # shipped name (calm, moderate) or a world TOML file
+    seed: int = 0  # seed of the world's random sources (vehicle k gets seed + k - 1)
+    airframe: Optional[str] = None  # airframe TOML (default: the shipped os4)
+    controller: str = "backstepping"  # or "pid"
+    vehicles: int = 1
+    speed: float = 0.0  # sim s per wall s; 0 = as fast as possible
+    params: dict = field(default_factory=dict)  # preloaded over MAVLink before the test
+    mission: Union[str, Path, list, None] = None  # a QGC .plan (or MissionItems), uploaded before the test
+    sim_args: list = field(default_factory=list)  # extra sil-sim options, e.g. ["--wind", "3,0,0"]
+    autopilot_args: list = field(default_factory=list)  # extra sil-autopilot options
+    up_args: list = field(default_factory=list)  # other `sil up` options, e.g. ["--physics-rate", "500"]
+    api_port: Optional[int] = None  # fixed ports instead of leased ones (must be free)
+    truth_port: Optional[int] = None
+    zenoh_port: Optional[int] = None
+    gcs_port: Optional[int] = None  # e.g. 14550, so QGroundControl watches the test fly
+    log_level: str = "INFO"
+
+    @classmethod
+    def names(cls) -> list[str]:
+        return [f.name for f in fields(cls)]
+
+    @classmethod
+    def from_options(cls, where: str = "stack options", **options) -> "StackConfig":
+        unknown = sorted(set(options) - set(cls.names()))
+        if unknown:
+            raise SilUsageError(f"{where}: unknown argument{'s' if len(unknown) > 1 else ''} "
+                                f"{', '.join(map(repr, unknown))} (known: {', '.join(cls.names())})")
+        cfg = cls(**options)
+        cfg.validate(where)
+        return cfg
+
+    def up_argv(self, with_ports: bool = True) -> list[str]:
+        """The ``sil up`` options for this configuration (ports as set, if ``with_ports``)."""
+        argv = ["--speed", repr(float(self.speed)), "--seed", str(self.seed), "--controller", self.controller,
+                "--vehicles", str(self.vehicles), "--log-level", self.log_level]
+        if self.world:
+            argv += ["--world", self.world]
+        if self.airframe:
+            argv += ["--airframe", self.airframe]
+        if with_ports:
+            for name in ("api_port", "truth_port", "zenoh_port", "gcs_port"):
+                if getattr(self, name) is not None:
+                    argv += ["--" + name.replace("_", "-"), str(getattr(self, name))]
+        return argv + [str(a) for a in self.up_args]
+
+    def validate(self, where: str = "stack options") -> None:
+        for name in ("sim_args", "autopilot_args", "up_args"):
+            if not isinstance(getattr(self, name), (list, tuple)):
+                raise SilUsageError(f"{where}: {name} must be a list of command-line words")
+        if not isinstance(self.params, dict):
+            raise SilUsageError(f"{where}: params must be a dict NAME -> value")
+        if self.world and os.path.exists(self.world):
+            self.world = os.path.abspath(self.world)
+        if self.airframe and os.path.exists(self.airframe):
+            self.airframe = os.path.abspath(self.airframe)
+        if isinstance(self.mission, (str, Path)):
+            from mavclient import missions
+            try:
+                missions.load_plan(str(self.mission))
+            except missions.PlanError as e:
+                raise SilUsageError(f"{where}: mission: {e}") from None
+        parse_up_options(self.up_argv(), where)
+        try:
+            airframe_mod.load(self.airframe)
+            if self.world:
+                worldconfig.load(self.world)
+        except (airframe_mod.AirframeError, worldconfig.WorldError) as e:
+            raise SilUsageError(f"{where}: {e}") from None
+
+
+def parse_up_options(argv: list[str], where: str):
+    """``launcher.up_options`` with its one-line error turned into SilUsageError."""
+    err = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(err):
+            return launcher.up_options(argv)
+    except SystemExit:
+        msg = err.getvalue().strip().replace("sil up: error: ", "").replace(" (see sil up --help)", "")
+        raise SilUsageError(f"{where}: {msg}") from None
+
+
+class Stack:
+    """Simulator + autopilot processes (``vehicles`` pairs), their logs, truth, ground stations."""
+
+    def __init__(self, config: Optional[StackConfig] = None, *, log_dir: Union[str, Path, None] = None,
+                 timing: Optional[Timing] = None, truth: bool = True, link: str = "api",
+                 label: str = "stack", **options):
+        self.config = config or StackConfig.from_options(**options)
+        if config is not None and options:
+            raise TypeError("give a StackConfig or options, not both")
+        self.timing = timing or Timing(self.config.speed)
+        self.log_dir = Path(log_dir) if log_dir else Path(tempfile.mkdtemp(prefix="sil-stack-"))
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.label = label
+        self.listen_truth = truth
+        self.link_kind = link  # where ground stations listen: "api" (MAVSDK/scripts) or "gcs"
+        self.lease: Optional[PortLease] = None
+        self.ports: list[launcher.VehiclePorts] = []
+        self.commands: dict[str, list[str]] = {}
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.exit_codes: dict[str, int] = {}
+        self.truths: dict[int, TruthSeries] = {}
+        self.vehicles: dict[int, Vehicle] = {}
+        self.killed: set[str] = set()  # processes the test killed on purpose (kill -9)
+        self.stopped = False
+
+    # ---- ports and command lines ---------------------------------------------------------
+
+    def _plan(self) -> None:
+        cfg, n = self.config, self.config.vehicles
+        fixed = {k: getattr(cfg, k) for k in ("api_port", "truth_port", "zenoh_port")}
+        for name, base in fixed.items():
+            if base is None:
+                continue
+            for p in range(base, base + n):
+                if not port_free(p):
+                    raise SilUsageError(f"{name.replace('_', ' ')} {p} is in use by another process "
+                                        "(leave it out: the stack leases free ports)")
+        need = [k for k, v in fixed.items() if v is None]
+        auto = {}
+        if need or cfg.gcs_port is None:
+            try:
+                self.lease = PortLease(len(need) * n + 1)
+            except PortsUnavailable as e:
+                raise SilUsageError(str(e)) from None
+            it = iter(range(self.lease.base, self.lease.base + self.lease.count, n))
+            auto = {k: next(it) for k in need}
+            auto["gcs_port"] = self.lease.base + self.lease.count - 1
+        argv = cfg.up_argv(with_ports=False)
+        for name in ("api_port", "truth_port", "zenoh_port", "gcs_port"):
+            port = getattr(cfg, name) if getattr(cfg, name) is not None else auto[name]
+            argv += ["--" + name.replace("_", "-"), str(port)]
+        argv += ["--gcs-bind-port", "0", "--api-bind-port", "0", "--data-dir", str(self.log_dir)]
+        args = parse_up_options(argv, self.label)
+        self.ports = launcher.vehicle_ports(args)
+        self.commands = launcher.child_commands(args)
+        for name, cmd in self.commands.items():
+            cmd += [str(a) for a in (cfg.sim_args if name.startswith("simulator") else cfg.autopilot_args)]
+
+    @property
+    def api_port(self) -> int:
+        return self.ports[0].api
+
+    @property
+    def truth_port(self) -> int:
+        return self.ports[0].truth
+
+    @property
+    def gcs_port(self) -> int:
+        return self.ports[0].gcs
+
+    @property
+    def zenoh_port(self) -> int:
+        return self.ports[0].zenoh
+
+    def data_dir(self, sysid: int = 1) -> Path:
+        return self.log_dir / f"vehicle-{sysid}"
+
+    # ---- processes -----------------------------------------------------------------------
+
+    def start(self, order: Optional[list[str]] = None) -> "Stack":
+        """Lease ports, listen for truth, start every process (in ``order`` if given)."""
+        if not self.commands:
+            self._plan()
+        if self.listen_truth:
+            for v in self.ports:
+                self.truths[v.sysid] = TruthSeries(v.truth, timing=self.timing, pump=self.pump,
+                                                   label=self._vlabel(v.sysid))
+        names = order or [n for n in self.commands if n.startswith("simulator")] + \
+            [n for n in self.commands if n.startswith("autopilot")]
+        for name in names:
+            self._spawn(name)
+        return self
+
+    def _vlabel(self, sysid: int) -> str:
+        return f"vehicle {sysid}"
+
+    def _spawn(self, name: str, append: bool = False) -> None:
+        out = open(self.log_dir / f"{name}.log", "ab" if append else "wb")
+        argv = self.commands[name]
+        if sys.platform.startswith("linux"):
+            argv = [sys.executable, "-c", _EXEC_WITH_PARENT_DEATH_SIGNAL, str(os.getpid()), *argv]
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        try:
+            self.procs[name] = subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT, env=env,
+                                                stdin=subprocess.DEVNULL, process_group=0)
+        finally:
+            out.close()
+        self.exit_codes.pop(name, None)
+
+    def kill(self, name: str) -> None:
+        """kill -9 one process (a crash, not a shutdown)."""
+        self.killed.add(name)
+        self.procs[name].kill()
+        self.procs[name].wait(timeout=10)
+
+    def restart(self, name: str) -> None:
+        self.killed.discard(name)
+        self._spawn(name, append=True)
+
+    def dead(self) -> dict[str, int]:
+        """Processes that have exited: name -> exit code."""
+        return {n: p.returncode for n, p in self.procs.items() if p.poll() is not None}
+
+    def stop(self) -> dict[str, int]:
+        """Close the ground stations, stop and reap every process; exit codes by name
+        (0 = a clean SIGTERM shutdown). Safe to call twice."""
+        for v in self.vehicles.values():
+            v.close()
+        for t in self.truths.values():
+            t.close()
+        if not self.stopped:
+            live = {n for n, p in self.procs.items() if p.poll() is None}
+            procs.stop_processes(self.procs.values(), STOP_GRACE_S)
+            self.exit_codes = {n: p.returncode for n, p in self.procs.items()}
+            self.stopped_running = live
+            self.stopped = True
+        if self.lease is not None:
+            self.lease.release()
+        return dict(self.exit_codes)
+
+    def log(self, name: str) -> str:
+        path = self.log_dir / f"{name}.log"
+        return path.read_text(errors="replace") if path.exists() else ""
+
+    def tail(self, name: str, lines: int = TAIL_LINES) -> list[str]:
+        return self.log(name).splitlines()[-lines:]
+
+    def tlogs(self) -> list[Path]:
+        return sorted(self.log_dir.glob("vehicle-*/logs/*.tlog"))
+
+    # ---- ground side ---------------------------------------------------------------------
+
+    def truth(self, sysid: int = 1) -> TruthSeries:
+        """Vehicle ``sysid``'s ground truth since the start."""
+        if sysid not in self.truths:
+            raise KeyError(f"no truth series for vehicle {sysid} (stack of {self.config.vehicles}; truth=False?)")
+        return self.truths[sysid]
+
+    def vehicle(self, sysid: int = 1) -> Vehicle:
+        """A ground station for vehicle ``sysid`` on its API link (or the GCS link)."""
+        if sysid not in self.vehicles:
+            v = self.ports[sysid - 1]
+            port = v.api if self.link_kind == "api" else v.gcs
+            self.vehicles[sysid] = Vehicle(f"udpin:127.0.0.1:{port}", sysid, timing=self.timing,
+                                           label=self._vlabel(sysid))
+        return self.vehicles[sysid]
+
+    def pump(self, wall_s: float = 0.01) -> None:
+        """Serve every ground station's link (setpoint streams, heartbeats) for ~``wall_s``."""
+        if not self.vehicles:
+            time.sleep(wall_s)
+            return
+        for v in list(self.vehicles.values()):
+            v.pump(wall_s / len(self.vehicles))
+
+    def up(self, wall_timeout: float = START_WALL_S) -> "Stack":
+        """Start, wait until every vehicle is ready (healthy HEARTBEAT, state stream, truth),
+        then preload parameters and the mission. A process that exits meanwhile fails it
+        with its own last words."""
+        if not self.procs:
+            self.start()
+        end = time.monotonic() + wall_timeout * self.timing.wall_factor
+        for sysid in range(1, self.config.vehicles + 1):
+            v = self.vehicle(sysid)
+            while True:
+                self._check_alive("while starting")
+                try:
+                    v.link.deadline = min(end, time.monotonic() + 0.5)
+                    v.link.discover(0.5)
+                    break
+                except Exception:
+                    if time.monotonic() > end:
+                        raise FlightFailed(f"{self.label}: no HEARTBEAT from vehicle {sysid} within "
+                                           f"{wall_timeout:g} s of wall time\n" + self.describe()) from None
+                finally:
+                    v.link.deadline = float("inf")
+        for sysid, v in self.vehicles.items():
+            truth = self.truths.get(sysid)
+            while not (v.heartbeat is not None and v.heartbeat.system_status != MAV_STATE_CRITICAL
+                       and v.position is not None and (truth is None or len(truth))):
+                self._check_alive("while starting")
+                if time.monotonic() > end:
+                    raise FlightFailed(f"{self.label}: vehicle {sysid} not ready within {wall_timeout:g} s "
+                                       f"of wall time ({v.status()})\n" + self.describe())
+                self.pump(0.02)
+        for v in self.vehicles.values():
+            for name, value in self.config.params.items():
+                v.set_param(name, value)
+            if self.config.mission is not None:
+                v.upload_mission(self.config.mission)
+        return self
+
+    def _check_alive(self, when: str) -> None:
+        dead = self.dead()
+        if dead:
+            name, code = next(iter(dead.items()))
+            last = next((ln for ln in reversed(self.tail(name, 40)) if "error" in ln.lower()),
+                        (self.tail(name, 1) or ["(no output)"])[0])
+            raise FlightFailed(f"{self.label}: {name} exited with code {code} {when}: {last.strip()}")
+
+    # ---- reporting -----------------------------------------------------------------------
+
+    def by_hand(self) -> str:
+        """The ``sil up`` command that starts the same stack by hand (default ports)."""
+        cfg = self.config
+        words = ["sil", "up", *cfg.up_argv(with_ports=False)]
+        out = shlex.join(words)
+        if cfg.sim_args or cfg.autopilot_args:
+            out += "  # plus sil-sim " + shlex.join(map(str, cfg.sim_args)) + \
+                   " / sil-autopilot " + shlex.join(map(str, cfg.autopilot_args))
+        return out
+
+    def describe(self, tail: int = TAIL_LINES) -> str:
+        """Seed, command lines, each process's state and last output lines, tlogs, truth."""
+        cfg = self.config
+        lines = [f"{self.label}: seed {cfg.seed}, world {cfg.world or 'calm'}, speed {cfg.speed:g}, "
+                 f"{cfg.vehicles} vehicle(s), controller {cfg.controller}; logs in {self.log_dir}",
+                 f"same stack by hand: {self.by_hand()}"]
+        for name, cmd in self.commands.items():
+            p = self.procs.get(name)
+            state = "not started" if p is None else \
+                "running" if p.poll() is None and not self.stopped else f"exit code {p.returncode}"
+            lines.append(f"{name} ({state}): {shlex.join(cmd)}")
+            for ln in self.tail(name, tail):
+                lines.append(f"    {ln}")
+        for path in self.tlogs():
+            lines.append(f"tlog: {path}")
+        for sysid, t in self.truths.items():
+            lines.append(t.summary())
+        for v in self.vehicles.values():
+            lines.append(v.status())
+        return "\n".join(lines)
+
+
+class AttachedStack:
+    """``--sil-connect URL``: an external MAVLink vehicle instead of processes (no truth)."""
+
+    def __init__(self, url: str, timing: Timing, config: Optional[StackConfig] = None, label: str = "attached"):
+        self.url, self.timing, self.label = url, timing, label
+        self.config = config or StackConfig()
+        self.vehicles: dict[int, Vehicle] = {}
+        self.truths: dict[int, TruthSeries] = {}
+        self.commands: dict = {}
+        self.procs: dict = {}
+
+    def vehicle(self, sysid: int = 1) -> Vehicle:
+        if not self.vehicles:
+            v = Vehicle(self.url, None, timing=self.timing, label="vehicle")
+            self.vehicles[1] = v
+            estimate = TruthSeries(None, timing=self.timing, pump=self.pump, label=f"{self.url}",
+                                   ground_truth=False)
+            v._extra_listeners.append(estimate.feed)
+            self.truths[1] = estimate
+        if sysid != 1:
+            raise KeyError("--sil-connect attaches to one vehicle")
+        return self.vehicles[1]
+
+    def truth(self, sysid: int = 1) -> TruthSeries:
+        self.vehicle(sysid)
+        return self.truths[1]
+
+    def pump(self, wall_s: float = 0.01) -> None:
+        for v in self.vehicles.values():
+            v.pump(wall_s)
+
+    def up(self, wall_timeout: float = START_WALL_S) -> "AttachedStack":
+        v = self.vehicle(1)
+        v.connect(wall_timeout)
+        v.wait_ready()
+        for name, value in self.config.params.items():
+            v.set_param(name, value)
+        if self.config.mission is not None:
+            v.upload_mission(self.config.mission)
+        return self
+
+    def stop(self) -> dict:
+        for v in self.vehicles.values():
+            v.close()
+        return {}
+
+    def describe(self, tail: int = TAIL_LINES) -> str:
+        lines = [f"attached to {self.url} (--sil-connect): no processes, no ground truth"]
+        for v in self.vehicles.values():
+            lines.append(v.status())
+        for t in self.truths.values():
+            lines.append(t.summary())
+        return "\n".join(lines)
