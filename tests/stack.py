@@ -1,80 +1,41 @@
-"""Test helpers: start the real processes on free ports and talk to them like a GCS."""
+"""Test helpers: the plugin's stack as the older tests start it, and a raw-link ground station.
+
+New end-to-end tests use the pytest plugin's fixtures (sil_stack, sil_vehicle, sil_truth:
+docs/testing.md); ``Gcs`` stays for the protocol-level tests that need the raw link."""
 
 from __future__ import annotations
 
 import math
 import os
-import socket
-import subprocess
-import sys
 import tempfile
-import threading
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
-from sil_tools.procs import free_port, stop_processes  # noqa: E402,F401  (tests import free_port from here)
+from sil_tools import testing  # noqa: E402
+from sil_tools.procs import free_port  # noqa: E402,F401  (tests import free_port from here)
 
 ROOT = Path(__file__).resolve().parent.parent
 WALL_CAP = 120.0  # hang guard for any single wait [wall s]; budgets themselves are sim time
 
 
-@dataclass
-class Stack:
-    """A simulator and an autopilot process on free ports."""
+class Stack(testing.Stack):
+    """The plugin's stack (sil_tools.testing.Stack) as the older tests build it: started
+    without waiting, without truth readers or ground stations (the test brings its own)."""
 
-    speed: float = 0.0
-    extra_sim: list = field(default_factory=list)
-    extra_ap: list = field(default_factory=list)
-    log_dir: Path | None = None
-
-    def __post_init__(self) -> None:
-        self.api_port = free_port()
-        self.gcs_port = free_port()
-        self.truth_port = free_port()
-        self.zenoh_port = free_port(socket.SOCK_STREAM)
-        self.procs: dict[str, subprocess.Popen] = {}
-        # parameters, mission and tlog of this stack only (never the user's ~/.local/state)
+    def __init__(self, speed: float = 0.0, extra_sim=(), extra_ap=(), log_dir: Path | None = None):
+        super().__init__(testing.StackConfig(speed=speed, sim_args=list(extra_sim), autopilot_args=list(extra_ap),
+                                             log_level="INFO"),
+                         log_dir=log_dir, truth=False)
+        self._plan()
+        # parameters, mission and tlog of this stack only (a test may point two stacks at one)
         self.data_dir = Path(tempfile.mkdtemp(prefix="sil-ap-", dir=self.log_dir))
 
-    def sim_cmd(self) -> list[str]:
-        return [sys.executable, "-m", "simulator", "--speed", str(self.speed),
-                "--truth-port", str(self.truth_port), "--zenoh-port", str(self.zenoh_port),
-                *self.extra_sim]
-
-    def ap_cmd(self) -> list[str]:
-        return [sys.executable, "-m", "autopilot", "--api-port", str(self.api_port),
-                "--gcs-port", str(self.gcs_port), "--gcs-bind-port", "0", "--api-bind-port", "0",
-                "--zenoh-port", str(self.zenoh_port), "--data-dir", str(self.data_dir),
-                *self.extra_ap]
-
-    def _spawn(self, name: str, argv: list[str], append: bool = False) -> None:
-        out = open(self.log_dir / f"{name}.log", "ab" if append else "wb") if self.log_dir else subprocess.DEVNULL
-        self.procs[name] = subprocess.Popen(argv, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT)
-
     def start(self, order=("simulator", "autopilot")) -> "Stack":
-        for name in order:
-            self._spawn(name, self.sim_cmd() if name == "simulator" else self.ap_cmd())
-        return self
-
-    def kill(self, name: str) -> None:
-        """kill -9 one process (a crash, not a shutdown)."""
-        self.procs[name].kill()
-        self.procs[name].wait(timeout=10)
-
-    def restart(self, name: str) -> None:
-        self._spawn(name, self.sim_cmd() if name == "simulator" else self.ap_cmd(), append=True)
-
-    def stop(self) -> dict[str, int]:
-        """Stop every process; their exit codes by name (0 = clean SIGTERM shutdown)."""
-        stop_processes(self.procs.values())
-        return {name: p.returncode for name, p in self.procs.items()}
-
-    def log(self, name: str) -> str:
-        return (self.log_dir / f"{name}.log").read_text(errors="replace") if self.log_dir else ""
+        self.commands["autopilot"] += ["--data-dir", str(self.data_dir)]  # the last one counts
+        return super().start(list(order))
 
 
 class Gcs:
@@ -177,61 +138,37 @@ class Gcs:
         return math.dist(p, target) if p else math.inf
 
 
-class Truth:
-    """The simulator's truth stream read on a thread, for tests whose client blocks (MAVSDK, MAVProxy)."""
+class Truth(testing.TruthSeries):
+    """The simulator's truth stream read on a thread (the plugin's series), for tests whose
+    client blocks (MAVSDK, MAVProxy): ``pos``, ``ms`` and ``wait(pred(pos), ...)``."""
 
     def __init__(self, port: int):
-        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}")
-        self.pos = None
-        self.ms = 0
-        self.history: list = []  # every (time_boot_ms, pos) received, in order
-        self.att = None  # last (roll, pitch, yaw, rollspeed, pitchspeed, yawspeed) FRD/NED [rad, rad/s]
-        self.att_history: list = []  # every (time_boot_ms, att) received, in order
-        self._stop = threading.Event()
-        self._t = threading.Thread(target=self._run, daemon=True)
-        self._t.start()
+        super().__init__(port, timing=testing.Timing(0.0))
 
-    def _run(self):
-        while not self._stop.is_set():
-            m = self.conn.recv_match(type=["LOCAL_POSITION_NED", "ATTITUDE"], blocking=True, timeout=0.2)
-            if m is None:
-                continue
-            if m.get_type() == "ATTITUDE":
-                self.att = (m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed)
-                self.att_history.append((m.time_boot_ms, self.att))
-            else:
-                self.pos, self.ms = (m.x, m.y, m.z), m.time_boot_ms
-                self.history.append((m.time_boot_ms, self.pos))
+    @property
+    def pos(self):
+        s = self.latest
+        return s.pos if s else None
 
-    def wait(self, pred, sim_budget: float, what: str):
-        """Until a truth sample received from now on satisfies ``pred`` (every sample is
-        checked, not only the newest: a fast sim passes a waypoint between two polls)."""
-        start, seen = self.ms, len(self.history)
-        end = time.monotonic() + WALL_CAP
-        while time.monotonic() < end:
-            new = self.history[seen:]
-            seen += len(new)
-            for ms, pos in new:
-                if pred(pos):
-                    return pos
-                if ms - start > sim_budget * 1000:
-                    raise AssertionError(f"{what}: not within {sim_budget} s of sim time (at {pos})")
-            time.sleep(0.01)
-        raise AssertionError(f"{what}: hang guard")
+    @property
+    def ms(self) -> int:
+        s = self.latest
+        return int(round(s.t * 1000)) if s else 0
+
+    @property
+    def att(self):
+        """(roll, pitch, yaw, rollspeed, pitchspeed, yawspeed) of the latest sample [rad, rad/s]."""
+        s = self.latest
+        return (s.roll, s.pitch, s.yaw, s.rollspeed, s.pitchspeed, s.yawspeed) if s else None
 
     def since(self, ms: int, attitude: bool = False) -> list:
-        """The (time_boot_ms, value) samples from sim time ``ms`` on."""
-        return [h for h in (self.att_history if attitude else self.history) if h[0] >= ms]
+        """The (time_boot_ms, position or attitude) samples from sim time ``ms`` on."""
+        out = []
+        for s in self.between(ms / 1000.0 - 1e-9):
+            value = (s.roll, s.pitch, s.yaw, s.rollspeed, s.pitchspeed, s.yawspeed) if attitude else s.pos
+            out.append((int(round(s.t * 1000)), value))
+        return out
 
-    def sleep(self, sim_s: float) -> None:
-        """Wait ``sim_s`` seconds of sim time (truth clock)."""
-        end_ms, wall_end = self.ms + sim_s * 1000, time.monotonic() + WALL_CAP
-        while self.ms < end_ms:
-            if time.monotonic() > wall_end:
-                raise AssertionError("truth clock stalled (hang guard)")
-            time.sleep(0.01)
-
-    def close(self):
-        self._stop.set()
-        self._t.join(1.0)
-        self.conn.close()
+    def wait(self, pred, sim_budget: float, what: str):
+        """Until a truth sample from now on satisfies ``pred(pos)``; its position."""
+        return self.wait_until(lambda s: pred(s.pos), sim_budget, what).pos

@@ -1,115 +1,70 @@
-"""Failsafes end to end (docs/failsafes.md): configured by MAVLink parameters, triggered in
-flight, judged from the simulator's truth stream."""
+"""Failsafes end to end on the pytest plugin (docs/failsafes.md): configured by MAVLink
+parameters (preloaded by the marker, or set in the test), triggered in flight, judged from
+the simulator's truth stream."""
 
 from __future__ import annotations
 
 import math
-import time
 
 import pytest
 from pymavlink import mavutil
 
-from tests.stack import Gcs, Stack
-
 M = mavutil.mavlink
-RTL = (4 << 16) | (5 << 24)
-LAND = (4 << 16) | (6 << 24)
-OFFBOARD = 6 << 16
 HOME_LAT, HOME_LON = 47.397742, 8.545594
 
 
-@pytest.fixture
-def hovering(tmp_path):
-    stack = Stack(log_dir=tmp_path).start()
-    gcs = Gcs(stack)
-    gcs.wait(lambda: gcs.hb is not None and gcs.pos is not None and gcs.hb.system_status != M.MAV_STATE_CRITICAL,
-             what="stack up")
-    yield stack, gcs
-    gcs.close()
-    stack.stop()
-
-
-def set_param(gcs: Gcs, name: str, value: float, kind=M.MAV_PARAM_TYPE_REAL32):
-    import struct
-
-    wire = struct.unpack("<f", struct.pack("<i", int(value)))[0] if kind == M.MAV_PARAM_TYPE_INT32 else value
-    for _ in range(3):
-        gcs.link.mav.param_set_send(1, 1, name.encode(), wire, kind)
-        end = time.monotonic() + 1.0
-        while time.monotonic() < end:
-            gcs.pump()
-            m = gcs.msgs.get("PARAM_VALUE")
-            if m is not None and m.param_id == name:
-                gcs.msgs.pop("PARAM_VALUE")
-                return m
-    raise AssertionError(f"no PARAM_VALUE echo for {name}")
-
-
-def take_off(gcs: Gcs):
-    assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
-    assert gcs.command(M.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7)).result == M.MAV_RESULT_ACCEPTED
-    gcs.wait(lambda: abs(gcs.pos.z + 2.5) < 0.15, sim_budget=10.0, what="takeoff (truth)")
-
-
-def test_geofence_refuses_outside_setpoints_and_a_breach_returns_home(hovering):
-    stack, gcs = hovering
-    set_param(gcs, "GF_MAX_HOR_DIST", 5.0)
-    set_param(gcs, "GF_ACTION", 3, M.MAV_PARAM_TYPE_INT32)  # RTL
-    take_off(gcs)
-    gcs.setpoint = (0.0, 0.0, -2.5, 0.0)
-    gcs.pump()
-    assert gcs.command(M.MAV_CMD_DO_SET_MODE, 1, 6, 0).result == M.MAV_RESULT_ACCEPTED
-    gcs.setpoint = (9.0, 0.0, -2.5, 0.0)  # outside: refused, the vehicle stays
-    gcs.wait(lambda: any("outside geofence" in t for t in gcs.texts), what="refusal STATUSTEXT")
-    start = gcs.truth_ms
-    gcs.wait(lambda: gcs.truth_ms - start > 2000, what="2 s of sim time")
-    assert gcs.truth_error((0.0, 0.0, -2.5)) < 0.15
+@pytest.mark.sil(params={"GF_MAX_HOR_DIST": 5.0, "GF_ACTION": 3})  # fence 5 m, breach -> RTL
+def test_geofence_refuses_outside_setpoints_and_a_breach_returns_home(sil_vehicle, sil_truth):
+    assert sil_vehicle.param("GF_ACTION") == 3
+    sil_vehicle.takeoff(sim_timeout=10.0)
+    sil_vehicle.start_offboard((0.0, 0.0, -2.5), yaw_deg=0.0)
+    sil_vehicle.setpoint(9.0, 0.0, -2.5, yaw_deg=0.0)  # outside: refused, the vehicle stays
+    sil_vehicle.wait_until(lambda: any("outside geofence" in t for t in sil_vehicle.texts), 5.0,
+                           "refusal STATUSTEXT")
+    since = sil_truth.t
+    sil_truth.sleep(2.0)
+    sil_truth.assert_inside((-0.15, -0.15, -2.65), (0.15, 0.15, -2.35), since=since)
     # a velocity setpoint (no position to check) carries it out: breach -> RTL, home again
-    gcs.setpoint = None
-    end = time.monotonic() + 60
-    while gcs.hb.custom_mode != RTL and time.monotonic() < end:
-        gcs.link.mav.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0xDC7,
-                                                       0, 0, 0, 2.0, 0, 0, 0, 0, 0, 0, 0)
-        gcs.pump(wait=0.02)
-    assert gcs.hb.custom_mode == RTL and any("Geofence breached" in t for t in gcs.texts)
-    assert math.hypot(gcs.pos.x, gcs.pos.y) > 5.0
-    gcs.wait(lambda: not gcs.armed and math.hypot(gcs.pos.x, gcs.pos.y) < 0.5, sim_budget=40.0,
-             what="RTL home and land (truth)")
+    sil_vehicle.stop_setpoints()
+    link = sil_vehicle.link.conn.mav
+
+    def pushed_out():
+        link.set_position_target_local_ned_send(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0xDC7,
+                                                0, 0, 0, 2.0, 0, 0, 0, 0, 0, 0, 0)
+        return sil_vehicle.mode == "AUTO.RTL"
+
+    sil_vehicle.wait_until(pushed_out, 20.0, "geofence breach -> AUTO.RTL")
+    assert any("Geofence breached" in t for t in sil_vehicle.texts)
+    assert math.hypot(sil_truth.latest.n, sil_truth.latest.e) > 5.0
+    sil_vehicle.wait_until(lambda: not sil_vehicle.armed, 40.0, "RTL home and land")
+    sil_truth.assert_landed()
+    sil_truth.assert_reached((0.0, 0.0, 0.0), 0.5, since=sil_truth.t - 1.0)  # at home (truth)
+    sil_truth.assert_not_crashed()
 
 
-def test_gcs_heartbeat_loss_lands_when_enabled(hovering):
-    stack, gcs = hovering
-    set_param(gcs, "NAV_DLL_ACT", 3, M.MAV_PARAM_TYPE_INT32)  # land
-    set_param(gcs, "COM_DL_LOSS_T", 1, M.MAV_PARAM_TYPE_INT32)
-    take_off(gcs)
-    for _ in range(3):
-        gcs.link.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-        gcs.pump()
-    # then silence: after COM_DL_LOSS_T of both sim and wall time the vehicle lands
-    gcs.wait(lambda: gcs.hb.custom_mode == LAND, what="data link loss -> AUTO.LAND")
-    assert any("Data link lost" in t for t in gcs.texts)
-    gcs.wait(lambda: not gcs.armed and gcs.pos.z > -0.05, sim_budget=15.0, what="landed (truth)")
+@pytest.mark.sil(params={"NAV_DLL_ACT": 3, "COM_DL_LOSS_T": 1})  # GCS silent 1 s -> land
+def test_gcs_heartbeat_loss_lands_when_enabled(sil_vehicle, sil_truth):
+    sil_vehicle.takeoff(sim_timeout=10.0)
+    sil_vehicle.link.gcs_heartbeat_period_s = None  # the ground station goes silent
+    sil_vehicle.wait_until(lambda: sil_vehicle.mode == "AUTO.LAND", 10.0, "data link loss -> AUTO.LAND")
+    assert any("Data link lost" in t for t in sil_vehicle.texts)
+    sil_vehicle.wait_until(lambda: not sil_vehicle.armed, 15.0, "landed and disarmed")
+    sil_truth.assert_landed()
+    sil_truth.assert_not_crashed()
 
 
-def test_battery_rtl_at_critical_then_land_at_emergency(tmp_path):
-    """COM_LOW_BAT_ACT 3 with the simulator's battery model, a 25 mAh pack (~18 s of hover)."""
-    stack = Stack(log_dir=tmp_path, extra_sim=["--battery-mah", "25"]).start()
-    gcs = Gcs(stack)
-    try:
-        gcs.wait(lambda: gcs.hb is not None and gcs.pos is not None
-                 and gcs.hb.system_status != M.MAV_STATE_CRITICAL, what="stack up")
-        set_param(gcs, "COM_LOW_BAT_ACT", 3, M.MAV_PARAM_TYPE_INT32)
-        set_param(gcs, "BAT_LOW_THR", 0.5)
-        set_param(gcs, "BAT_CRIT_THR", 0.45)  # RTL after ~55 % of the pack
-        set_param(gcs, "BAT_EMERGEN_THR", 0.1)
-        take_off(gcs)
-        lat, lon = HOME_LAT + math.degrees(4.0 / 6378137.0), HOME_LON
-        gcs.command(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, math.nan, lat, lon, 488.0 + 2.5)
-        gcs.wait(lambda: gcs.hb.custom_mode == RTL, sim_budget=20.0, what="critical battery -> RTL")
-        assert any("Critical battery" in t for t in gcs.texts)
-        gcs.wait(lambda: gcs.hb.custom_mode == LAND, sim_budget=15.0, what="emergency battery -> LAND")
-        assert any("Emergency battery" in t for t in gcs.texts)
-        gcs.wait(lambda: not gcs.armed and gcs.pos.z > -0.05, sim_budget=15.0, what="landed (truth)")
-    finally:
-        gcs.close()
-        stack.stop()
+@pytest.mark.sil(sim_args=["--battery-mah", "25"],  # a 25 mAh pack: ~18 s of hover
+                 params={"COM_LOW_BAT_ACT": 3, "BAT_LOW_THR": 0.5, "BAT_CRIT_THR": 0.45,  # RTL after ~55 %
+                         "BAT_EMERGEN_THR": 0.1})
+def test_battery_rtl_at_critical_then_land_at_emergency(sil_vehicle, sil_truth):
+    """COM_LOW_BAT_ACT 3 with the simulator's battery model."""
+    sil_vehicle.takeoff(sim_timeout=10.0)
+    sil_truth.wait_near((0.0, 0.0, -2.5), 0.15, sim_timeout=5.0)
+    lat, lon = HOME_LAT + math.degrees(4.0 / 6378137.0), HOME_LON
+    sil_vehicle.command(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, math.nan, lat, lon, 488.0 + 2.5)
+    sil_vehicle.wait_until(lambda: sil_vehicle.mode == "AUTO.RTL", 20.0, "critical battery -> RTL")
+    assert any("Critical battery" in t for t in sil_vehicle.texts)
+    sil_vehicle.wait_until(lambda: sil_vehicle.mode == "AUTO.LAND", 15.0, "emergency battery -> LAND")
+    assert any("Emergency battery" in t for t in sil_vehicle.texts)
+    sil_vehicle.wait_until(lambda: not sil_vehicle.armed, 15.0, "landed and disarmed")
+    sil_truth.assert_landed()

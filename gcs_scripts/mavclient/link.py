@@ -83,11 +83,13 @@ class Vehicle:
         self._last_boot_ms: Optional[int] = None
         self.last: dict = {}  # message type -> the vehicle's last message of that type
         self.listeners: list = []  # callables given every message of the vehicle
+        self.idle_tasks: list = []  # callables run on every turn of pump() (serve other links)
         self.lpos = None  # last LOCAL_POSITION_NED
         self.home = None  # last HOME_POSITION
         self.last_statustext = ""  # most recent vehicle STATUSTEXT, for error messages
         self._text_chunks: dict = {}  # STATUSTEXT id -> chunks received so far
         self.setpoint: Optional[Setpoint] = None  # streamed while not None
+        self.gcs_heartbeat_period_s: Optional[float] = GCS_HEARTBEAT_PERIOD_S  # None: send none
         self.setpoint_period_s = 0.05  # 20 Hz, MAVSDK's offboard rate
         self.setpoints_sent = 0  # count since streaming started
         self._next_setpoint = 0.0  # monotonic time of the next setpoint
@@ -99,10 +101,12 @@ class Vehicle:
     def _service(self) -> float:
         """Send what is due (GCS heartbeat, setpoint); return seconds until the next duty."""
         now = time.monotonic()
-        if now >= self._next_gcs_heartbeat:
+        if self.gcs_heartbeat_period_s is None:
+            self._next_gcs_heartbeat = now + 1.0  # silent (a data-link loss, a passive monitor)
+        elif now >= self._next_gcs_heartbeat:
             self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID,
                                          0, 0, mavlink.MAV_STATE_ACTIVE)
-            self._next_gcs_heartbeat = now + GCS_HEARTBEAT_PERIOD_S
+            self._next_gcs_heartbeat = now + self.gcs_heartbeat_period_s
         next_due = self._next_gcs_heartbeat
         if self.setpoint is not None and self.sysid is not None:
             if now >= self._next_setpoint:
@@ -194,6 +198,8 @@ class Vehicle:
                                   f"{HEARTBEAT_LOSS_S:.0f} {self.clock_unit} (link lost)")
             if now >= end:
                 return None
+            for task in self.idle_tasks:
+                task()
             slice_s = min(self._service(), end - now, self.deadline - now, 0.1)
             msg = self.conn.recv_match(blocking=True, timeout=max(slice_s, 0.001))
             if msg is None or msg.get_type() == "BAD_DATA":
@@ -202,6 +208,21 @@ class Vehicle:
                 continue
             self._absorb(msg)
             return msg
+
+    def poll(self, limit: int = 2000) -> int:
+        """Serve the link and take the vehicle messages already received, without blocking
+        (at most `limit`); how many were taken."""
+        self._service()
+        taken = 0
+        while taken < limit:
+            msg = self.conn.recv_match(blocking=False)
+            if msg is None:
+                break
+            if msg.get_type() == "BAD_DATA" or self.sysid is None or not self._from_vehicle(msg):
+                continue
+            self._absorb(msg)
+            taken += 1
+        return taken
 
     def wait_for(self, what: str, predicate: Callable, timeout: float):
         """Pump until a vehicle message satisfies `predicate(msg)`; return it.

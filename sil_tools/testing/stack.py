@@ -35,6 +35,7 @@ from simulator import worldconfig
 STOP_GRACE_S = 10.0  # a child's time to exit after SIGTERM before SIGKILL
 START_WALL_S = 60.0  # wall seconds for processes to start and the vehicle to become ready
 TAIL_LINES = 15  # lines of each process's output in a failure report
+SIBLING_POLL_S = 0.01  # while one vehicle's client waits, the others are served this often
 MAV_STATE_CRITICAL = M.MAV_STATE_CRITICAL  # the autopilot's state stream is not live (yet)
 
 # Linux: the child gets SIGTERM when the process that started it dies (even by kill -9), so
@@ -44,6 +45,18 @@ _EXEC_WITH_PARENT_DEATH_SIGNAL = (
     "ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG\n"
     "if os.getppid() != int(sys.argv[1]): sys.exit(1)  # the parent is already gone\n"
     "os.execv(sys.argv[2], sys.argv[2:])\n")
+
+
+def _every(period_s: float, task):
+    """``task`` throttled to once per ``period_s`` wall seconds."""
+    due = [0.0]
+
+    def run() -> None:
+        now = time.monotonic()
+        if now >= due[0]:
+            due[0] = now + period_s
+            task()
+    return run
 
 
 class SilUsageError(Exception):
@@ -209,7 +222,7 @@ class Stack:
     def zenoh_port(self) -> int:
         return self.ports[0].zenoh
 
-    def data_dir(self, sysid: int = 1) -> Path:
+    def vehicle_dir(self, sysid: int = 1) -> Path:
         return self.log_dir / f"vehicle-{sysid}"
 
     # ---- processes -----------------------------------------------------------------------
@@ -298,8 +311,11 @@ class Stack:
         if sysid not in self.vehicles:
             v = self.ports[sysid - 1]
             port = v.api if self.link_kind == "api" else v.gcs
-            self.vehicles[sysid] = Vehicle(f"udpin:127.0.0.1:{port}", sysid, timing=self.timing,
-                                           label=self._vlabel(sysid))
+            new = Vehicle(f"udpin:127.0.0.1:{port}", sysid, timing=self.timing, label=self._vlabel(sysid))
+            for other in self.vehicles.values():  # while one waits, the others keep streaming
+                new.link.idle_tasks.append(_every(SIBLING_POLL_S, other.link.poll))
+                other.link.idle_tasks.append(_every(SIBLING_POLL_S, new.link.poll))
+            self.vehicles[sysid] = new
         return self.vehicles[sysid]
 
     def pump(self, wall_s: float = 0.01) -> None:

@@ -36,7 +36,8 @@ class TruthSkipped(UserWarning):
 
 @dataclass(frozen=True)
 class TruthSample:
-    """The vehicle's state at sim time ``t``: NED position, velocity, attitude (rad)."""
+    """The vehicle's state at sim time ``t``: NED position, velocity, attitude (rad) and its
+    rates (rad/s, FRD body)."""
 
     t: float  # sim time [s]
     n: float
@@ -48,6 +49,9 @@ class TruthSample:
     roll: float
     pitch: float
     yaw: float
+    rollspeed: float = 0.0
+    pitchspeed: float = 0.0
+    yawspeed: float = 0.0
 
     @property
     def pos(self) -> tuple[float, float, float]:
@@ -99,7 +103,7 @@ class TruthSeries:
         self.label = label
         self.ground_truth = ground_truth  # False: the vehicle's own estimate (--sil-connect)
         self._pump = pump  # services the ground station's links while a wait polls
-        self._att = (0.0, 0.0, 0.0)
+        self._att = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         self._att_t = None
         self._conn = None
         self._stop = threading.Event()
@@ -125,7 +129,8 @@ class TruthSeries:
         """Take one MAVLink message (ATTITUDE then LOCAL_POSITION_NED of the same instant)."""
         kind = m.get_type()
         if kind == "ATTITUDE":
-            self._att, self._att_t = (m.roll, m.pitch, m.yaw), m.time_boot_ms
+            self._att = (m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed, m.yawspeed)
+            self._att_t = m.time_boot_ms
         elif kind == "LOCAL_POSITION_NED":
             t = m.time_boot_ms / 1000.0
             if self.samples and t < self.samples[-1].t - 5.0:

@@ -91,6 +91,8 @@ class Vehicle:
     @contextmanager
     def _guarded(self, what: str, sim_timeout: float):
         """Run a mavclient phase under the wall-clock net; its FlightError -> FlightFailed."""
+        while self.link.poll():  # catch up first: a backlog would run the vehicle clock ahead
+            pass
         net = SafetyNet(self.timing, f"{self.label}: {what}", sim_timeout, self.link.vehicle_s)
 
         def progress(_msg) -> None:
@@ -111,9 +113,12 @@ class Vehicle:
         """Serve the link (GCS heartbeat, setpoint stream) and take what arrived, for about
         ``wall_s`` wall seconds."""
         end = time.monotonic() + wall_s
+        taken = 0
         try:
-            while True:
-                if self.link.pump(max(0.0, end - time.monotonic())) is None:
+            while True:  # at least what is pending, at most ~wall_s (or 1000 messages) more
+                got = self.link.pump(max(0.0005, end - time.monotonic())) is not None
+                taken += got
+                if time.monotonic() >= end and (not got or taken > 1000):
                     break
         except errors.FlightError as e:
             raise FlightFailed(f"{self.label}: {e}") from None
