@@ -12,7 +12,6 @@ import math
 import subprocess
 import sys
 
-import pytest
 from pymavlink import mavutil
 
 from tests.stack import ROOT, WALL_CAP

@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from sil_tools.testing.stack import AttachedStack, SilUsageError, Stack, StackConfig
-from sil_tools.testing.waits import Timing
+from sil_tools.testing.waits import FlightFailed, Timing
 
 STACKS = pytest.StashKey[list]()  # the stacks a test started, for its report
 CONFIG = pytest.StashKey[StackConfig]()  # the test's @pytest.mark.sil options, validated
@@ -89,13 +89,25 @@ def _config(item: pytest.Item) -> StackConfig:
     return cfg
 
 
+def _fail(message: str) -> None:
+    """Fail the test with one line (outside any except block: no chained traceback)."""
+    pytest.fail(message, pytrace=False)
+
+
+def _usage(call, also=()):
+    """Run ``call()``; a SilUsageError (or one of ``also``) becomes the message to fail with."""
+    try:
+        return call(), None
+    except (SilUsageError, *also) as e:
+        return None, str(e)
+
+
 def pytest_runtest_setup(item: pytest.Item) -> None:
     if item.get_closest_marker("sil") is None:
         return
-    try:
-        _config(item)
-    except SilUsageError as e:
-        pytest.fail(str(e), pytrace=False)
+    _, error = _usage(lambda: _config(item))
+    if error:
+        _fail(error)
 
 
 def _log_dir(request: pytest.FixtureRequest, tmp_path: Path, index: int) -> Path:
@@ -127,10 +139,9 @@ def sil_stack_factory(request: pytest.FixtureRequest, tmp_path: Path):
     def factory(link: str = "api", **options):
         if "speed" not in options and config.getoption("--sil-speed") is not None:
             options["speed"] = config.getoption("--sil-speed")
-        try:
-            cfg = StackConfig.from_options("sil_stack_factory", **options)
-        except SilUsageError as e:
-            pytest.fail(str(e), pytrace=False)
+        cfg, error = _usage(lambda: StackConfig.from_options("sil_stack_factory", **options))
+        if error:
+            _fail(error)
         timing = Timing(cfg.speed, factor)
         if url:
             if own:
@@ -140,19 +151,15 @@ def sil_stack_factory(request: pytest.FixtureRequest, tmp_path: Path):
             if cfg.vehicles > 1 and link == "gcs":
                 pytest.fail("a MAVSDK System with several vehicles: sil_vehicle needs the API links",
                             pytrace=False)
-            try:
-                stack = Stack(cfg, log_dir=_log_dir(request, tmp_path, len(own) + 1), timing=timing,
-                              link=link, label=f"stack {len(own) + 1}" if own else "stack")
-            except SilUsageError as e:
-                pytest.fail(str(e), pytrace=False)
+            stack = Stack(cfg, log_dir=_log_dir(request, tmp_path, len(own) + 1), timing=timing,
+                          link=link, label=f"stack {len(own) + 1}" if own else "stack")
         own.append(stack)
         started.append(stack)
         _LIVE.append(stack)
-        try:
-            stack.up()
-        except SilUsageError as e:
+        _, error = _usage(stack.up, also=(FlightFailed,))  # e.g. a process died while starting
+        if error:
             _stop(stack)
-            pytest.fail(str(e), pytrace=False)
+            _fail(error)
         return stack
 
     yield factory
@@ -172,10 +179,9 @@ def sil_stack_factory(request: pytest.FixtureRequest, tmp_path: Path):
 @pytest.fixture
 def sil_stack(request: pytest.FixtureRequest, sil_stack_factory):
     """The test's stack, as ``@pytest.mark.sil(...)`` and ``--sil-speed`` configure it."""
-    try:
-        cfg = _config(request.node)
-    except SilUsageError as e:
-        pytest.fail(str(e), pytrace=False)
+    cfg, error = _usage(lambda: _config(request.node))
+    if error:
+        _fail(error)
     link = "gcs" if "sil_mavsdk" in request.fixturenames else "api"
     options = {f: getattr(cfg, f) for f in StackConfig.names()}
     return sil_stack_factory(link=link, **options)

@@ -29,7 +29,7 @@ from sil_tools import launcher, procs
 from sil_tools.testing.ports import PortLease, PortsUnavailable, port_free
 from sil_tools.testing.truth import TruthSeries
 from sil_tools.testing.vehicle import M, FlightFailed, Vehicle
-from sil_tools.testing.waits import Timing
+from sil_tools.testing.waits import SafetyNet, SilTimeout, Timing
 from simulator import worldconfig
 
 STOP_GRACE_S = 10.0  # a child's time to exit after SIGTERM before SIGKILL
@@ -100,7 +100,7 @@ class StackConfig:
 
     def up_argv(self, with_ports: bool = True) -> list[str]:
         """The ``sil up`` options for this configuration (ports as set, if ``with_ports``)."""
-        argv = ["--speed", repr(float(self.speed)), "--seed", str(self.seed), "--controller", self.controller,
+        argv = ["--speed", f"{float(self.speed):g}", "--seed", str(self.seed), "--controller", self.controller,
                 "--vehicles", str(self.vehicles), "--log-level", self.log_level]
         if self.world:
             argv += ["--world", self.world]
@@ -326,6 +326,24 @@ class Stack:
         for v in list(self.vehicles.values()):
             v.pump(wall_s / len(self.vehicles))
 
+    def wait_until(self, predicate, sim_timeout: float = 30.0, what: str = "condition"):
+        """Serve every vehicle's link until ``predicate()`` is truthy; its value. Sim time is
+        vehicle 1's truth (every vehicle's own clock when there is no truth)."""
+        clock = self.truths.get(1)
+        start = clock.t if clock else None
+        net = SafetyNet(self.timing, f"{self.label}: {what}", sim_timeout, start)
+        while True:
+            value = predicate()
+            if value:
+                return value
+            now = clock.t if clock else max((v.link.vehicle_s for v in self.vehicles.values()), default=None)
+            if start is None:
+                start = now
+            if now is not None and now - start > sim_timeout:
+                raise SilTimeout(f"{self.label}: {what}: not within {sim_timeout:g} s of sim time")
+            net.check(now)
+            self.pump(0.01)
+
     def up(self, wall_timeout: float = START_WALL_S) -> "Stack":
         """Start, wait until every vehicle is ready (healthy HEARTBEAT, state stream, truth),
         then preload parameters and the mission. A process that exits meanwhile fails it
@@ -435,6 +453,9 @@ class AttachedStack:
     def pump(self, wall_s: float = 0.01) -> None:
         for v in self.vehicles.values():
             v.pump(wall_s)
+
+    def wait_until(self, predicate, sim_timeout: float = 30.0, what: str = "condition"):
+        return self.vehicle(1).wait_until(predicate, sim_timeout, what)
 
     def up(self, wall_timeout: float = START_WALL_S) -> "AttachedStack":
         v = self.vehicle(1)

@@ -254,15 +254,21 @@ class TruthSeries:
         point = tuple(float(x) for x in point)
         what = what or f"{self.label} within {tolerance:g} m of {_fmt(point)} for {hold:g} s"
         stay: list[TruthSample] = []
+        closest = [math.inf]
 
         def settled(s: TruthSample) -> bool:
-            if s.distance_to(point) >= tolerance:
+            err = s.distance_to(point)
+            closest[0] = min(closest[0], err)
+            if err >= tolerance:
                 stay.clear()
                 return False
             stay.append(s)
             return s.t - stay[0].t >= hold
 
-        self.wait_until(settled, sim_timeout, what)
+        try:
+            self.wait_until(settled, sim_timeout, what)
+        except SilTimeout as e:
+            raise SilTimeout(f"{e}; closest {closest[0]:.4f} m") from None
         return max(s.distance_to(point) for s in stay)
 
     def wait_landed(self, sim_timeout: float = 60.0) -> TruthSample:
