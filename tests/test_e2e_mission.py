@@ -14,6 +14,7 @@ import sys
 
 from pymavlink import mavutil
 
+from sil_tools.testing.truth import path_distance
 from tests.stack import ROOT, WALL_CAP
 
 M = mavutil.mavlink
@@ -67,3 +68,20 @@ def test_fly_waypoints_script_flies_the_stack(sil_stack, sil_truth):
     samples = sil_truth.samples
     assert samples[-1].t - samples[0].t < 90.0, out  # takeoff + four 2 m legs + landing, sim time
     sil_truth.assert_not_crashed()
+
+
+def test_the_same_seed_flies_the_same_path(sil_stack_factory):
+    """One seed, the moderate world (sensor noise, wind, turbulence: the same realization),
+    the same flight twice: the two truth paths agree within a few centimetres. Not to the
+    bit: a command reaches the autopilot at a control step the wall clock picks
+    (docs/testing.md, "Determinism")."""
+    paths = []
+    for _ in range(2):
+        stack = sil_stack_factory(world="moderate", seed=3)
+        stack.vehicle().takeoff()
+        stack.truth().sleep(1.0)
+        paths.append([s.pos for s in stack.truth().samples])
+        stack.stop()
+    deviation = max(path_distance(p, paths[0]) for p in paths[1])
+    print(f"second flight's largest distance from the first's path: {deviation:.4f} m")
+    assert deviation < 0.1
