@@ -7,10 +7,20 @@ as a series, with assertions), ``waits`` (sim-time budgets and their wall-clock 
 nets), ``ports`` (port leases that parallel workers never share). docs/testing.md.
 """
 
-from sil_tools.testing.stack import AttachedStack, SilUsageError, Stack, StackConfig
-from sil_tools.testing.truth import TruthSample, TruthSeries, TruthSkipped
-from sil_tools.testing.vehicle import Vehicle
-from sil_tools.testing.waits import FlightFailed, SilHang, SilTimeout, Timing
+import importlib
+import os
 
-__all__ = ["AttachedStack", "FlightFailed", "SilHang", "SilTimeout", "SilUsageError", "Stack",
-           "StackConfig", "Timing", "TruthSample", "TruthSeries", "TruthSkipped", "Vehicle"]
+os.environ.setdefault("MAVLINK20", "1")  # before pymavlink loads (the stacks speak MAVLink 2)
+
+_HOMES = {"AttachedStack": "stack", "SilUsageError": "stack", "Stack": "stack", "StackConfig": "stack",
+          "TruthSample": "truth", "TruthSeries": "truth", "TruthSkipped": "truth", "Vehicle": "vehicle",
+          "FlightFailed": "waits", "SilHang": "waits", "SilTimeout": "waits", "Timing": "waits"}
+__all__ = sorted(_HOMES)
+
+
+def __getattr__(name: str):
+    # the public names load on first use, so the pytest plugin (a submodule) stays light at
+    # pytest's start-up; every name lives in the submodule _HOMES gives
+    if name in _HOMES:
+        return getattr(importlib.import_module(f"sil_tools.testing.{_HOMES[name]}"), name)
+    raise AttributeError(f"module 'sil_tools.testing' has no attribute {name!r}")

@@ -18,11 +18,20 @@ from pathlib import Path
 
 import pytest
 
-from sil_tools.testing.stack import AttachedStack, SilUsageError, Stack, StackConfig
-from sil_tools.testing.waits import FlightFailed, Timing
+
+# The stack, the client and pymavlink load when a test first asks for a fixture (after the
+# conftests ran), not at pytest's start-up: a run that uses none pays nothing, and a
+# project's own conftest still chooses pymavlink's MAVLink version first.
+
+
+def _api():
+    from sil_tools.testing import stack, waits
+
+    return stack, waits
+
 
 STACKS = pytest.StashKey[list]()  # the stacks a test started, for its report
-CONFIG = pytest.StashKey[StackConfig]()  # the test's @pytest.mark.sil options, validated
+CONFIG = pytest.StashKey[object]()  # the test's @pytest.mark.sil options, validated
 _LIVE: list = []  # every stack not yet stopped, stopped at exit whatever happens
 URL = re.compile(r"^(udpin|udpout|udp|udpbcast|tcp|tcpin):[^:\s]+:(\d{1,5})$|^(/dev/\S+|COM\d+)(,\d+)?$")
 
@@ -72,19 +81,19 @@ def pytest_report_header(config: pytest.Config) -> str:
             f"logs {'kept in ' + keep if keep else 'in tmp_path'}")
 
 
-def _config(item: pytest.Item) -> StackConfig:
+def _config(item: pytest.Item):
     """The test's stack options: @pytest.mark.sil over --sil-speed over the defaults."""
     if CONFIG in item.stash:
         return item.stash[CONFIG]
     options: dict = {}
     for mark in reversed(list(item.iter_markers("sil"))):  # closest (function) mark wins
         if mark.args:
-            raise SilUsageError("@pytest.mark.sil takes keyword arguments only, e.g. "
+            raise _api()[0].SilUsageError("@pytest.mark.sil takes keyword arguments only, e.g. "
                                 "@pytest.mark.sil(world='moderate', seed=3)")
         options.update(mark.kwargs)
     if "speed" not in options and item.config.getoption("--sil-speed") is not None:
         options["speed"] = item.config.getoption("--sil-speed")
-    cfg = StackConfig.from_options("@pytest.mark.sil", **options)
+    cfg = _api()[0].StackConfig.from_options("@pytest.mark.sil", **options)
     item.stash[CONFIG] = cfg
     return cfg
 
@@ -98,7 +107,7 @@ def _usage(call, also=()):
     """Run ``call()``; a SilUsageError (or one of ``also``) becomes the message to fail with."""
     try:
         return call(), None
-    except (SilUsageError, *also) as e:
+    except (_api()[0].SilUsageError, *also) as e:
         return None, str(e)
 
 
@@ -135,28 +144,30 @@ def sil_stack_factory(request: pytest.FixtureRequest, tmp_path: Path):
     factor = config.getoption("--sil-wall-factor")
     started: list = request.node.stash.setdefault(STACKS, [])
     own: list = []
+    api, waits = _api()
+    _check_mavlink2()
 
     def factory(link: str = "api", **options):
         if "speed" not in options and config.getoption("--sil-speed") is not None:
             options["speed"] = config.getoption("--sil-speed")
-        cfg, error = _usage(lambda: StackConfig.from_options("sil_stack_factory", **options))
+        cfg, error = _usage(lambda: api.StackConfig.from_options("sil_stack_factory", **options))
         if error:
             _fail(error)
-        timing = Timing(cfg.speed, factor)
+        timing = waits.Timing(cfg.speed, factor)
         if url:
             if own:
                 pytest.skip("--sil-connect attaches to one vehicle: this test starts more than one stack")
-            stack = AttachedStack(url, timing, cfg)
+            stack = api.AttachedStack(url, timing, cfg)
         else:
             if cfg.vehicles > 1 and link == "gcs":
                 pytest.fail("a MAVSDK System with several vehicles: sil_vehicle needs the API links",
                             pytrace=False)
-            stack = Stack(cfg, log_dir=_log_dir(request, tmp_path, len(own) + 1), timing=timing,
+            stack = api.Stack(cfg, log_dir=_log_dir(request, tmp_path, len(own) + 1), timing=timing,
                           link=link, label=f"stack {len(own) + 1}" if own else "stack")
         own.append(stack)
         started.append(stack)
         _LIVE.append(stack)
-        _, error = _usage(stack.up, also=(FlightFailed,))  # e.g. a process died while starting
+        _, error = _usage(stack.up, also=(waits.FlightFailed,))  # e.g. a process died while starting
         if error:
             _stop(stack)
             _fail(error)
@@ -170,10 +181,10 @@ def sil_stack_factory(request: pytest.FixtureRequest, tmp_path: Path):
         for name, code in codes.items():
             if code != 0 and name not in killed and name not in getattr(stack, "_expected_exits", ()):
                 running = name in getattr(stack, "stopped_running", set())
-                problems.append(f"{name} {'did not shut down cleanly on SIGTERM' if running else 'exited during the test'} "
+                problems.append(f"{stack.label}: {name} {'did not shut down cleanly on SIGTERM' if running else 'exited during the test'} "
                                 f"(exit code {code}); its last lines:\n    " + "\n    ".join(stack.tail(name, 8)))
     if problems:
-        pytest.fail(f"{stack.label}: " + "\n".join(problems), pytrace=False)
+        pytest.fail("\n".join(problems), pytrace=False)
 
 
 @pytest.fixture
@@ -183,14 +194,14 @@ def sil_stack(request: pytest.FixtureRequest, sil_stack_factory):
     if error:
         _fail(error)
     link = "gcs" if "sil_mavsdk" in request.fixturenames else "api"
-    options = {f: getattr(cfg, f) for f in StackConfig.names()}
+    options = {f: getattr(cfg, f) for f in _api()[0].StackConfig.names()}
     return sil_stack_factory(link=link, **options)
 
 
 @pytest.fixture
 def sil_vehicle(request: pytest.FixtureRequest, sil_stack):
     """A ground station for vehicle 1 (mavclient, the gcs_scripts' client, on sim time)."""
-    if isinstance(sil_stack, AttachedStack) and "sil_mavsdk" in request.fixturenames:
+    if isinstance(sil_stack, _api()[0].AttachedStack) and "sil_mavsdk" in request.fixturenames:
         pytest.skip("--sil-connect gives one link: sil_vehicle and sil_mavsdk cannot share it")
     return sil_stack.vehicle(1)
 
@@ -207,7 +218,7 @@ def sil_mavsdk(request: pytest.FixtureRequest, sil_stack):
     mavsdk = pytest.importorskip("mavsdk", reason="sil_mavsdk needs MAVSDK: pip install mavsdk")
     from mavsdk import ComponentType, Configuration, Mavsdk
 
-    if isinstance(sil_stack, AttachedStack):
+    if isinstance(sil_stack, _api()[0].AttachedStack):
         url = sil_stack.url
         kind, host, port = url.split(":")
         target = f"{kind}://{host}:{port}"
@@ -248,6 +259,19 @@ def pytest_runtest_makereport(item: pytest.Item, call):
         except Exception as e:  # a report must never hide the failure itself
             text = f"(no stack description: {e!r})"
         report.sections.append((f"sil: {stack.label}", f"{rerun}\n{text}"))
+
+
+def _check_mavlink2() -> None:
+    """The stacks speak MAVLink 2; pymavlink picks its version once, when first imported."""
+    import os
+    import sys
+
+    mod = sys.modules.get("pymavlink.mavutil")
+    if mod is None:
+        os.environ.setdefault("MAVLINK20", "1")
+    elif getattr(mod.mavlink, "WIRE_PROTOCOL_VERSION", "2.0") != "2.0":
+        _fail("pymavlink was imported in MAVLink 1 mode before the sil plugin could choose "
+              "MAVLink 2: set MAVLINK20=1 in the environment (or before importing pymavlink)")
 
 
 def pytest_keyboard_interrupt(excinfo) -> None:

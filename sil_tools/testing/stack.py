@@ -436,7 +436,10 @@ class AttachedStack:
 
     def vehicle(self, sysid: int = 1) -> Vehicle:
         if not self.vehicles:
-            v = Vehicle(self.url, None, timing=self.timing, label="vehicle")
+            try:
+                v = Vehicle(self.url, None, timing=self.timing, label="vehicle")
+            except OSError as e:  # a port in use, no such host or serial device
+                raise SilUsageError(f"--sil-connect {self.url}: cannot open it: {e}") from None
             self.vehicles[1] = v
             estimate = TruthSeries(None, timing=self.timing, pump=self.pump, label=f"{self.url}",
                                    ground_truth=False)
