@@ -12,6 +12,7 @@ import math
 import subprocess
 import sys
 
+import pytest
 from pymavlink import mavutil
 
 from sil_tools.testing.truth import path_distance
@@ -85,3 +86,29 @@ def test_the_same_seed_flies_the_same_path(sil_stack_factory):
     deviation = max(path_distance(p, paths[0]) for p in paths[1])
     print(f"second flight's largest distance from the first's path: {deviation:.4f} m")
     assert deviation < 0.3
+
+
+@pytest.mark.sil(mission=ROOT / "gcs_scripts" / "examples" / "square.plan")  # preloaded over MAVLink
+def test_a_preloaded_qgc_plan_flies_its_square_and_lands_home(sil_vehicle, sil_truth):
+    sil_vehicle.fly_mission(sim_timeout=120.0)  # AUTO.MISSION + arm; until landed and disarmed
+    for corner in ((5.0, 0.0, -3.0), (5.0, 5.0, -3.0), (0.0, 5.0, -3.0)):  # the plan's waypoints
+        sil_truth.assert_reached(corner, 0.5)
+    sil_truth.assert_inside((-0.5, -0.5, -3.5), (5.5, 5.5, 0.01))
+    sil_truth.assert_landed()
+    sil_truth.assert_near((0.0, 0.0, 0.0), 0.5)  # home
+
+
+def test_parameters_goto_and_return_to_launch(sil_vehicle, sil_truth):
+    assert sil_vehicle.set_param("RTL_RETURN_ALT", 4.0) == pytest.approx(4.0)
+    assert sil_vehicle.param("RTL_RETURN_ALT") == pytest.approx(4.0)
+    with pytest.raises(AssertionError, match="refused"):
+        sil_vehicle.set_param("MIS_TAKEOFF_ALT", 999)  # out of range: the echo keeps the old value
+    sil_vehicle.takeoff()
+    sil_vehicle.goto(3.0, -1.0, -2.5)
+    sil_truth.wait_near((3.0, -1.0, -2.5), 0.15, hold=0.5)
+    t0 = sil_truth.t
+    sil_vehicle.rtl()  # climb to RTL_RETURN_ALT, fly home, land, disarm
+    assert min(s.d for s in sil_truth.between(t0)) < -3.8  # it climbed to 4 m first (truth)
+    sil_truth.assert_landed()
+    sil_truth.assert_near((0.0, 0.0, 0.0), 0.3)
+    sil_truth.assert_not_crashed()
