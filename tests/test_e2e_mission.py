@@ -103,6 +103,9 @@ def test_parameters_goto_and_return_to_launch(sil_vehicle, sil_truth):
     assert sil_vehicle.param("RTL_RETURN_ALT") == pytest.approx(4.0)
     with pytest.raises(AssertionError, match="refused"):
         sil_vehicle.set_param("MIS_TAKEOFF_ALT", 999)  # out of range: the echo keeps the old value
+    assert sil_vehicle.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION).result == \
+        M.MAV_RESULT_ACCEPTED
+    sil_vehicle.wait_until(lambda: sil_vehicle.message("AUTOPILOT_VERSION"), 2.0, "AUTOPILOT_VERSION")
     sil_vehicle.takeoff()
     sil_vehicle.goto(3.0, -1.0, -2.5)
     sil_truth.wait_near((3.0, -1.0, -2.5), 0.15, hold=0.5)
