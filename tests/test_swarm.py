@@ -30,8 +30,8 @@ def test_three_vehicles_fly_their_own_targets_and_ignore_each_others_commands(si
     # ARM addressed to sysid 2, sent on every vehicle's link (as a GCS broadcasting on 14550)
     for v in vehicles.values():
         v.link.conn.mav.command_long_send(2, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
-    vehicles[1].wait_until(lambda: (sil_stack.pump(0.0), [v.armed for v in vehicles.values()])[1] == [False, True, False],
-                           6.0, "only sysid 2 armed")
+    sil_stack.wait_until(lambda: [v.armed for v in vehicles.values()] == [False, True, False], 6.0,
+                         "only sysid 2 armed")
     truth[1].sleep(2.5)  # and it stays that way (heartbeats at 1 Hz of sim time)
     assert [v.armed for v in vehicles.values()] == [False, True, False]
 
@@ -43,7 +43,8 @@ def test_three_vehicles_fly_their_own_targets_and_ignore_each_others_commands(si
     for i, v in vehicles.items():
         v.setpoint(*TARGETS[i], yaw_deg=0.0)
     for i in vehicles:
-        truth[i].wait_near(TARGETS[i], TOLERANCE, hold=1.0, sim_timeout=40.0, what=f"vehicle {i} at its target (truth)")
+        truth[i].wait_near(TARGETS[i], TOLERANCE, hold=1.0, sim_timeout=40.0,
+                           what=f"vehicle {i} at its target (truth)")
     truth[1].sleep(2.0)
     errors = {i: round(truth[i].distance_to(TARGETS[i]), 3) for i in vehicles}
     print("swarm errors from truth [m]:", errors)
@@ -53,7 +54,7 @@ def test_three_vehicles_fly_their_own_targets_and_ignore_each_others_commands(si
     for v in vehicles.values():
         v.link.conn.mav.command_long_send(1, 1, M.MAV_CMD_NAV_LAND, 0, 0, 0, 0, 0, 0, 0, 0)
     vehicles[1].stop_setpoints()
-    vehicles[1].wait_until(lambda: (sil_stack.pump(0.0), not vehicles[1].armed)[1], 15.0, "vehicle 1 landed")
+    sil_stack.wait_until(lambda: not vehicles[1].armed, 15.0, "vehicle 1 landed")
     truth[1].assert_landed()
     for i in (2, 3):
         assert vehicles[i].armed

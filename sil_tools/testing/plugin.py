@@ -157,13 +157,13 @@ def sil_stack_factory(request: pytest.FixtureRequest, tmp_path: Path):
         if url:
             if own:
                 pytest.skip("--sil-connect attaches to one vehicle: this test starts more than one stack")
-            stack = api.AttachedStack(url, timing, cfg)
+            stack = api.AttachedStack(url, timing, cfg, passive=(link == "gcs"))
         else:
             if cfg.vehicles > 1 and link == "gcs":
                 pytest.fail("a MAVSDK System with several vehicles: sil_vehicle needs the API links",
                             pytrace=False)
             stack = api.Stack(cfg, log_dir=_log_dir(request, tmp_path, len(own) + 1), timing=timing,
-                          link=link, label=f"stack {len(own) + 1}" if own else "stack")
+                              link=link, label=f"stack {len(own) + 1}" if own else "stack")
         own.append(stack)
         started.append(stack)
         _LIVE.append(stack)
@@ -179,10 +179,11 @@ def sil_stack_factory(request: pytest.FixtureRequest, tmp_path: Path):
         codes = _stop(stack)
         killed = getattr(stack, "killed", set())
         for name, code in codes.items():
-            if code != 0 and name not in killed and name not in getattr(stack, "_expected_exits", ()):
-                running = name in getattr(stack, "stopped_running", set())
-                problems.append(f"{stack.label}: {name} {'did not shut down cleanly on SIGTERM' if running else 'exited during the test'} "
-                                f"(exit code {code}); its last lines:\n    " + "\n    ".join(stack.tail(name, 8)))
+            if code != 0 and name not in killed:
+                how = ("did not shut down cleanly on SIGTERM" if name in getattr(stack, "stopped_running", set())
+                       else "exited during the test")
+                problems.append(f"{stack.label}: {name} {how} (exit code {code}); its last lines:\n    "
+                                + "\n    ".join(stack.tail(name, 8)))
     if problems:
         pytest.fail("\n".join(problems), pytrace=False)
 
@@ -207,8 +208,10 @@ def sil_vehicle(request: pytest.FixtureRequest, sil_stack):
 
 
 @pytest.fixture
-def sil_truth(sil_stack):
+def sil_truth(request: pytest.FixtureRequest, sil_stack):
     """Vehicle 1's ground truth (with --sil-connect: its own estimate, assertions skipped)."""
+    if isinstance(sil_stack, _api()[0].AttachedStack) and "sil_mavsdk" in request.fixturenames:
+        pytest.skip("--sil-connect gives one link, MAVSDK's here: no truth nor estimate to read")
     return sil_stack.truth(1)
 
 
@@ -219,9 +222,13 @@ def sil_mavsdk(request: pytest.FixtureRequest, sil_stack):
     from mavsdk import ComponentType, Configuration, Mavsdk
 
     if isinstance(sil_stack, _api()[0].AttachedStack):
-        url = sil_stack.url
-        kind, host, port = url.split(":")
-        target = f"{kind}://{host}:{port}"
+        url = sil_stack.url  # pymavlink's syntax -> MAVSDK's
+        if url.startswith(("/dev/", "COM")):
+            device, _, baud = url.partition(",")
+            target = f"serial://{device}:{baud or 57600}"
+        else:
+            kind, host, port = url.split(":")
+            target = f"{kind}://{host}:{port}"
     else:
         target = f"udpin://127.0.0.1:{sil_stack.api_port}"
     sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))

@@ -426,8 +426,10 @@ class Stack:
 class AttachedStack:
     """``--sil-connect URL``: an external MAVLink vehicle instead of processes (no truth)."""
 
-    def __init__(self, url: str, timing: Timing, config: Optional[StackConfig] = None, label: str = "attached"):
+    def __init__(self, url: str, timing: Timing, config: Optional[StackConfig] = None, label: str = "attached",
+                 passive: bool = False):
         self.url, self.timing, self.label = url, timing, label
+        self.passive = passive  # another client (MAVSDK) owns the one link: open nothing
         self.config = config or StackConfig()
         self.vehicles: dict[int, Vehicle] = {}
         self.truths: dict[int, TruthSeries] = {}
@@ -461,6 +463,11 @@ class AttachedStack:
         return self.vehicle(1).wait_until(predicate, sim_timeout, what)
 
     def up(self, wall_timeout: float = START_WALL_S) -> "AttachedStack":
+        if self.passive:
+            if self.config.params or self.config.mission is not None:
+                raise SilUsageError(f"--sil-connect {self.url}: MAVSDK owns the one link, so params and "
+                                    "mission cannot be preloaded; set them with MAVSDK in the test")
+            return self
         v = self.vehicle(1)
         v.connect(wall_timeout)
         v.wait_ready()
