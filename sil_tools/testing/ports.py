@@ -37,6 +37,22 @@ def _ephemeral_low() -> int:
         return 32768
 
 
+def _lock_dir() -> Path:
+    """The shared lock directory (sticky, world-writable), or this user's own if another
+    user's is not writable here (leases then only exclude this user's runs)."""
+    try:
+        LOCK_DIR.mkdir(exist_ok=True)
+        if LOCK_DIR.stat().st_uid == os.getuid():
+            os.chmod(LOCK_DIR, 0o1777)
+        if os.access(LOCK_DIR, os.W_OK):
+            return LOCK_DIR
+    except OSError:
+        pass
+    own = LOCK_DIR.with_name(f"{LOCK_DIR.name}-{os.getuid()}")
+    own.mkdir(exist_ok=True)
+    return own
+
+
 def port_free(port: int) -> bool:
     """Can this process bind ``port`` on 127.0.0.1 for both UDP and TCP right now?"""
     for kind in (socket.SOCK_DGRAM, socket.SOCK_STREAM):
@@ -63,7 +79,7 @@ class PortLease:
         return list(range(self.base, self.base + self.count))
 
     def _acquire(self) -> int:
-        LOCK_DIR.mkdir(mode=0o1777, exist_ok=True)
+        self._dir = _lock_dir()
         blocks = -(-self.count // BLOCK)  # blocks this lease spans
         top = min(_ephemeral_low(), 65536)
         first = FIRST_PORT // BLOCK
@@ -83,7 +99,7 @@ class PortLease:
 
     def _lock_blocks(self, slot: int, blocks: int) -> bool:
         for b in range(slot, slot + blocks):
-            fd = os.open(LOCK_DIR / f"block-{b}.lock", os.O_RDONLY | os.O_CREAT, 0o666)
+            fd = os.open(self._dir / f"block-{b}.lock", os.O_RDONLY | os.O_CREAT, 0o666)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError as e:
