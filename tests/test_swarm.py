@@ -32,7 +32,9 @@ def test_three_vehicles_fly_their_own_targets_and_ignore_each_others_commands(si
         v.link.conn.mav.command_long_send(2, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
     sil_stack.wait_until(lambda: [v.armed for v in vehicles.values()] == [False, True, False], 6.0,
                          "only sysid 2 armed")
-    truth[1].sleep(2.5)  # and it stays that way (heartbeats at 1 Hz of sim time)
+    # and it stays that way (heartbeats at 1 Hz of sim time), on the armed one's clock: each
+    # pair runs at its own pace, and 10 s on the ground disarms it (COM_DISARM_PRFLT)
+    truth[2].sleep(2.5)
     assert [v.armed for v in vehicles.values()] == [False, True, False]
 
     for v in vehicles.values():
