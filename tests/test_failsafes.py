@@ -22,7 +22,8 @@ def test_geofence_refuses_outside_setpoints_and_a_breach_returns_home(sil_vehicl
     sil_vehicle.wait_until(lambda: any("outside geofence" in t for t in sil_vehicle.texts), 5.0,
                            "refusal STATUSTEXT")
     since = sil_truth.t
-    sil_truth.sleep(2.0)
+    # a refused setpoint does not keep the stream alive: look for less than COM_OF_LOSS_T (1 s)
+    sil_truth.sleep(0.6)
     sil_truth.assert_inside((-0.15, -0.15, -2.65), (0.15, 0.15, -2.35), since=since)
     # a velocity setpoint (no position to check) carries it out: breach -> RTL, home again
     sil_vehicle.stop_setpoints()
@@ -46,7 +47,8 @@ def test_geofence_refuses_outside_setpoints_and_a_breach_returns_home(sil_vehicl
 def test_gcs_heartbeat_loss_lands_when_enabled(sil_vehicle, sil_truth):
     sil_vehicle.takeoff(sim_timeout=10.0)
     sil_vehicle.link.gcs_heartbeat_period_s = None  # the ground station goes silent
-    sil_vehicle.wait_until(lambda: sil_vehicle.mode == "AUTO.LAND", 10.0, "data link loss -> AUTO.LAND")
+    # the loss is judged on both clocks: 1 s of wall time can be 30 s of sim time at --speed 0
+    sil_vehicle.wait_until(lambda: sil_vehicle.mode == "AUTO.LAND", 60.0, "data link loss -> AUTO.LAND")
     assert any("Data link lost" in t for t in sil_vehicle.texts)
     sil_vehicle.wait_until(lambda: not sil_vehicle.armed, 15.0, "landed and disarmed")
     sil_truth.assert_landed()
