@@ -43,11 +43,12 @@ def test_geofence_refuses_outside_setpoints_and_a_breach_returns_home(sil_vehicl
     sil_truth.assert_not_crashed()
 
 
-@pytest.mark.sil(params={"NAV_DLL_ACT": 3, "COM_DL_LOSS_T": 1})  # GCS silent 1 s -> land
+# the loss is judged on both clocks (clients send heartbeats on the wall clock): at a bounded
+# speed 1 s of wall time is at most 10 s of sim time, whatever the machine's load
+@pytest.mark.sil(speed=10, params={"NAV_DLL_ACT": 3, "COM_DL_LOSS_T": 1})  # GCS silent 1 s -> land
 def test_gcs_heartbeat_loss_lands_when_enabled(sil_vehicle, sil_truth):
     sil_vehicle.takeoff(sim_timeout=10.0)
     sil_vehicle.link.gcs_heartbeat_period_s = None  # the ground station goes silent
-    # the loss is judged on both clocks: 1 s of wall time can be 30 s of sim time at --speed 0
     sil_vehicle.wait_until(lambda: sil_vehicle.mode == "AUTO.LAND", 60.0, "data link loss -> AUTO.LAND")
     assert any("Data link lost" in t for t in sil_vehicle.texts)
     sil_vehicle.wait_until(lambda: not sil_vehicle.armed, 15.0, "landed and disarmed")
