@@ -9,6 +9,14 @@ Keys (``<id>`` is the vehicle id, 1-based, equal to its MAVLink sysid):
   every change and once a second, so a restarted simulator or a lost message converges
 - ``sil/<id>/alive/simulator``, ``sil/<id>/alive/autopilot``  liveliness tokens
 
+Observer keys (views, loggers; never on the lockstep path, published with congestion
+control DROP and decimated at the source, so no observer can slow the lockstep):
+
+- ``sil/<id>/truth``    simulator -> observers, a :class:`TruthSample` (the true state)
+- ``sil/<id>/status``   autopilot -> observers, a :class:`PilotStatus` (what it flies)
+- ``sil/<id>/mission``  autopilot -> observers, a :class:`MissionPath` (on change, and
+  every few sim seconds for observers that join late)
+
 Every message is a fixed little-endian ``struct`` layout that starts with a magic byte and a
 format version, and carries the sequence number and sim time of the sample it belongs to
 (ARCHITECTURE.md "Zenoh settings"). Decoders reject anything else with :class:`CodecError`.
@@ -375,3 +383,166 @@ def wait_matching(publisher, timeout: float) -> bool:
             return True
         time.sleep(0.005)
     return publisher.matching_status.matching
+
+
+# --- observer messages ----------------------------------------------------------------------
+# What views and loggers read (`sil view`). Each has its own magic byte, so a payload on the
+# wrong key is refused, and its own format version, so the observer layouts can change
+# without touching the lockstep's WIRE_VERSION. Paper frames like every bus message (NWU
+# world, Euler ZYX); NaN = not available.
+
+OBSERVER_VERSION = 1
+_MAGIC_TRUTH = 0x54  # 'T'
+_MAGIC_STATUS = 0x50  # 'P' (pilot)
+_MAGIC_MISSION = 0x4D  # 'M'
+
+# magic, version, flags, seq, t_sim, 12 true state values, 4 rotor speeds, battery (4)
+_TRUTH = struct.Struct("<BBHQd12d4d4d")
+# magic, version, flags, seq, t_sim, custom_mode, mission_current, mission_count,
+# target (3), ref_pos (3), ref_vel (3), att_ref (3), estimate (12), u (4), w_cmd (4), battery (4)
+_STATUS = struct.Struct("<BBHQdIHH3d3d3d3d12d4d4d4d")
+# magic, version, flags, item count; then per item: command, x, y, z
+_MISSION_HEAD = struct.Struct("<BBHH")
+_MISSION_ITEM = struct.Struct("<H3d")
+
+TRUTH_FLAG_LANDED = 0x0001  # ground contact
+STATUS_FLAG_ARMED = 0x0001
+STATUS_FLAG_FLYING = 0x0002  # the controller is engaged (ref_*, att_ref and u are its output)
+STATUS_FLAG_SATURATED = 0x0004  # the mixer reduced the demand this step
+STATUS_FLAG_LANDED = 0x0008  # the commander believes the vehicle is on the ground
+STATUS_FLAG_STATE_LIVE = 0x0010  # state samples arrive from the simulator
+
+NAN3 = (math.nan,) * 3
+NAN4 = (math.nan,) * 4
+MISSION_MAX_ITEMS = 4096  # more than any mission this vehicle accepts; bounds a decode
+
+
+def key_truth(vehicle_id: int) -> str:
+    return f"sil/{vehicle_id}/truth"
+
+
+def key_status(vehicle_id: int) -> str:
+    return f"sil/{vehicle_id}/status"
+
+
+def key_mission(vehicle_id: int) -> str:
+    return f"sil/{vehicle_id}/mission"
+
+
+def _check_observer(data: bytes, size: int, magic: int, what: str) -> None:
+    if len(data) < 2 or (size and len(data) != size):
+        raise CodecError(f"{what}: {len(data)} bytes, expected {size or 'more'}")
+    if data[0] != magic:
+        raise CodecError(f"{what}: bad magic 0x{data[0]:02x}")
+    if data[1] != OBSERVER_VERSION:
+        raise CodecError(f"{what}: observer version {data[1]}, this build speaks {OBSERVER_VERSION}")
+
+
+@dataclass(frozen=True, slots=True)
+class TruthSample:
+    """The simulator's true state at one control period (not the measured, noisy one the
+    autopilot gets): what really flew. Same fields as :class:`StateSample`."""
+
+    seq: int  # the state sample's seq at this sim time
+    t: float  # sim time [s]
+    x: State  # the true state, paper eq. 15
+    w: tuple  # rotor speeds acting w1..w4 [rad/s]
+    landed: bool = False
+    battery: tuple = NO_BATTERY  # (voltage [V], current [A], consumed [mAh], remaining [0..1])
+
+    def __post_init__(self) -> None:
+        if type(self.x) is not State:
+            object.__setattr__(self, "x", State.of(tuple(self.x)))
+
+    def encode(self) -> bytes:
+        return _TRUTH.pack(_MAGIC_TRUTH, OBSERVER_VERSION, TRUTH_FLAG_LANDED if self.landed else 0,
+                           self.seq, self.t, *self.x, *self.w, *self.battery)
+
+    @staticmethod
+    def decode(data: bytes) -> "TruthSample":
+        _check_observer(data, _TRUTH.size, _MAGIC_TRUTH, "truth sample")
+        v = _TRUTH.unpack(data)
+        return TruthSample(seq=v[3], t=v[4], x=State.of(v[5:17]), w=v[17:21],
+                           landed=bool(v[2] & TRUTH_FLAG_LANDED), battery=v[21:25])
+
+
+@dataclass(frozen=True, slots=True)
+class PilotStatus:
+    """What the autopilot did with one state sample: mode, targets, the controller's
+    references and output, the estimate it used. Tracking errors are ``estimate - ref_pos``
+    and ``estimate attitude - att_ref``."""
+
+    seq: int  # seq of the state sample this answers (joins with truth by seq)
+    t: float  # its sim time [s]
+    flags: int = 0  # STATUS_FLAG_*
+    custom_mode: int = 0  # PX4 custom_mode (main << 16 | sub << 24) of the active mode
+    mission_current: int = 0  # active mission item
+    mission_count: int = 0  # mission items
+    target: tuple = NAN3  # the commander's target position NWU [m]
+    ref_pos: tuple = NAN3  # the reference model's position NWU [m] (flying only)
+    ref_vel: tuple = NAN3  # its velocity [m/s]
+    att_ref: tuple = NAN3  # (phi*, theta*, psi*) the attitude loops track [rad]
+    estimate: tuple = (math.nan,) * 12  # the state the controller used, eq. 15 order
+    u: tuple = NAN4  # (u1 thrust [N], u2..u4 torques [N m]) before saturation
+    w_cmd: tuple = NAN4  # commanded rotor speeds [rad/s] (the answer sent)
+    battery: tuple = NO_BATTERY  # as the autopilot sees it
+
+    def has(self, flag: int) -> bool:
+        return bool(self.flags & flag)
+
+    def encode(self) -> bytes:
+        return _STATUS.pack(_MAGIC_STATUS, OBSERVER_VERSION, self.flags, self.seq, self.t,
+                            self.custom_mode, self.mission_current, self.mission_count,
+                            *self.target, *self.ref_pos, *self.ref_vel, *self.att_ref,
+                            *self.estimate, *self.u, *self.w_cmd, *self.battery)
+
+    @staticmethod
+    def decode(data: bytes) -> "PilotStatus":
+        _check_observer(data, _STATUS.size, _MAGIC_STATUS, "pilot status")
+        v = _STATUS.unpack(data)
+        return PilotStatus(seq=v[3], t=v[4], flags=v[2], custom_mode=v[5], mission_current=v[6],
+                           mission_count=v[7], target=v[8:11], ref_pos=v[11:14], ref_vel=v[14:17],
+                           att_ref=v[17:20], estimate=v[20:32], u=v[32:36], w_cmd=v[36:40],
+                           battery=v[40:44])
+
+
+@dataclass(frozen=True, slots=True)
+class MissionPath:
+    """The mission the autopilot holds, in the local frame: one (command, x, y, z) per item,
+    NWU [m], z resolved against home; NaN where an item has no position (DO_* items, a
+    takeoff at the current x/y)."""
+
+    items: tuple = ()  # ((command, x, y, z), ...); the active item is in PilotStatus
+
+    def encode(self) -> bytes:
+        if len(self.items) > MISSION_MAX_ITEMS:
+            raise CodecError(f"mission path: {len(self.items)} items, at most {MISSION_MAX_ITEMS}")
+        head = _MISSION_HEAD.pack(_MAGIC_MISSION, OBSERVER_VERSION, 0, len(self.items))
+        return head + b"".join(_MISSION_ITEM.pack(int(c), x, y, z) for c, x, y, z in self.items)
+
+    @staticmethod
+    def decode(data: bytes) -> "MissionPath":
+        _check_observer(data, 0, _MAGIC_MISSION, "mission path")
+        if len(data) < _MISSION_HEAD.size:
+            raise CodecError(f"mission path: {len(data)} bytes, expected at least {_MISSION_HEAD.size}")
+        n = _MISSION_HEAD.unpack_from(data)[3]
+        size = _MISSION_HEAD.size + n * _MISSION_ITEM.size
+        if n > MISSION_MAX_ITEMS or len(data) != size:
+            raise CodecError(f"mission path: {len(data)} bytes for {n} items, expected {size}")
+        items = tuple(_MISSION_ITEM.unpack_from(data, _MISSION_HEAD.size + k * _MISSION_ITEM.size)
+                      for k in range(n))
+        return MissionPath(items=items)
+
+
+def observer_publisher(session, key: str):
+    """A publisher for an observer key: congestion control DROP (a slow or frozen observer
+    loses samples, the publisher never waits), not express (Zenoh may batch), ordinary
+    DATA priority, below the lockstep's REAL_TIME."""
+    import zenoh
+
+    return session.declare_publisher(
+        key,
+        congestion_control=zenoh.CongestionControl.DROP,
+        express=False,
+        priority=zenoh.Priority.DATA,
+    )

@@ -186,3 +186,79 @@ def test_state_sample_carries_the_position_invalid_flag():
     d = bus.StateSample.decode(s.encode())
     assert not d.pos_valid and d.landed is False
     assert bus.StateSample.decode(bus.StateSample(1, 0.5, (0.0,) * 12, (0.0,) * 4).encode()).pos_valid
+
+
+# --- observer messages (sil view) -------------------------------------------------------
+
+def _status():
+    return bus.PilotStatus(seq=123456, t=4.92, flags=bus.STATUS_FLAG_ARMED | bus.STATUS_FLAG_FLYING,
+                           custom_mode=6 << 16, mission_current=2, mission_count=5,
+                           target=(1.0, -2.0, 2.5), ref_pos=(0.9, -1.9, 2.45), ref_vel=(0.5, 0.0, 0.1),
+                           att_ref=(0.01, -0.02, 1.5), estimate=tuple(0.01 * i for i in range(12)),
+                           u=(6.4, 0.001, -0.002, 0.0), w_cmd=(230.0, 231.0, 232.0, 233.0),
+                           battery=(12.1, 4.0, 55.0, 0.97))
+
+
+def test_observer_messages_round_trip_bit_exact():
+    truth = bus.TruthSample(seq=77, t=0.308, x=tuple(0.3 * i - 1 for i in range(12)),
+                            w=(225.0, 226.0, 227.0, 228.0), landed=True, battery=(12.4, 0.5, 1.0, 1.0))
+    assert bus.TruthSample.decode(truth.encode()) == truth
+    st = _status()
+    assert bus.PilotStatus.decode(st.encode()) == st
+    assert st.has(bus.STATUS_FLAG_FLYING) and not st.has(bus.STATUS_FLAG_SATURATED)
+    nothing = bus.PilotStatus(seq=1, t=0.0)  # NaN: not available
+    back = bus.PilotStatus.decode(nothing.encode())
+    assert back.seq == 1 and all(math.isnan(v) for v in back.ref_pos + back.u)
+    path = bus.MissionPath(((16, 5.0, 0.0, 3.0), (178, math.nan, math.nan, math.nan), (21, 0.0, 0.0, 0.0)))
+    back = bus.MissionPath.decode(path.encode())
+    assert back.items[0] == path.items[0] and back.items[2] == path.items[2]
+    assert back.items[1][0] == 178 and all(math.isnan(v) for v in back.items[1][1:])
+    assert bus.MissionPath.decode(bus.MissionPath().encode()) == bus.MissionPath()
+    # fixed layouts, each with its own magic and the observer version
+    assert len(truth.encode()) == 180 and len(st.encode()) == 316
+    assert [m.encode()[:2] for m in (truth, st, path)] == [bytes([c, bus.OBSERVER_VERSION]) for c in b"TPM"]
+
+
+@pytest.mark.parametrize("mutate,match", [
+    (lambda d: d[:-1], "bytes"),
+    (lambda d: b"\x00" + d[1:], "magic"),
+    (lambda d: d[:1] + b"\x09" + d[2:], "version"),
+    (lambda d: d[:1], "bytes"),
+])
+def test_observer_decoders_refuse_foreign_payloads(mutate, match):
+    truth = bus.TruthSample(1, 0.0, (0.0,) * 12, (0.0,) * 4).encode()
+    status = _status().encode()
+    path = bus.MissionPath(((16, 1.0, 2.0, 3.0),)).encode()
+    for codec, data in ((bus.TruthSample, truth), (bus.PilotStatus, status), (bus.MissionPath, path)):
+        with pytest.raises(bus.CodecError, match=match):
+            codec.decode(mutate(data))
+    # a lockstep state sample on an observer key (same size as a truth sample): refused
+    with pytest.raises(bus.CodecError, match="magic"):
+        bus.TruthSample.decode(bus.StateSample(1, 0.0, (0.0,) * 12, (0.0,) * 4).encode())
+
+
+def test_observer_keys_and_publisher_never_block():
+    assert (bus.key_truth(2), bus.key_status(2), bus.key_mission(2)) == \
+        ("sil/2/truth", "sil/2/status", "sil/2/mission")
+    port = free_port(socket.SOCK_STREAM)
+    ep = f"tcp/127.0.0.1:{port}"
+    with zenoh.open(bus.session_config(listen=[ep])) as a, \
+            zenoh.open(bus.session_config(connect=[ep])) as b:
+        pub = bus.observer_publisher(a, bus.key_truth(9))
+        assert pub.congestion_control == zenoh.CongestionControl.DROP
+        assert pub.priority == zenoh.Priority.DATA
+        sub = b.declare_subscriber("sil/*/truth", zenoh.handlers.RingChannel(8))
+        try:
+            assert bus.wait_matching(pub, 5.0)
+            sample = bus.TruthSample(5, 0.02, (1.0,) * 12, (2.0,) * 4, battery=(12.0, 1.0, 0.0, 1.0))
+            for _ in range(200):  # more than the ring holds: the oldest go, nothing waits
+                pub.put(sample.encode())
+            end = time.monotonic() + 5.0
+            got = None
+            while got is None and time.monotonic() < end:
+                got = sub.try_recv()
+                time.sleep(0.01)
+            assert got is not None and bus.TruthSample.decode(got.payload.to_bytes()) == sample
+        finally:
+            sub.undeclare()
+            pub.undeclare()
