@@ -2,7 +2,8 @@
 
 Per state sample from the simulator (Zenoh ``sil/<id>/state``): run one control step, publish
 the rotor speeds (``sil/<id>/actuators``) at once, then, while the simulator integrates,
-handle MAVLink input and send the telemetry due. Everything runs on sim time; the only wall
+handle MAVLink input and send the telemetry due (and, for observers such as ``sil view``, its
+status on ``sil/<id>/status``: :mod:`autopilot.observe`). Everything runs on sim time; the only wall
 clock is the state-stream watchdog: without a sample for ``--state-timeout`` seconds the
 vehicle reports the stream lost (HEARTBEAT CRITICAL, STATUSTEXT), keeps its MAVLink links
 alive on the wall clock, refuses to arm, and recovers when samples return.
@@ -31,6 +32,7 @@ from autopilot.mavlink.mission import MissionService
 from autopilot.mavlink.params import ParamService
 from autopilot.mavlink.tlog import Tlog, default_name
 from autopilot.mavlink.vehicle import COMPID, DEFAULT_HOME, Vehicle
+from autopilot.observe import Observers
 from autopilot.params import table
 from autopilot.params.store import ParamStore
 from sil_contract import airframe as airframe_mod
@@ -91,6 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "loopback (PX4's USB exception); required = signed only (RADIO_STATUS "
                         "excepted) (default: %(default)s)")
     cli.add_spin(p)
+    cli.add_observe_rate(p, "status samples (sil/<id>/status; the mission on sil/<id>/mission)")
     p.add_argument("--data-dir", default=None, metavar="DIR",
                    help="where parameters, the mission and flight logs persist (default: "
                         "$XDG_STATE_HOME/sil-quad/vehicle-<id>, i.e. ~/.local/state/...)")
@@ -232,12 +235,15 @@ def run(args, stack: FlightStack, stop) -> int:
         pub = bus.lockstep_publisher(session, bus.key_actuators(vid))
         faults = session.declare_publisher(bus.key_faults(vid))
         rx = bus.LockstepReceiver(session, bus.key_state(vid), spin=args.spin_us * 1e-6)
+        observers = Observers(session, vid, args.observe_rate) if args.observe_rate > 0 else None
         gcs, api = stack.vehicle.links
         log.info("autopilot up: sysid %d; GCS link %s:%d -> %s:%d, API link %s:%d -> %s:%d; zenoh %s",
                  vid, *gcs.local_address, *gcs.target, *api.local_address, *api.target, connect)
         try:
-            _loop(stack, pub, rx, stop, faults)
+            _loop(stack, pub, rx, stop, faults, observers)
         finally:
+            if observers is not None:
+                observers.close()
             rx.close()
             pub.undeclare()
             faults.undeclare()
@@ -245,7 +251,7 @@ def run(args, stack: FlightStack, stop) -> int:
     return 0
 
 
-def _loop(stack: FlightStack, pub, rx, stop, faults=None) -> None:
+def _loop(stack: FlightStack, pub, rx, stop, faults=None, observers: Observers | None = None) -> None:
     injection = stack.commander.injection
     while not stop:
         payload = rx.recv(0.05)
@@ -262,7 +268,10 @@ def _loop(stack: FlightStack, pub, rx, stop, faults=None) -> None:
         if sample is None:
             stack.idle(wall)
             continue
-        pub.put(stack.control(sample, wall).encode())  # answer first: the simulator waits
+        answer = stack.control(sample, wall)
+        pub.put(answer.encode())  # answer first: the simulator waits
+        if observers is not None:  # sil view: decimated, dropped under load, never waits
+            observers.update(stack, answer)
         stack.service(wall)  # MAVLink while the simulator integrates
 
 

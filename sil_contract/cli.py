@@ -112,6 +112,13 @@ def add_logging(parser: argparse.ArgumentParser) -> None:
                         help="logging threshold (default: %(default)s)")
 
 
+def add_observe_rate(parser: argparse.ArgumentParser, what: str) -> None:
+    """``--observe-rate``: how often a process publishes for observers (``sil view``)."""
+    parser.add_argument("--observe-rate", type=non_negative_float, default=50.0, metavar="HZ",
+                        help=f"{what} for observers such as `sil view` on Zenoh, per sim second "
+                             "(off the lockstep path, dropped under load); 0 = off (default: 50)")
+
+
 def setup_logging(level: str, name: str) -> None:
     logging.basicConfig(level=getattr(logging, level),
                         format=f"%(asctime)s {name} %(levelname)s %(message)s",

@@ -24,7 +24,7 @@ from simulator import worldconfig
 from simulator.battery import Battery
 from simulator.lockstep import Lockstep
 from simulator.plant import Friction
-from simulator.truth import TRUTH_COMPID, TruthStream
+from simulator.truth import TRUTH_COMPID, TruthStream, ZenohTruth
 from simulator.world import World
 
 log = logging.getLogger("simulator")
@@ -53,6 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="local UDP port of the truth link (default: 0 = any free port)")
     p.add_argument("--truth-rate", type=cli.non_negative_float, default=50.0,
                    help="ATTITUDE + LOCAL_POSITION_NED rate in sim time [Hz]; 0 = off (default: 50)")
+    cli.add_observe_rate(p, "true-state samples (sil/<id>/truth)")
     p.add_argument("--zenoh-port", type=cli.port, default=None,
                    help=f"TCP port the Zenoh peer listens on at 127.0.0.1 (default: {cli.DEFAULT_ZENOH_PORT}, "
                         "or the --zenoh-config file's listen endpoints)")
@@ -208,6 +209,9 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop, rec
                          keep_waits=bool(args.stats_file),
                          battery=Battery(args.battery_mah) if args.battery_mah > 0 else None,
                          record=record, faults=poll_faults)
+        observe = bus.observer_publisher(session, bus.key_truth(vid)) if args.observe_rate > 0 else None
+        if observe is not None:
+            clock.observer = ZenohTruth(observe, args.observe_rate)
         alive = session.liveliness().declare_subscriber(bus.key_alive(vid, "autopilot"), clock.on_liveliness)
         wall0 = time.monotonic()
         try:
@@ -215,6 +219,8 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop, rec
         finally:
             alive.undeclare()
             faults.undeclare()
+            if observe is not None:
+                observe.undeclare()
             rx.close()
             pub.undeclare()
             token.undeclare()

@@ -39,6 +39,8 @@ class State(Enum):
 
 
 class Lockstep:
+    observer = None  # a simulator.truth.ZenohTruth (or anything with its update()), or None
+
     def __init__(self, world: World, truth: TruthStream, pub, rx: bus.LockstepReceiver, *,
                  vehicle_id: int, speed: float, peer_timeout: float, esc_timeout: float = 0.25,
                  keep_waits: bool = False, battery=None, record=None, faults=None):
@@ -88,6 +90,8 @@ class Lockstep:
             self.pub.put(sample)
             t_put = time.perf_counter()
             self.truth.update(world.t, world.X, world.w)
+            if self.observer is not None:  # observers on Zenoh (sil view): decimated, never blocks
+                self.observer.update(self.seq, world.t, world.X, world.w, world.landed, battery)
             if self.record is not None:
                 self.record.write(",".join(map(repr, (world.t, *world.X, *world.w))) + "\n")
             if self.state is State.FREE_RUN:

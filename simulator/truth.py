@@ -4,11 +4,13 @@ HEARTBEAT (same sysid as the vehicle, a non-autopilot component id, MAV_AUTOPILO
 ATTITUDE and LOCAL_POSITION_NED in NED/FRD with ``time_boot_ms`` in sim time, so tests and
 observers judge the flight independently of what the autopilot says about itself; and
 ACTUATOR_OUTPUT_STATUS with the rotor speeds acting [rad/s] (``time_usec`` in sim time), so
-the lab measures motor saturation from the simulator's side.
+the lab measures motor saturation from the simulator's side. The same truth also goes to
+Zenoh observers (``sil/<id>/truth``, :class:`ZenohTruth`), for ``sil view``.
 """
 
 from __future__ import annotations
 
+from sil_contract.bus import TruthSample
 from sil_contract.frames import state_to_mavlink
 from sil_contract.mavudp import MavUdpLink, mavlink
 from sil_contract.schedule import Periodic
@@ -43,3 +45,21 @@ class TruthStream:
         if w is not None:
             self.link.send(mav.actuator_output_status_encode(
                 int(round(t * 1e6)), 4, list(w) + [0.0] * 28))
+
+
+class ZenohTruth:
+    """The true state for observers on Zenoh ``sil/<id>/truth`` (``sil view``), at ``rate``
+    Hz of sim time: a :class:`~sil_contract.bus.TruthSample` per due control period.
+
+    Off the lockstep path: the publisher drops under congestion (``bus.observer_publisher``),
+    and with no subscriber a put costs about a microsecond. Called right after the state
+    sample is published, so it overlaps with the autopilot's control step.
+    """
+
+    def __init__(self, publisher, rate: float = 50.0):
+        self.publisher = publisher
+        self._due = Periodic.from_rate(rate)
+
+    def update(self, seq: int, t: float, X: tuple, w: tuple, landed: bool, battery: tuple) -> None:
+        if self._due.due(t):
+            self.publisher.put(TruthSample(seq, t, X, w, landed, battery).encode())
