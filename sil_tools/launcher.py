@@ -73,6 +73,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(one CPU each); see docs/performance.md (default: none)")
     cli.add_spin(p)
     cli.add_logging(p)
+    p.add_argument("--view", action="store_true",
+                   help="also start `sil view` (a live 3D view in Rerun's web viewer on 127.0.0.1, "
+                        "the [view] extra): it prints the URL to open; its exit does not stop the "
+                        "stack")
+    p.add_argument("--view-port", type=cli.port, default=9090,
+                   help="with --view: HTTP port of the web viewer; 0 = any free port (default: %(default)s)")
 
 
 def register(sub) -> None:
@@ -154,6 +160,16 @@ def child_commands(args) -> dict[str, list[str]]:
     return cmds
 
 
+def view_command(args) -> list[str]:
+    """The command line of the ``--view`` process: ``sil view`` on this stack's Zenoh."""
+    if args.zenoh_connect:
+        zen = [a for ep in args.zenoh_connect for a in ("--zenoh-connect", ep)]
+    else:
+        zen = ["--zenoh-port", str(args.zenoh_port), "--vehicles", str(args.vehicles)]
+    return [sys.executable, "-m", "sil_tools", "view", *zen, "--wait", "30",
+            "--web-port", str(getattr(args, "view_port", 9090))]
+
+
 def banner(args) -> str:
     speed = "as fast as possible" if args.speed == 0 else f"{args.speed:g}x real time"
     vs = vehicle_ports(args)
@@ -194,13 +210,19 @@ def up_main(args) -> int:
             worldconfig.load(args.world)
         except worldconfig.WorldError as e:
             cli.fail("sil up", str(e))
+    if getattr(args, "view", False):
+        from sil_tools.view.cli import check_extra
+        check_extra("sil up", "--view")  # a missing [view] extra: one line before anything starts
     stop = cli.StopFlag()
     children: dict[str, subprocess.Popen] = {}
+    extras: dict[str, subprocess.Popen] = {}  # not critical: their exit does not stop the stack
     try:
         for name, argv in child_commands(args).items():
             children[name] = subprocess.Popen(argv)
             pin(children[name].pid, name, args.pin)
         print(banner(args), flush=True)
+        if getattr(args, "view", False):
+            extras["view"] = subprocess.Popen(view_command(args))
         while not stop:
             for name, p in children.items():
                 rc = p.poll()
@@ -208,8 +230,13 @@ def up_main(args) -> int:
                     print(f"sil: {name} exited unexpectedly with code {rc}; stopping the stack",
                           file=sys.stderr, flush=True)
                     return 1
+            for name, p in list(extras.items()):
+                if p.poll() is not None:
+                    print(f"sil: {name} exited with code {p.returncode}; the stack keeps running",
+                          file=sys.stderr, flush=True)
+                    del extras[name]
             stop.event.wait(0.2)
         print("sil: stopping", flush=True)
         return 0
     finally:
-        procs.stop_processes(children.values(), GRACE_S)
+        procs.stop_processes([*extras.values(), *children.values()], GRACE_S)

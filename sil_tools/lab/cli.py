@@ -47,6 +47,12 @@ def _flight_args(p: argparse.ArgumentParser) -> None:
                    help="sim speed of the real stack, sim seconds per wall second (default: 2)")
 
 
+def _rrd_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--rrd", action="store_true",
+                   help="also write each flight as a Rerun recording (.rrd, next to the PNGs; "
+                        "open with `rerun FILE.rrd`): the [view] extra")
+
+
 def register(sub) -> None:
     """Add ``sil lab ...`` to the ``sil`` command's subparsers."""
     lab = sub.add_parser("lab", help="flight-quality lab: step, helix, line, robustness, report, campaign, replay",
@@ -61,6 +67,7 @@ def register(sub) -> None:
         p = lsub.add_parser(name, help=text, description=text)
         _common(p)
         _flight_args(p)
+        _rrd_arg(p)
     p = lsub.add_parser("robustness", help="Monte Carlo over mass, inertia, drag and wind (in-process)",
                         description="Monte Carlo: mass +-20 %, inertia +-30 %, drag x0.5-2, wind "
                                     "0-8 m/s with light turbulence and sensor noise; the controller "
@@ -125,6 +132,9 @@ def main(args) -> int:
         import matplotlib  # noqa: F401
     except ImportError:
         cli.fail("sil lab", "the lab draws figures with matplotlib: pip install -e '.[lab]'")
+    if getattr(args, "rrd", False):
+        from sil_tools.view.cli import check_extra
+        check_extra("sil lab", "--rrd")
     from sil_tools.lab import report, runner
     from sil_tools.lab.campaign import driver
     from sil_tools.lab.campaign.spec import CampaignError

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from sil_contract import airframe as airframe_mod
+from sil_contract import frames
 from sil_tools import procs
 from sil_tools.lab.inprocess import Flight
 from autopilot.guidance.trajectories import Scenario
@@ -114,7 +115,9 @@ def _fly(scenario: Scenario, link, truth, children) -> Flight:
                 r[0], r[1] = _nwu((m.x, m.y, m.z)), _nwu((m.vx, m.vy, m.vz))
                 state["t"] = ms / 1000.0
             elif k == "ATTITUDE":
-                rows.setdefault(m.time_boot_ms, [None] * 4)[2] = (m.roll, -m.pitch, -m.yaw)
+                # paper angles, and body rates FRD -> FLU (turned into Euler-angle rates below)
+                rows.setdefault(m.time_boot_ms, [None] * 4)[2] = (m.roll, -m.pitch, -m.yaw, m.rollspeed,
+                                                                  -m.pitchspeed, -m.yawspeed)
             elif k == "ACTUATOR_OUTPUT_STATUS":
                 rows.setdefault(int(round(m.time_usec / 1000)), [None] * 4)[3] = tuple(m.actuator[:4])
         if got:
@@ -158,7 +161,8 @@ def _fly(scenario: Scenario, link, truth, children) -> Flight:
         p, v, a, _ = rows[k]
         X[j, [0, 2, 4]] = p
         X[j, [1, 3, 5]] = v
-        X[j, [6, 8, 10]] = a
+        X[j, [6, 8, 10]] = a[:3]
+        X[j, [7, 9, 11]] = frames.body_rates_to_euler_rates(a[0], a[1], *a[3:])
     w = np.array([rows[k][3] for k in keys])
     ref = np.array([scenario.at(ti).pos for ti in t])
     return Flight(t, X, w, ref, af.w_min, af.w_max)

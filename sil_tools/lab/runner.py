@@ -137,6 +137,14 @@ def figures(fl: dict[tuple, Flight], out: Path) -> list[Path]:
     return made
 
 
+def recordings(fl: dict[tuple, Flight], out: Path, via: str) -> list[Path]:
+    """Every flight as a Rerun recording, ``<scenario>_<world>_<controller>.rrd``."""
+    from sil_tools.view.record import write_flight
+    return [write_flight(out / f"{n}_{w}_{c}.rrd", f.t, f.X, f.w, f.ref,
+                         f"**sil lab {n}** · {w} world · {c} · flown {via}")
+            for (n, w, c), f in sorted(fl.items())]
+
+
 def run_scenarios(args, names: list[str]) -> dict:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -159,6 +167,8 @@ def run_scenarios(args, names: list[str]) -> dict:
         print(table(result["tracking"], TRACK_COLS))
         _write_csv(out / "tracking.csv", result["tracking"])
     result["figures"] = [str(p) for p in figures(fl, out)]
+    if getattr(args, "rrd", False):
+        result["recordings"] = [str(p) for p in recordings(fl, out, via)]
     (out / f"{'-'.join(sorted({n.split('-')[0] for n in names}))}.json").write_text(
         json.dumps(result, indent=1), encoding="utf-8")
     print(f"({len(fl)} flights, {result['via']}, {time.monotonic() - t0:.0f} s wall; metrics and "
