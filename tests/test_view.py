@@ -84,7 +84,8 @@ def states(rrd: dict, entity: str) -> list[str]:
 
 @pytest.fixture(scope="module")
 def flight(tmp_path_factory):
-    """A 10 s helix at --speed 0 watched by `sil view --save`; the autopilot writes a tlog.
+    """10 s of the lab's square mission at --speed 0 (takeoff, then AUTO.MISSION from 8 s)
+    watched by `sil view --save`; the autopilot writes a tlog.
 
     The view subscribes before the autopilot starts, while the simulator's clock is paused
     (it waits for an autopilot), so it sees the flight from its start.
@@ -95,7 +96,7 @@ def flight(tmp_path_factory):
     rrd, csv, tlog = d / "flight.rrd", d / "truth.csv", d / "flight.tlog"
     stack = Stack(speed=0.0, log_dir=d,
                   extra_sim=["--record", str(csv), "--duration", "10", "--log-level", "WARNING"],
-                  extra_ap=["--lab-scenario", "helix", "--tlog", str(tlog), "--log-level", "WARNING"])
+                  extra_ap=["--lab-scenario", "square", "--tlog", str(tlog), "--log-level", "WARNING"])
     stack.start(order=("simulator",))
     view = subprocess.Popen([PY, "-m", "sil_tools", "view", "--zenoh-port", str(stack.zenoh_port),
                              "--save", str(rrd), "--duration", "9.9", "--wait", "20"],
@@ -144,16 +145,20 @@ def test_a_live_flight_recorded_to_rrd_is_the_truth(flight):
     # on sim time, from the start of the flight to its end, at the observe rate (50 Hz)
     assert t[0] <= 1_000_000_000 and t[-1] >= 9_900_000_000, (t[0], t[-1])
     assert np.all(np.diff(t) > 0) and len(t) >= 0.5 * 50 * 9.9, len(t)
-    rows = truth_at(flight["truth"], t)
-    ned = np.stack([rows[:, 1], -rows[:, 3], -rows[:, 5]], axis=1)  # NWU -> NED
+    truth = truth_at(flight["truth"], t)
+    ned = np.stack([truth[:, 1], -truth[:, 3], -truth[:, 5]], axis=1)  # NWU -> NED
     assert np.array_equal(pos, ned.astype(np.float32))  # Rerun keeps positions as float32
     assert pos[:, 2].min() < -2.0  # it flew (NED: up is negative)
     tw, w = column(rrd, "/plot/v1/rotors", "Scalars:scalars", 4)
-    assert np.array_equal(tw, t) and np.array_equal(w, rows[:, 13:17])  # scalars stay float64
-    # the autopilot's side: tracking errors small on the calm helix, mode and arming
+    assert np.array_equal(tw, t) and np.array_equal(w, truth[:, 13:17])  # scalars stay float64
+    # the autopilot's side: tracking errors, mode and arming, the mission's waypoints
     te, err = column(rrd, "/plot/v1/err/pos", "Scalars:scalars", 3)
-    assert len(te) > 100 and np.abs(err).max() < 0.05
-    assert "OFFBOARD" in states(rrd, "/status/v1/mode") and "ARMED" in states(rrd, "/status/v1/armed")
+    assert len(te) > 100 and np.abs(err).max() < 0.2  # against the reference model's output: small
+    assert states(rrd, "/status/v1/mode")[-2:] == ["OFFBOARD", "AUTO.MISSION"]
+    assert "ARMED" in states(rrd, "/status/v1/armed")
+    t_wp, wps = rows(rrd, "/world/v1/mission/wp", "Points3D:positions")[-1]
+    assert 7.9e9 <= t_wp <= 8.5e9  # uploaded at 8 s
+    assert np.allclose(wps, [(4, 0, -2), (4, -4, -2), (0, -4, -2), (0, 0, -2)])  # NED, 2 m up
     strips = 0
     for tt, rb in rrd["/world/v1/trail"]:
         if tt is not None:
@@ -177,8 +182,8 @@ def test_the_autopilots_tlog_replays_into_the_same_views(flight, tmp_path):
     live = t <= truth[-1, 0] * 1e9  # after the simulator stopped the vehicle's clock runs on wall time
     t, pos = t[live], pos[live]
     index = {int(round(v * 1000)): i for i, v in enumerate(truth[:, 0])}
-    rows = truth[[index[int(x // 1_000_000)] for x in t]]
-    ned = np.stack([rows[:, 1], -rows[:, 3], -rows[:, 5]], axis=1)
+    at = truth[[index[int(x // 1_000_000)] for x in t]]
+    ned = np.stack([at[:, 1], -at[:, 3], -at[:, 5]], axis=1)
     assert np.abs(pos - ned).max() < 1e-3  # the autopilot's estimate, calm world: the truth
     assert "OFFBOARD" in states(rrd, "/status/v1/mode")
     assert "/world/v1/target" in rrd and "/plot/v1/err/pos" in rrd

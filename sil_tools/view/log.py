@@ -282,7 +282,7 @@ class FlightLog:
         if math.isfinite(volts):
             parts.append(f"battery {volts:.1f} V" + (f" ({remaining * 100:.0f} %)" if math.isfinite(remaining) else ""))
         if mission and mission[1]:
-            parts.append(f"mission item {mission[0]} of {mission[1]}")
+            parts.append(f"mission item {mission[0]} of 0-{mission[1] - 1}")
         text = " · ".join(parts)
         if text != self._summary:
             rec.set_time(TIMELINE, duration=np.timedelta64(t, "ns"))
