@@ -57,12 +57,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                           "them to the network (default: %(default)s, this machine only)")
     out.add_argument("--web-port", type=cli.port, default=9090,
                      help="HTTP port of the web viewer; 0 = any free port (default: %(default)s)")
+    out.add_argument("--nice", type=_niceness, default=10, metavar="N",
+                     help="lower this process's CPU priority (and its viewer's) by N, so that on a "
+                          "busy machine the view yields to the lockstep and drops samples instead "
+                          "of slowing the flight; 0 = unchanged (default: %(default)s)")
     out.add_argument("--viewer-exe", metavar="FILE",
                      help="the rerun executable to run (default: the one in the installed "
                           "rerun-sdk wheel)")
 
 
 _vehicle_count = cli.whole_number(1, 254, "vehicles")
+_niceness = cli.whole_number(0, 19, "niceness")
 
 
 def register(sub) -> None:

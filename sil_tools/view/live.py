@@ -54,11 +54,11 @@ def where(args) -> str:
     return "tcp/127.0.0.1:" + ",".join(ports)
 
 
-def find_vehicles(session, wait: float) -> list[int]:
+def find_vehicles(session, wait: float, stop=None) -> list[int]:
     """Vehicle ids whose simulator's liveliness token is visible, asking for up to ``wait``
     wall seconds (connecting takes a moment; a stack that is starting comes up meanwhile)."""
     end = time.monotonic() + wait
-    while True:
+    while not stop:
         ids = set()
         for reply in session.liveliness().get("sil/*/alive/simulator", timeout=1.0):
             if reply.ok is not None:
@@ -68,6 +68,7 @@ def find_vehicles(session, wait: float) -> list[int]:
         if ids or time.monotonic() >= end:
             return sorted(ids)
         time.sleep(0.2)
+    return []
 
 
 class _Vehicle:

@@ -3,6 +3,7 @@ log until stopped, clean up (viewer children, Zenoh session, the .rrd footer).""
 
 from __future__ import annotations
 
+import os
 import sys
 
 import rerun as rr
@@ -14,6 +15,8 @@ from sil_tools.view import live, log, serve, tlog
 
 def run(args) -> int:
     stop = cli.StopFlag()
+    if args.nice:
+        os.nice(args.nice)  # an observer yields to the lockstep (the viewer child inherits it)
     session = None
     viewers: list[serve.Viewer] = []
     rec = None
@@ -23,7 +26,9 @@ def run(args) -> int:
             source = args.tlog
         else:
             session = live.open_session(args)
-            ids = live.find_vehicles(session, args.wait)
+            ids = live.find_vehicles(session, args.wait, stop)
+            if stop:
+                return 0
             if not ids:
                 raise CliError(f"no SIL stack at {live.where(args)}: no simulator answered within "
                                f"{max(args.wait, 1.0):g} s (start one with `sil up`, or point "
