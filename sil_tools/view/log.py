@@ -85,8 +85,8 @@ def blueprint(vehicle_ids) -> rrb.Blueprint:
     )
 
 
-EYE = (-5.5, -5.0, -6.5)  # NED [m]: the 3D view's initial camera
-LOOK_AT = (0.5, 0.5, -2.5)
+EYE = (-8.5, -7.5, -7.7)  # NED [m]: the 3D view's initial camera
+LOOK_AT = (-1.0, -1.0, -3.2)
 
 
 def _vehicle_panel(v: int):
