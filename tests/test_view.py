@@ -189,6 +189,51 @@ def test_the_autopilots_tlog_replays_into_the_same_views(flight, tmp_path):
     assert "/world/v1/target" in rrd and "/plot/v1/err/pos" in rrd
 
 
+@needs_rerun
+def test_several_vehicles_in_one_view(tmp_path):
+    """Two pairs on consecutive Zenoh ports, as `sil up --vehicles 2` starts them."""
+    base = None
+    while base is None:  # two consecutive free TCP ports
+        p = free_port(socket.SOCK_STREAM)
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", p + 1))
+                base = p
+            except OSError:
+                pass
+    stacks = []
+    for k in range(2):
+        st = Stack(speed=0.0, log_dir=tmp_path,
+                   extra_sim=["--vehicle-id", str(k + 1), "--duration", "3", "--log-level", "WARNING"],
+                   extra_ap=["--vehicle-id", str(k + 1), "--lab-scenario", "helix", "--no-tlog",
+                             "--log-level", "WARNING"])
+        st.zenoh_port = base + k
+        stacks.append(st)
+    out = tmp_path / "two.rrd"
+    try:
+        for st in stacks:
+            st.start(order=("simulator",))
+        view = subprocess.Popen([PY, "-m", "sil_tools", "view", "--zenoh-port", str(base), "--vehicles", "2",
+                                 "--save", str(out), "--duration", "2.9", "--wait", "20"],
+                                cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        lines = [view.stdout.readline() for _ in range(2)]
+        assert "showing vehicle(s) 1, 2" in lines[-1], (lines, view.stderr.read() if view.poll() is not None else "")
+        time.sleep(0.5)
+        for st in stacks:
+            st.start(order=("autopilot",))
+        _, err = view.communicate(timeout=HANG)
+        assert view.returncode == 0, err
+    finally:
+        for st in stacks:
+            st.stop()
+    rrd = read_rrd(out)
+    for v in (1, 2):
+        t, pos = column(rrd, f"/world/v{v}/body", "Transform3D:translation", 3)
+        assert t[-1] >= 2_900_000_000 and len(t) > 50, v
+        assert f"sil view: vehicle {v}: " in err
+    assert "/status/v2/mode" in rrd and "/plot/v2/err/pos" in rrd
+
+
 class _Tlog:
     """A synthetic tlog: 8-byte big-endian µs stamp + packet, as the autopilot writes."""
 

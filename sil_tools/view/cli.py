@@ -38,7 +38,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                      help="replay this tlog (the autopilot's DATA_DIR/logs/*.tlog, or one QGC or "
                           "MAVProxy wrote flying this vehicle) instead of a live stack")
     src.add_argument("--wait", type=cli.non_negative_float, default=3.0, metavar="S",
-                     help="wall seconds to look for a running stack before giving up (default: 3)")
+                     help="wall seconds to look for a running stack (each of its --vehicles) before "
+                          "giving up (default: 3)")
     src.add_argument("--duration", type=cli.non_negative_float, default=0.0, metavar="S",
                      help="stop after S sim seconds of flight (every vehicle); 0 = until Ctrl-C "
                           "(default: 0)")

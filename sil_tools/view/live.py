@@ -54,9 +54,10 @@ def where(args) -> str:
     return "tcp/127.0.0.1:" + ",".join(ports)
 
 
-def find_vehicles(session, wait: float, stop=None) -> list[int]:
+def find_vehicles(session, wait: float, stop=None, expect: int = 1) -> list[int]:
     """Vehicle ids whose simulator's liveliness token is visible, asking for up to ``wait``
-    wall seconds (connecting takes a moment; a stack that is starting comes up meanwhile)."""
+    wall seconds until ``expect`` of them answered (connecting takes a moment; a stack that
+    is starting comes up meanwhile); what answered by then."""
     end = time.monotonic() + wait
     while not stop:
         ids = set()
@@ -65,7 +66,7 @@ def find_vehicles(session, wait: float, stop=None) -> list[int]:
                 part = str(reply.ok.key_expr).split("/")
                 if len(part) > 1 and part[1].isdigit():
                     ids.add(int(part[1]))
-        if ids or time.monotonic() >= end:
+        if len(ids) >= expect or time.monotonic() >= end:
             return sorted(ids)
         time.sleep(0.2)
     return []

@@ -26,7 +26,8 @@ def run(args) -> int:
             source = args.tlog
         else:
             session = live.open_session(args)
-            ids = live.find_vehicles(session, args.wait, stop)
+            ids = live.find_vehicles(session, args.wait, stop,
+                                     expect=1 if args.zenoh_connect else args.vehicles)
             if stop:
                 return 0
             if not ids:

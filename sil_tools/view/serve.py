@@ -127,7 +127,8 @@ def start(exe: str, *, web: bool, bind: str = "127.0.0.1", web_port: int = 9090,
         why = viewer.why() if lines else f"no ports reported within {timeout:g} s"
         what = "web viewer" if web else "native viewer"
         status = "exited" if rc is not None else "did not come up"
-        raise CliError(f"the Rerun {what} {status}: {why}")
+        hint = " (--web-port 0 picks a free port)" if web and "already in use" in why else ""
+        raise CliError(f"the Rerun {what} {status}: {why}{hint}")
     host = _display_host(bind)
     grpc_port = found["grpc"][1]
     local = {"0.0.0.0": "127.0.0.1", "::": "[::1]", "": "127.0.0.1"}.get(bind, host)
