@@ -210,6 +210,7 @@ def test_several_vehicles_in_one_view(tmp_path):
         st.zenoh_port = base + k
         stacks.append(st)
     out = tmp_path / "two.rrd"
+    view = None
     try:
         for st in stacks:
             st.start(order=("simulator",))
@@ -224,6 +225,8 @@ def test_several_vehicles_in_one_view(tmp_path):
         _, err = view.communicate(timeout=HANG)
         assert view.returncode == 0, err
     finally:
+        if view is not None and view.poll() is None:
+            view.kill()
         for st in stacks:
             st.stop()
     rrd = read_rrd(out)
@@ -412,8 +415,12 @@ def test_sil_up_view_serves_and_its_exit_does_not_stop_the_stack(tmp_path):
         p.send_signal(signal.SIGTERM)
         assert p.wait(timeout=30) == 0
     finally:
-        if p.poll() is None:
-            p.kill()
+        if p.poll() is None:  # a failure: sil up stops its children on SIGTERM
+            p.terminate()
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                p.kill()
 
 
 def _children(pid: int) -> list[int]:
