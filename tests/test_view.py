@@ -192,43 +192,28 @@ def test_the_autopilots_tlog_replays_into_the_same_views(flight, tmp_path):
 @needs_rerun
 def test_several_vehicles_in_one_view(tmp_path):
     """Two pairs on consecutive Zenoh ports, as `sil up --vehicles 2` starts them."""
-    base = None
-    while base is None:  # two consecutive free TCP ports
-        p = free_port(socket.SOCK_STREAM)
-        with socket.socket() as s:
-            try:
-                s.bind(("127.0.0.1", p + 1))
-                base = p
-            except OSError:
-                pass
-    stacks = []
-    for k in range(2):
-        st = Stack(speed=0.0, log_dir=tmp_path,
-                   extra_sim=["--vehicle-id", str(k + 1), "--duration", "3", "--log-level", "WARNING"],
-                   extra_ap=["--vehicle-id", str(k + 1), "--lab-scenario", "helix", "--no-tlog",
-                             "--log-level", "WARNING"])
-        st.zenoh_port = base + k
-        stacks.append(st)
+    from sil_tools import testing
+
+    stack = testing.Stack(testing.StackConfig(
+        speed=0.0, vehicles=2, log_level="WARNING", sim_args=["--duration", "3"],
+        autopilot_args=["--lab-scenario", "helix", "--no-tlog"]), log_dir=tmp_path, truth=False)
     out = tmp_path / "two.rrd"
     view = None
     try:
-        for st in stacks:
-            st.start(order=("simulator",))
-        view = subprocess.Popen([PY, "-m", "sil_tools", "view", "--zenoh-port", str(base), "--vehicles", "2",
-                                 "--save", str(out), "--duration", "2.9", "--wait", "20"],
+        stack.start(order=["simulator-1", "simulator-2"])
+        view = subprocess.Popen([PY, "-m", "sil_tools", "view", "--zenoh-port", str(stack.zenoh_port),
+                                 "--vehicles", "2", "--save", str(out), "--duration", "2.9", "--wait", "20"],
                                 cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         lines = [view.stdout.readline() for _ in range(2)]
         assert "showing vehicle(s) 1, 2" in lines[-1], (lines, view.stderr.read() if view.poll() is not None else "")
         time.sleep(0.5)
-        for st in stacks:
-            st.start(order=("autopilot",))
+        stack.start(order=["autopilot-1", "autopilot-2"])
         _, err = view.communicate(timeout=HANG)
         assert view.returncode == 0, err
     finally:
         if view is not None and view.poll() is None:
             view.kill()
-        for st in stacks:
-            st.stop()
+        stack.stop()
     rrd = read_rrd(out)
     for v in (1, 2):
         t, pos = column(rrd, f"/world/v{v}/body", "Transform3D:translation", 3)
