@@ -469,7 +469,9 @@ def test_failure_injection_is_gated_and_a_motor_off_terminates_a_gps_loss_descen
     assert v.param.get_param_int("SYS_FAILURE_EN") == 0
     with pytest.raises(FailureError) as e:  # MAVSDK reads SYS_FAILURE_EN and refuses itself
         fail.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OFF, 1)
-    assert e.value.result.name == "DISABLED"
+    # DISABLED once MAVSDK has read the parameter; DENIED (the vehicle's answer) when the
+    # plugin's own read had not come back yet: both a refusal, which one is MAVSDK's timing
+    assert e.value.result.name in ("DISABLED", "DENIED")
     assert v.long(M.MAV_CMD_INJECT_FAILURE, 101, 1, 1) == M.MAV_RESULT_DENIED  # as PX4
     v.param.set_param_int("SYS_FAILURE_EN", 1)
     assert v.long(M.MAV_CMD_INJECT_FAILURE, 99, 1, 0) == M.MAV_RESULT_UNSUPPORTED  # unknown unit

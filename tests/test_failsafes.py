@@ -45,8 +45,10 @@ def test_geofence_refuses_outside_setpoints_and_a_breach_returns_home(sil_vehicl
 
 # the loss is judged on both clocks (clients send heartbeats on the wall clock): at a bounded
 # speed 1 s of wall time is at most 10 s of sim time, whatever the machine's load
+# (the client heartbeats at 4 Hz here: at its default 1 Hz a 1 s timeout is lost on any jitter)
 @pytest.mark.sil(speed=10, params={"NAV_DLL_ACT": 3, "COM_DL_LOSS_T": 1})  # GCS silent 1 s -> land
 def test_gcs_heartbeat_loss_lands_when_enabled(sil_vehicle, sil_truth):
+    sil_vehicle.link.gcs_heartbeat_period_s = 0.25
     sil_vehicle.takeoff(sim_timeout=10.0)
     sil_vehicle.link.gcs_heartbeat_period_s = None  # the ground station goes silent
     sil_vehicle.wait_until(lambda: sil_vehicle.mode == "AUTO.LAND", 60.0, "data link loss -> AUTO.LAND")

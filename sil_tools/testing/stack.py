@@ -59,6 +59,14 @@ def _every(period_s: float, task):
     return run
 
 
+# A loaded CI machine can stall a process for longer than the 0.5 s watchdogs the processes
+# default to; the simulator would then let the world free-run (and the vehicle fall) in the
+# middle of a test. A killed process is still seen at once (its Zenoh liveliness token goes);
+# a test that wants the short watchdogs passes its own sim_args / autopilot_args.
+TOLERANT_SIM = ("--peer-timeout", "3")
+TOLERANT_AUTOPILOT = ("--state-timeout", "2")
+
+
 class SilUsageError(Exception):
     """Bad stack options (unknown name, bad value, port in use): one line for the user."""
 
@@ -204,7 +212,9 @@ class Stack:
         self.ports = launcher.vehicle_ports(args)
         self.commands = launcher.child_commands(args)
         for name, cmd in self.commands.items():
-            cmd += [str(a) for a in (cfg.sim_args if name.startswith("simulator") else cfg.autopilot_args)]
+            sim = name.startswith("simulator")
+            cmd += list(TOLERANT_SIM if sim else TOLERANT_AUTOPILOT)  # before the test's own
+            cmd += [str(a) for a in (cfg.sim_args if sim else cfg.autopilot_args)]
 
     @property
     def api_port(self) -> int:
