@@ -94,6 +94,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "excepted) (default: %(default)s)")
     cli.add_spin(p)
     cli.add_observe_rate(p, "status samples (sil/<id>/status; the mission on sil/<id>/mission)")
+    cli.add_cpus(p)
     p.add_argument("--data-dir", default=None, metavar="DIR",
                    help="where parameters, the mission and flight logs persist (default: "
                         "$XDG_STATE_HOME/sil-quad/vehicle-<id>, i.e. ~/.local/state/...)")
@@ -126,6 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    cli.apply_cpus("sil-autopilot", args.cpus)  # first: every thread started from here inherits it
     cli.setup_logging(args.log_level, f"autopilot[{args.vehicle_id}]")
     try:
         af = airframe_mod.load(args.airframe)
@@ -253,6 +255,7 @@ def run(args, stack: FlightStack, stop) -> int:
 
 def _loop(stack: FlightStack, pub, rx, stop, faults=None, observers: Observers | None = None) -> None:
     injection = stack.commander.injection
+    spin = rx.spin
     while not stop:
         payload = rx.recv(0.05)
         wall = time.monotonic()
@@ -268,6 +271,7 @@ def _loop(stack: FlightStack, pub, rx, stop, faults=None, observers: Observers |
         if sample is None:
             stack.idle(wall)
             continue
+        rx.spin = 0.0 if sample.paced else spin  # a paced simulator: the next sample is not imminent
         answer = stack.control(sample, wall)
         pub.put(answer.encode())  # answer first: the simulator waits
         if observers is not None:  # sil view: decimated, dropped under load, never waits

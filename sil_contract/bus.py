@@ -31,8 +31,12 @@ import struct
 import threading
 import time
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from sil_contract.state import State
+
+_new = tuple.__new__
+_finite = math.isfinite
 
 WIRE_VERSION = 2  # 2: battery fields appended to the state sample
 _MAGIC_STATE = 0x53  # 'S'
@@ -47,6 +51,7 @@ _ACT = struct.Struct("<BBHQd4d")
 STATE_FLAG_LANDED = 0x0001  # the vehicle rests on the ground (ground contact active)
 STATE_FLAG_POS_INVALID = 0x0002  # the horizontal position/velocity are not measured (GPS off):
 #                                  the sample holds their last values (an injected fault)
+STATE_FLAG_PACED = 0x0004  # the simulator paces to the wall clock (--speed > 0): do not spin
 ACT_FLAG_ARMED = 0x0001  # the autopilot is armed (informational; speeds are authoritative)
 
 
@@ -69,62 +74,89 @@ def key_alive(vehicle_id: int, role: str) -> str:
     return f"sil/{vehicle_id}/alive/{role}"
 
 
-@dataclass(frozen=True, slots=True)
-class StateSample:
-    """One simulator sample, in the paper's frames (NWU world, Euler ZYX, SI units)."""
+class _StateFields(NamedTuple):
+    seq: int
+    t: float
+    x: State
+    w: tuple
+    landed: bool
+    battery: tuple
+    pos_valid: bool
+    paced: bool
 
-    seq: int  # sample number, 0 at simulator start, +1 per control period
-    t: float  # sim time of the sample [s]
-    x: State  # the state, paper eq. 15 (any 12 floats in its order become a State)
-    w: tuple  # rotor speeds w1..w4 [rad/s] (the ones acting during the last period)
-    landed: bool = False  # ground contact
-    # (voltage [V], current [A], consumed [mAh], remaining [0..1]); NaN = no battery model
-    battery: tuple = NO_BATTERY
-    pos_valid: bool = True  # False: horizontal position/velocity not measured (STATE_FLAG_POS_INVALID)
 
-    def __post_init__(self) -> None:
-        if type(self.x) is not State:
-            object.__setattr__(self, "x", State.of(tuple(self.x)))
+class StateSample(_StateFields):
+    """One simulator sample, in the paper's frames (NWU world, Euler ZYX, SI units).
+
+    Fields: ``seq`` (sample number, 0 at simulator start, +1 per control period), ``t`` (its
+    sim time [s]), ``x`` (the state, paper eq. 15: any 12 floats in its order become a
+    :class:`State`), ``w`` (rotor speeds w1..w4 [rad/s] acting during the last period),
+    ``landed`` (ground contact), ``battery`` ((voltage [V], current [A], consumed [mAh],
+    remaining [0..1]); NaN = no battery model), ``pos_valid`` (False: the horizontal position
+    and velocity are not measured, STATE_FLAG_POS_INVALID), ``paced`` (the simulator paces to
+    the wall clock, so the next sample is not imminent: the autopilot does not spin for it).
+
+    An immutable tuple (cheap to build and read on the lockstep path); compares by value.
+    """
+
+    __slots__ = ()
+
+    def __new__(cls, seq: int, t: float, x, w, landed: bool = False, battery: tuple = NO_BATTERY,
+                pos_valid: bool = True, paced: bool = False) -> "StateSample":
+        return _new(cls, (seq, t, x if type(x) is State else State.of(tuple(x)), tuple(w), landed,
+                          tuple(battery), pos_valid, paced))
 
     def encode(self) -> bytes:
-        flags = (STATE_FLAG_LANDED if self.landed else 0) | (0 if self.pos_valid else STATE_FLAG_POS_INVALID)
-        return _STATE.pack(_MAGIC_STATE, WIRE_VERSION, flags, self.seq, self.t, *self.x, *self.w,
-                           *self.battery)
+        seq, t, x, w, landed, battery, pos_valid, paced = self
+        flags = ((STATE_FLAG_LANDED if landed else 0) | (0 if pos_valid else STATE_FLAG_POS_INVALID)
+                 | (STATE_FLAG_PACED if paced else 0))
+        return _STATE.pack(_MAGIC_STATE, WIRE_VERSION, flags, seq, t, *x, *w, *battery)
 
     @staticmethod
     def decode(data: bytes) -> "StateSample":
         if len(data) != _STATE.size:
             raise CodecError(f"state sample: {len(data)} bytes, expected {_STATE.size}")
         v = _STATE.unpack(data)
-        _check_header(v, _MAGIC_STATE, "state sample")
-        return StateSample(seq=v[3], t=v[4], x=State.of(v[5:17]), w=v[17:21],
-                           landed=bool(v[2] & STATE_FLAG_LANDED), battery=v[21:25],
-                           pos_valid=not v[2] & STATE_FLAG_POS_INVALID)
+        if v[0] != _MAGIC_STATE or v[1] != WIRE_VERSION:
+            _check_header(v, _MAGIC_STATE, "state sample")
+        flags = v[2]
+        return _new(StateSample, (v[3], v[4], _new(State, v[5:17]), v[17:21], bool(flags & STATE_FLAG_LANDED),
+                                  v[21:25], not flags & STATE_FLAG_POS_INVALID, bool(flags & STATE_FLAG_PACED)))
 
 
-@dataclass(frozen=True, slots=True)
-class ActuatorCommand:
-    """The autopilot's answer to one :class:`StateSample` (same seq and t)."""
+class _ActFields(NamedTuple):
+    seq: int
+    t: float
+    w: tuple
+    armed: bool
 
-    seq: int  # seq of the sample this answers
-    t: float  # sim time of that sample [s]
-    w: tuple  # commanded rotor speeds w1..w4 [rad/s], held for one control period
-    armed: bool = False
+
+class ActuatorCommand(_ActFields):
+    """The autopilot's answer to one :class:`StateSample`: the same ``seq`` and ``t``, the
+    commanded rotor speeds ``w`` [rad/s] held for one control period, and ``armed``
+    (informational; the speeds are authoritative). An immutable tuple, like the sample."""
+
+    __slots__ = ()
+
+    def __new__(cls, seq: int, t: float, w, armed: bool = False) -> "ActuatorCommand":
+        return _new(cls, (seq, t, tuple(w), armed))
 
     def encode(self) -> bytes:
-        return _ACT.pack(_MAGIC_ACT, WIRE_VERSION, ACT_FLAG_ARMED if self.armed else 0,
-                         self.seq, self.t, *self.w)
+        seq, t, w, armed = self
+        return _ACT.pack(_MAGIC_ACT, WIRE_VERSION, ACT_FLAG_ARMED if armed else 0, seq, t, *w)
 
     @staticmethod
     def decode(data: bytes) -> "ActuatorCommand":
         if len(data) != _ACT.size:
             raise CodecError(f"actuator command: {len(data)} bytes, expected {_ACT.size}")
         v = _ACT.unpack(data)
-        _check_header(v, _MAGIC_ACT, "actuator command")
+        if v[0] != _MAGIC_ACT or v[1] != WIRE_VERSION:
+            _check_header(v, _MAGIC_ACT, "actuator command")
         w = v[5:9]
-        if not all(math.isfinite(x) for x in w):
+        w1, w2, w3, w4 = w
+        if not (_finite(w1) and _finite(w2) and _finite(w3) and _finite(w4)):
             raise CodecError("actuator command: non-finite rotor speed")
-        return ActuatorCommand(seq=v[3], t=v[4], w=w, armed=bool(v[2] & ACT_FLAG_ARMED))
+        return _new(ActuatorCommand, (v[3], v[4], w, bool(v[2] & ACT_FLAG_ARMED)))
 
 
 def _check_header(v: tuple, magic: int, what: str, version: int = WIRE_VERSION) -> None:
@@ -202,7 +234,8 @@ class FaultCommand:
 
 def session_config(listen: list[str] | None = None, connect: list[str] | None = None,
                    lease_ms: int = 1000, mode: str = "peer", base_file: str | None = None,
-                   explicit: frozenset[str] = frozenset({"listen", "connect", "mode"})):
+                   explicit: frozenset[str] = frozenset({"listen", "connect", "mode"}),
+                   lowlatency: bool = True):
     """A Zenoh config as ARCHITECTURE.md measured it: explicit endpoints, no multicast.
 
     ``listen`` / ``connect`` are Zenoh endpoints such as ``tcp/127.0.0.1:7447``. A session
@@ -211,6 +244,15 @@ def session_config(listen: list[str] | None = None, connect: list[str] | None = 
     process that reaches the other only through a router (a peer that listens nowhere gets
     no traffic routed to it by a Zenoh 1.10 router: measured), "router" for `sil router`.
     ``lease_ms`` bounds how long a frozen peer's liveliness token survives.
+
+    ``lowlatency``: Zenoh's low-latency unicast transport (the caller's thread writes the
+    message to the socket: no hand-over to a TX thread, no batching), which requires QoS
+    off; measured it halves the lockstep round trip on one CPU (docs/performance.md).
+    Both ends must have it, or the link silently falls back to the normal transport (the
+    extension is negotiated per link, an AND of both sides); a router on the path needs it
+    too (``sil router`` and docker/zenoh-router.json5 set it). A ``--zenoh-config`` file
+    that sets either ``transport/unicast/lowlatency`` or ``transport/unicast/qos`` decides
+    both itself.
 
     ``base_file`` is a Zenoh JSON5 config to start from (``--zenoh-config``): TLS
     certificates, user/password authentication and any other setting pass through.
@@ -240,6 +282,10 @@ def session_config(listen: list[str] | None = None, connect: list[str] | None = 
     put("connect/exit_on_failure", "false")
     put("connect/retry", '{"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}')
     put("transport/link/tx/lease", str(int(lease_ms)))
+    if lowlatency and not any(k.startswith(("transport/unicast/lowlatency", "transport/unicast/qos"))
+                              for k in in_file):
+        cfg.insert_json5("transport/unicast/lowlatency", "true")
+        cfg.insert_json5("transport/unicast/qos/enabled", "false")
     return cfg
 
 
@@ -276,20 +322,23 @@ def lockstep_publisher(session, key: str):
 class LockstepReceiver:
     """FIFO subscriber with a wall-clock timeout and an optional spin phase.
 
-    Zenoh's ``recv()`` has no timeout and a callback subscriber costs ~10 % more per round
-    trip (measured), so the loop's own thread blocks in ``recv()`` and a watchdog thread,
-    waking every ``tick`` seconds, injects an empty session-local sample when a wait has
-    lasted longer than its timeout. :meth:`recv` then returns ``None``.
+    Zenoh's ``recv()`` has no timeout and a callback subscriber costs more per round trip
+    (measured), so the loop's own thread blocks in ``recv()`` and a watchdog thread injects
+    an empty session-local sample when a wait has lasted longer than its timeout;
+    :meth:`recv` then returns ``None``. The watchdog sleeps until the current wait's
+    deadline, or for the shortest timeout any wait has used while nothing waits (a wait
+    armed meanwhile ends after that wake-up), so it costs a few wake-ups per second, not
+    one per exchange, and fires on time.
 
-    Waking a blocked Python thread costs ~40 us per hop on these machines (a Zenoh round
-    trip: ~195 us blocking vs ~110 us polling, measured between two processes), so for
-    ``spin`` seconds the receiver first polls ``try_recv()``, yielding the CPU between
-    polls so that the peer (or Zenoh's own threads) can run on a busy machine. It spins
-    only while waits are short: after a wait longer than the spin window (a peer pacing
-    to the wall clock at ``--speed 1``) it blocks at once, so slow runs burn no CPU.
+    Waking a blocked Python thread costs ~40 us per hop on these machines, so for ``spin``
+    seconds the receiver first polls ``try_recv()``, yielding the CPU between polls so that
+    the peer (or Zenoh's own threads) can run. It spins only while waits are short: after a
+    wait longer than the spin window it blocks at once, and the owner turns the spin off
+    (:attr:`spin` = 0) where it cannot pay: a simulator that paces to the wall clock, and an
+    autopilot whose simulator says it does (``StateSample.paced``).
     """
 
-    def __init__(self, session, key: str, tick: float = 0.02, capacity: int = 256,
+    def __init__(self, session, key: str, tick: float = 0.5, capacity: int = 256,
                  spin: float = 0.0):
         import zenoh
 
@@ -302,18 +351,26 @@ class LockstepReceiver:
         self._woken = False  # the watchdog fired for the current wait
         self._stale = 0  # watchdog samples still to come for waits that real data ended
         self._lock = threading.Lock()
-        self._tick = tick
-        self._stop = threading.Event()
+        self._idle = tick  # the watchdog's sleep while nothing waits: min(tick, every timeout used)
+        self._nudge = threading.Event()  # wakes the watchdog early: closing, or a shorter timeout
+        self._closing = False
         self._thread = threading.Thread(target=self._watch, name=f"wake:{key}", daemon=True)
         self._thread.start()
 
     def _watch(self) -> None:
-        while not self._stop.wait(self._tick):
+        while True:
             with self._lock:
-                fire = time.monotonic() > self._deadline and not self._woken
+                now, deadline = time.monotonic(), self._deadline
+                fire = now >= deadline and not self._woken
                 self._woken = self._woken or fire
+                waiting = deadline != math.inf and not self._woken
             if fire:
                 self._wake.put(b"")
+            wait = deadline - now if waiting else self._idle
+            if self._nudge.wait(max(wait, 0.001)):
+                if self._closing:
+                    return
+                self._nudge.clear()
 
     def recv(self, timeout: float) -> bytes | None:
         """Next payload, or ``None`` after ``timeout`` wall seconds without one (or wake())."""
@@ -329,6 +386,9 @@ class LockstepReceiver:
                         yield_cpu()
                         sample = try_recv()
                 if sample is None:
+                    if timeout < self._idle:  # once per new shortest timeout
+                        self._idle = timeout
+                        self._nudge.set()
                     with self._lock:
                         self._woken = False
                         self._deadline = time.monotonic() + timeout
@@ -369,7 +429,8 @@ class LockstepReceiver:
         self._wake.put(b"")
 
     def close(self) -> None:
-        self._stop.set()
+        self._closing = True
+        self._nudge.set()
         self._thread.join(timeout=1.0)
         self._sub.undeclare()
         self._wake.undeclare()

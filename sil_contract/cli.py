@@ -15,6 +15,8 @@ import signal
 import sys
 import threading
 
+from sil_contract import placement
+
 DEFAULT_GCS_PORT = 14550  # QGroundControl listens here (PX4 SITL convention)
 DEFAULT_API_PORT = 14540  # MAVSDK / scripts listen here
 DEFAULT_TRUTH_PORT = 14560  # simulator ground truth
@@ -104,6 +106,39 @@ def add_spin(parser: argparse.ArgumentParser) -> None:
                         help="poll this many microseconds for the lockstep peer's message before "
                              "blocking; saves ~40 us per exchange at the cost of CPU "
                              "(default: %(default)s; 0 = always block)")
+
+
+def add_pace_quantum(parser: argparse.ArgumentParser) -> None:
+    """``--pace-quantum``: how far the simulator's paced clock may run ahead (simulator.lockstep)."""
+    parser.add_argument("--pace-quantum", type=non_negative_float, default=20.0, metavar="MS",
+                        help="with --speed > 0: let the sim clock run up to this many wall "
+                             "milliseconds ahead, then sleep until on time (a few periods per "
+                             "wake-up: less idle CPU); 0 = sleep every period (default: 20)")
+
+
+def cpu_list(text: str) -> frozenset[int]:
+    try:
+        return placement.parse_cpus(text)
+    except placement.PlacementError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def add_cpus(parser: argparse.ArgumentParser) -> None:
+    """``--cpus``: pin the process, every thread it will start included (sil_contract.placement)."""
+    parser.add_argument("--cpus", type=cpu_list, default=None, metavar="LIST",
+                        help="run this process, Zenoh's threads included, on these CPUs only "
+                             "(a Linux CPU list: 0, 0-3, 0,2); `sil up --pin` sets it "
+                             "(default: wherever the kernel schedules it)")
+
+
+def apply_cpus(prog: str, cpus: frozenset[int] | None) -> None:
+    """Apply ``--cpus`` before any thread starts; a CPU this process may not use is one line, exit 2."""
+    if cpus is None:
+        return
+    try:
+        placement.apply(cpus)
+    except placement.PlacementError as e:
+        fail(prog, str(e))
 
 
 def add_logging(parser: argparse.ArgumentParser) -> None:

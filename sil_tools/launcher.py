@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 from autopilot.control import registry
 from sil_contract import airframe as airframe_mod
-from sil_contract import cli
+from sil_contract import cli, placement
 from sil_tools import procs
 
 GRACE_S = 5.0  # seconds a child gets to exit after SIGTERM before SIGKILL
@@ -67,11 +67,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="keep each autopilot's parameters, mission and flight logs in "
                         "DIR/vehicle-<sysid> (default: each autopilot's own default, "
                         "$XDG_STATE_HOME/sil-quad/vehicle-<sysid>)")
-    p.add_argument("--pin", choices=["none", "same", "split"], default="none",
-                   help="CPU placement of each simulator/autopilot pair: none (the kernel "
-                        "decides), same (both on one CPU: cheaper wake-ups, serial work), split "
-                        "(one CPU each); see docs/performance.md (default: none)")
+    p.add_argument("--pin", choices=list(placement.HOWS), default="same",
+                   help="CPU placement of each simulator/autopilot pair, Zenoh threads included: "
+                        "same (both on one CPU, pairs round-robin over the CPUs this process may "
+                        "use: lockstep is serial, and a wake-up across CPUs costs ~50 us), split "
+                        "(one CPU each), none (the kernel decides); see docs/performance.md "
+                        "(default: same)")
     cli.add_spin(p)
+    cli.add_pace_quantum(p)
     cli.add_logging(p)
     p.add_argument("--view", action="store_true",
                    help="also start `sil view` (a live 3D view in Rerun's web viewer on 127.0.0.1, "
@@ -134,7 +137,9 @@ def child_commands(args) -> dict[str, list[str]]:
     """The exact command lines of the processes ``sil up`` starts, by name."""
     py = sys.executable
     cmds = {}
-    for v in vehicle_ports(args):
+    ports = vehicle_ports(args)
+    cpus = placement.plan(len(ports), getattr(args, "pin", "none"))
+    for v, (sim_cpus, ap_cpus) in zip(ports, cpus):
         common = ["--vehicle-id", str(v.sysid), "--log-level", args.log_level, "--spin-us", repr(args.spin_us)]
         if args.zenoh_connect:  # through a router: nobody listens, everybody connects
             sim_zenoh = [a for ep in args.zenoh_connect for a in ("--zenoh-connect", ep)]
@@ -148,7 +153,8 @@ def child_commands(args) -> dict[str, list[str]]:
         cmds["simulator" + suffix] = [
             py, "-m", "simulator", *common, *sim_zenoh, "--speed", repr(args.speed),
             "--truth-port", str(v.truth), "--seed", str(args.seed + v.sysid - 1),
-            "--physics-rate", repr(args.physics_rate), "--control-rate", repr(args.control_rate)]
+            "--physics-rate", repr(args.physics_rate), "--control-rate", repr(args.control_rate),
+            "--pace-quantum", repr(getattr(args, "pace_quantum", 20.0))]
         if getattr(args, "world", None):
             cmds["simulator" + suffix] += ["--world", args.world]
         cmds["autopilot" + suffix] = [
@@ -157,6 +163,9 @@ def child_commands(args) -> dict[str, list[str]]:
             "--gcs-bind-port", str(v.gcs_bind), "--api-bind-port", str(v.api_bind)]
         if getattr(args, "data_dir", None):
             cmds["autopilot" + suffix] += ["--data-dir", os.path.join(args.data_dir, f"vehicle-{v.sysid}")]
+        for name, c in (("simulator", sim_cpus), ("autopilot", ap_cpus)):
+            if c is not None:  # set by the child itself, before Zenoh starts a thread
+                cmds[name + suffix] += ["--cpus", placement.format_cpus(c)]
     return cmds
 
 
@@ -180,22 +189,23 @@ def banner(args) -> str:
     for v in vs:
         lines.append(f"  sysid {v.sysid}: MAVSDK/scripts udpin://0.0.0.0:{v.api}, "
                      f"ground truth udpin:127.0.0.1:{v.truth}, zenoh keys sil/{v.sysid}/...")
+    lines.append("  " + placement_text(args))
     lines.append(f"  e.g. python gcs_scripts/fly_waypoints.py --connect udpin:0.0.0.0:{vs[0].api} 2,0,-2.5")
     lines.append("Ctrl-C stops every process.")
     return "\n".join(lines)
 
 
-def pin(pid: int, name: str, how: str) -> None:
-    """Place a child on CPUs: pair i shares CPU i mod n ('same') or spreads ('split')."""
-    if how == "none" or not hasattr(os, "sched_setaffinity"):
-        return
-    cpus = sorted(os.sched_getaffinity(0))
-    index = int(name.rsplit("-", 1)[1]) - 1 if "-" in name else 0
-    if how == "same":
-        cpu = cpus[index % len(cpus)]
-    else:
-        cpu = cpus[(2 * index + (0 if name.startswith("simulator") else 1)) % len(cpus)]
-    os.sched_setaffinity(pid, {cpu})
+def placement_text(args) -> str:
+    """One line: where the pairs run (``--pin``)."""
+    pairs = placement.plan(args.vehicles, args.pin)
+    if pairs[0][0] is None:
+        why = "--pin none" if args.pin == "none" else "not supported on this platform"
+        return f"CPUs: not pinned ({why})"
+    shown = [f"{i + 1}: sim {placement.format_cpus(a)}, autopilot {placement.format_cpus(b)}"
+             if a != b else f"{i + 1}: CPU {placement.format_cpus(a)}" for i, (a, b) in enumerate(pairs[:4])]
+    more = f", ... ({len(pairs)} pairs round-robin over CPUs {placement.format_cpus(placement.allowed_cpus())})" \
+        if len(pairs) > 4 else ""
+    return f"CPUs (--pin {args.pin}): pair " + "; ".join(shown) + more
 
 
 def up_main(args) -> int:
@@ -219,7 +229,6 @@ def up_main(args) -> int:
     try:
         for name, argv in child_commands(args).items():
             children[name] = subprocess.Popen(argv)
-            pin(children[name].pid, name, args.pin)
         print(banner(args), flush=True)
         if getattr(args, "view", False):
             extras["view"] = subprocess.Popen(view_command(args))

@@ -16,11 +16,13 @@ def register(sub) -> None:
                              "else tcp/127.0.0.1:7447)")
     router.add_argument("--zenoh-config", metavar="FILE",
                         help="Zenoh JSON5 config to start from (TLS, authentication: docs/zenoh.md)")
+    cli.add_cpus(router)
     cli.add_logging(router)
     router.set_defaults(run=main)
 
 
 def main(args) -> int:
+    cli.apply_cpus("sil router", args.cpus)  # first (e.g. the CPU of the one pair it serves)
     import zenoh  # here, not at import: `sil --help` stays light
 
     cli.setup_logging(args.log_level, "router")

@@ -82,6 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="wall seconds without an actuator answer before the autopilot is "
                         "reported missing and the sample re-sent (default: 0.5)")
     cli.add_spin(p)
+    cli.add_pace_quantum(p)
+    cli.add_cpus(p)
     p.add_argument("--stats-file", default=None, metavar="FILE",
                    help="write lockstep statistics (exchange wait median/p99, real-time factor) "
                         "as JSON to FILE at exit (used by `sil bench`)")
@@ -134,6 +136,7 @@ def world_config(args) -> "worldconfig.WorldConfig":
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    cli.apply_cpus("sil-sim", args.cpus)  # first: every thread started from here inherits it
     cli.setup_logging(args.log_level, f"sim[{args.vehicle_id}]")
     cli.check_zenoh_config("sil-sim", args.zenoh_config)
     cli.check_file_arg("sil-sim", args.stats_file, "stats file")
@@ -208,7 +211,7 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop, rec
                          peer_timeout=args.peer_timeout, esc_timeout=args.esc_timeout,
                          keep_waits=bool(args.stats_file),
                          battery=Battery(args.battery_mah) if args.battery_mah > 0 else None,
-                         record=record, faults=poll_faults)
+                         record=record, faults=poll_faults, pace_quantum=args.pace_quantum * 1e-3)
         observe = bus.observer_publisher(session, bus.key_truth(vid)) if args.observe_rate > 0 else None
         if observe is not None:
             clock.observer = ZenohTruth(observe, args.observe_rate)

@@ -7,7 +7,11 @@ States (ARCHITECTURE.md "Time"):
   ``peer_timeout`` so an autopilot that starts later picks it up, and the truth heartbeat
   keeps going. Start order therefore never matters and runs stay deterministic.
 - ``LOCKSTEP``: publish the sample for sim time t, wait for the answer with the same
-  sequence number, integrate one control period with it, repeat; ``--speed`` paces it.
+  sequence number, integrate one control period with it, repeat; ``--speed`` paces it:
+  the sim clock runs up to ``--pace-quantum`` wall milliseconds ahead of the wall clock, then
+  sleeps until on time, so a few periods run back to back per wake-up (hot caches, one
+  timer wake-up per quantum instead of per period; docs/performance.md "Idle CPU").
+  Pacing never changes what is exchanged: a paced run equals an unpaced one bit for bit.
 - ``FREE_RUN``: the autopilot stopped answering (no matching answer within
   ``peer_timeout`` wall seconds, or its liveliness token vanished: killed, frozen, network
   gone). The world keeps integrating, paced at ``--speed`` (real time when that is 0),
@@ -43,7 +47,8 @@ class Lockstep:
 
     def __init__(self, world: World, truth: TruthStream, pub, rx: bus.LockstepReceiver, *,
                  vehicle_id: int, speed: float, peer_timeout: float, esc_timeout: float = 0.25,
-                 keep_waits: bool = False, battery=None, record=None, faults=None):
+                 keep_waits: bool = False, battery=None, record=None, faults=None,
+                 pace_quantum: float = 0.02):
         self.world, self.truth, self.pub, self.rx = world, truth, pub, rx
         self.battery = battery  # simulator.battery.Battery or None (no battery model)
         self.record = record  # text file: one CSV line (t, truth state, rotor speeds) per sample
@@ -51,6 +56,9 @@ class Lockstep:
         self.fault_seq = -1  # seq of the fault table applied
         self.vehicle_id = vehicle_id
         self.speed = speed  # sim seconds per wall second; 0 = as fast as possible
+        # paced (--speed > 0): run up to this far ahead of the wall clock [wall s], then sleep
+        # until on time: a few periods back to back, hot, per wake-up instead of one each
+        self.pace_quantum = pace_quantum
         self.peer_timeout = peer_timeout  # wall seconds without an answer = autopilot lost
         self.esc_timeout = esc_timeout  # sim seconds the last command outlives the autopilot
         self.state = State.WAITING
@@ -79,6 +87,9 @@ class Lockstep:
 
     def run(self, stop, end_t: float = float("inf")) -> None:
         world = self.world
+        paced = self.speed > 0
+        if paced:  # waits last until the next wall-clock slot: spinning would only burn CPU
+            self.rx.spin = 0.0
         while not stop and world.t < end_t - 1e-9:
             self._poll_faults()
             battery = self.battery.sample() if self.battery else bus.NO_BATTERY
@@ -86,7 +97,7 @@ class Lockstep:
             # the autopilot gets the measured (noisy) state; truth and record stay exact
             X_s, w_s, landed_s = world.sense()
             sample = bus.StateSample(self.seq, world.t, X_s, w_s, landed_s,
-                                     battery, world.pos_valid).encode()
+                                     battery, world.pos_valid, paced).encode()
             self.pub.put(sample)
             t_put = time.perf_counter()
             self.truth.update(world.t, world.X, world.w)
@@ -192,7 +203,7 @@ class Lockstep:
         if speed <= 0:
             return
         delay = self._wall0 + (self.world.t - self._sim0) / speed - time.monotonic()
-        if delay > 0:
+        if delay > self.pace_quantum:  # ahead by a quantum: sleep until on time
             time.sleep(delay)
         elif delay < -0.5:  # fell behind (slow machine): re-anchor instead of sprinting
             self._anchor()

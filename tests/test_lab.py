@@ -190,6 +190,7 @@ def test_sil_up_passes_world_and_controller_to_the_processes():
     from sil_tools.launcher import child_commands, up_options
     args = up_options(["--world", "moderate", "--controller", "pid"])
     cmds = child_commands(args)
-    assert cmds["simulator"][-2:] == ["--world", "moderate"]
+    i = cmds["simulator"].index("--world")
+    assert cmds["simulator"][i + 1] == "moderate"
     i = cmds["autopilot"].index("--controller")
     assert cmds["autopilot"][i + 1] == "pid"
