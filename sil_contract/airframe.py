@@ -7,6 +7,7 @@ The plant (``simulator``) and the controller's nominal model (``autopilot``) bot
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import tomllib
 from dataclasses import dataclass
@@ -14,6 +15,11 @@ from importlib import resources
 from pathlib import Path
 
 DEFAULT_AIRFRAME = "os4"
+
+# Airframe.vector: the parameters as one tuple of floats, in this order (the compiled hot
+# path reads P[M], P[B], ...; sil_contract.jit). Derived values are computed once, in Python.
+(M, L, B, D, IX, IY, IZ, JR, CDX, CDY, CDZ, CAX, CAY, CAZ, W_MIN, W_MAX, G,
+ THRUST_MAX) = range(18)
 
 
 class AirframeError(ValueError):
@@ -61,6 +67,14 @@ class Airframe:
     def thrust_min(self) -> float:
         """Total thrust with every rotor at w_min (armed idle) [N]."""
         return 4.0 * self.b * self.w_min ** 2
+
+    @functools.cached_property
+    def vector(self) -> tuple:
+        """The parameters as floats in the order of the index constants (``P[M]`` = m, ...)."""
+        return tuple(float(v) for v in (
+            self.m, self.l, self.b, self.d, self.Ix, self.Iy, self.Iz, self.Jr, self.Cdx,
+            self.Cdy, self.Cdz, self.Cax, self.Cay, self.Caz, self.w_min, self.w_max, self.g,
+            self.thrust_max))
 
     def validate(self) -> "Airframe":
         """Raise :class:`AirframeError` unless this vehicle can fly; return self."""

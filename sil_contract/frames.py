@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import math
 
+from sil_contract.jit import hot
+
 Vec3 = tuple[float, float, float]
 
 
@@ -76,6 +78,7 @@ def body_rates_flu_to_frd(p: float, q: float, r: float) -> Vec3:
     return (p, -q, -r)
 
 
+@hot("float64(float64)")
 def wrap_pi(a: float) -> float:
     """Wrap an angle to [-pi, pi)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi

@@ -48,11 +48,11 @@ def test_each_loop_drives_the_ideal_double_integrator_to_zero_and_v_decreases(C1
 
 
 def test_altitude_law_cancels_gravity_and_drag_at_hover_and_tilt():
-    u1 = bs.altitude_thrust(0.0, 0.0, 0.0, 0.0, AF)
+    u1 = bs.altitude_thrust(0.0, 0.0, 0.0, 0.0, AF.vector)
     assert u1 == pytest.approx(AF.m * AF.g)
-    tilted = bs.altitude_thrust(0.0, 0.0, 0.3, -0.2, AF)
+    tilted = bs.altitude_thrust(0.0, 0.0, 0.3, -0.2, AF.vector)
     assert tilted * math.cos(0.3) * math.cos(-0.2) == pytest.approx(AF.m * AF.g)
-    climbing = bs.altitude_thrust(0.0, 1.0, 0.0, 0.0, AF)
+    climbing = bs.altitude_thrust(0.0, 1.0, 0.0, 0.0, AF.vector)
     assert climbing - u1 == pytest.approx(AF.Cdz * 1.0)
 
 
@@ -62,12 +62,12 @@ def test_attitude_law_inverts_the_rotational_plant_exactly():
 
     X = State.of((0, 0, 0, 0, 5.0, 0, 0.1, 0.6, -0.1, -0.3, 0.4, 0.8))
     v = (1.5, -2.0, 0.7)
-    u2, u3, u4 = bs.attitude_torques(v, X, 0.0, AF)
-    mix = allocate(AF.m * AF.g, u2, u3, u4, AF)
+    u2, u3, u4 = bs.attitude_torques(v, X, 0.0, AF.vector)
+    mix = allocate(AF.m * AF.g, u2, u3, u4, AF.vector)
     assert not mix.saturated
     omega_r = inputs(mix.w, AF)[4]
-    u2, u3, u4 = bs.attitude_torques(v, X, omega_r, AF)  # with the rotor speeds that result
-    mix = allocate(AF.m * AF.g, u2, u3, u4, AF)
+    u2, u3, u4 = bs.attitude_torques(v, X, omega_r, AF.vector)  # with the rotor speeds that result
+    mix = allocate(AF.m * AF.g, u2, u3, u4, AF.vector)
     d = derivatives(X, mix.w, AF)
     assert (d[7], d[9], d[11]) == pytest.approx(v, rel=1e-3)
 
@@ -86,14 +86,14 @@ def test_decoupling_limits_tilt_and_keeps_direction():
 
 def test_mixer_is_the_exact_inverse_of_eq_17_inside_limits():
     for u in [(6.4, 0.05, -0.03, 0.002), (5.0, -0.1, 0.1, -0.004), (8.0, 0.0, 0.0, 0.0)]:
-        r = allocate(*u, AF)
+        r = allocate(*u, AF.vector)
         assert not r.saturated
         assert inputs(r.w, AF)[:4] == pytest.approx(u, rel=1e-12, abs=1e-15)
 
 
 def test_mixer_drops_yaw_before_roll_pitch_and_thrust():
     u1 = AF.m * AF.g
-    r = allocate(u1, 0.2, 0.0, 0.2, AF)  # far more yaw than fits
+    r = allocate(u1, 0.2, 0.0, 0.2, AF.vector)  # far more yaw than fits
     assert r.saturated and 0.0 <= r.yaw_scale < 1.0
     got = inputs(r.w, AF)
     assert got[0] == pytest.approx(u1, rel=1e-9) and got[1] == pytest.approx(0.2, rel=1e-9)
@@ -101,7 +101,7 @@ def test_mixer_drops_yaw_before_roll_pitch_and_thrust():
 
 
 def test_mixer_keeps_roll_authority_at_full_thrust():
-    r = allocate(AF.thrust_max, 0.2, 0.0, 0.0, AF)
+    r = allocate(AF.thrust_max, 0.2, 0.0, 0.0, AF.vector)
     got = inputs(r.w, AF)
     assert r.saturated and got[1] == pytest.approx(0.2, rel=1e-9)  # collective gave way
     assert got[0] < AF.thrust_max

@@ -9,7 +9,8 @@ One pattern serves all six loops. For a pair (q1, q2 = q1') tracking q1* with de
 
 With q1'' = v the Lyapunov function V = (e1^2 + e2^2)/2 has V' = -C1 e1^2 - C2 e2^2.
 Each law then inverts its row of the plant (eqs. 31-37) to turn ``v`` into an input.
-Pure functions, no state.
+Pure functions, no state, over plain floats: the hot path compiles them (sil_contract.jit),
+so the airframe comes in as ``Airframe.vector`` and the state as a plain 12-tuple.
 """
 
 from __future__ import annotations
@@ -18,8 +19,8 @@ import math
 from dataclasses import dataclass
 
 from autopilot.params.spec import param
-from sil_contract.airframe import Airframe
-from sil_contract.state import State
+from sil_contract.airframe import CAX, CAY, CAZ, CDX, CDY, CDZ, IX, IY, IZ, JR, M, G
+from sil_contract.jit import hot
 
 
 def _gain(name: str, default: float, what: str):
@@ -51,12 +52,24 @@ class Gains:
     Cpsi2: float = _gain("BS_CPSI2", 6.0, "yaw C2: rate-error gain (eqs. 34-37)")
 
 
+# Gains.vector order (the compiled cascade reads G[CZ1], ...)
+CZ1, CZ2, CX1, CX2, CY1, CY2, CPHI1, CPHI2, CTH1, CTH2, CPSI1, CPSI2 = range(12)
+
+
+def gains_vector(g: Gains) -> tuple:
+    """The gains as floats in the order of the index constants above."""
+    return tuple(float(v) for v in (g.Cz1, g.Cz2, g.Cx1, g.Cx2, g.Cy1, g.Cy2, g.Cphi1, g.Cphi2,
+                                    g.Cth1, g.Cth2, g.Cpsi1, g.Cpsi2))
+
+
+@hot
 def errors(q1: float, q2: float, r: float, dr: float, C1: float) -> tuple[float, float]:
     """(e1, e2) of eq. 18 (corrected) for state (q1, q2) and reference (r, r')."""
     e1 = q1 - r
     return e1, q2 - dr + C1 * e1
 
 
+@hot
 def virtual_accel(q1: float, q2: float, r: float, dr: float, ddr: float,
                   C1: float, C2: float, e1: float | None = None) -> float:
     """The acceleration ``v`` the loop demands (see module docstring).
@@ -70,45 +83,53 @@ def virtual_accel(q1: float, q2: float, r: float, dr: float, ddr: float,
     return -C2 * e2 - e1 + q2_star_dot
 
 
+@hot
 def lyapunov(e1: float, e2: float) -> float:
     """V = e1^2/2 + e2^2/2 (eq. 21 extended with the second error)."""
     return 0.5 * (e1 * e1 + e2 * e2)
 
 
-def altitude_thrust(vz: float, dz: float, phi: float, theta: float, af: Airframe,
+@hot
+def altitude_thrust(vz: float, dz: float, phi: float, theta: float, P: tuple,
                     max_tilt_factor: float = 2.0) -> float:
-    """u1 of eq. 31: m/(c(theta)c(phi)) (vz + (Cdz/m) z' + g) [N].
+    """u1 of eq. 31: m/(c(theta)c(phi)) (vz + (Cdz/m) z' + g) [N]; ``P`` = Airframe.vector.
 
     ``max_tilt_factor`` caps 1/(c(theta)c(phi)) so u1 stays bounded near large tilts.
     """
+    m = P[M]
     inv = 1.0 / max(math.cos(theta) * math.cos(phi), 1.0 / max_tilt_factor)
-    return af.m * inv * (vz + (af.Cdz / af.m) * dz + af.g)
+    return m * inv * (vz + (P[CDZ] / m) * dz + P[G])
 
 
+@hot
 def horizontal_commands(vx: float, vy: float, dx: float, dy: float, u1: float,
-                        af: Airframe) -> tuple[float, float]:
-    """(ux, uy) of eqs. 32-33: (m/u1)(v + (Cd/m) q')."""
-    k = af.m / u1
-    return k * (vx + (af.Cdx / af.m) * dx), k * (vy + (af.Cdy / af.m) * dy)
+                        P: tuple) -> tuple[float, float]:
+    """(ux, uy) of eqs. 32-33: (m/u1)(v + (Cd/m) q'); ``P`` = Airframe.vector."""
+    m = P[M]
+    k = m / u1
+    return k * (vx + (P[CDX] / m) * dx), k * (vy + (P[CDY] / m) * dy)
 
 
+@hot
 def _friction(rate: float, quadratic: bool) -> float:
     return rate * abs(rate) if quadratic else rate * rate
 
 
-def attitude_torques(v: tuple[float, float, float], X: State, omega_r: float, af: Airframe,
+@hot
+def attitude_torques(v: tuple, X: tuple, omega_r: float, P: tuple,
                      quadratic_friction: bool = True) -> tuple[float, float, float]:
     """(u2, u3, u4) of eqs. 34-37: invert the rotational rows of eq. 13 for accelerations v.
 
     Compensates aerodynamic friction (w|w| or the paper's w^2, matching the plant),
     the gyroscopic torque of the rotors (eq. 12) and the inertial coupling (correction 1).
+    ``X``: the state (paper eq. 15, a plain tuple); ``P`` = Airframe.vector.
     """
-    dphi, dtheta, dpsi = X.dphi, X.dtheta, X.dpsi
-    Ix, Iy, Iz, Jr = af.Ix, af.Iy, af.Iz, af.Jr
-    u2 = Ix * (v[0] + (af.Cax / Ix) * _friction(dphi, quadratic_friction)
+    dphi, dtheta, dpsi = X[7], X[9], X[11]
+    Ix, Iy, Iz, Jr = P[IX], P[IY], P[IZ], P[JR]
+    u2 = Ix * (v[0] + (P[CAX] / Ix) * _friction(dphi, quadratic_friction)
                + (Jr * omega_r / Ix) * dtheta + ((Iz - Iy) / Ix) * dtheta * dpsi)
-    u3 = Iy * (v[1] + (af.Cay / Iy) * _friction(dtheta, quadratic_friction)
+    u3 = Iy * (v[1] + (P[CAY] / Iy) * _friction(dtheta, quadratic_friction)
                - (Jr * omega_r / Iy) * dphi + ((Ix - Iz) / Iy) * dphi * dpsi)
-    u4 = Iz * (v[2] + (af.Caz / Iz) * _friction(dpsi, quadratic_friction)
+    u4 = Iz * (v[2] + (P[CAZ] / Iz) * _friction(dpsi, quadratic_friction)
                + ((Iy - Ix) / Iz) * dphi * dtheta)
     return u2, u3, u4

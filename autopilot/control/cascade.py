@@ -5,7 +5,9 @@
              -> mixer -> rotor speeds
 
 Everything is in the paper's frames (NWU world, ZYX Euler). Pure: state in, rotor speeds
-out, time only through ``dt``; the autopilot process wires it to Zenoh and MAVLink.
+out, time only through ``dt``; the autopilot process wires it to Zenoh and MAVLink. One
+step is one call of the compiled :func:`cascade_step` (sil_contract.jit), which calls the
+same laws the unit tests check (backstepping, decoupling, mixer, reference).
 :class:`Limits` (shared with the PID baseline) are MAVLink parameters, declared here.
 """
 
@@ -17,11 +19,12 @@ from dataclasses import dataclass
 from autopilot.control import backstepping as bs
 from autopilot.control.decoupling import desired_attitude
 from autopilot.control.interface import ControlOutput
-from autopilot.control.mixer import MixerResult, allocate
-from autopilot.control.reference import CommandFilter, References
+from autopilot.control.mixer import allocate
+from autopilot.control.reference import References, cmd_filter_step, heading_target, ref_model_step
 from autopilot.params.spec import param
-from sil_contract.airframe import Airframe
+from sil_contract.airframe import G, M, THRUST_MAX, Airframe
 from sil_contract.frames import wrap_pi
+from sil_contract.jit import hot
 from sil_contract.state import State
 
 
@@ -56,8 +59,124 @@ class Limits:
                                    "no face-the-target yaw (eq. 42) closer than this")
 
 
+# Limits as the compiled cascade reads them (limits_vector order)
+(MAX_TILT, MIN_THRUST_RATIO, MAX_TILT_FACTOR, WN_XY, WN_Z, V_UP_MAX, V_DOWN_MAX, A_XY_MAX, A_Z_MAX,
+ WN_ATT_FILTER, WN_YAW_FILTER, YAW_RATE_MAX, YAW_HOLD_RADIUS) = range(13)
+
+
+def limits_vector(lim: Limits) -> tuple:
+    return tuple(float(v) for v in (
+        lim.max_tilt, lim.min_thrust_ratio, lim.max_tilt_factor, lim.wn_xy, lim.wn_z, lim.v_up_max,
+        lim.v_down_max, lim.a_xy_max, lim.a_z_max, lim.wn_att_filter, lim.wn_yaw_filter,
+        lim.yaw_rate_max, lim.yaw_hold_radius))
+
+
+_T3, _T4 = "UniTuple(float64, 3)", "UniTuple(float64, 4)"
+_S = "UniTuple(float64, 19)"
+
+
+@hot
+def _inner_loop(X: tuple, w_meas: tuple, u1: float, phi_r: tuple, th_r: tuple, psi_r: tuple,
+                P: tuple, K: tuple, quadratic: bool) -> tuple:
+    """Attitude (eqs. 34-37) and mixer for the filtered attitude references -> (u, w, saturated)."""
+    x, dx, y, dy, z, dz, phi, dphi, theta, dtheta, psi, dpsi = X
+    # attitude (eqs. 34-37); yaw error wrapped (PAPER.md correction 4)
+    v_att = (
+        bs.virtual_accel(phi, dphi, phi_r[0], phi_r[1], phi_r[2], K[bs.CPHI1], K[bs.CPHI2]),
+        bs.virtual_accel(theta, dtheta, th_r[0], th_r[1], th_r[2], K[bs.CTH1], K[bs.CTH2]),
+        bs.virtual_accel(psi, dpsi, psi_r[0], psi_r[1], psi_r[2], K[bs.CPSI1], K[bs.CPSI2],
+                         wrap_pi(psi - psi_r[0])),
+    )
+    omega_r = w_meas[0] - w_meas[1] + w_meas[2] - w_meas[3]
+    u2, u3, u4 = bs.attitude_torques(v_att, X, omega_r, P, quadratic)
+    mix = allocate(u1, u2, u3, u4, P)
+    return (u1, u2, u3, u4), mix.w, mix.saturated
+
+
+@hot(f"Tuple(({_S}, {_T4}, {_T4}, {_T3}, {_T3}, {_T3}, boolean))"
+     f"({_S}, UniTuple(float64, 12), {_T4}, {_T3}, boolean, float64, float64, boolean, {_T3}, {_T3},"
+     f" {_T3}, float64, float64, UniTuple(float64, 18), UniTuple(float64, 12), UniTuple(float64, 13),"
+     f" boolean)")
+def cascade_step(S: tuple, X: tuple, w_meas: tuple, target: tuple, has_yaw: bool, yaw: float,
+                 dt: float, ff: bool, vel_ff: tuple, acc_ff: tuple, bias: tuple, speed: float,
+                 yaw_rate: float, P: tuple, K: tuple, Lm: tuple, quadratic: bool) -> tuple:
+    """One step of the cascade (Fig. 2): the compiled core of :meth:`BacksteppingCascade.update`.
+
+    ``S``: the cascade's state (reference model x, y, z as (p, v, a) 0..8; roll, pitch and yaw
+    command filters as (p, v, a) 9..11, 12..14, 15..17; the heading held 18); ``X`` the
+    (filtered) state; ``P`` = Airframe.vector, ``K`` = gains_vector, ``Lm`` = limits_vector.
+    Returns (new S, rotor speeds, (u1..u4), reference pos, vel, attitude reference, saturated).
+    """
+    x, dx, y, dy, z, dz, phi, dphi, theta, dtheta, psi, dpsi = X
+    if ff:  # a streamer's setpoint with feedforward: the references directly, the model follows
+        rp = (target[0], target[1], target[2])
+        rv, ra = vel_ff, acc_ff
+        ref = (rp[0], rv[0], 0.0, rp[1], rv[1], 0.0, rp[2], rv[2], 0.0)
+    else:  # a step through the reference model
+        ref = ref_model_step((S[0], S[1], S[2], S[3], S[4], S[5], S[6], S[7], S[8]), target, dt,
+                             Lm[WN_XY], Lm[WN_Z], speed, Lm[V_UP_MAX], Lm[V_DOWN_MAX],
+                             Lm[A_XY_MAX], Lm[A_Z_MAX])
+        rp, rv, ra = (ref[0], ref[3], ref[6]), (ref[1], ref[4], ref[7]), (ref[2], ref[5], ref[8])
+
+    # altitude (eq. 31) and x/y (eqs. 32-33)
+    bx, by, bz = bias
+    vz = bs.virtual_accel(z, dz, rp[2], rv[2], ra[2], K[bs.CZ1], K[bs.CZ2]) - bz
+    u1 = bs.altitude_thrust(vz, dz, phi, theta, P, Lm[MAX_TILT_FACTOR])
+    u1 = min(max(u1, Lm[MIN_THRUST_RATIO] * P[M] * P[G]), P[THRUST_MAX])
+    vx = bs.virtual_accel(x, dx, rp[0], rv[0], ra[0], K[bs.CX1], K[bs.CX2]) - bx
+    vy = bs.virtual_accel(y, dy, rp[1], rv[1], ra[1], K[bs.CY1], K[bs.CY2]) - by
+    ux, uy = bs.horizontal_commands(vx, vy, dx, dy, u1, P)
+
+    # decoupling (eqs. 38-41) and command filters for the inner loop's derivatives
+    phi_d, theta_d = desired_attitude(ux, uy, psi, Lm[MAX_TILT])
+    phi_r = cmd_filter_step(S[9], S[10], phi_d, dt, Lm[WN_ATT_FILTER], 1.0, math.inf, False, 0.0)
+    th_r = cmd_filter_step(S[12], S[13], theta_d, dt, Lm[WN_ATT_FILTER], 1.0, math.inf, False, 0.0)
+    psi_hold = heading_target(x, y, target, has_yaw, yaw, S[18], Lm[YAW_HOLD_RADIUS])
+    psi_r = cmd_filter_step(S[15], S[16], psi_hold, dt, Lm[WN_YAW_FILTER], 1.0, Lm[YAW_RATE_MAX], True,
+                            yaw_rate)
+    u, w, sat = _inner_loop(X, w_meas, u1, phi_r, th_r, psi_r, P, K, quadratic)
+    S = (ref[0], ref[1], ref[2], ref[3], ref[4], ref[5], ref[6], ref[7], ref[8],
+         phi_r[0], phi_r[1], phi_r[2], th_r[0], th_r[1], th_r[2], psi_r[0], psi_r[1], psi_r[2], psi_hold)
+    return S, w, u, rp, rv, (phi_r[0], th_r[0], psi_r[0]), sat
+
+
+@hot(f"Tuple(({_S}, {_T4}, {_T4}, {_T3}, boolean))"
+     f"({_S}, UniTuple(float64, 12), {_T4}, {_T3}, float64, {_T3}, boolean, float64, {_T3},"
+     f" UniTuple(float64, 18), UniTuple(float64, 12), UniTuple(float64, 13), boolean)")
+def attitude_step(S: tuple, X: tuple, w_meas: tuple, att: tuple, dt: float, rates_ff: tuple,
+                  has_thrust: bool, thrust: float, z_ref: tuple, P: tuple, K: tuple, Lm: tuple,
+                  quadratic: bool) -> tuple:
+    """The attitude loop alone (:meth:`BacksteppingCascade.update_attitude`): ``att`` through
+    the command filters with ``rates_ff`` fed forward; u1 from ``thrust`` (a fraction of full
+    thrust) or the altitude law toward ``z_ref``; the reference model follows the state.
+    Returns (new S, rotor speeds, (u1..u4), attitude reference, saturated)."""
+    x, dx, y, dy, z, dz, phi, dphi, theta, dtheta, psi, dpsi = X
+    if has_thrust:
+        u1 = min(max(thrust, 0.0), 1.0) * P[THRUST_MAX]
+    else:
+        vz = bs.virtual_accel(z, dz, z_ref[0], z_ref[1], z_ref[2], K[bs.CZ1], K[bs.CZ2])
+        u1 = bs.altitude_thrust(vz, dz, phi, theta, P, Lm[MAX_TILT_FACTOR])
+        u1 = min(max(u1, Lm[MIN_THRUST_RATIO] * P[M] * P[G]), P[THRUST_MAX])
+    phi_r = cmd_filter_step(S[9], S[10], att[0], dt, Lm[WN_ATT_FILTER], 1.0, math.inf, False, rates_ff[0])
+    th_r = cmd_filter_step(S[12], S[13], att[1], dt, Lm[WN_ATT_FILTER], 1.0, math.inf, False, rates_ff[1])
+    psi_r = cmd_filter_step(S[15], S[16], att[2], dt, Lm[WN_YAW_FILTER], 1.0, Lm[YAW_RATE_MAX], True,
+                            rates_ff[2])
+    u, w, sat = _inner_loop(X, w_meas, u1, phi_r, th_r, psi_r, P, K, quadratic)
+    S = (x, dx, 0.0, y, dy, 0.0, z, dz, 0.0,
+         phi_r[0], phi_r[1], phi_r[2], th_r[0], th_r[1], th_r[2], psi_r[0], psi_r[1], psi_r[2], att[2])
+    return S, w, u, (phi_r[0], th_r[0], psi_r[0]), sat
+
+
+_ZERO3 = (0.0, 0.0, 0.0)
+_new = tuple.__new__
+
+
 class BacksteppingCascade:
-    """Backstepping cascade with nonlinear decoupling (paper section 3)."""
+    """Backstepping cascade with nonlinear decoupling (paper section 3).
+
+    A holder: the laws are :func:`cascade_step` (compiled), the state is the tuple
+    :attr:`S`, the parameters are float tuples rebuilt by :meth:`configure`.
+    """
 
     name = "backstepping"
 
@@ -67,9 +186,18 @@ class BacksteppingCascade:
         self.gains = gains or bs.Gains()
         self.limits = limits or Limits()
         self.quadratic_friction = quadratic_friction  # model -Ca w|w| (PAPER.md correction 2) like the plant
-        self.refs = References(self.limits)
-        self.f_phi = CommandFilter(self.limits.wn_att_filter)
-        self.f_theta = CommandFilter(self.limits.wn_att_filter)
+        self.S = (0.0,) * 19  # see cascade_step
+        self._vectors()
+
+    def _vectors(self) -> None:
+        self._K, self._L = bs.gains_vector(self.gains), limits_vector(self.limits)
+
+    @property
+    def refs(self) -> References:
+        """The position and heading references now (a snapshot of :attr:`S`)."""
+        r = References(self.limits)
+        r.model.s, r.yaw.s, r.psi_hold = self.S[0:9], self.S[15:18], self.S[18]
+        return r
 
     def configure(self, *, gains: bs.Gains | None = None, limits: Limits | None = None,
                   model: Airframe | None = None) -> None:
@@ -81,17 +209,13 @@ class BacksteppingCascade:
             self.airframe = model
         if limits is not None:
             self.limits = limits
-            self.refs.configure(limits)
-            phi, theta = self.f_phi.s, self.f_theta.s
-            self.f_phi = CommandFilter(limits.wn_att_filter)
-            self.f_theta = CommandFilter(limits.wn_att_filter)
-            self.f_phi.s, self.f_theta.s = phi, theta
+        self._vectors()
 
     def reset(self, X: State) -> None:
         """Start every reference and filter at the vehicle's current state."""
-        self.refs.reset(X)
-        self.f_phi.reset(X.phi, X.dphi)
-        self.f_theta.reset(X.theta, X.dtheta)
+        x, dx, y, dy, z, dz, phi, dphi, theta, dtheta, psi, dpsi = X
+        self.S = (x, dx, 0.0, y, dy, 0.0, z, dz, 0.0, phi, dphi, 0.0, theta, dtheta, 0.0,
+                  psi, 0.0, 0.0, psi)
 
     def update(self, X: State, w_meas: tuple, target: tuple, yaw: float | None,
                dt: float, vel_ff: tuple | None = None, acc_ff: tuple | None = None,
@@ -110,36 +234,14 @@ class BacksteppingCascade:
         a trajectory streamer's setpoint), ``target`` and its derivatives are the backstepping
         references directly, and the reference model follows them.
         """
-        af, g, lim = self.airframe, self.gains, self.limits
-        x, dx, y, dy, z, dz, phi, dphi, theta, dtheta, psi, dpsi = X
-        rp, rv, ra = self.refs.position(target, dt, vel_ff, acc_ff, speed)
-
-        # altitude (eq. 31) and x/y (eqs. 32-33)
-        bx, by, bz = acc_bias if acc_bias is not None else (0.0, 0.0, 0.0)
-        vz = bs.virtual_accel(z, dz, rp[2], rv[2], ra[2], g.Cz1, g.Cz2) - bz
-        u1 = bs.altitude_thrust(vz, dz, phi, theta, af, lim.max_tilt_factor)
-        u1 = min(max(u1, lim.min_thrust_ratio * af.m * af.g), af.thrust_max)
-        vx = bs.virtual_accel(x, dx, rp[0], rv[0], ra[0], g.Cx1, g.Cx2) - bx
-        vy = bs.virtual_accel(y, dy, rp[1], rv[1], ra[1], g.Cy1, g.Cy2) - by
-        ux, uy = bs.horizontal_commands(vx, vy, dx, dy, u1, af)
-
-        # decoupling (eqs. 38-41) and command filters for the inner loop's derivatives
-        phi_d, theta_d = desired_attitude(ux, uy, psi, lim.max_tilt)
-        phi_r = self.f_phi.update(phi_d, dt)
-        th_r = self.f_theta.update(theta_d, dt)
-        psi_r = self.refs.heading(X, target, yaw, dt, yaw_rate)
-
-        # attitude (eqs. 34-37); yaw error wrapped (PAPER.md correction 4)
-        v_att = (
-            bs.virtual_accel(phi, dphi, *phi_r, g.Cphi1, g.Cphi2),
-            bs.virtual_accel(theta, dtheta, *th_r, g.Cth1, g.Cth2),
-            bs.virtual_accel(psi, dpsi, *psi_r, g.Cpsi1, g.Cpsi2, e1=wrap_pi(psi - psi_r[0])),
-        )
-        omega_r = w_meas[0] - w_meas[1] + w_meas[2] - w_meas[3]
-        u2, u3, u4 = bs.attitude_torques(v_att, X, omega_r, af, self.quadratic_friction)
-        mix: MixerResult = allocate(u1, u2, u3, u4, af)
-        return ControlOutput(mix.w, (u1, u2, u3, u4), rp, rv,
-                             (phi_r[0], th_r[0], psi_r[0]), mix.saturated)
+        ff = vel_ff is not None or acc_ff is not None
+        self.S, w, u, rp, rv, att, sat = cascade_step(
+            self.S, tuple(X), tuple(w_meas), tuple(target), yaw is not None,
+            0.0 if yaw is None else yaw, dt, ff, _ZERO3 if vel_ff is None else tuple(vel_ff),
+            _ZERO3 if acc_ff is None else tuple(acc_ff), _ZERO3 if acc_bias is None else tuple(acc_bias),
+            References.V_XY_MAX if speed is None else speed, yaw_rate or 0.0, self.airframe.vector,
+            self._K, self._L, self.quadratic_friction)
+        return _new(ControlOutput, (w, u, rp, rv, att, sat))
 
     def update_attitude(self, X: State, w_meas: tuple, att: tuple, dt: float,
                         rates_ff: tuple | None = None, thrust: float | None = None,
@@ -149,28 +251,8 @@ class BacksteppingCascade:
         nominal full thrust (rotor thrust is b w^2: linear in the commanded force), or the
         altitude law (eq. 31) toward ``z_ref``. No tilt limit (PX4 applies none in offboard
         attitude); the reference model follows the state."""
-        af, g, lim = self.airframe, self.gains, self.limits
-        x, dx, y, dy, z, dz, phi, dphi, theta, dtheta, psi, dpsi = X
-        ff = rates_ff or (0.0, 0.0, 0.0)
-        if thrust is not None:
-            u1 = min(max(thrust, 0.0), 1.0) * af.thrust_max
-        else:
-            rz, rvz, raz = z_ref
-            vz = bs.virtual_accel(z, dz, rz, rvz, raz, g.Cz1, g.Cz2)
-            u1 = bs.altitude_thrust(vz, dz, phi, theta, af, lim.max_tilt_factor)
-            u1 = min(max(u1, lim.min_thrust_ratio * af.m * af.g), af.thrust_max)
-        phi_r = self.f_phi.update(att[0], dt, ff[0])
-        th_r = self.f_theta.update(att[1], dt, ff[1])
-        psi_r = self.refs.yaw.update(att[2], dt, ff[2])
-        self.refs.psi_hold = att[2]
-        self.refs.model.reset(X.pos, X.vel)
-        v_att = (
-            bs.virtual_accel(phi, dphi, *phi_r, g.Cphi1, g.Cphi2),
-            bs.virtual_accel(theta, dtheta, *th_r, g.Cth1, g.Cth2),
-            bs.virtual_accel(psi, dpsi, *psi_r, g.Cpsi1, g.Cpsi2, e1=wrap_pi(psi - psi_r[0])),
-        )
-        omega_r = w_meas[0] - w_meas[1] + w_meas[2] - w_meas[3]
-        u2, u3, u4 = bs.attitude_torques(v_att, X, omega_r, af, self.quadratic_friction)
-        mix: MixerResult = allocate(u1, u2, u3, u4, af)
-        return ControlOutput(mix.w, (u1, u2, u3, u4), X.pos, X.vel,
-                             (phi_r[0], th_r[0], psi_r[0]), mix.saturated)
+        self.S, w, u, att_ref, sat = attitude_step(
+            self.S, tuple(X), tuple(w_meas), tuple(att), dt, tuple(rates_ff or _ZERO3), thrust is not None,
+            0.0 if thrust is None else thrust, _ZERO3 if z_ref is None else tuple(z_ref), self.airframe.vector,
+            self._K, self._L, self.quadratic_friction)
+        return _new(ControlOutput, (w, u, X.pos, X.vel, att_ref, sat))

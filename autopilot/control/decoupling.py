@@ -9,11 +9,15 @@ from __future__ import annotations
 
 import math
 
+from sil_contract.jit import hot, hypot2
 
+
+@hot
 def _clamp(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else hi if v > hi else v
 
 
+@hot
 def desired_attitude(ux: float, uy: float, psi: float, max_tilt: float) -> tuple[float, float]:
     """(phi_d, theta_d) [rad] for direction commands (ux, uy) at heading psi.
 
@@ -21,7 +25,7 @@ def desired_attitude(ux: float, uy: float, psi: float, max_tilt: float) -> tuple
     ``max_tilt`` (keeping its direction), then eqs. 40-41 give the two angles.
     """
     s = math.sin(max_tilt)
-    mag = math.hypot(ux, uy)
+    mag = hypot2(ux, uy)
     if mag > s:  # |(ux, uy)| = sin(tilt) for the unit thrust direction
         ux, uy = ux * s / mag, uy * s / mag
     spsi, cpsi = math.sin(psi), math.cos(psi)

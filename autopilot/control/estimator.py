@@ -26,8 +26,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from sil_contract.airframe import Airframe
+from sil_contract.airframe import Airframe, B, CDX, CDY, CDZ, G, M
+from sil_contract.jit import hot
 from sil_contract.state import State
+
+_T3 = "UniTuple(float64, 3)"
+_T4 = "UniTuple(float64, 4)"
+_T12 = "UniTuple(float64, 12)"
+_P = "UniTuple(float64, 18)"
 
 
 @dataclass(frozen=True)
@@ -38,46 +44,80 @@ class FilterGains:
     wn_dist: float = 3.0  # low-pass of the disturbance the controller cancels [rad/s]
 
 
+@hot
+def _axis(q: float, v: float, b: float, d: float, model: float, meas_q: float, meas_v: float,
+          dt: float, Lq: float, Lv: float, Lb: float, k_d: float) -> tuple:
+    """One axis of the observer -> (q, v, b, disturbance)."""
+    a = model + b
+    vp = v + a * dt
+    qp = q + v * dt + 0.5 * a * dt * dt
+    ev = meas_v - vp
+    v = vp + Lv * dt * ev
+    b = b + Lb * dt * ev
+    q = qp + Lq * dt * (meas_q - qp)
+    return q, v, b, d + k_d * (b - d)
+
+
+@hot(f"Tuple((UniTuple(float64, 12), UniTuple(float64, 12)))"
+     f"({_T12}, {_T12}, {_T4}, float64, {_P}, UniTuple(float64, 4))")
+def filter_step(E: tuple, X: tuple, w: tuple, dt: float, P: tuple, K: tuple) -> tuple:
+    """One observer step. ``E`` = (q x y z, v x y z, b x y z, disturbance x y z); ``X`` the
+    measured state, ``w`` the measured rotor speeds, ``P`` = Airframe.vector, ``K`` = (Lq, Lv,
+    Lb, wn_dist). Returns (new ``E``, the filtered state)."""
+    Lq, Lv, Lb, wn_dist = K
+    phi, theta, psi = X[6], X[8], X[10]
+    u1 = P[B] * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2] + w[3] * w[3])
+    sphi, cphi = math.sin(phi), math.cos(phi)
+    sth, cth = math.sin(theta), math.cos(theta)
+    spsi, cpsi = math.sin(psi), math.cos(psi)
+    m = P[M]
+    f = u1 / m
+    mx = f * (cpsi * sth * cphi + spsi * sphi) - P[CDX] / m * E[3]
+    my = f * (spsi * sth * cphi - cpsi * sphi) - P[CDY] / m * E[4]
+    mz = f * cth * cphi - P[CDZ] / m * E[5] - P[G]
+    k_d = 1.0 - math.exp(-wn_dist * dt)
+    qx, vx, bx, dx = _axis(E[0], E[3], E[6], E[9], mx, X[0], X[1], dt, Lq, Lv, Lb, k_d)
+    qy, vy, by, dy = _axis(E[1], E[4], E[7], E[10], my, X[2], X[3], dt, Lq, Lv, Lb, k_d)
+    qz, vz, bz, dz = _axis(E[2], E[5], E[8], E[11], mz, X[4], X[5], dt, Lq, Lv, Lb, k_d)
+    return ((qx, qy, qz, vx, vy, vz, bx, by, bz, dx, dy, dz),
+            (qx, vx, qy, vy, qz, vz, X[6], X[7], X[8], X[9], X[10], X[11]))
+
+
 class StateFilter:
     def __init__(self, airframe: Airframe, gains: FilterGains | None = None):
         self.af = airframe
         self.gains = gains or FilterGains()
-        self.q: list | None = None  # position estimate x, y, z NWU [m]
-        self.v = [0.0, 0.0, 0.0]  # velocity estimate [m/s]
-        self.b = [0.0, 0.0, 0.0]  # acceleration bias [m/s^2]
-        self.disturbance = (0.0, 0.0, 0.0)  # b low-passed at wn_dist: what the laws cancel
+        self._K = (float(self.gains.Lq), float(self.gains.Lv), float(self.gains.Lb),
+                   float(self.gains.wn_dist))
+        self.E: tuple | None = None  # (q, v, b, disturbance) x 3 axes; None before the first sample
+
+    @property
+    def q(self) -> tuple | None:
+        """Position estimate x, y, z NWU [m]."""
+        return None if self.E is None else self.E[0:3]
+
+    @property
+    def v(self) -> tuple:
+        """Velocity estimate [m/s]."""
+        return (0.0, 0.0, 0.0) if self.E is None else self.E[3:6]
+
+    @property
+    def b(self) -> tuple:
+        """Acceleration bias [m/s^2]."""
+        return (0.0, 0.0, 0.0) if self.E is None else self.E[6:9]
+
+    @property
+    def disturbance(self) -> tuple:
+        """b low-passed at wn_dist: what the laws cancel [m/s^2]."""
+        return (0.0, 0.0, 0.0) if self.E is None else self.E[9:12]
 
     def reset(self, X: State) -> None:
-        self.q, self.v, self.b = list(X.pos), list(X.vel), [0.0, 0.0, 0.0]
-        self.disturbance = (0.0, 0.0, 0.0)
+        self.E = (X[0], X[2], X[4], X[1], X[3], X[5]) + (0.0,) * 6
 
     def update(self, X: State, w: tuple, dt: float, landed: bool = False) -> State:
         """Filtered state for the measured state ``X`` and rotor speeds ``w``."""
-        if self.q is None or landed:
+        if self.E is None or landed:
             self.reset(X)
             return X
-        af, k = self.af, self.gains
-        phi, theta, psi = X.phi, X.theta, X.psi
-        u1 = af.b * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2] + w[3] * w[3])
-        sphi, cphi = math.sin(phi), math.cos(phi)
-        sth, cth = math.sin(theta), math.cos(theta)
-        spsi, cpsi = math.sin(psi), math.cos(psi)
-        f = u1 / af.m
-        v = self.v
-        model = (f * (cpsi * sth * cphi + spsi * sphi) - af.Cdx / af.m * v[0],
-                 f * (spsi * sth * cphi - cpsi * sphi) - af.Cdy / af.m * v[1],
-                 f * cth * cphi - af.Cdz / af.m * v[2] - af.g)
-        out = list(X)
-        pos, vel = X.pos, X.vel
-        for i in range(3):
-            a = model[i] + self.b[i]
-            vp = v[i] + a * dt
-            qp = self.q[i] + v[i] * dt + 0.5 * a * dt * dt
-            ev = vel[i] - vp
-            v[i] = vp + k.Lv * dt * ev
-            self.b[i] += k.Lb * dt * ev
-            self.q[i] = qp + k.Lq * dt * (pos[i] - qp)
-            out[2 * i], out[2 * i + 1] = self.q[i], v[i]
-        k_d = 1.0 - math.exp(-k.wn_dist * dt)
-        self.disturbance = tuple(d + k_d * (bi - d) for d, bi in zip(self.disturbance, self.b))
+        self.E, out = filter_step(self.E, tuple(X), tuple(w), dt, self.af.vector, self._K)
         return State.of(out)

@@ -11,16 +11,15 @@ the manual modes go through :meth:`~Controller.update_attitude`, the inner loop 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import ClassVar, Protocol
+from typing import ClassVar, NamedTuple, Protocol
 
 from sil_contract.airframe import Airframe
 from sil_contract.state import State
 
 
-@dataclass(frozen=True, slots=True)
-class ControlOutput:
-    """One step's result, with the intermediate signals for logs and tests."""
+class ControlOutput(NamedTuple):
+    """One step's result, with the intermediate signals for logs and tests (a tuple: cheap
+    to build on the hot path)."""
 
     w: tuple  # rotor speed commands [rad/s]
     u: tuple  # (u1, u2, u3, u4) before saturation [N, N m, N m, N m]

@@ -164,7 +164,7 @@ class PidCascade:
                 self.i_rate[i] = _clamp(self.i_rate[i] + p.rate_i[i] * er * dt, p.rate_i_max)
             alpha = p.rate_p[i] * er + self.i_rate[i] - p.rate_d[i] * self.d_rate[i].derivative(rate, dt)
             torque[i] = inertia[i] * alpha
-        mix = allocate(u1, *torque, af)
+        mix = allocate(u1, torque[0], torque[1], torque[2], af.vector)
         self._saturated = mix.saturated
         return ControlOutput(mix.w, (u1, *torque), rp, rv, (phi_d, theta_d, psi_r[0]), mix.saturated)
 
@@ -200,6 +200,6 @@ class PidCascade:
                 self.i_rate[i] = _clamp(self.i_rate[i] + p.rate_i[i] * er * dt, p.rate_i_max)
             alpha = p.rate_p[i] * er + self.i_rate[i] - p.rate_d[i] * self.d_rate[i].derivative(rates[i], dt)
             torque[i] = inertia[i] * alpha
-        mix = allocate(u1, *torque, af)
+        mix = allocate(u1, torque[0], torque[1], torque[2], af.vector)
         self._saturated = mix.saturated
         return ControlOutput(mix.w, (u1, *torque), X.pos, X.vel, (att[0], att[1], psi_r[0]), mix.saturated)

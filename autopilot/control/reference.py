@@ -21,11 +21,74 @@ import math
 from dataclasses import dataclass
 
 from sil_contract.frames import wrap_pi
+from sil_contract.jit import hot, hypot2
 
 
+@hot
 def _clamp(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else hi if v > hi else v
 
+
+# --- the laws (compiled on the hot path; the classes below hold their state) -----------------
+
+@hot
+def ref_model_step(s: tuple, target: tuple, dt: float, wx: float, wz: float, vmax: float,
+                   v_up: float, v_down: float, a_xy: float, a_z: float) -> tuple:
+    """One step of the reference model; ``s`` = (p, v, a) of x, y, z (9 floats) -> the new ``s``."""
+    px, vx, ax, py, vy, ay, pz, vz, az = s
+    acc_x = wx * wx * (target[0] - px) - 2.0 * wx * vx
+    acc_y = wx * wx * (target[1] - py) - 2.0 * wx * vy
+    acc_z = wz * wz * (target[2] - pz) - 2.0 * wz * vz
+    ax = _clamp(acc_x, -a_xy, a_xy)
+    vx = vx + ax * dt
+    ay = _clamp(acc_y, -a_xy, a_xy)
+    vy = vy + ay * dt
+    az = _clamp(acc_z, -a_z, a_z)
+    vz = vz + az * dt
+    # speed limits: horizontal as a vector, vertical per direction
+    h = hypot2(vx, vy)
+    if h > vmax:
+        k = vmax / h
+        vx, vy = vx * k, vy * k
+        ax = ay = 0.0  # cruising at the speed limit
+    if vz > v_up or vz < -v_down:
+        vz = _clamp(vz, -v_down, v_up)
+        az = 0.0
+    px = px + vx * dt
+    py = py + vy * dt
+    pz = pz + vz * dt
+    return (px, vx, ax, py, vy, ay, pz, vz, az)
+
+
+@hot
+def cmd_filter_step(p: float, v: float, u: float, dt: float, wn: float, zeta: float,
+                    rate_max: float, angular: bool, rate_ff: float) -> tuple:
+    """One step of a command filter from (p, v) toward ``u`` (whose own rate is ``rate_ff``)
+    -> (p, v, a)."""
+    err = wrap_pi(u - p) if angular else u - p
+    a = wn * wn * err + 2.0 * zeta * wn * (rate_ff - v)
+    v = v + a * dt
+    if abs(v) > rate_max:
+        v = math.copysign(rate_max, v)
+        a = 0.0
+    p = p + v * dt
+    if angular:
+        p = wrap_pi(p)
+    return (p, v, a)
+
+
+@hot
+def heading_target(x: float, y: float, target: tuple, has_yaw: bool, yaw: float,
+                   psi_hold: float, hold_radius: float) -> float:
+    """The setpoint's yaw, else eq. 42 (face the target), else the heading held."""
+    if has_yaw:
+        return yaw
+    if hypot2(target[0] - x, target[1] - y) > hold_radius:
+        return math.atan2(target[1] - y, target[0] - x)  # eq. 42
+    return psi_hold
+
+
+# --- state holders ---------------------------------------------------------------------------
 
 @dataclass
 class Axis2:
@@ -51,11 +114,17 @@ class ReferenceModel:
         self.wn_xy, self.wn_z = wn_xy, wn_z  # [rad/s]
         self.v_xy_max, self.v_up_max, self.v_down_max = v_xy_max, v_up_max, v_down_max  # [m/s]
         self.a_xy_max, self.a_z_max = a_xy_max, a_z_max  # [m/s^2]
-        self.axes = [Axis2(), Axis2(), Axis2()]  # x, y, z (NWU)
+        self.s = (0.0,) * 9  # (p, v, a) of x, y, z (NWU)
+
+    @property
+    def axes(self) -> list[Axis2]:
+        """x, y, z as (p, v, a) (a copy: the model's state is :attr:`s`)."""
+        s = self.s
+        return [Axis2(s[0], s[1], s[2]), Axis2(s[3], s[4], s[5]), Axis2(s[6], s[7], s[8])]
 
     def reset(self, pos: tuple, vel: tuple = (0.0, 0.0, 0.0)) -> None:
         """Start the references at the vehicle's current position and velocity."""
-        self.axes = [Axis2(pos[i], vel[i], 0.0) for i in range(3)]
+        self.s = (pos[0], vel[0], 0.0, pos[1], vel[1], 0.0, pos[2], vel[2], 0.0)
 
     def update(self, target: tuple, dt: float, v_xy_max: float | None = None) -> tuple[tuple, tuple, tuple]:
         """Advance by ``dt`` toward ``target`` (x, y, z NWU); returns (pos, vel, acc).
@@ -63,31 +132,10 @@ class ReferenceModel:
         ``v_xy_max`` [m/s] caps the horizontal speed of this step (the commander's speed for
         the mode: cruise, DO_CHANGE_SPEED, MPC_XY_VEL_MAX); None = the constructor's.
         """
-        ax, ay, az = self.axes
-        wx, wz = self.wn_xy, self.wn_z
-        accs = [
-            wx * wx * (target[0] - ax.p) - 2.0 * wx * ax.v,
-            wx * wx * (target[1] - ay.p) - 2.0 * wx * ay.v,
-            wz * wz * (target[2] - az.p) - 2.0 * wz * az.v,
-        ]
-        limits = (self.a_xy_max, self.a_xy_max, self.a_z_max)
-        for i, axis in enumerate(self.axes):
-            axis.a = _clamp(accs[i], -limits[i], limits[i])
-            axis.v += axis.a * dt
-        # speed limits: horizontal as a vector, vertical per direction
         vmax = self.v_xy_max if v_xy_max is None else v_xy_max
-        h = math.hypot(ax.v, ay.v)
-        if h > vmax:
-            k = vmax / h
-            ax.v, ay.v = ax.v * k, ay.v * k
-            ax.a = ay.a = 0.0  # cruising at the speed limit
-        if az.v > self.v_up_max or az.v < -self.v_down_max:
-            az.v = _clamp(az.v, -self.v_down_max, self.v_up_max)
-            az.a = 0.0
-        for axis in self.axes:
-            axis.p += axis.v * dt
-        return (tuple(a.p for a in self.axes), tuple(a.v for a in self.axes),
-                tuple(a.a for a in self.axes))
+        s = self.s = ref_model_step(self.s, tuple(target), dt, self.wn_xy, self.wn_z, vmax,
+                                    self.v_up_max, self.v_down_max, self.a_xy_max, self.a_z_max)
+        return (s[0], s[3], s[6]), (s[1], s[4], s[7]), (s[2], s[5], s[8])
 
 
 class CommandFilter:
@@ -100,25 +148,17 @@ class CommandFilter:
     def __init__(self, wn: float, zeta: float = 1.0, rate_max: float = math.inf,
                  angular: bool = False):
         self.wn, self.zeta, self.rate_max, self.angular = wn, zeta, rate_max, angular
-        self.s = Axis2()
+        self.s = (0.0, 0.0, 0.0)  # (x, x', x'')
 
     def reset(self, value: float, rate: float = 0.0) -> None:
-        self.s = Axis2(value, rate, 0.0)
+        self.s = (value, rate, 0.0)
 
     def update(self, u: float, dt: float, rate_ff: float = 0.0) -> tuple[float, float, float]:
         """Advance toward ``u``; ``rate_ff``: the input's known rate u' (a ramp is then
         tracked without the 2 zeta u' / wn lag)."""
-        s, wn = self.s, self.wn
-        err = wrap_pi(u - s.p) if self.angular else u - s.p
-        s.a = wn * wn * err + 2.0 * self.zeta * wn * (rate_ff - s.v)
-        s.v += s.a * dt
-        if abs(s.v) > self.rate_max:
-            s.v = math.copysign(self.rate_max, s.v)
-            s.a = 0.0
-        s.p += s.v * dt
-        if self.angular:
-            s.p = wrap_pi(s.p)
-        return s.p, s.v, s.a
+        self.s = cmd_filter_step(self.s[0], self.s[1], u, dt, self.wn, self.zeta, self.rate_max,
+                                 self.angular, rate_ff)
+        return self.s
 
 
 class References:
@@ -129,23 +169,25 @@ class References:
     ``yaw_hold_radius``); :meth:`configure` swaps them keeping the filter states.
     """
 
+    V_XY_MAX = 2.0  # horizontal reference speed when the step gives none [m/s]
+
     def __init__(self, limits) -> None:
         self.limits = limits
         self.model = self._model(limits)
         self.yaw = CommandFilter(limits.wn_yaw_filter, rate_max=limits.yaw_rate_max, angular=True)
         self.psi_hold = 0.0  # heading held when no yaw is given and eq. 42 is undefined
 
-    @staticmethod
-    def _model(lim) -> ReferenceModel:
-        return ReferenceModel(lim.wn_xy, lim.wn_z, 2.0, lim.v_up_max, lim.v_down_max,
+    @classmethod
+    def _model(cls, lim) -> ReferenceModel:
+        return ReferenceModel(lim.wn_xy, lim.wn_z, cls.V_XY_MAX, lim.v_up_max, lim.v_down_max,
                               lim.a_xy_max, lim.a_z_max)
 
     def configure(self, limits) -> None:
-        axes, yaw = self.model.axes, self.yaw.s
+        s, yaw = self.model.s, self.yaw.s
         self.limits = limits
         self.model = self._model(limits)
         self.yaw = CommandFilter(limits.wn_yaw_filter, rate_max=limits.yaw_rate_max, angular=True)
-        self.model.axes, self.yaw.s = axes, yaw
+        self.model.s, self.yaw.s = s, yaw
 
     def reset(self, X) -> None:
         """Start at the vehicle's state (a :class:`~sil_contract.state.State`)."""
@@ -168,10 +210,9 @@ class References:
 
     def heading_target(self, X, target: tuple, yaw: float | None) -> float:
         """The setpoint's yaw, else eq. 42 (face the target), else hold the last heading."""
-        if yaw is not None:
-            self.psi_hold = yaw
-        elif math.hypot(target[0] - X.x, target[1] - X.y) > self.limits.yaw_hold_radius:
-            self.psi_hold = math.atan2(target[1] - X.y, target[0] - X.x)  # eq. 42
+        self.psi_hold = heading_target(X[0], X[2], tuple(target), yaw is not None,
+                                       0.0 if yaw is None else yaw, self.psi_hold,
+                                       self.limits.yaw_hold_radius)
         return self.psi_hold
 
     def heading(self, X, target: tuple, yaw: float | None, dt: float,
