@@ -130,8 +130,9 @@ class FlightStack:
         self.clock = self.last_t
         if vehicle is None:
             return
-        vehicle.poll(self.view(self.clock), wall)
-        vehicle.stream(self.view(self.clock), wall)
+        view = self.view(self.clock)
+        vehicle.poll(view, wall)
+        vehicle.stream(view, wall)
         self._report_rejections(wall)
 
     def _report_rejections(self, wall: float) -> None:

@@ -20,6 +20,7 @@ from sil_contract.signing import SETUP_SIGNING_ID, LinkSigning, SigningKey, fing
 log = logging.getLogger(__name__)
 
 Address = tuple[str, int]
+_MAX_BATCH = 1200  # bytes queued before a datagram leaves anyway (below any loopback/LAN MTU)
 
 
 class MavUdpLink:
@@ -49,6 +50,8 @@ class MavUdpLink:
         self.rx_bad = 0  # messages that failed to parse (CRC, length, unknown id)
         self.tx_errors = 0  # sends the kernel refused (nobody listening is normal for UDP)
         self.tlog = None  # object with write(packet: bytes): every packet sent and received
+        self._out: list[bytes] = []  # packed frames waiting for flush()
+        self._out_len = 0
 
     @property
     def local_address(self) -> Address:
@@ -65,6 +68,33 @@ class MavUdpLink:
             try:
                 self.sock.sendto(data, addr)
             except OSError:  # ECONNREFUSED from a previous send, ENOBUFS under load
+                self.tx_errors += 1
+
+    def queue(self, msg) -> None:
+        """Pack ``msg`` for every peer, to go out with the next :meth:`flush`: the messages
+        of one control period leave in one datagram (as ArduPilot's UDP links do; every
+        MAVLink parser reads several frames from one datagram)."""
+        if self.mav.signing.secret_key is not self.signing.shared.key:
+            self.signing.configure_outgoing(self.mav)
+        data = msg.pack(self.mav)
+        if self.tlog is not None:
+            self.tlog.write(data)
+        self._out.append(data)
+        self._out_len += len(data)
+        if self._out_len > _MAX_BATCH:
+            self.flush()
+
+    def flush(self) -> None:
+        """Send what :meth:`queue` collected, one datagram per peer."""
+        if not self._out:
+            return
+        data = b"".join(self._out) if len(self._out) > 1 else self._out[0]
+        self._out.clear()
+        self._out_len = 0
+        for addr in self.peers:
+            try:
+                self.sock.sendto(data, addr)
+            except OSError:
                 self.tx_errors += 1
 
     def receive(self, max_datagrams: int = 64) -> list[tuple[object, Address]]:

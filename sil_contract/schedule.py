@@ -33,3 +33,50 @@ class Periodic:
             return False
         self._next = nxt + self.period
         return True
+
+
+class Schedules:
+    """Named :class:`Periodic` schedules asked together: :meth:`due` lists those due at ``t``.
+
+    Asked every control period while most periods have nothing due, so it remembers the
+    window in which none would fire or restart (``t`` at or after every schedule's previous
+    slot and before every next one) and answers ``[]`` there without asking each schedule;
+    their states are then exactly what asking each would have left.
+    """
+
+    def __init__(self, schedules: dict) -> None:
+        self._items = dict(schedules)
+        self._lo, self._hi = math.inf, -math.inf  # the quiet window [lo, hi): none yet
+
+    def __getitem__(self, key) -> Periodic:
+        return self._items[key]
+
+    def __setitem__(self, key, sched: Periodic) -> None:
+        self._items[key] = sched
+        self._lo, self._hi = math.inf, -math.inf
+
+    def items(self):
+        return self._items.items()
+
+    def clear(self) -> None:
+        self._items.clear()
+        self._lo, self._hi = math.inf, -math.inf
+
+    def due(self, t: float) -> list:
+        tt = t + 1e-9
+        if self._lo <= tt < self._hi:
+            return []
+        out = []
+        lo, hi, inf = -math.inf, math.inf, math.inf
+        for key, s in self._items.items():
+            if s.due(t):
+                out.append(key)
+            p = s.period
+            if p != inf:
+                n = s._next
+                if n - p > lo:
+                    lo = n - p
+                if n < hi:
+                    hi = n
+        self._lo, self._hi = lo, hi
+        return out

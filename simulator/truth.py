@@ -39,12 +39,13 @@ class TruthStream:
             return
         ms = int(round(t * 1000.0)) & 0xFFFFFFFF
         pos, vel, att, rates = state_to_mavlink(X)
-        mav = self.link.mav
-        self.link.send(mav.attitude_encode(ms, att[0], att[1], att[2], rates[0], rates[1], rates[2]))
-        self.link.send(mav.local_position_ned_encode(ms, pos[0], pos[1], pos[2], vel[0], vel[1], vel[2]))
+        link = self.link
+        mav = link.mav
+        link.queue(mav.attitude_encode(ms, att[0], att[1], att[2], rates[0], rates[1], rates[2]))
+        link.queue(mav.local_position_ned_encode(ms, pos[0], pos[1], pos[2], vel[0], vel[1], vel[2]))
         if w is not None:
-            self.link.send(mav.actuator_output_status_encode(
-                int(round(t * 1e6)), 4, list(w) + [0.0] * 28))
+            link.queue(mav.actuator_output_status_encode(int(round(t * 1e6)), 4, list(w) + [0.0] * 28))
+        link.flush()  # one datagram per sample
 
 
 class ZenohTruth:

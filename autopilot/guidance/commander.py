@@ -545,6 +545,11 @@ class Commander:
 
     # --- events ---------------------------------------------------------------------------
 
+    def has_events(self) -> bool:
+        """Whether :meth:`drain` has anything to give (cheap: asked every control step)."""
+        nav = self.nav
+        return bool(self._events or nav.events or nav.reached or nav.changed)
+
     def drain(self) -> Events:
         """Everything to tell the ground since the last call (the one place events are taken)."""
         nav = self.nav
@@ -601,7 +606,7 @@ class Commander:
         """Advance one control period; returns what to fly (its ``speed`` always set)."""
         g = self._update(dt, wall)
         if g.speed is None:
-            g = replace(g, speed=self.settings.xy_vel_max)
+            g = Guidance(g.pos, g.yaw, g.motors, g.vel, g.acc, self.settings.xy_vel_max)
         return g
 
     def _update(self, dt: float, wall: float | None) -> Guidance:

@@ -17,7 +17,7 @@ from autopilot.guidance.modes import Mode
 from autopilot.guidance.navigator import MissionState
 from sil_contract import frames
 from sil_contract.mavudp import mavlink as M
-from sil_contract.schedule import Periodic
+from sil_contract.schedule import Periodic, Schedules
 from sil_contract.state import State
 
 # message id -> default rate [Hz of sim time]
@@ -109,7 +109,7 @@ class Streams:
     """The rate of every streamed message, in sim time (SET_MESSAGE_INTERVAL changes one)."""
 
     def __init__(self) -> None:
-        self.schedules = {mid: Periodic.from_rate(r) for mid, r in DEFAULT_RATES.items()}
+        self.schedules = Schedules({mid: Periodic.from_rate(r) for mid, r in DEFAULT_RATES.items()})
 
     def set_interval(self, msg_id: float, interval_us: float) -> int:
         """MAV_CMD_SET_MESSAGE_INTERVAL: -1 stops, 0 restores the default; a MAV_RESULT."""
@@ -127,7 +127,7 @@ class Streams:
         return M.MAV_RESULT_ACCEPTED
 
     def due(self, t: float) -> list[int]:
-        return [mid for mid, sched in self.schedules.items() if sched.due(t)]
+        return self.schedules.due(t)
 
 
 def _finite(v) -> bool:

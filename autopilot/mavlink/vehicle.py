@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import math
+import select
 import time
 
 from autopilot.guidance import offboard
@@ -51,6 +52,7 @@ class Vehicle:
                  log_dir=None):
         self.sysid = sysid
         self.links = links
+        self._socks = [lk.sock for lk in links]
         self.cmd = commander
         self.home_geo = home  # (lat deg, lon deg, alt m AMSL) of the local origin
         self.airframe = airframe or airframe_mod.load()  # the nominal model (VFR_HUD throttle)
@@ -96,7 +98,13 @@ class Vehicle:
     # --- input --------------------------------------------------------------------------
 
     def poll(self, view: FlightView = NO_VIEW, wall: float | None = None) -> None:
-        """Handle every message waiting on every link."""
+        """Handle every message waiting on every link (one ``select`` finds them)."""
+        try:
+            ready, _, _ = select.select(self._socks, (), (), 0.0)
+        except (OSError, ValueError):  # a closed socket: let receive() report it
+            ready = self._socks
+        if not ready:
+            return
         wall = time.monotonic() if wall is None else wall
         for link in self.links:
             for msg, addr in link.receive():
@@ -240,20 +248,30 @@ class Vehicle:
         t = view.t
         snap = self.snapshot(view)
         self.flightlog.step(snap)  # first: a log that starts now gets the events
-        events = self.cmd.drain()
-        for text in events.texts:
-            self.statustext(None, text, mavlink.MAV_SEVERITY_INFO, wall, min_interval=0.0)
-        for seq in events.reached:
-            for link in self.links:
-                link.send(link.mav.mission_item_reached_encode(seq))
-        if events.mission_changed:  # MISSION_CURRENT on change, besides its 1 Hz
-            self._send_all(snap, mavlink.MAVLINK_MSG_ID_MISSION_CURRENT)
-        self.missions.tick(t, time.monotonic() if wall is None else wall)
+        if self.cmd.has_events():
+            events = self.cmd.drain()
+            for text in events.texts:
+                self.statustext(None, text, mavlink.MAV_SEVERITY_INFO, wall, min_interval=0.0)
+            for seq in events.reached:
+                for link in self.links:
+                    link.send(link.mav.mission_item_reached_encode(seq))
+            if events.mission_changed:  # MISSION_CURRENT on change, besides its 1 Hz
+                self._send_all(snap, mavlink.MAVLINK_MSG_ID_MISSION_CURRENT)
         wall_now = time.monotonic() if wall is None else wall
+        if self.missions.upload is not None:
+            self.missions.tick(t, wall_now)
         self.ftp.tick(wall_now)
         self.logs.tick(wall_now)
-        for mid in self.streams.due(t):
-            self._send_all(snap, mid)
+        due = self.streams.due(t)
+        if due:
+            links = self.links
+            for mid in due:
+                m = telemetry.encode(snap, mid, links[0].mav)  # the same fields for every link
+                if m is not None:
+                    for link in links:
+                        link.queue(m)  # packed per link (its own sequence and signing)
+            for link in links:
+                link.flush()
 
     def _send_all(self, snap: Snapshot, mid: int) -> None:
         for link in self.links:
