@@ -19,7 +19,8 @@ DEFAULT_AIRFRAME = "os4"
 # Airframe.vector: the parameters as one tuple of floats, in this order (the compiled hot
 # path reads P[M], P[B], ...; sil_contract.jit). Derived values are computed once, in Python.
 (M, L, B, D, IX, IY, IZ, JR, CDX, CDY, CDZ, CAX, CAY, CAZ, W_MIN, W_MAX, G,
- THRUST_MAX) = range(18)
+ THRUST_MAX, COM_X, COM_Y) = range(20)
+VECTOR_TYPE = "UniTuple(float64, 20)"  # its numba type, for the kernels' signatures
 
 
 class AirframeError(ValueError):
@@ -74,7 +75,7 @@ class Airframe:
         return tuple(float(v) for v in (
             self.m, self.l, self.b, self.d, self.Ix, self.Iy, self.Iz, self.Jr, self.Cdx,
             self.Cdy, self.Cdz, self.Cax, self.Cay, self.Caz, self.w_min, self.w_max, self.g,
-            self.thrust_max))
+            self.thrust_max, self.com_x, self.com_y))
 
     def validate(self) -> "Airframe":
         """Raise :class:`AirframeError` unless this vehicle can fly; return self."""

@@ -107,10 +107,7 @@ class StateSample(_StateFields):
                           tuple(battery), pos_valid, paced))
 
     def encode(self) -> bytes:
-        seq, t, x, w, landed, battery, pos_valid, paced = self
-        flags = ((STATE_FLAG_LANDED if landed else 0) | (0 if pos_valid else STATE_FLAG_POS_INVALID)
-                 | (STATE_FLAG_PACED if paced else 0))
-        return _STATE.pack(_MAGIC_STATE, WIRE_VERSION, flags, seq, t, *x, *w, *battery)
+        return encode_state(*self)
 
     @staticmethod
     def decode(data: bytes) -> "StateSample":
@@ -122,6 +119,14 @@ class StateSample(_StateFields):
         flags = v[2]
         return _new(StateSample, (v[3], v[4], _new(State, v[5:17]), v[17:21], bool(flags & STATE_FLAG_LANDED),
                                   v[21:25], not flags & STATE_FLAG_POS_INVALID, bool(flags & STATE_FLAG_PACED)))
+
+
+def encode_state(seq: int, t: float, x, w, landed: bool = False, battery: tuple = NO_BATTERY,
+                 pos_valid: bool = True, paced: bool = False) -> bytes:
+    """``StateSample(...).encode()`` without building the sample (the simulator's hot path)."""
+    flags = ((STATE_FLAG_LANDED if landed else 0) | (0 if pos_valid else STATE_FLAG_POS_INVALID)
+             | (STATE_FLAG_PACED if paced else 0))
+    return _STATE.pack(_MAGIC_STATE, WIRE_VERSION, flags, seq, t, *x, *w, *battery)
 
 
 class _ActFields(NamedTuple):

@@ -13,10 +13,37 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sil_contract.airframe import Airframe
+from sil_contract.airframe import D, Airframe
+from sil_contract.jit import hot
 
 # LiPo cell open-circuit voltage [V] at state of charge 0, 0.1, ..., 1.0 (typical curve)
 _OCV = (3.50, 3.68, 3.74, 3.77, 3.79, 3.82, 3.87, 3.92, 3.98, 4.06, 4.20)
+
+
+@hot
+def _remaining(consumed: float, capacity: float) -> float:
+    return max(0.0, 1.0 - consumed / capacity)
+
+
+@hot
+def _open_circuit(consumed: float, capacity: float, cells: float) -> float:
+    soc = _remaining(consumed, capacity) * 10.0
+    i = min(int(soc), 9)
+    frac = soc - i
+    return cells * (_OCV[i] + (_OCV[i + 1] - _OCV[i]) * frac)
+
+
+@hot("UniTuple(float64, 6)(float64, float64, UniTuple(float64, 4), float64, float64, float64, float64,"
+     " float64, float64)")
+def battery_period(consumed: float, capacity: float, w: tuple, dt: float, d: float, cells: float,
+                   efficiency: float, idle_current: float, r_internal: float) -> tuple:
+    """One period's draw -> (current, consumed, voltage, current, consumed, remaining)."""
+    p_mech = d * (abs(w[0]) ** 3.0 + abs(w[1]) ** 3.0 + abs(w[2]) ** 3.0 + abs(w[3]) ** 3.0)
+    v_oc = max(_open_circuit(consumed, capacity, cells), 1e-3)
+    current = idle_current + p_mech / efficiency / v_oc
+    consumed = consumed + current * dt / 3.6  # A s -> mAh
+    voltage = max(0.0, _open_circuit(consumed, capacity, cells) - current * r_internal)
+    return current, consumed, voltage, current, consumed, _remaining(consumed, capacity)
 
 
 @dataclass
@@ -29,16 +56,16 @@ class Battery:
     consumed_mah: float = 0.0  # charge drawn so far [mAh]
     current: float = 0.0  # latest draw [A]
 
+    def __post_init__(self) -> None:
+        self._sample: tuple | None = None  # (V, A, mAh, remaining) after the last step
+
     @property
     def remaining(self) -> float:
         """State of charge, 0 (empty) .. 1 (full)."""
-        return max(0.0, 1.0 - self.consumed_mah / self.capacity_mah)
+        return _remaining(float(self.consumed_mah), float(self.capacity_mah))
 
     def open_circuit_voltage(self) -> float:
-        soc = self.remaining * 10.0
-        i = min(int(soc), 9)
-        frac = soc - i
-        return self.cells * (_OCV[i] + (_OCV[i + 1] - _OCV[i]) * frac)
+        return _open_circuit(float(self.consumed_mah), float(self.capacity_mah), float(self.cells))
 
     @property
     def voltage(self) -> float:
@@ -46,12 +73,15 @@ class Battery:
         return max(0.0, self.open_circuit_voltage() - self.current * self.r_internal)
 
     def step(self, w: tuple, dt: float, af: Airframe) -> None:
-        """Draw for ``dt`` seconds with rotor speeds ``w`` [rad/s]."""
-        p_mech = af.d * sum(abs(wi) ** 3 for wi in w)
-        v_oc = max(self.open_circuit_voltage(), 1e-3)
-        self.current = self.idle_current + p_mech / self.efficiency / v_oc
-        self.consumed_mah += self.current * dt / 3.6  # A s -> mAh
+        """Draw for ``dt`` seconds with rotor speeds ``w`` [rad/s] (p = d sum |w|^3)."""
+        r = battery_period(float(self.consumed_mah), float(self.capacity_mah), tuple(w), dt, af.vector[D],
+                           float(self.cells), float(self.efficiency), float(self.idle_current),
+                           float(self.r_internal))
+        self.current, self.consumed_mah = r[0], r[1]
+        self._sample = r[2:]
 
     def sample(self) -> tuple:
         """(voltage V, current A, consumed mAh, remaining 0..1), the Zenoh state fields."""
+        if self._sample is not None:
+            return self._sample
         return (self.voltage, self.current, self.consumed_mah, self.remaining)

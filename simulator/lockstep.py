@@ -96,8 +96,7 @@ class Lockstep:
             battery = world.injected.battery(battery)
             # the autopilot gets the measured (noisy) state; truth and record stay exact
             X_s, w_s, landed_s = world.sense()
-            sample = bus.StateSample(self.seq, world.t, X_s, w_s, landed_s,
-                                     battery, world.pos_valid, paced).encode()
+            sample = bus.encode_state(self.seq, world.t, X_s, w_s, landed_s, battery, world.pos_valid, paced)
             self.pub.put(sample)
             t_put = time.perf_counter()
             self.truth.update(world.t, world.X, world.w)

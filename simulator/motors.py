@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import math
 
+from simulator.plant import motor_step
+
 
 class Motors:
     def __init__(self, tau_m: float, dt: float):
@@ -19,7 +21,5 @@ class Motors:
         self.k = 1.0 if tau_m == 0.0 else 1.0 - math.exp(-dt / tau_m)  # per physics step
 
     def step(self, w: tuple, w_cmd: tuple) -> tuple:
-        if self.k == 1.0:
-            return w_cmd
-        k = self.k
-        return tuple(a + (c - a) * k for a, c in zip(w, w_cmd))
+        """The rotor speeds one physics step later (the plant's :func:`~simulator.plant.motor_step`)."""
+        return motor_step(tuple(w), tuple(w_cmd), self.k)

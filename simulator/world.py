@@ -20,12 +20,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sil_contract.airframe import Airframe
+from sil_contract.airframe import W_MAX, Airframe
 from simulator.faults import RotorHealth, SensorFaults
 from simulator.latency import ActuatorDelay, SensingDelay, steps
 from simulator.motors import Motors
 from sil_contract.state import REST, State
-from simulator.plant import Friction, ground_contact, rk4_step
+from simulator.plant import NEVER, Friction, advance_period, clamp_rotors, ground, rk4
 from simulator.sensors import Sensors
 from simulator.wind import Wind
 from simulator.worldconfig import WorldConfig
@@ -68,7 +68,6 @@ class World:
                 self.w = (self.airframe.w_hover,) * 4
                 self.landed = False
         self.rotors = RotorHealth(c.rotor_efficiency, c.fault, self.dt)
-        self._plain = self.rotors.plain
         self.injected = SensorFaults(np.random.default_rng(np.random.SeedSequence(self.seed).spawn(3)[2]))
         self.pos_valid = True  # the last sample's horizontal position was measured
         n_a, n_s = steps(c.actuator_ms, self.physics_rate), steps(c.sensing_ms, self.physics_rate)
@@ -82,8 +81,7 @@ class World:
 
     def clamp_rotors(self, w_cmd: tuple) -> tuple:
         """The motors' physical range: 0 (stopped) .. w_max. The autopilot owns idle speed."""
-        hi = self.airframe.w_max
-        return tuple(0.0 if not (wi > 0.0) else (hi if wi > hi else wi) for wi in w_cmd)
+        return clamp_rotors(tuple(w_cmd), self.airframe.vector[W_MAX])
 
     def measure(self) -> State:
         """The state as the autopilot's sample carries it: truth plus sensor noise."""
@@ -108,26 +106,25 @@ class World:
         """A :class:`~sil_contract.bus.FaultCommand` from the autopilot (MAV_CMD_INJECT_FAILURE)."""
         self.rotors.inject(command.motors)
         self.injected.apply(command)
-        self._plain = self.rotors.plain
 
     def advance(self, w_cmd: tuple, wind: tuple | None = None) -> None:
         """Integrate one control period with ``w_cmd`` held (zero-order hold).
 
         ``wind`` (NWU [m/s]) overrides the world's wind model for this period.
         """
-        cmd = self.clamp_rotors(w_cmd)
         if wind is None:
             wind = self.wind.sample(self.t)
         self.air = wind
-        af, X, w, dt, fr = self.airframe, self.X, self.w, self.dt, self.friction
-        landed, motors = self.landed, self.motors
-        if self._plain and self.actuator is None and self.sensing is None:
-            for _ in range(self.substeps):  # the paper's loop (and the fast path)
-                w = motors.step(w, cmd)
-                X = rk4_step(X, w, dt, af, fr, wind)
-                X, landed = ground_contact(X, w, af)
-        else:
-            n0, act, sense, rotors = self.step_count, self.actuator, self.sensing, self.rotors
+        P, q, rotors = self.airframe.vector, self.friction is Friction.QUADRATIC, self.rotors
+        if self.actuator is None and self.sensing is None:  # one compiled call per period
+            X, w, self.landed = advance_period(
+                tuple(self.X), tuple(self.w), self.landed, tuple(w_cmd), self.step_count, self.substeps,
+                self.dt, self.motors.k, P, q, tuple(wind), rotors.base, rotors.faulted,
+                NEVER if rotors.onset is None else rotors.onset, rotors.injected, rotors.stuck)
+        else:  # with delays: the same kernels, step by step around the delay lines
+            cmd = self.clamp_rotors(w_cmd)
+            X, w, landed, dt, wind = tuple(self.X), self.w, self.landed, self.dt, tuple(wind)
+            n0, act, sense, motors = self.step_count, self.actuator, self.sensing, self.motors
             if act is not None:
                 act.push(n0, cmd)
             stuck = rotors.stuck if any(rotors.stuck) else None
@@ -135,9 +132,9 @@ class World:
                 k = rotors.at(n)
                 w_new = motors.step(w, cmd if act is None else act.at(n))
                 w = w_new if stuck is None else tuple(a if s else b for a, b, s in zip(w, w_new, stuck))
-                X = rk4_step(X, w, dt, af, fr, wind, k)
-                X, landed = ground_contact(X, w, af, k)
+                X, landed = ground(rk4(X, w, dt, P, q, wind, k), w, P, k)
                 if sense is not None:
                     sense.record((X, w, landed))
-        self.X, self.w, self.landed = State.of(X), w, landed
+            self.landed = landed
+        self.X, self.w = State.of(X), w
         self.step_count += self.substeps

@@ -22,7 +22,7 @@ from autopilot.control.interface import ControlOutput
 from autopilot.control.mixer import allocate
 from autopilot.control.reference import References, cmd_filter_step, heading_target, ref_model_step
 from autopilot.params.spec import param
-from sil_contract.airframe import G, M, THRUST_MAX, Airframe
+from sil_contract.airframe import VECTOR_TYPE, G, M, THRUST_MAX, Airframe
 from sil_contract.frames import wrap_pi
 from sil_contract.jit import hot
 from sil_contract.state import State
@@ -95,8 +95,7 @@ def _inner_loop(X: tuple, w_meas: tuple, u1: float, phi_r: tuple, th_r: tuple, p
 
 @hot(f"Tuple(({_S}, {_T4}, {_T4}, {_T3}, {_T3}, {_T3}, boolean))"
      f"({_S}, UniTuple(float64, 12), {_T4}, {_T3}, boolean, float64, float64, boolean, {_T3}, {_T3},"
-     f" {_T3}, float64, float64, UniTuple(float64, 18), UniTuple(float64, 12), UniTuple(float64, 13),"
-     f" boolean)")
+     f" {_T3}, float64, float64, {VECTOR_TYPE}, UniTuple(float64, 12), UniTuple(float64, 13), boolean)")
 def cascade_step(S: tuple, X: tuple, w_meas: tuple, target: tuple, has_yaw: bool, yaw: float,
                  dt: float, ff: bool, vel_ff: tuple, acc_ff: tuple, bias: tuple, speed: float,
                  yaw_rate: float, P: tuple, K: tuple, Lm: tuple, quadratic: bool) -> tuple:
@@ -142,7 +141,7 @@ def cascade_step(S: tuple, X: tuple, w_meas: tuple, target: tuple, has_yaw: bool
 
 @hot(f"Tuple(({_S}, {_T4}, {_T4}, {_T3}, boolean))"
      f"({_S}, UniTuple(float64, 12), {_T4}, {_T3}, float64, {_T3}, boolean, float64, {_T3},"
-     f" UniTuple(float64, 18), UniTuple(float64, 12), UniTuple(float64, 13), boolean)")
+     f" {VECTOR_TYPE}, UniTuple(float64, 12), UniTuple(float64, 13), boolean)")
 def attitude_step(S: tuple, X: tuple, w_meas: tuple, att: tuple, dt: float, rates_ff: tuple,
                   has_thrust: bool, thrust: float, z_ref: tuple, P: tuple, K: tuple, Lm: tuple,
                   quadratic: bool) -> tuple:

@@ -26,14 +26,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from sil_contract.airframe import Airframe, B, CDX, CDY, CDZ, G, M
+from sil_contract.airframe import VECTOR_TYPE, Airframe, B, CDX, CDY, CDZ, G, M
 from sil_contract.jit import hot
 from sil_contract.state import State
 
 _T3 = "UniTuple(float64, 3)"
 _T4 = "UniTuple(float64, 4)"
 _T12 = "UniTuple(float64, 12)"
-_P = "UniTuple(float64, 18)"
+_P = VECTOR_TYPE
 
 
 @dataclass(frozen=True)
