@@ -1,21 +1,30 @@
-"""``sil bench``: where the time of a lockstep step goes, measured side by side in one run.
+"""``sil bench``: every performance target of the stack measured side by side in one run.
 
-(a) raw UDP round trip between two Python processes; (b) raw Zenoh round trip with this
-project's session, publisher and receiver settings; (c) the real stack's lockstep exchange
-(simulator + autopilot processes, MAVLink streams on, a ground station connected);
-(d) the same loop in-process without IPC; (e) per-step cost of the plant (one RK4 step)
-and of the controller. Then the real-time factor (sim seconds per wall second) of the full
-stack against physics and control rates. Ratios, not absolute numbers, are the result:
-these machines are shared and noisy.
+- the full stack at the defaults (``sil up --speed 0``, 1 kHz physics, 250 Hz control, the
+  pair pinned as ``sil up`` pins it), flown from outside: a ground-station process reads
+  every message of the GCS and API links and the truth stream; real-time factor in 5
+  consecutive windows, and the same with the pair unpinned and split over two CPUs;
+- the lockstep exchange (the simulator's put -> the matching answer): median and p99;
+- the in-process loop (what ``sil lab`` and the Monte Carlo campaigns fly), compiled and
+  plain Python, with the per-step costs of the plant, state filter, controller and codecs;
+- ``sil up --speed 1``, one vehicle hovering (and disarmed): CPU of both processes;
+- vehicles at ``--speed 1`` within 1 % of the wall clock;
+- raw round trips: UDP, and Zenoh default vs low-latency, blocking vs spinning, on one CPU,
+  unpinned and split, peer to peer and through a router;
+- startup: ``sil up`` to the first HEARTBEAT (warm cache), and the cold compile.
+
+Each measurement records the machine's load and steal time while it ran (these machines
+are shared: a busy neighbour shows there). A verdict per target is printed; ``--json FILE``
+writes everything; ``sil bench report FILE`` renders docs/performance.md from it.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
+import shutil
 import socket
 import subprocess
 import sys
@@ -23,14 +32,104 @@ import tempfile
 import time
 from pathlib import Path
 
-from sil_contract import bus, cli
+from sil_contract import cli, jit, placement
 from sil_tools import procs
 
 os.environ.setdefault("MAVLINK20", "1")
+PY = sys.executable
+
+TARGETS = {  # key: (what, target text, test on the measured value)
+    "full_stack_rtf": ("full stack at the defaults, GCS and observer reading (median of 5 windows)",
+                       ">= 30x", lambda v: v >= 30.0),
+    "full_stack_worst_rtf": ("worst of 5 consecutive windows", ">= 25x", lambda v: v >= 25.0),
+    "in_process_rtf": ("in-process loop (sil lab, Monte Carlo): helix, moderate world",
+                       ">= 200x", lambda v: v >= 200.0),
+    "exchange_p99_over_median": ("lockstep exchange p99 / median", "<= 3", lambda v: v <= 3.0),
+    "idle_cpu_pct": ("sil up --speed 1, one vehicle hovering: CPU of both processes",
+                     "<= 5 % of one core", lambda v: v <= 5.0),
+    "vehicles_at_speed_1": ("vehicles at --speed 1 within 1 % of wall time", ">= 30", lambda v: v >= 30),
+    "startup_s": ("sil up to the first HEARTBEAT, warm cache", "< 3 s", lambda v: v < 3.0),
+}
 
 
 def _progress(msg: str) -> None:
     print(f"[bench] {msg}", file=sys.stderr, flush=True)
+
+
+# --- the machine ------------------------------------------------------------------------------
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _virtualization() -> str:
+    kinds = []
+    try:
+        flags = next((ln for ln in Path("/proc/cpuinfo").read_text().splitlines() if ln.startswith("flags")), "")
+        if " hypervisor" in flags:
+            kinds.append("VM (cpuinfo hypervisor flag)")
+    except OSError:
+        pass
+    tool = shutil.which("systemd-detect-virt")
+    if tool:
+        r = subprocess.run([tool], capture_output=True, text=True)
+        if r.stdout.strip() and r.stdout.strip() != "none":
+            kinds.append(f"systemd-detect-virt: {r.stdout.strip()}")
+    if Path("/.dockerenv").exists():
+        kinds.append("container (docker)")
+    return ", ".join(kinds) or "none detected (bare metal?)"
+
+
+def _version(dist: str) -> str | None:
+    from importlib import metadata
+    try:
+        return metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        return None
+
+
+def machine() -> dict:
+    allowed = placement.allowed_cpus()
+    return {
+        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "cpu_model": _cpu_model(), "cpus": os.cpu_count(),
+        "cpus_allowed": placement.format_cpus(allowed), "cpu_quota": placement.cpu_quota(),
+        "kernel": platform.release(), "platform": platform.platform(),
+        "virtualization": _virtualization(), "python": platform.python_version(),
+        "eclipse_zenoh": _version("eclipse-zenoh"), "numba": _version("numba"),
+        "hot_path": jit.describe(), "load_avg_at_start": list(os.getloadavg()),
+    }
+
+
+def _proc_stat() -> list[int]:
+    try:
+        return [int(v) for v in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    except OSError:
+        return []
+
+
+class Probe:
+    """How busy the machine was while a measurement ran: load average, steal, busy CPUs."""
+
+    def __enter__(self) -> "Probe":
+        self.s0, self.t0 = _proc_stat(), time.monotonic()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        s1 = _proc_stat()
+        self.result = {"load_avg_1m": round(os.getloadavg()[0], 2), "wall_s": round(time.monotonic() - self.t0, 1)}
+        if self.s0 and s1:
+            d = [b - a for a, b in zip(self.s0, s1)]
+            total = sum(d) or 1
+            idle = d[3] + (d[4] if len(d) > 4 else 0)
+            self.result["steal_pct"] = round(100.0 * (d[7] if len(d) > 7 else 0) / total, 1)
+            self.result["busy_pct"] = round(100.0 * (total - idle) / total, 1)
 
 
 def _summary(samples: list[float]) -> dict:
@@ -39,231 +138,257 @@ def _summary(samples: list[float]) -> dict:
     return {"n": n, "median_us": s[n // 2] * 1e6, "p99_us": s[min(n - 1, int(n * 0.99))] * 1e6}
 
 
-def _echo_peer(*argv: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "sil_tools.bench_echo", *argv])
+# --- raw round trips -------------------------------------------------------------------------
+
+def _cpus_for(how: str) -> tuple[str | None, str | None]:
+    pair = placement.plan(1, how)[0]
+    return tuple(placement.format_cpus(c) if c else None for c in pair)
 
 
-def udp_round_trip(n: int) -> dict:
-    port = procs.free_port()
-    peer = _echo_peer("udp", str(port))
-    try:
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.settimeout(5.0)
-            payload = bytes(bus.StateSample(0, 0.0, (0.0,) * 12, (0.0,) * 4).encode())
-            for _ in range(100):  # until the peer is bound
-                try:
-                    s.sendto(payload, ("127.0.0.1", port))
-                    s.settimeout(0.1)
-                    s.recvfrom(2048)
-                    break
-                except OSError:
-                    time.sleep(0.05)
-            s.settimeout(5.0)
-            out = []
-            for _ in range(n):
-                t0 = time.perf_counter()
-                s.sendto(payload, ("127.0.0.1", port))
-                s.recvfrom(2048)
-                out.append(time.perf_counter() - t0)
-            s.sendto(b"stop", ("127.0.0.1", port))
-        return _summary(out)
-    finally:
-        peer.wait(timeout=10)
+def _echo(*argv: str, cpus: str | None, **kw) -> subprocess.Popen:
+    return subprocess.Popen([PY, "-m", "sil_tools.bench_echo", *argv, *(["--cpus", cpus] if cpus else [])], **kw)
 
 
-def zenoh_round_trip(n: int, spin: float) -> dict:
-    import zenoh
+def _ping(*argv: str, cpus: str | None) -> dict:
+    r = subprocess.run([PY, "-m", "sil_tools.bench_echo", *argv, *(["--cpus", cpus] if cpus else [])],
+                       capture_output=True, text=True, timeout=300)
+    if r.returncode != 0:
+        raise RuntimeError(f"round trip failed: {r.stderr.strip().splitlines()[-1:] or r.returncode}")
+    return json.loads(r.stdout)
 
-    from sil_tools.bench_echo import PING, PONG
 
-    ep = f"tcp/127.0.0.1:{procs.free_port(socket.SOCK_STREAM)}"
-    peer = _echo_peer("zenoh", ep, repr(spin))
-    try:
-        time.sleep(0.3)
-        with zenoh.open(bus.session_config(connect=[ep])) as session:
-            pub = bus.lockstep_publisher(session, PING)
-            rx = bus.LockstepReceiver(session, PONG, spin=spin)
-            try:
-                if not bus.wait_matching(pub, 10.0):
-                    raise RuntimeError("zenoh echo peer did not come up")
-                payload = bus.StateSample(0, 0.0, (0.0,) * 12, (0.0,) * 4).encode()
-                for _ in range(50):  # warm-up, and the peer's subscriber must match too
-                    pub.put(payload)
-                    if rx.recv(0.2) is not None:
-                        break
-                out = []
-                for _ in range(n):
-                    t0 = time.perf_counter()
-                    pub.put(payload)
-                    if rx.recv(5.0) is None:
-                        raise RuntimeError("zenoh echo peer stopped answering")
-                    out.append(time.perf_counter() - t0)
-                pub.put(b"stop")
-            finally:
-                rx.close()
-                pub.undeclare()
-        return _summary(out)
-    finally:
+def round_trip(transport: str, n: int, how: str, lowlatency: bool = True, spin_us: float = 0.0,
+               router: bool = False) -> dict:
+    """One raw round-trip measurement between two processes placed ``how``."""
+    ping_cpus, echo_cpus = _cpus_for(how)
+    row = {"transport": transport, "placement": how, "lowlatency": lowlatency, "spin_us": spin_us,
+           "link": "router" if router else "peer"}
+    helpers = []
+    with Probe() as probe:
         try:
-            peer.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            peer.kill()
+            if transport == "udp":
+                port = procs.free_port()
+                helpers.append(_echo("udp-echo", str(port), cpus=echo_cpus))
+                res = _ping("udp-ping", str(port), str(n), cpus=ping_cpus)
+            else:
+                ep = f"tcp/127.0.0.1:{procs.free_port(socket.SOCK_STREAM)}"
+                ll = ["--spin", repr(spin_us * 1e-6), "--lowlatency", "1" if lowlatency else "0"]
+                if router:  # the router shares the pair's placement (the ping's CPU)
+                    helpers.append(_echo("zenoh-router", ep, "--lowlatency", "1" if lowlatency else "0",
+                                         cpus=ping_cpus, stdin=subprocess.PIPE))
+                    time.sleep(0.5)
+                    helpers.append(_echo("zenoh-echo", ep, "--client", *ll, cpus=echo_cpus))
+                    res = _ping("zenoh-ping", ep, str(n), "--client", *ll, cpus=ping_cpus)
+                else:
+                    helpers.append(_echo("zenoh-echo", ep, "--listen", *ll, cpus=echo_cpus))
+                    res = _ping("zenoh-ping", ep, str(n), *ll, cpus=ping_cpus)
+        finally:
+            for h in helpers:
+                if h.stdin:
+                    h.stdin.close()
+            procs.stop_processes(helpers, grace=10.0)
+    return {**row, **_summary(res["round_trips_s"]), "cpu_per_round_trip_us": res["cpu_per_round_trip_s"] * 1e6,
+            "machine": probe.result}
 
 
-def step_costs(n: int) -> dict:
-    from autopilot.control.cascade import BacksteppingCascade
-    from sil_contract.airframe import load
-    from sil_contract.state import State
-    from simulator.plant import rk4_step
+def round_trips(n: int) -> list[dict]:
+    rows = []
+    for how in ("same", "none", "split"):
+        _progress(f"raw round trips, placement {how}: UDP, Zenoh default/low-latency x blocking/spin")
+        rows.append(round_trip("udp", n, how))
+        for ll in (False, True):
+            for spin in (0.0, cli.DEFAULT_SPIN_US):
+                rows.append(round_trip("zenoh", n, how, ll, spin))
+    _progress("raw round trips through a router (all three on one CPU), default and low-latency")
+    for ll in (False, True):
+        rows.append(round_trip("zenoh", n, "same", ll, 0.0, router=True))
+    return rows
 
-    af = load()
-    X = State.of((0.1, 0.2, 0.3, 0.1, 2.0, 0.1, 0.05, 0.1, -0.04, 0.2, 0.3, 0.1))
-    w = (226.0, 227.0, 225.0, 226.0)
-    out = {}
-    samples = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        rk4_step(X, w, 0.001, af)
-        samples.append(time.perf_counter() - t0)
-    out["plant_rk4_step"] = _summary(samples)
-    ctl = BacksteppingCascade(af)
-    ctl.reset(X)
-    samples = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        ctl.update(X, w, (1.0, 2.0, 3.0), None, 0.004)
-        samples.append(time.perf_counter() - t0)
-    out["controller_step"] = _summary(samples)
+
+# --- the stack --------------------------------------------------------------------------------
+
+def _up(extra: list[str], ports: dict, log: Path | None = None) -> subprocess.Popen:
+    argv = [PY, "-m", "sil_tools", "up", "--gcs-port", str(ports["gcs"]), "--api-port", str(ports["api"]),
+            "--truth-port", str(ports["truth"]), "--zenoh-port", str(ports["zenoh"]), "--gcs-bind-port", "0",
+            "--api-bind-port", "0", "--log-level", "WARNING", *extra]
+    out = open(log, "wb") if log else subprocess.DEVNULL
+    return subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT if log else None)
+
+
+def _ports() -> dict:
+    return {"gcs": procs.free_port(), "api": procs.free_port(), "truth": procs.free_port(),
+            "zenoh": procs.free_port(socket.SOCK_STREAM)}
+
+
+def _children(up: subprocess.Popen, timeout: float = 30.0) -> tuple[int, int]:
+    """Pids of the (simulator, autopilot) ``sil up`` started."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        found = {}
+        for d in Path("/proc").iterdir():
+            if not d.name.isdigit():
+                continue
+            try:
+                ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+                cmd = (d / "cmdline").read_bytes().split(b"\0")
+            except (OSError, IndexError, ValueError):
+                continue
+            if ppid == up.pid and b"-m" in cmd:
+                found[cmd[cmd.index(b"-m") + 1].decode()] = int(d.name)
+        if "simulator" in found and "autopilot" in found:
+            return found["simulator"], found["autopilot"]
+        time.sleep(0.05)
+    raise RuntimeError("sil up did not start its processes")
+
+
+def _gcs(ports: dict, *argv: str) -> subprocess.Popen:
+    return subprocess.Popen([PY, "-m", "sil_tools.bench_gcs", "--api", str(ports["api"]), "--gcs", str(ports["gcs"]),
+                             "--truth", str(ports["truth"]), *argv], stdout=subprocess.PIPE, text=True)
+
+
+def full_stack(pin: str, windows: int, seconds: float, physics: float = 1000.0, control: float = 250.0) -> dict:
+    """``sil up --speed 0`` flown by an external ground station: RTF per window, exchange."""
+    ports = _ports()
+    fd, stats_name = tempfile.mkstemp(suffix=".json")
+    os.close(fd)
+    stats = Path(stats_name)
+    ext = ["--speed", "0", "--pin", pin, "--physics-rate", repr(physics), "--control-rate", repr(control),
+           "--stats-file", str(stats)]
+    with Probe() as probe:
+        up = _up(ext, ports)
+        gcs = _gcs(ports, "--windows", str(windows), "--seconds", repr(seconds))
+        try:
+            out, _ = gcs.communicate(timeout=120 + windows * seconds * 2)
+        finally:
+            if gcs.poll() is None:
+                gcs.kill()
+            procs.stop_processes([up], grace=20.0)
+    res = json.loads(out.strip().splitlines()[-1]) if gcs.returncode == 0 and out.strip() else None
+    st = json.loads(stats.read_text()) if stats.exists() and stats.stat().st_size else {}
+    stats.unlink(missing_ok=True)
+    if res is None:
+        raise RuntimeError(f"full stack ({pin}): the ground station failed")
+    w = res["windows"]
+    return {"placement": pin, "physics_hz": physics, "control_hz": control, "windows_rtf": w,
+            "median_rtf": sorted(w)[len(w) // 2], "worst_rtf": min(w),
+            "messages_per_s": res["messages_per_s"],
+            "exchange_median_us": st.get("exchange_wait_median_us"),
+            "exchange_p99_us": st.get("exchange_wait_p99_us"), "machine": probe.result}
+
+
+def _cpu_ticks(pid: int) -> int:
+    f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return int(f[11]) + int(f[12])  # utime + stime of every thread [clock ticks]
+
+
+def _thread_ticks(pid: int) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            raw = (task / "stat").read_text()
+        except OSError:
+            continue
+        name = raw[raw.index("(") + 1:raw.rindex(")")]
+        f = raw.rsplit(")", 1)[1].split()
+        out[name] = out.get(name, 0) + int(f[11]) + int(f[12])
     return out
 
 
-def in_process_rtf(physics_rate: float, control_rate: float, sim_seconds: float) -> float:
-    """Real-time factor of plant + autopilot step (with the wire codec), no IPC, hovering."""
-    from autopilot.guidance.commander import Commander
-    from autopilot.control.cascade import BacksteppingCascade
-    from autopilot.flight import FlightStack
-    from sil_contract.airframe import load
-    from simulator.world import World
-
-    af = load()
-    world = World(af, physics_rate=physics_rate, control_rate=control_rate)
-    stack = FlightStack(Commander(), BacksteppingCascade(af))
-    cmd = stack.commander
-    seq = 0
-
-    def step() -> None:
-        nonlocal seq
-        sample = bus.StateSample.decode(bus.StateSample(seq, world.t, world.X, world.w, world.landed).encode())
-        answer = bus.ActuatorCommand.decode(stack.control(sample, 0.0).encode())
-        world.advance(answer.w)
-        seq += 1
-
-    step()
-    cmd.arm()
-    cmd.takeoff(None)
-    while world.t < 4.0:  # climb to the takeoff altitude first: measure a flying vehicle
-        step()
-    t0, s0 = time.perf_counter(), world.t
-    while world.t - s0 < sim_seconds:
-        step()
-    return (world.t - s0) / (time.perf_counter() - t0)
-
-
-def _drain(conn) -> None:
-    """Read (and drop) everything waiting, as a ground station reading its link would."""
-    while conn.recv_match(blocking=False) is not None:
-        pass
+def idle_cpu(seconds: float, armed: bool) -> dict:
+    """``sil up --speed 1``: CPU of both processes [% of one core] while a GCS reads along."""
+    ports = _ports()
+    hz = os.sysconf("SC_CLK_TCK")
+    with Probe() as probe:
+        up = _up(["--speed", "1"], ports)
+        gcs = _gcs(ports, "--hold", repr(seconds + 30.0), *([] if armed else ["--no-takeoff", "--climb", "1"]))
+        try:
+            kids = _children(up)
+            line = gcs.stdout.readline()  # ready: taken off and climbed (or just connected)
+            if not line:
+                raise RuntimeError("idle CPU: the ground station failed")
+            time.sleep(1.0)
+            c0 = {p: _cpu_ticks(p) for p in kids}
+            th0 = {p: _thread_ticks(p) for p in kids}
+            t0 = time.monotonic()
+            time.sleep(seconds)
+            dt = time.monotonic() - t0
+            c1 = {p: _cpu_ticks(p) for p in kids}
+            th1 = {p: _thread_ticks(p) for p in kids}
+        finally:
+            gcs.kill()
+            gcs.wait()
+            procs.stop_processes([up], grace=20.0)
+    pct = {p: 100.0 * (c1[p] - c0[p]) / hz / dt for p in kids}
+    threads = {}
+    for role, p in zip(("simulator", "autopilot"), kids):
+        threads[role] = {k: round(100.0 * (v - th0[p].get(k, 0)) / hz / dt, 2) for k, v in th1[p].items()
+                         if v - th0[p].get(k, 0) > 0}
+    return {"armed": armed, "seconds": seconds, "simulator_pct": pct[kids[0]], "autopilot_pct": pct[kids[1]],
+            "total_pct": sum(pct.values()), "threads_pct": threads, "machine": probe.result}
 
 
-def _truth_ms(observer) -> int:
-    """Sim time [ms] of the newest truth sample."""
-    _drain(observer)
-    m = observer.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=5)
-    if m is None:
-        raise RuntimeError("no truth stream")
-    return m.time_boot_ms
-
-
-def _arm_and_take_off(link, sysid: int) -> None:
-    """Arm (retrying until the state stream is live) and take off to MIS_TAKEOFF_ALT."""
-    end = time.monotonic() + 30
-    while time.monotonic() < end:
-        link.mav.command_long_send(sysid, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
-        ack = link.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
-        if ack and ack.command == 400 and ack.result == 0:
-            break
-    else:
-        raise RuntimeError(f"could not arm vehicle {sysid}")
-    nan = math.nan
-    link.mav.command_long_send(sysid, 1, 22, 0, nan, nan, nan, nan, nan, nan, nan)
-
-
-def stack_rtf(physics_rate: float, control_rate: float, wall_seconds: float, spin_us: float,
-              gcs: bool = True, pin: str = "none") -> dict:
-    """Start the real stack at --speed 0, take off, hover; measure from the truth stream."""
+def startup() -> dict:
+    """Wall seconds from starting ``sil up`` to the autopilot's first HEARTBEAT (warm cache)."""
     from pymavlink import mavutil
 
-    from sil_tools.launcher import child_commands, up_options
-
-    ports = {k: procs.free_port() for k in ("gcs", "api", "truth")}
-    zport = procs.free_port(socket.SOCK_STREAM)
-    args = up_options([
-        "--speed", "0", "--gcs-port", str(ports["gcs"]), "--api-port", str(ports["api"]),
-        "--truth-port", str(ports["truth"]), "--zenoh-port", str(zport), "--gcs-bind-port", "0",
-        "--api-bind-port", "0", "--physics-rate", repr(physics_rate),
-        "--control-rate", repr(control_rate), "--spin-us", repr(spin_us), "--log-level", "WARNING"])
-    cmds = child_commands(args)
-    stats_path = Path(tempfile.mkstemp(suffix=".json")[1])
-    cmds["simulator"] += ["--stats-file", str(stats_path)]
-    from sil_tools.launcher import pin as place
-
-    children = {name: subprocess.Popen(argv) for name, argv in cmds.items()}
-    for name, p in children.items():
-        place(p.pid, name, pin)
-    api = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports['api']}", source_system=255)
-    truth = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports['truth']}", source_system=254)
-    try:
-        hb = api.wait_heartbeat(timeout=30)
-        if hb is None:
-            raise RuntimeError("no heartbeat from the autopilot")
-
-        _arm_and_take_off(api, 1)
-        start = _truth_ms(truth)
-        while _truth_ms(truth) - start < 4000:  # climb to the takeoff altitude
-            _drain(api)
-            time.sleep(0.05)
-        t0, ms0 = time.monotonic(), _truth_ms(truth)
-        next_hb = 0.0
-        while time.monotonic() - t0 < wall_seconds:
-            now = time.monotonic()
-            if gcs:
-                _drain(api)  # a connected ground station reads everything it is sent
-                if now >= next_hb:
-                    api.mav.heartbeat_send(6, 8, 0, 0, 0)  # GCS, MAV_AUTOPILOT_INVALID
-                    next_hb = now + 1.0
-            time.sleep(0.02)
-        ms1 = _truth_ms(truth)
-        rtf = (ms1 - ms0) / 1000.0 / (time.monotonic() - t0)
-    finally:
-        procs.stop_processes(children.values())
-        api.close()
-        truth.close()
-    stats = json.loads(stats_path.read_text()) if stats_path.stat().st_size else {}
-    stats_path.unlink()
-    return {"real_time_factor": rtf, "exchange_wait_median_us": stats.get("exchange_wait_median_us"),
-            "exchange_wait_p99_us": stats.get("exchange_wait_p99_us")}
+    ports = _ports()
+    link = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports['api']}", source_system=255)
+    with Probe() as probe:
+        t0 = time.monotonic()
+        up = _up(["--speed", "1"], ports)
+        try:
+            hb = None
+            while hb is None and time.monotonic() - t0 < 60:
+                hb = link.recv_match(type="HEARTBEAT", blocking=True, timeout=0.05)
+                if hb is not None and hb.get_srcComponent() != 1:
+                    hb = None
+            s = time.monotonic() - t0
+        finally:
+            procs.stop_processes([up], grace=20.0)
+            link.close()
+    if hb is None:
+        raise RuntimeError("startup: no heartbeat")
+    return {"first_heartbeat_s": s, "machine": probe.result}
 
 
-def vehicles_at_real_time(counts: list[int], wall_seconds: float) -> list[dict]:
-    """For each N: N hovering vehicles at --speed 1; does every sim clock keep up (>= 99 %)?"""
+def compile_times() -> dict:
+    """Cold compile of the hot path (an empty cache), then a warm start's import."""
+    if not jit.ENABLED:
+        return {"skipped": jit.REASON}
+    with tempfile.TemporaryDirectory(prefix="sil-bench-jit-") as d, Probe() as probe:
+        env = {**os.environ, "SIL_JIT_CACHE": d}
+        t0 = time.monotonic()
+        subprocess.run([PY, "-m", "sil_tools", "warm"], env=env, check=True, capture_output=True)
+        cold = time.monotonic() - t0
+        size = sum(f.stat().st_size for f in Path(d).rglob("*") if f.is_file())
+    return {"cold_warm_s": cold, "cache_bytes": size, "machine": probe.result}
+
+
+def hot_path(quick: bool) -> dict:
+    out = {}
+    for label, env in (("compiled", {}), ("plain", {"SIL_JIT": "0"})):
+        if label == "compiled" and not jit.ENABLED:
+            continue
+        with Probe() as probe:
+            r = subprocess.run([PY, "-m", "sil_tools.bench_hot", *(["--quick"] if quick else [])],
+                               env={**os.environ, **env}, capture_output=True, text=True, timeout=600)
+        if r.returncode != 0:
+            raise RuntimeError(f"hot path ({label}): {r.stderr.strip().splitlines()[-1:]}")
+        out[label] = {**json.loads(r.stdout), "machine": probe.result}
+    return out
+
+
+def vehicles_at_real_time(n: int, wall_seconds: float) -> dict:
+    """N hovering vehicles at --speed 1: does every sim clock keep within 1 % of the wall?"""
     from pymavlink import mavutil
 
-    out = []
-    for n in counts:
-        _progress(f"capacity: {n} vehicle(s) at --speed 1, hovering {wall_seconds:g} s")
-        api, truth = procs.free_port_range(n), procs.free_port_range(n)
-        zen = procs.free_port_range(n, socket.SOCK_STREAM)
-        proc = subprocess.Popen([sys.executable, "-m", "sil_tools", "up", "--vehicles", str(n), "--speed", "1",
+    from sil_tools.bench_gcs import arm_and_take_off
+
+    _progress(f"vehicles: {n} at --speed 1, hovering {wall_seconds:g} s")
+    api, truth = procs.free_port_range(n), procs.free_port_range(n)
+    zen = procs.free_port_range(n, socket.SOCK_STREAM)
+    with Probe() as probe:
+        proc = subprocess.Popen([PY, "-m", "sil_tools", "up", "--vehicles", str(n), "--speed", "1",
                                  "--api-port", str(api), "--truth-port", str(truth), "--zenoh-port", str(zen),
                                  "--gcs-port", str(procs.free_port()), "--gcs-bind-port", "0",
                                  "--api-bind-port", "0", "--log-level", "WARNING"], stdout=subprocess.DEVNULL)
@@ -271,148 +396,181 @@ def vehicles_at_real_time(counts: list[int], wall_seconds: float) -> list[dict]:
         obs = [mavutil.mavlink_connection(f"udpin:127.0.0.1:{truth + k}", source_system=254) for k in range(n)]
         try:
             for k, link in enumerate(links):
-                if link.wait_heartbeat(timeout=30) is None:
+                if link.wait_heartbeat(timeout=120) is None:
                     raise RuntimeError(f"vehicle {k + 1} sent no heartbeat")
             for k, link in enumerate(links):
-                _arm_and_take_off(link, k + 1)
+                arm_and_take_off(link, k + 1)
             time.sleep(4.0)  # climb
-
-            # slope of sim time against the wall time each truth sample arrived: the first
-            # and the last sample of the window, per vehicle (no waiting between the two)
             first: list = [None] * n
             last: list = [None] * n
-            for o in obs:
-                _drain(o)
+            for o in obs + links:
+                while o.recv_msg() is not None:
+                    pass
             t0 = time.monotonic()
             while time.monotonic() - t0 < wall_seconds:
                 for k, o in enumerate(obs):
-                    for m in iter(lambda: o.recv_match(type="LOCAL_POSITION_NED", blocking=False), None):
-                        sample = (time.monotonic(), m.time_boot_ms)
-                        first[k] = first[k] or sample
-                        last[k] = sample
+                    for m in iter(o.recv_msg, None):
+                        if m.get_type() == "LOCAL_POSITION_NED":
+                            sample = (time.monotonic(), m.time_boot_ms)
+                            first[k] = first[k] or sample
+                            last[k] = sample
                 for link in links:
-                    _drain(link)
+                    while link.recv_msg() is not None:
+                        pass
                 time.sleep(0.002)
             if None in first or None in last:
                 raise RuntimeError("a truth stream stopped")
-            ratios = [(b[1] - a[1]) / 1000.0 / (b[0] - a[0]) for a, b in zip(first, last)]
-            out.append({"vehicles": n, "min_sim_over_wall": min(ratios), "on_time": min(ratios) >= 0.99})
-            _progress(f"  slowest vehicle: {min(ratios):.3f} sim s per wall s")
         finally:
             proc.terminate()
-            proc.wait(timeout=30)
+            proc.wait(timeout=60)
             for c in links + obs:
                 c.close()
-    return out
+    ratios = [(b[1] - a[1]) / 1000.0 / (b[0] - a[0]) for a, b in zip(first, last)]
+    _progress(f"  slowest vehicle: {min(ratios):.3f} sim s per wall s")
+    return {"vehicles": n, "min_sim_over_wall": min(ratios), "on_time": min(ratios) >= 0.99,
+            "machine": probe.result}
 
+
+def capacity(target: int, wall_seconds: float, quick: bool) -> dict:
+    """The target count; if it falls behind, halve the interval down to the largest that keeps up."""
+    runs = [vehicles_at_real_time(target, wall_seconds)]
+    if not runs[0]["on_time"] and not quick:
+        lo, hi = 0, target
+        for _ in range(3):
+            mid = (lo + hi) // 2
+            if mid <= lo:
+                break
+            r = vehicles_at_real_time(mid, wall_seconds)
+            runs.append(r)
+            lo, hi = (mid, hi) if r["on_time"] else (lo, mid)
+    ok = [r["vehicles"] for r in runs if r["on_time"]]
+    return {"runs": runs, "largest_on_time": max(ok) if ok else 0, "tried": target}
+
+
+# --- the run ----------------------------------------------------------------------------------
 
 def run(args) -> dict:
     quick = args.quick
-    n_rt = 500 if quick else 5000
-    hover = 2.0 if quick else args.seconds
-    spin = args.spin_us
-    res: dict = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
-                             "python": platform.python_version(), "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())},
-                 "settings": {"spin_us": spin, "round_trips": n_rt, "hover_wall_s": hover}}
-    _progress(f"(a) raw UDP round trip, {n_rt} exchanges")
-    res["a_udp_round_trip"] = udp_round_trip(n_rt)
-    _progress(f"(b) raw Zenoh round trip (project settings, spin {spin:g} us), {n_rt} exchanges")
-    res["b_zenoh_round_trip"] = zenoh_round_trip(n_rt, spin * 1e-6)
-    _progress("(b') raw Zenoh round trip, blocking receive")
-    res["b_zenoh_round_trip_blocking"] = zenoh_round_trip(n_rt, 0.0)
-    _progress(f"(c) full stack, 1 kHz physics / 250 Hz control, GCS connected, hovering {hover:g} s")
-    res["c_stack_250hz"] = stack_rtf(1000.0, 250.0, hover, spin)
-    _progress("(c) full stack, 1 kHz control")
-    res["c_stack_1khz"] = stack_rtf(1000.0, 1000.0, hover, spin)
-    for how in ("same", "split"):
-        _progress(f"(c) full stack, 250 Hz control, pair pinned: {how}")
-        res[f"c_stack_250hz_pin_{how}"] = stack_rtf(1000.0, 250.0, hover, spin, pin=how)
-    _progress("(d) in-process loop (same code, no IPC)")
-    res["d_in_process_250hz_rtf"] = in_process_rtf(1000.0, 250.0, 5.0 if quick else 20.0)
-    res["d_in_process_1khz_rtf"] = in_process_rtf(1000.0, 1000.0, 5.0 if quick else 20.0)
-    _progress("(e) per-step costs")
-    res["e_step_costs"] = step_costs(2000 if quick else 20000)
-    b = res["b_zenoh_round_trip"]["median_us"]
-    c = res["c_stack_250hz"]["exchange_wait_median_us"]
-    res["ratios"] = {"c_over_b": c / b if c else None,
-                     "b_over_a": b / res["a_udp_round_trip"]["median_us"]}
-    scaling = {"physics_rate": [], "control_rate": []}
+    seconds = 2.0 if quick else args.seconds
+    windows = 2 if quick else 5
+    res: dict = {"machine": machine(),
+                 "settings": {"quick": quick, "seconds": seconds, "windows": windows,
+                              "spin_us": cli.DEFAULT_SPIN_US, "pace_quantum_ms": 20.0}}
+    _progress(f"machine: {res['machine']['cpu_model']}, {res['machine']['cpus']} CPUs, "
+              f"{res['machine']['virtualization']}; {jit.summary()}")
+    if jit.ENABLED and not jit.is_warm():
+        _progress("warming the hot path's cache first (sil warm)")
+        subprocess.run([PY, "-m", "sil_tools", "warm"], check=True, capture_output=True)
+    _progress("startup: sil up -> first HEARTBEAT")
+    res["startup"] = startup()
+    _progress(f"full stack at the defaults (--pin same), {windows} windows of {seconds:g} s")
+    res["full_stack"] = {"same": full_stack("same", windows, seconds)}
+    for how in ("none", "split"):
+        _progress(f"full stack, --pin {how}")
+        res["full_stack"][how] = full_stack(how, 2 if not quick else 1, seconds)
+    _progress("hot path: per-step costs and the in-process loop, compiled and plain Python")
+    res["hot_path"] = hot_path(quick)
+    _progress("sil up --speed 1: CPU while hovering, and while disarmed")
+    idle_s = 5.0 if quick else 20.0
+    res["idle_cpu"] = {"hovering": idle_cpu(idle_s, True), "disarmed": idle_cpu(idle_s, False)}
+    res["round_trips"] = round_trips(300 if quick else 2000)
     if not quick:
-        for pr in (500.0, 2000.0, 4000.0):
-            _progress(f"scaling: physics {pr:g} Hz, control 250 Hz")
-            scaling["physics_rate"].append({"physics_hz": pr, "control_hz": 250.0,
-                                            **stack_rtf(pr, 250.0, hover, spin)})
-        for cr in (100.0, 500.0):
-            _progress(f"scaling: physics 1000 Hz, control {cr:g} Hz")
-            scaling["control_rate"].append({"physics_hz": 1000.0, "control_hz": cr,
-                                            **stack_rtf(1000.0, cr, hover, spin)})
-    res["scaling"] = scaling
-    if args.capacity:
-        res["capacity_speed_1"] = vehicles_at_real_time(args.capacity, hover)
+        _progress("cold compile of the hot path (empty cache)")
+        res["compile"] = compile_times()
+    if args.vehicles:
+        res["capacity"] = capacity(args.vehicles if not quick else min(args.vehicles, 4),
+                                   4.0 if quick else 8.0, quick)
+    res["verdicts"] = verdicts(res)
     return res
 
 
-def format_table(res: dict) -> str:
-    c, c1 = res["c_stack_250hz"], res["c_stack_1khz"]
-    e = res["e_step_costs"]
-    lines = [
-        "| measurement | median [us] | p99 [us] |",
-        "|---|---|---|",
-        f"| (a) raw UDP round trip | {res['a_udp_round_trip']['median_us']:.1f} | {res['a_udp_round_trip']['p99_us']:.1f} |",
-        f"| (b) raw Zenoh round trip, project settings (spin {res['settings']['spin_us']:g} us) | "
-        f"{res['b_zenoh_round_trip']['median_us']:.1f} | {res['b_zenoh_round_trip']['p99_us']:.1f} |",
-        f"| (b') raw Zenoh round trip, blocking receive | {res['b_zenoh_round_trip_blocking']['median_us']:.1f} | "
-        f"{res['b_zenoh_round_trip_blocking']['p99_us']:.1f} |",
-        f"| (c) stack lockstep exchange (put -> answer), 250 Hz | {c['exchange_wait_median_us']:.1f} | {c['exchange_wait_p99_us']:.1f} |",
-        f"| (c) stack lockstep exchange, 1 kHz control | {c1['exchange_wait_median_us']:.1f} | {c1['exchange_wait_p99_us']:.1f} |",
-        f"| (e) plant RK4 step | {e['plant_rk4_step']['median_us']:.1f} | {e['plant_rk4_step']['p99_us']:.1f} |",
-        f"| (e) controller step | {e['controller_step']['median_us']:.1f} | {e['controller_step']['p99_us']:.1f} |",
-        "",
-        "| real-time factor (sim s / wall s) | 250 Hz control | 1 kHz control |",
-        "|---|---|---|",
-        f"| (c) full stack, GCS connected | {c['real_time_factor']:.1f} | {c1['real_time_factor']:.1f} |",
-        f"| (c) same, pair pinned to one CPU | {res['c_stack_250hz_pin_same']['real_time_factor']:.1f} | |",
-        f"| (c) same, pair pinned to two CPUs | {res['c_stack_250hz_pin_split']['real_time_factor']:.1f} | |",
-        f"| (d) in-process, no IPC | {res['d_in_process_250hz_rtf']:.1f} | {res['d_in_process_1khz_rtf']:.1f} |",
-        "",
-        f"ratios: (c)/(b) = {res['ratios']['c_over_b']:.2f}, (b)/(a) = {res['ratios']['b_over_a']:.2f}",
-    ]
-    rows = res["scaling"]["physics_rate"] + res["scaling"]["control_rate"]
-    if rows:
-        lines += ["", "| physics [Hz] | control [Hz] | full-stack RTF | exchange median [us] |", "|---|---|---|---|"]
-        for r in sorted(rows + [{"physics_hz": 1000.0, "control_hz": 250.0, **c},
-                                {"physics_hz": 1000.0, "control_hz": 1000.0, **c1}],
-                        key=lambda r: (r["control_hz"], r["physics_hz"])):
-            lines.append(f"| {r['physics_hz']:g} | {r['control_hz']:g} | {r['real_time_factor']:.1f} | "
-                         f"{r['exchange_wait_median_us']:.1f} |")
-    if res.get("capacity_speed_1"):
-        lines += ["", "| vehicles at --speed 1 | slowest sim s / wall s | on time (>= 0.99) |", "|---|---|---|"]
-        for r in res["capacity_speed_1"]:
-            lines.append(f"| {r['vehicles']} | {r['min_sim_over_wall']:.3f} | {'yes' if r['on_time'] else 'no'} |")
+def measured(res: dict) -> dict:
+    """The value of every target, from a run's results (None: not measured)."""
+    fs = res.get("full_stack", {}).get("same", {})
+    hp = res.get("hot_path", {})
+    best = hp.get("compiled") or hp.get("plain") or {}
+    med, p99 = fs.get("exchange_median_us"), fs.get("exchange_p99_us")
+    cap = res.get("capacity")
+    return {
+        "full_stack_rtf": fs.get("median_rtf"),
+        "full_stack_worst_rtf": fs.get("worst_rtf"),
+        "in_process_rtf": best.get("in_process_helix_moderate_rtf"),
+        "exchange_p99_over_median": p99 / med if med and p99 else None,
+        "idle_cpu_pct": res.get("idle_cpu", {}).get("hovering", {}).get("total_pct"),
+        "vehicles_at_speed_1": cap["largest_on_time"] if cap else None,
+        "startup_s": res.get("startup", {}).get("first_heartbeat_s"),
+    }
+
+
+def verdicts(res: dict) -> list[dict]:
+    out = []
+    for key, value in measured(res).items():
+        what, target, ok = TARGETS[key]
+        out.append({"target": key, "what": what, "wanted": target, "value": value,
+                    "reached": None if value is None else bool(ok(value))})
+    return out
+
+
+def _fmt(v, nd: int = 1) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int):
+        return str(v)
+    return f"{v:.{nd}f}"
+
+
+def format_summary(res: dict) -> str:
+    lines = ["| target | wanted | measured | reached |", "|---|---|---|---|"]
+    for v in res["verdicts"]:
+        lines.append(f"| {v['what']} | {v['wanted']} | {_fmt(v['value'], 2 if 'over' in v['target'] else 1)} | "
+                     f"{'-' if v['reached'] is None else ('**yes**' if v['reached'] else 'no')} |")
     return "\n".join(lines)
 
 
 def register(sub) -> None:
-    p = sub.add_parser("bench", help="measure the lockstep path against raw UDP and Zenoh round trips",
+    p = sub.add_parser("bench", help="measure every performance target of the stack side by side",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--json", metavar="FILE", help="also write the results as JSON to FILE")
-    p.add_argument("--quick", action="store_true", help="short runs, no scaling table (a smoke test)")
-    p.add_argument("--seconds", type=cli.positive_float, default=5.0,
-                   help="wall seconds of hovering per full-stack measurement (default: 5)")
-    cli.add_spin(p)
-    p.add_argument("--capacity", type=int, nargs="+", metavar="N",
-                   help="also run N hovering vehicles at --speed 1 for each N given, and report "
-                        "whether every sim clock keeps within 1 %% of the wall clock")
+    p.add_argument("--quick", action="store_true", help="short runs, few repeats (a smoke test)")
+    p.add_argument("--seconds", type=cli.positive_float, default=8.0,
+                   help="wall seconds per full-stack window (default: 8)")
+    p.add_argument("--vehicles", type=cli.whole_number(0, 254, "vehicle count"), default=30,
+                   help="vehicles to run at --speed 1 (if they fall behind, fewer are tried to find "
+                        "how many keep up); 0 = skip (default: 30)")
     p.set_defaults(run=main)
+    bsub = p.add_subparsers(dest="bench_command", metavar="COMMAND")
+    r = bsub.add_parser("report", help="render docs/performance.md from a `sil bench --json` file",
+                        description="Render the performance page from a bench run's JSON.")
+    r.add_argument("results", metavar="FILE", help="JSON written by `sil bench --json FILE`")
+    r.add_argument("-o", "--output", default=None, metavar="FILE",
+                   help="write the page here (default: stdout), e.g. docs/performance.md")
+    r.set_defaults(run=report_main)
 
 
 def main(args) -> int:
     try:
         res = run(args)
-    except RuntimeError as e:
+    except (RuntimeError, subprocess.CalledProcessError, subprocess.TimeoutExpired) as e:
         print(f"sil bench: error: {e}", file=sys.stderr)
         return 1
-    print(format_table(res))
+    print(format_summary(res))
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=1))
+    return 0
+
+
+def report_main(args) -> int:
+    from sil_tools import perfdoc
+
+    try:
+        res = json.loads(Path(args.results).read_text())
+    except (OSError, ValueError) as e:
+        cli.fail("sil bench report", f"cannot read {args.results}: {e}")
+    text = perfdoc.render(res, args.results)
+    if args.output:
+        Path(args.output).write_text(text)
+    else:
+        sys.stdout.write(text)
     return 0

@@ -11,7 +11,7 @@ import argparse
 import sys
 
 from sil_contract import cli
-from sil_tools import __version__, bench, compose, keys, launcher, router
+from sil_tools import __version__, bench, compose, keys, launcher, router, warm
 from sil_tools.lab import cli as lab_cli
 from sil_tools.view import cli as view_cli
 
@@ -23,7 +23,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "flown by a backstepping cascade, simulator and autopilot over Zenoh.")
     p.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
-    for tool in (launcher, view_cli, lab_cli, bench, compose, keys, router):
+    for tool in (launcher, view_cli, lab_cli, bench, compose, keys, router, warm):
         tool.register(sub)
     return p
 

@@ -75,6 +75,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(default: same)")
     cli.add_spin(p)
     cli.add_pace_quantum(p)
+    p.add_argument("--stats-file", default=None, metavar="FILE",
+                   help="vehicle 1's simulator writes its lockstep statistics (exchange wait median "
+                        "and p99, real-time factor) as JSON to FILE at exit (used by `sil bench`)")
     cli.add_logging(p)
     p.add_argument("--view", action="store_true",
                    help="also start `sil view` (a live 3D view in Rerun's web viewer on 127.0.0.1, "
@@ -157,6 +160,8 @@ def child_commands(args) -> dict[str, list[str]]:
             "--pace-quantum", repr(getattr(args, "pace_quantum", 20.0))]
         if getattr(args, "world", None):
             cmds["simulator" + suffix] += ["--world", args.world]
+        if getattr(args, "stats_file", None) and v.sysid == 1:
+            cmds["simulator" + suffix] += ["--stats-file", args.stats_file]
         cmds["autopilot" + suffix] = [
             py, "-m", "autopilot", *common, *ap_zenoh, "--controller", getattr(args, "controller", "backstepping"),
             "--gcs-port", str(v.gcs), "--api-port", str(v.api),
