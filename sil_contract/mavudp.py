@@ -57,13 +57,21 @@ class MavUdpLink:
     def local_address(self) -> Address:
         return self.sock.getsockname()
 
-    def send(self, msg, to: Address | None = None) -> None:
-        """Pack ``msg`` (a pymavlink message) and send it to ``to`` or to every peer."""
-        if self.mav.signing.secret_key is not self.signing.shared.key:  # SETUP_SIGNING on a link
-            self.signing.configure_outgoing(self.mav)
-        data = msg.pack(self.mav)
+    def _pack(self, msg) -> bytes:
+        """``msg`` as a frame of this link: its sequence number (one per frame sent, as
+        pymavlink's own send() counts), its signature; logged to the tlog."""
+        mav = self.mav
+        if mav.signing.secret_key is not self.signing.shared.key:  # SETUP_SIGNING on a link
+            self.signing.configure_outgoing(mav)
+        data = msg.pack(mav)
+        mav.seq = (mav.seq + 1) % 256
         if self.tlog is not None:
             self.tlog.write(data)
+        return data
+
+    def send(self, msg, to: Address | None = None) -> None:
+        """Pack ``msg`` (a pymavlink message) and send it to ``to`` or to every peer."""
+        data = self._pack(msg)
         for addr in ([to] if to else self.peers):
             try:
                 self.sock.sendto(data, addr)
@@ -74,11 +82,7 @@ class MavUdpLink:
         """Pack ``msg`` for every peer, to go out with the next :meth:`flush`: the messages
         of one control period leave in one datagram (as ArduPilot's UDP links do; every
         MAVLink parser reads several frames from one datagram)."""
-        if self.mav.signing.secret_key is not self.signing.shared.key:
-            self.signing.configure_outgoing(self.mav)
-        data = msg.pack(self.mav)
-        if self.tlog is not None:
-            self.tlog.write(data)
+        data = self._pack(msg)
         self._out.append(data)
         self._out_len += len(data)
         if self._out_len > _MAX_BATCH:
