@@ -78,6 +78,13 @@ def body_rates_flu_to_frd(p: float, q: float, r: float) -> Vec3:
     return (p, -q, -r)
 
 
+@hot
+def hypot2(a: float, b: float) -> float:
+    """sqrt(a^2 + b^2), the same in the compiled and the plain path (``math.hypot`` is not:
+    CPython's is more exact than libm's, so the two would differ in the last bit)."""
+    return math.sqrt(a * a + b * b)
+
+
 @hot("float64(float64)")
 def wrap_pi(a: float) -> float:
     """Wrap an angle to [-pi, pi)."""

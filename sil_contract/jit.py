@@ -8,7 +8,7 @@ function itself. Both paths give the same floats bit for bit (tests/test_hot_pat
 
 - no ``fastmath`` (it reorders and fuses operations), ``error_model="python"``;
 - no ``math.hypot`` in a hot function (CPython's differs from libm's in the last bit):
-  :func:`hypot2` instead;
+  :func:`sil_contract.frames.hypot2` instead;
 - a hot function never relies on an exception (numba returns NaN where Python raises on a
   domain error): clamp before ``asin``/``sqrt``, as the laws do;
 - plain tuples across the boundary (a NamedTuple such as ``State`` costs ~7 us to type
@@ -29,10 +29,11 @@ image run it), ``sil up`` runs it once before starting N vehicles on a cold cach
 from __future__ import annotations
 
 import hashlib
-import math
+import importlib.util
 import os
 import sys
 import tempfile
+from importlib import metadata
 from pathlib import Path
 
 _ROOT = Path(__file__).resolve().parent.parent
@@ -48,11 +49,11 @@ def _wanted() -> tuple[bool, str]:
     return True, ""
 
 
-def hot_files() -> list[Path]:
+def hot_files(root: Path = _ROOT) -> list[Path]:
     """Every module with hot (compiled) functions: what the cache key hashes."""
     out = []
     for d in _HOT_DIRS:
-        for p in sorted((_ROOT / d).glob("*.py")):
+        for p in sorted((root / d).glob("*.py")):
             try:
                 if _MARK in p.read_text(encoding="utf-8"):
                     out.append(p)
@@ -61,10 +62,11 @@ def hot_files() -> list[Path]:
     return out
 
 
-def source_key(numba_version: str) -> str:
+def source_key(numba_version: str, root: Path = _ROOT) -> str:
+    """The cache directory's name: a hash of every hot module's text and the versions."""
     h = hashlib.sha256()
-    for p in hot_files():
-        h.update(p.relative_to(_ROOT).as_posix().encode() + b"\0" + p.read_bytes() + b"\0")
+    for p in hot_files(root):
+        h.update(p.relative_to(root).as_posix().encode() + b"\0" + p.read_bytes() + b"\0")
     h.update(f"numba {numba_version} python {sys.version} {sys.platform}".encode())
     return h.hexdigest()[:16]
 
@@ -95,20 +97,43 @@ def _cache_dir(key: str) -> Path | None:
     return None
 
 
-ENABLED, REASON = _wanted()
-CACHE_DIR: Path | None = None
-numba = None
-if ENABLED:
+def _numba_version() -> str | None:
+    """The installed numba's version, without importing it (``sil up`` stays light)."""
+    if importlib.util.find_spec("numba") is None:
+        return None
     try:
-        import numba  # noqa: F811
-    except ImportError:
+        return metadata.version("numba")
+    except metadata.PackageNotFoundError:
+        return None
+
+
+ENABLED, REASON = _wanted()
+VERSION: str | None = None
+CACHE_DIR: Path | None = None
+if ENABLED:
+    VERSION = _numba_version()
+    if VERSION is None:
         ENABLED, REASON = False, "numba not installed"
 if ENABLED:
-    CACHE_DIR = _cache_dir(source_key(numba.__version__))
-    if CACHE_DIR is not None:
-        numba.config.CACHE_DIR = str(CACHE_DIR)  # read when each function is decorated
+    CACHE_DIR = _cache_dir(source_key(VERSION))
 
 _OPTIONS = dict(fastmath=False, error_model="python", nogil=True)
+_numba = None  # the numba module, imported by the first @hot function
+
+
+def _load_numba():
+    """Import numba (once) and point its cache here; None if that fails (plain path)."""
+    global _numba, ENABLED, REASON
+    if _numba is None and ENABLED:
+        try:
+            import numba
+        except Exception as e:  # a broken install: run plain rather than not at all
+            ENABLED, REASON = False, f"numba failed to import: {e}"
+            return None
+        if CACHE_DIR is not None:
+            numba.config.CACHE_DIR = str(CACHE_DIR)  # read when each function is decorated
+        _numba = numba
+    return _numba
 
 
 def hot(signature=None):
@@ -118,7 +143,8 @@ def hot(signature=None):
     ``@hot("UniTuple(float64, 12)(...)")`` for an entry kernel called from Python.
     """
     def deco(fn):
-        if not ENABLED:
+        numba = _load_numba()
+        if numba is None:
             return fn
         opts = dict(_OPTIONS, cache=CACHE_DIR is not None)
         jit = numba.njit(signature, **opts) if signature is not None else numba.njit(**opts)
@@ -129,17 +155,11 @@ def hot(signature=None):
     return deco
 
 
-@hot
-def hypot2(a: float, b: float) -> float:
-    """sqrt(a^2 + b^2), the same in both paths (``math.hypot`` is not)."""
-    return math.sqrt(a * a + b * b)
-
-
 def describe() -> dict:
     """What the hot path runs on, for the startup log and the benchmark's JSON."""
     if not ENABLED:
         return {"compiler": "plain Python", "reason": REASON, "cache_dir": None}
-    return {"compiler": f"numba {numba.__version__}", "reason": "",
+    return {"compiler": f"numba {VERSION}", "reason": "",
             "cache_dir": str(CACHE_DIR) if CACHE_DIR else None}
 
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 from autopilot.control import registry
 from sil_contract import airframe as airframe_mod
-from sil_contract import cli, placement
+from sil_contract import cli, jit, placement
 from sil_tools import procs
 
 GRACE_S = 5.0  # seconds a child gets to exit after SIGTERM before SIGKILL
@@ -229,6 +229,10 @@ def up_main(args) -> int:
         from sil_tools.view.cli import check_extra
         check_extra("sil up", "--view")  # a missing [view] extra: one line before anything starts
     stop = cli.StopFlag()
+    if jit.ENABLED and not jit.is_warm():  # compile once here, not in every process at once
+        print("sil: compiling the hot path once (numba, about 10-20 s; `sil warm` does it ahead)",
+              flush=True)
+        subprocess.run([sys.executable, "-m", "sil_tools", "warm"], stdout=subprocess.DEVNULL, check=False)
     children: dict[str, subprocess.Popen] = {}
     extras: dict[str, subprocess.Popen] = {}  # not critical: their exit does not stop the stack
     try:

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import math
 
-from sil_contract.jit import hot, hypot2
+from sil_contract.frames import hypot2
+from sil_contract.jit import hot
 
 
 @hot

@@ -20,8 +20,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from sil_contract.frames import wrap_pi
-from sil_contract.jit import hot, hypot2
+from sil_contract.frames import hypot2, wrap_pi
+from sil_contract.jit import hot
 
 
 @hot

@@ -23,7 +23,7 @@ psi [rad]; all times are sim seconds.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from enum import Enum
 
 from autopilot.guidance.failsafe import Action, Failsafes, FailsafeSettings, Trigger
