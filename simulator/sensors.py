@@ -35,6 +35,7 @@ class NoiseSigma:
 
 
 NO_BIAS = (0.0,) * 12
+_BLOCK = 256  # samples of noise drawn per call of the generator
 
 
 def bias_vector(pos: tuple = (0.0, 0.0, 0.0), att: tuple = (0.0, 0.0, 0.0),
@@ -60,12 +61,18 @@ class Sensors:
         self._s = sigma.per_state()
         self.bias = tuple(float(b) for b in bias)
         self._biased = any(b != 0.0 for b in self.bias)
+        self._noisy = sigma.enabled
         self.rng = rng if rng is not None else np.random.default_rng(0)
+        self._rows: list = []  # noise of the samples to come, drawn in blocks (see measure)
 
     def measure(self, X: tuple) -> tuple:
         if self._biased:
             X = tuple([x + b for x, b in zip(X, self.bias)])
-        if not self.sigma.enabled:
+        if not self._noisy:
             return X
-        n = self.rng.standard_normal(12) * self._s
-        return tuple(float(x + e) for x, e in zip(X, n))
+        if not self._rows:
+            # 12 draws per sample, drawn for 256 samples at once: the generator gives the same
+            # numbers in the same order as one call per sample (and nothing else draws from it)
+            self._rows = (self.rng.standard_normal((_BLOCK, 12)) * self._s).tolist()[::-1]
+        n = self._rows.pop()
+        return tuple([x + e for x, e in zip(X, n)])

@@ -104,15 +104,18 @@ class Wind:
         self._w = _Lag2(L[2] / V, dt, sig[2])
         if self.turbulent:  # start in the stationary distribution, not at zero
             self._u = sig[0] * float(self.rng.standard_normal())
+        self._draws: list = []  # N(0, 1) triples of the periods to come (see sample)
 
     def sample(self, t: float) -> tuple:
         """Advance the turbulence by one period and return the air velocity for it."""
         vx, vy, vz = self.mean
         if self.turbulent:
-            n = self.rng.standard_normal(3)
-            self._u = self._au * self._u + self._bu * float(n[0])
-            v = self._v.step(float(n[1]))
-            w = self._w.step(float(n[2]))
+            if not self._draws:  # 256 periods' draws at once: the same numbers in the same order
+                self._draws = self.rng.standard_normal((256, 3)).tolist()[::-1]
+            n = self._draws.pop()
+            self._u = self._au * self._u + self._bu * n[0]
+            v = self._v.step(n[1])
+            w = self._w.step(n[2])
             cx, cy = self.along
             vx += self._u * cx - v * cy
             vy += self._u * cy + v * cx

@@ -24,6 +24,9 @@ from simulator.world import World
 from simulator.worldconfig import WorldConfig
 
 
+_LIMIT = 1e4  # |state entry| at which a flight counts as diverged
+
+
 @dataclass
 class Flight:
     """One flight, sampled every control period (judge from truth, never from the sample)."""
@@ -61,23 +64,28 @@ def fly(scenario: Scenario, config: WorldConfig | None = None, seed: int = 0,
     stack = FlightStack(Commander(), ctl, script=pilot(scenario))
     end = scenario.t_end if t_end is None else t_end
     n = int(round(end * control_rate))
-    t = np.empty(n + 1)
-    X = np.empty((n + 1, 12))
-    w = np.empty((n + 1, 4))
-    ref = np.empty((n + 1, 3))
+    rows_t, rows_X, rows_w, rows_ref = [], [], [], []  # lists while flying, arrays at the end
+    at, sense, advance, control = scenario.at, world.sense, world.advance, stack.control
+    encode, decode, below = bus.encode_state, bus.StateSample.decode, _LIMIT.__gt__
     for seq in range(n + 1):
-        t[seq], X[seq], w[seq] = world.t, world.X, world.w
-        ref[seq] = scenario.at(world.t).pos
+        t = world.t
+        rows_t.append(t)
+        rows_X.append(world.X)
+        rows_w.append(world.w)
+        rows_ref.append(at(t).pos)
         if seq == n:
             break
-        Xs, ws, landed = world.sense()
-        sample = bus.StateSample(seq, world.t, Xs, ws, landed)
-        answer = stack.control(bus.StateSample.decode(sample.encode()), 0.0)
-        world.advance(answer.w)
-        if not all(abs(v) < 1e4 for v in world.X):  # diverged: stop, the judge sees it
-            t, X, w, ref = t[:seq + 2], X[:seq + 2], w[:seq + 2], ref[:seq + 2]
-            t[-1], X[-1], w[-1], ref[-1] = world.t, world.X, world.w, scenario.at(world.t).pos
+        Xs, ws, landed = sense()
+        answer = control(decode(encode(seq, t, Xs, ws, landed)), 0.0)
+        advance(answer.w)
+        if not all(map(below, map(abs, world.X))):  # diverged (or NaN): stop, the judge sees it
+            rows_t.append(world.t)
+            rows_X.append(world.X)
+            rows_w.append(world.w)
+            rows_ref.append(at(world.t).pos)
             break
+    t, X, w, ref = np.array(rows_t), np.array(rows_X, dtype=float), np.array(rows_w, dtype=float), \
+        np.array(rows_ref, dtype=float)
     start = world.config.start
     return Flight(t, X, w, ref, nominal.w_min, nominal.w_max, scenario.t0,
                   start is not None and start.airborne)
