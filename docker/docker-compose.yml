@@ -27,9 +27,11 @@ services:
       - "7447:7447/tcp"
     environment:
       RUST_LOG: "${SIL_ZENOH_LOG:-info}"
+    cpuset: "${SIL_CPUSET_1:-0}"
 
   simulator-1:
     <<: *sil
+    cpuset: "${SIL_CPUSET_1:-0}"
     command:
       - "sil-sim"
       - "--vehicle-id"
@@ -45,6 +47,7 @@ services:
 
   autopilot-1:
     <<: *sil
+    cpuset: "${SIL_CPUSET_1:-0}"
     command:
       - "sil-autopilot"
       - "--vehicle-id"

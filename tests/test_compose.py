@@ -51,6 +51,27 @@ def test_compose_files_are_well_formed_without_docker_compose():
         assert services["zenoh"]["image"] == compose.ZENOH_IMAGE
 
 
+def test_each_pair_shares_a_host_cpu_and_one_vehicle_shares_it_with_the_router():
+    one = yaml.safe_load(compose.render(1))["services"]
+    assert one["zenoh"]["cpuset"] == one["simulator-1"]["cpuset"] == one["autopilot-1"]["cpuset"] \
+        == "${SIL_CPUSET_1:-0}"
+    three = yaml.safe_load(compose.render(3, host_cpus=2))["services"]
+    assert [three[f"simulator-{i}"]["cpuset"] for i in (1, 2, 3)] == \
+        ["${SIL_CPUSET_1:-0}", "${SIL_CPUSET_2:-1}", "${SIL_CPUSET_3:-0}"]
+    assert all(three[f"autopilot-{i}"]["cpuset"] == three[f"simulator-{i}"]["cpuset"] for i in (1, 2, 3))
+    assert "cpuset" not in three["zenoh"]  # it serves every pair
+    unpinned = yaml.safe_load(compose.render(2, pin="none"))["services"]
+    assert not any("cpuset" in svc for svc in unpinned.values())
+
+
+def test_router_config_is_low_latency_like_the_processes():
+    import zenoh
+
+    cfg = zenoh.Config.from_file(str(ROOT / "docker" / "zenoh-router.json5"))
+    assert cfg.get_json("transport/unicast/lowlatency") == "true"
+    assert cfg.get_json("transport/unicast/qos/enabled") == "false"
+
+
 def test_compose_files_validate_with_docker_compose():
     if not shutil.which("docker-compose"):
         if os.environ.get("CI", "").lower() in ("1", "true", "yes"):
@@ -93,7 +114,9 @@ def test_each_service_command_runs_and_the_mission_job_flies(tmp_path):
     hosts = {"host.docker.internal": "127.0.0.1", "autopilot-1": "127.0.0.1", "zenoh": "127.0.0.1"}
     env = {**os.environ, "SIL_SPEED": "0", "SIL_MISSION_TIMEOUT": str(int(WALL_CAP))}
     assert services["zenoh"]["image"] == compose.ZENOH_IMAGE
-    procs = [subprocess.Popen([sys.executable, "-m", "sil_tools", "router", "--listen", f"tcp/127.0.0.1:{zport}"],
+    # the router with the compose router's own config (low-latency transport, lease): --listen wins
+    procs = [subprocess.Popen([sys.executable, "-m", "sil_tools", "router", "--listen", f"tcp/127.0.0.1:{zport}",
+                               "--zenoh-config", str(ROOT / "docker" / "zenoh-router.json5")],
                               cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
     try:
         for name in ("simulator-1", "autopilot-1"):
