@@ -207,12 +207,25 @@ def round_trips(n: int) -> list[dict]:
 
 # --- the stack --------------------------------------------------------------------------------
 
+_STATE: list[str] = []
+
+
+def _env() -> dict:
+    """The bench's vehicles keep parameters and tlogs in a directory of their own (the user's
+    saved parameters must not change what is measured)."""
+    if not _STATE:
+        _STATE.append(tempfile.mkdtemp(prefix="sil-bench-state-"))
+    return {**os.environ, "XDG_STATE_HOME": _STATE[0]}
+
+
+
 def _up(extra: list[str], ports: dict, log: Path | None = None) -> subprocess.Popen:
     argv = [PY, "-m", "sil_tools", "up", "--gcs-port", str(ports["gcs"]), "--api-port", str(ports["api"]),
             "--truth-port", str(ports["truth"]), "--zenoh-port", str(ports["zenoh"]), "--gcs-bind-port", "0",
             "--api-bind-port", "0", "--log-level", "WARNING", *extra]
     out = open(log, "wb") if log else subprocess.DEVNULL
-    return subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT if log else None)
+    return subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT if log else None,
+                            env=_env())
 
 
 def _ports() -> dict:
@@ -246,17 +259,18 @@ def _gcs(ports: dict, *argv: str) -> subprocess.Popen:
                              "--truth", str(ports["truth"]), *argv], stdout=subprocess.PIPE, text=True)
 
 
-def full_stack(pin: str, windows: int, seconds: float, physics: float = 1000.0, control: float = 250.0) -> dict:
+def full_stack(pin: str, windows: int, seconds: float, physics: float = 1000.0, control: float = 250.0,
+               climb: float = 4.0, spin_us: float = cli.DEFAULT_SPIN_US) -> dict:
     """``sil up --speed 0`` flown by an external ground station: RTF per window, exchange."""
     ports = _ports()
     fd, stats_name = tempfile.mkstemp(suffix=".json")
     os.close(fd)
     stats = Path(stats_name)
     ext = ["--speed", "0", "--pin", pin, "--physics-rate", repr(physics), "--control-rate", repr(control),
-           "--stats-file", str(stats)]
+           "--stats-file", str(stats), "--spin-us", repr(spin_us)]
     with Probe() as probe:
         up = _up(ext, ports)
-        gcs = _gcs(ports, "--windows", str(windows), "--seconds", repr(seconds))
+        gcs = _gcs(ports, "--windows", str(windows), "--seconds", repr(seconds), "--climb", repr(climb))
         try:
             out, _ = gcs.communicate(timeout=120 + windows * seconds * 2)
         finally:
@@ -269,7 +283,7 @@ def full_stack(pin: str, windows: int, seconds: float, physics: float = 1000.0, 
     if res is None:
         raise RuntimeError(f"full stack ({pin}): the ground station failed")
     w = res["windows"]
-    return {"placement": pin, "physics_hz": physics, "control_hz": control, "windows_rtf": w,
+    return {"placement": pin, "spin_us": spin_us, "physics_hz": physics, "control_hz": control, "windows_rtf": w,
             "median_rtf": sorted(w)[len(w) // 2], "worst_rtf": min(w),
             "messages_per_s": res["messages_per_s"],
             "exchange_median_us": st.get("exchange_wait_median_us"),
@@ -391,7 +405,8 @@ def vehicles_at_real_time(n: int, wall_seconds: float) -> dict:
         proc = subprocess.Popen([PY, "-m", "sil_tools", "up", "--vehicles", str(n), "--speed", "1",
                                  "--api-port", str(api), "--truth-port", str(truth), "--zenoh-port", str(zen),
                                  "--gcs-port", str(procs.free_port()), "--gcs-bind-port", "0",
-                                 "--api-bind-port", "0", "--log-level", "WARNING"], stdout=subprocess.DEVNULL)
+                                 "--api-bind-port", "0", "--log-level", "WARNING"], stdout=subprocess.DEVNULL,
+                                env=_env())
         links = [mavutil.mavlink_connection(f"udpin:127.0.0.1:{api + k}", source_system=255) for k in range(n)]
         obs = [mavutil.mavlink_connection(f"udpin:127.0.0.1:{truth + k}", source_system=254) for k in range(n)]
         try:
@@ -468,6 +483,8 @@ def run(args) -> dict:
     for how in ("none", "split"):
         _progress(f"full stack, --pin {how}")
         res["full_stack"][how] = full_stack(how, 2 if not quick else 1, seconds)
+    _progress("full stack, --pin same --spin-us 0 (every receive blocks)")
+    res["full_stack"]["same-spin0"] = full_stack("same", 2 if not quick else 1, seconds, spin_us=0.0)
     _progress("hot path: per-step costs and the in-process loop, compiled and plain Python")
     res["hot_path"] = hot_path(quick)
     _progress("sil up --speed 1: CPU while hovering, and while disarmed")

@@ -31,12 +31,11 @@ def _per_call_us(fn, n: int) -> float:
 def measure(quick: bool) -> dict:
     t0 = time.perf_counter()
     from sil_contract import jit
-    from autopilot.control.cascade import BacksteppingCascade  # noqa: F401  (compiled kernels load here)
+    from autopilot.control.cascade import BacksteppingCascade as Cascade  # compiled kernels load here
     from autopilot.control.estimator import StateFilter
     from simulator.world import World
     import_s = time.perf_counter() - t0
 
-    from autopilot.control.cascade import BacksteppingCascade as Cascade
     from autopilot.guidance.trajectories import scenario
     from sil_contract import bus
     from sil_contract.airframe import load

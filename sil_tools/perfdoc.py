@@ -67,7 +67,10 @@ def _this_run(res: dict, key: str) -> str:
         r = _rt(res, "zenoh", "none", True, 300.0)
         return "-" if not r else f"{r['median_us']:.0f} us unpinned (low-latency)"
     if key == "full_stack_placements":
-        return "; ".join(f"{fs[h]['median_rtf']:.1f}x `--pin {h}`" for h in ("same", "none", "split") if h in fs) or "-"
+        parts = [f"{fs[h]['median_rtf']:.1f}x `--pin {h}`" for h in ("same", "none", "split") if h in fs]
+        if "same-spin0" in fs:
+            parts.append(f"{fs['same-spin0']['median_rtf']:.1f}x `--spin-us 0`")
+        return "; ".join(parts) or "-"
     if key == "udp":
         a, b = _rt(res, "udp", "none"), _rt(res, "udp", "same")
         return "-" if not (a and b) else f"{a['median_us']:.0f} us unpinned, {b['median_us']:.0f} us on one CPU"
@@ -154,14 +157,15 @@ def render(res: dict, source: str = "docs/bench.json") -> str:
             "the truth stream's sim time against the wall time its samples arrived. 1 kHz physics, "
             "250 Hz control.",
             "",
-            "| `--pin` | windows [sim s / wall s] | median | worst | exchange median [us] | p99 [us] | "
+            "| `sil up` | windows [sim s / wall s] | median | worst | exchange median [us] | p99 [us] | "
             "telemetry read [msg/s] | machine |",
             "|---|---|---|---|---|---|---|---|",
         ]
-        for how in ("same", "none", "split"):
+        for how, label in (("same", "defaults (`--pin same`)"), ("none", "`--pin none`"),
+                           ("split", "`--pin split`"), ("same-spin0", "`--spin-us 0`")):
             r = fs.get(how)
             if r:
-                out.append(f"| {how} | {', '.join(f'{w:.1f}' for w in r['windows_rtf'])} | {r['median_rtf']:.1f} | "
+                out.append(f"| {label} | {', '.join(f'{w:.1f}' for w in r['windows_rtf'])} | {r['median_rtf']:.1f} | "
                            f"{r['worst_rtf']:.1f} | {_f(r['exchange_median_us'])} | {_f(r['exchange_p99_us'])} | "
                            f"{r['messages_per_s']:.0f} | {_load(r['machine'])} |")
         out += [
@@ -248,8 +252,47 @@ def render(res: dict, source: str = "docs/bench.json") -> str:
     if st:
         out += ["", f"Startup: `sil up` to the autopilot's first HEARTBEAT on a warm cache: "
                 f"**{st['first_heartbeat_s']:.2f} s** ({_load(st['machine'])})."]
+    out += bounds(res)
     out += ["", *WHAT_WAS_DONE, ""]
     return "\n".join(out)
+
+
+def bounds(res: dict) -> list[str]:
+    """What stands in the way of each target, computed from this run's numbers."""
+    lines = []
+    period_us = 4000.0  # one control period at 250 Hz [sim us]
+    fs = res.get("full_stack", {}).get("same")
+    rt = _rt(res, "zenoh", "same", True, 300.0) or _rt(res, "zenoh", "same", True, 0.0)
+    if fs:
+        per = period_us / fs["median_rtf"]
+        lines.append(f"- **Full stack**: {fs['median_rtf']:.1f}x is {per:.0f} us of wall time per 4 ms "
+                     f"period, for both processes on one CPU; 30x needs {period_us / 30:.0f} us.")
+        if rt:
+            lines.append(f"  The bare Zenoh round trip on one CPU (two processes doing nothing else) took "
+                         f"{rt['median_us']:.0f} us median here, {rt['cpu_per_round_trip_us']:.0f} us of CPU on "
+                         f"the pinging side alone: the exchange by itself allows at most "
+                         f"{period_us / rt['median_us']:.0f}x, before any physics, control or MAVLink.")
+    idle = res.get("idle_cpu", {}).get("hovering")
+    if idle:
+        per = idle["total_pct"] / 100.0 * 1e6 / 250.0
+        lines.append(f"- **Idle CPU**: {idle['total_pct']:.1f} % of a core at --speed 1 is {per:.0f} us of CPU "
+                     f"per period for both processes (run cold, between sleeps); 5 % needs 200 us, i.e. "
+                     f"the same work that runs the full stack at 20x.")
+        lines.append(f"- **Vehicles at --speed 1**: one hovering pair costs {idle['total_pct']:.1f} % of a core, so "
+                     f"the CPUs of this machine ({res['machine']['cpus']}) hold about "
+                     f"{100.0 * res['machine']['cpus'] / max(idle['total_pct'], 0.1):.0f} pairs at best; 30 on 2 "
+                     f"cores needs <= 6.7 % each.")
+    hp = res.get("hot_path", {})
+    c = hp.get("compiled", {})
+    if c.get("in_process_helix_moderate_rtf"):
+        per = period_us / c["in_process_helix_moderate_rtf"]
+        body = c.get("plant_period_moderate_us", 0) + c.get("state_filter_us", 0) + c.get("controller_step_us", 0)
+        lines.append(f"- **In-process**: {c['in_process_helix_moderate_rtf']:.0f}x is {per:.0f} us per period; the "
+                     f"compiled arithmetic (plant, filter, cascade) is {body:.0f} us of it, the rest is the Python "
+                     f"around it (commander, scripted pilot, wind and noise draws, codecs, recording).")
+    if lines:
+        lines = ["", "## What stands in the way (from this run's numbers)", ""] + lines
+    return lines
 
 
 WHAT_WAS_DONE = [
