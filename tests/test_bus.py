@@ -75,23 +75,45 @@ def test_two_real_sessions_exchange_and_receiver_times_out():
             pub.undeclare()
 
 
+def test_lockstep_link_is_low_latency_unless_a_config_file_decides(tmp_path):
+    cfg = bus.session_config(listen=[], connect=["tcp/127.0.0.1:7447"])
+    assert cfg.get_json("transport/unicast/lowlatency") == "true"
+    assert cfg.get_json("transport/unicast/qos/enabled") == "false"  # lowlatency requires QoS off
+    own = tmp_path / "qos.json5"
+    own.write_text("{ transport: { unicast: { qos: { enabled: true } } } }")
+    cfg = bus.session_config(listen=[], connect=["tcp/127.0.0.1:7447"], base_file=str(own))
+    assert cfg.get_json("transport/unicast/lowlatency") == "false"  # the file's QoS wins, whole
+    assert cfg.get_json("transport/unicast/qos/enabled") == "true"
+
+
+def test_a_paced_sample_says_so_and_decodes_as_tuples():
+    s = bus.StateSample(3, 0.012, (0.5,) * 12, (1, 2, 3, 4), battery=(12.0, 1.0, 5.0, 0.9), paced=True)
+    d = bus.StateSample.decode(s.encode())
+    assert d.paced and not d.landed and d == s and d.w == (1.0, 2.0, 3.0, 4.0)
+    assert bus.encode_state(*s) == s.encode()
+    assert not bus.StateSample.decode(bus.StateSample(3, 0.0, (0.0,) * 12, (0.0,) * 4).encode()).paced
+
+
+def test_receiver_times_out_on_time_without_a_periodic_tick():
+    """The watchdog sleeps to the wait's deadline: a 0.3 s timeout ends after ~0.3 s, not at
+    the next tick of an idle period (0.5 s here)."""
+    port = free_port(socket.SOCK_STREAM)
+    with zenoh.open(bus.session_config(listen=[f"tcp/127.0.0.1:{port}"])) as a:
+        rx = bus.LockstepReceiver(a, "sil/9/none", tick=5.0)
+        try:
+            for timeout in (0.3, 0.2):
+                t0 = time.monotonic()
+                assert rx.recv(timeout) is None
+                assert timeout - 0.01 <= time.monotonic() - t0 < timeout + 2.0  # late only if starved
+        finally:
+            rx.close()
+
+
 def test_loopback_config_listens_only_where_told():
     cfg = bus.session_config(listen=[], connect=["tcp/127.0.0.1:7447"])
     assert '"listen"' not in cfg.get_json("listen/endpoints")
     assert cfg.get_json("listen/endpoints") == "[]"
     assert cfg.get_json("scouting/multicast/enabled") == "false"
-
-
-def test_bench_pieces_measure_real_round_trips():
-    """`sil bench` building blocks run against real peer processes (no timing asserted)."""
-    from sil_tools import bench
-
-    udp = bench.udp_round_trip(50)
-    zen = bench.zenoh_round_trip(50, spin=300e-6)
-    assert udp["n"] == zen["n"] == 50 and udp["median_us"] > 0 and zen["p99_us"] >= zen["median_us"]
-    costs = bench.step_costs(100)
-    assert set(costs) == {"plant_rk4_step", "controller_step"}
-    assert bench.in_process_rtf(1000.0, 250.0, 1.0) > 0
 
 
 def test_zenoh_config_file_passes_authentication_through(tmp_path):

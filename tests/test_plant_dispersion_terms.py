@@ -197,7 +197,7 @@ def test_neutral_terms_fly_todays_plant_bit_for_bit():
                                   rotor_efficiency=(1.0, 1.0, 1.0, 1.0))
     plant = dataclasses.replace(AF, com_x=0.0, com_y=0.0)
     a, b = World(AF, config=base, seed=4), World(plant, config=neutral, seed=4)
-    assert not b._plain  # the term-applying path
+    assert b.rotors.onset is not None  # a fault is scheduled: the efficiencies switch mid-flight
     cmd = (AF.w_hover * 1.05, AF.w_hover * 1.04, AF.w_hover * 1.06, AF.w_hover * 1.05)
     for _ in range(300):
         assert a.sense() == b.sense()

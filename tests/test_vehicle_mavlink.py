@@ -366,3 +366,54 @@ def test_manual_control_out_of_range_is_centred_with_a_statustext_and_posctl_nee
     assert ss.onboard_control_sensors_present & rc and ss.onboard_control_sensors_health & rc
     hb = exchange(v, client, lambda: None, "HEARTBEAT", t=1.0)
     assert hb.custom_mode == 3 << 16 and hb.base_mode & M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+
+
+def test_telemetry_schedules_skip_quiet_periods_with_the_same_answers():
+    """Schedules.due answers [] without asking each schedule while none is due, and says
+    exactly what asking every Periodic would: across rate changes, a restart (sim time
+    going back) and a leap ahead."""
+    import random
+
+    from sil_contract.schedule import Periodic, Schedules
+
+    rates = {1: 50.0, 2: 30.0, 3: 1.0, 4: 0.0, 5: 10.0}
+    fast = Schedules({k: Periodic.from_rate(r) for k, r in rates.items()})
+    slow = {k: Periodic.from_rate(r) for k, r in rates.items()}
+    rnd, t = random.Random(3), 0.0
+    for step in range(20000):
+        t = t + 0.004 if step % 3000 else (t - 5.0 if step % 6000 else t + 7.0)  # restarts and leaps
+        if step % 4111 == 0:
+            fast[2] = Periodic(0.05)
+            slow[2] = Periodic(0.05)
+        if rnd.random() < 0.01:
+            t += rnd.uniform(0.0, 0.5)
+        assert fast.due(t) == [k for k, s in slow.items() if s.due(t)], (step, t)
+
+
+def test_a_periods_telemetry_leaves_as_one_datagram_every_parser_splits():
+    import socket
+
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    from sil_contract.mavudp import MavUdpLink
+
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sink.bind(("127.0.0.1", 0))
+    sink.settimeout(5.0)
+    link = MavUdpLink("gcs", sink.getsockname(), ("127.0.0.1", 0), 1, 1)
+    try:
+        link.queue(link.mav.attitude_encode(1, 0.1, 0.2, 0.3, 0.0, 0.0, 0.0))
+        link.queue(link.mav.local_position_ned_encode(1, 1.0, 2.0, 3.0, 0.0, 0.0, 0.0))
+        link.queue(link.mav.heartbeat_encode(2, 12, 0, 0, 4))
+        link.flush()
+        link.flush()  # nothing queued: nothing sent
+        data, _ = sink.recvfrom(4096)
+        msgs = mavlink2.MAVLink(None).parse_buffer(data)
+        assert [m.get_type() for m in msgs] == ["ATTITUDE", "LOCAL_POSITION_NED", "HEARTBEAT"]
+        assert [m.get_seq() for m in msgs] == [0, 1, 2]
+        sink.settimeout(0.2)
+        with pytest.raises(socket.timeout):
+            sink.recvfrom(4096)
+    finally:
+        link.close()
+        sink.close()

@@ -1,0 +1,51 @@
+"""`sil bench` (issue 10): its pieces measure real processes, its report renders every
+target with the machine it ran on. No timing is asserted (these machines are shared)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from sil_tools import bench, perfdoc
+from tests.stack import ROOT
+
+
+def test_raw_round_trips_run_between_placed_processes():
+    rows = [bench.round_trip("udp", 50, "none"), bench.round_trip("zenoh", 50, "same", True, 0.0),
+            bench.round_trip("zenoh", 50, "split", False, 300.0),
+            bench.round_trip("zenoh", 50, "same", True, 0.0, router=True)]
+    for r in rows:
+        assert r["n"] == 50 and 0 < r["median_us"] <= r["p99_us"] and r["cpu_per_round_trip_us"] >= 0
+        assert "load_avg_1m" in r["machine"]
+    assert rows[3]["link"] == "router"
+
+
+def test_full_stack_and_idle_measurements_fly_the_real_stack():
+    fs = bench.full_stack("same", 1, 1.0, climb=0.5)
+    assert fs["windows_rtf"][0] > 0 and fs["exchange_median_us"] > 0 and fs["messages_per_s"] > 0
+    idle = bench.idle_cpu(1.0, armed=False)
+    assert idle["total_pct"] > 0 and "simulator" in idle["threads_pct"]
+    res = {"machine": bench.machine(), "full_stack": {"same": fs}, "idle_cpu": {"disarmed": idle},
+           "round_trips": [bench.round_trip("udp", 20, "same")]}
+    res["verdicts"] = bench.verdicts(res)
+    text = perfdoc.render(res)
+    for must in ("## The machine", res["machine"]["cpu_model"], res["machine"]["kernel"], "## Against the targets",
+                 ">= 30x", "PX4 SIH", "## Full stack", "## Idle CPU", "## Raw round trips", "sil bench report"):
+        assert must in text
+    assert bench.format_summary(res).count("\n") == len(bench.TARGETS) + 1
+
+
+def test_bench_report_renders_a_json_file(tmp_path):
+    res = {"machine": bench.machine(), "round_trips": [bench.round_trip("udp", 20, "none")]}
+    res["verdicts"] = bench.verdicts(res)
+    src = tmp_path / "bench.json"
+    src.write_text(json.dumps(res))
+    out = tmp_path / "performance.md"
+    r = subprocess.run([sys.executable, "-m", "sil_tools", "bench", "report", str(src), "-o", str(out)],
+                       cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert out.read_text().startswith("# Performance") and res["machine"]["date_utc"] in out.read_text()
+    bad = subprocess.run([sys.executable, "-m", "sil_tools", "bench", "report", str(tmp_path / "none.json")],
+                         cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1
