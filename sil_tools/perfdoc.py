@@ -6,7 +6,7 @@ each measurement ran); the text around them says how to read them and what was d
 
 from __future__ import annotations
 
-from sil_tools.bench import TARGETS, measured
+from sil_tools.bench_targets import TARGETS, measured
 
 # The numbers that opened issue 10 (2-core x86_64 VM, quiet), next to comparable stacks.
 ISSUE_ANCHORS = [

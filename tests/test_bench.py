@@ -7,7 +7,7 @@ import json
 import subprocess
 import sys
 
-from sil_tools import bench, perfdoc
+from sil_tools import bench, bench_targets, perfdoc
 from tests.stack import ROOT
 
 
@@ -33,7 +33,7 @@ def test_full_stack_and_idle_measurements_fly_the_real_stack():
     for must in ("## The machine", res["machine"]["cpu_model"], res["machine"]["kernel"], "## Against the targets",
                  ">= 30x", "PX4 SIH", "## Full stack", "## Idle CPU", "## Raw round trips", "sil bench report"):
         assert must in text
-    assert bench.format_summary(res).count("\n") == len(bench.TARGETS) + 1
+    assert bench.format_summary(res).count("\n") == len(bench_targets.TARGETS) + 1
 
 
 def test_bench_report_renders_a_json_file(tmp_path):

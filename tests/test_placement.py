@@ -14,7 +14,8 @@ import pytest
 
 from sil_contract import placement
 from sil_tools.launcher import child_commands, up_options
-from tests.stack import ROOT, free_port, stop_processes
+from sil_tools.procs import stop_processes
+from tests.stack import ROOT, free_port
 
 linux_only = pytest.mark.skipif(not placement.SUPPORTED, reason="CPU affinity is Linux-only")
 
