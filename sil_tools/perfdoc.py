@@ -168,14 +168,18 @@ def render(res: dict, source: str = "docs/bench.json") -> str:
                 out.append(f"| {label} | {', '.join(f'{w:.1f}' for w in r['windows_rtf'])} | {r['median_rtf']:.1f} | "
                            f"{r['worst_rtf']:.1f} | {_f(r['exchange_median_us'])} | {_f(r['exchange_p99_us'])} | "
                            f"{r['messages_per_s']:.0f} | {_load(r['machine'])} |")
+        best = max((h for h in ("same", "none", "split") if h in fs), key=lambda h: fs[h]["median_rtf"])
         out += [
             "",
             "`same` (the default) puts the simulator and the autopilot, and every Zenoh thread of "
             "both, on one CPU; pairs go round-robin over the CPUs `sil up` may use (its affinity "
             "mask: `taskset`, `docker --cpuset-cpus`, cgroup cpusets; at most as many as a cgroup "
-            "CPU quota rounds up to). Lockstep is serial: the simulator waits while the autopilot "
-            "computes and the other way round, so a second CPU adds nothing to the exchange but a "
-            "cross-CPU wake-up per hop, which is what a VM makes expensive.",
+            "CPU quota rounds up to). The exchange is serial (the simulator waits while the "
+            "autopilot computes and the other way round), and a wake-up that crosses CPUs costs "
+            "~50 us per hop on a VM; what a second CPU can buy is the overlap of each process's "
+            "MAVLink work (telemetry, truth stream) with the other's step. On the 2-core VM of "
+            "issue 10 (quiet) `same` gave 11.7x against 4.5x `split`; in this run the fastest "
+            f"placement was `{best}`.",
         ]
     if comp or plain:
         rows = [("plant: one control period, calm (4 RK4 steps, motors, ground)", "plant_period_us"),

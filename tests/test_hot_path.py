@@ -42,7 +42,7 @@ def _compiled_env() -> dict:
 def kernel_results(n: int = 300) -> list:
     """Every entry kernel on seeded random inputs, edge cases included (run both ways)."""
     from autopilot.control import backstepping as bs
-    from autopilot.control.cascade import Limits, cascade_step, limits_vector
+    from autopilot.control.cascade import Limits, attitude_step, cascade_step, limits_vector
     from autopilot.control.decoupling import desired_attitude
     from autopilot.control.estimator import filter_step
     from autopilot.control.mixer import allocate
@@ -79,7 +79,9 @@ def kernel_results(n: int = 300) -> list:
         out.append(("advance", advance_period(X, w, landed, cmd, rnd.randrange(0, 50), n_steps, 0.001,
                                               rnd.choice((1.0, 0.0328)), rnd.choice((P, P_com)),
                                               rnd.random() < 0.8, wind, k, (k[0], 0.0, k[2], k[3]),
-                                              rnd.choice((NEVER, rnd.randrange(0, 60))))))
+                                              rnd.choice((NEVER, rnd.randrange(0, 60))),
+                                              rnd.choice(((1.0,) * 4, (1.0, 0.0, 0.7, 1.0))),
+                                              rnd.choice(((False,) * 4, (False, True, False, False))))))
         out.append(("motor", motor_step(w, cmd, rnd.choice((1.0, 0.2)))))
         out.append(("clamp", clamp_rotors((f(-10, 400), math.nan, f(0, 400), -0.0), 330.0)))
         u = (f(0, 14), f(-0.5, 0.5), f(-0.5, 0.5), f(-0.1, 0.1))
@@ -89,7 +91,8 @@ def kernel_results(n: int = 300) -> list:
         out.append(("ref", ref_model_step(s9, (f(-9, 9), f(-9, 9), f(0, 9)), 0.004, 1.2, 2.0, f(0.3, 3),
                                           1.5, 1.0, 3.0, 3.0)))
         out.append(("cmd_filter", cmd_filter_step(f(-4, 4), f(-3, 3), f(-4, 4), 0.004, 3.0, 1.0,
-                                                  rnd.choice((math.inf, 1.5)), rnd.random() < 0.5)))
+                                                  rnd.choice((math.inf, 1.5)), rnd.random() < 0.5,
+                                                  rnd.choice((0.0, f(-1, 1))))))
         out.append(("heading", heading_target(f(), f(), (f(), f(), f()), rnd.random() < 0.3, f(), f(), 0.5)))
         E = tuple(f(-3, 3) for _ in range(12))
         out.append(("filter", filter_step(E, X, w, 0.004, P, (10.0, 28.0, 400.0, 3.0))))
@@ -97,8 +100,12 @@ def kernel_results(n: int = 300) -> list:
         ff = rnd.random() < 0.4
         out.append(("cascade", cascade_step(S, state(0.6), w, (f(-9, 9), f(-9, 9), f(0, 9)), rnd.random() < 0.5,
                                             f(-4, 4), 0.004, ff, (f(), f(), f()), (f(), f(), f()),
-                                            (f(-1, 1), f(-1, 1), f(-1, 1)), f(0.5, 3), P, K, L,
-                                            rnd.random() < 0.8)))
+                                            (f(-1, 1), f(-1, 1), f(-1, 1)), f(0.5, 3),
+                                            rnd.choice((0.0, f(-0.5, 0.5))), P, K, L, rnd.random() < 0.8)))
+        thrust = rnd.random() < 0.5
+        out.append(("attitude", attitude_step(S, state(0.6), w, (f(-0.5, 0.5), f(-0.5, 0.5), f(-4, 4)), 0.004,
+                                              (f(-1, 1), f(-1, 1), f(-1, 1)), thrust, f(-0.2, 1.2),
+                                              (f(0, 5), f(-1, 1), f(-1, 1)), P, K, L, rnd.random() < 0.8)))
         out.append(("battery", battery_period(f(0, 2500), 2200.0, w, 0.004, P[3], 3.0, 0.6, 0.3, 0.03)))
     return out
 

@@ -23,7 +23,7 @@ psi [rad]; all times are sim seconds.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 
 from autopilot.guidance.failsafe import Action, Failsafes, FailsafeSettings, Trigger
@@ -606,7 +606,7 @@ class Commander:
         """Advance one control period; returns what to fly (its ``speed`` always set)."""
         g = self._update(dt, wall)
         if g.speed is None:
-            g = Guidance(g.pos, g.yaw, g.motors, g.vel, g.acc, self.settings.xy_vel_max)
+            g = replace(g, speed=self.settings.xy_vel_max)
         return g
 
     def _update(self, dt: float, wall: float | None) -> Guidance:

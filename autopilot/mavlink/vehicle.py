@@ -263,7 +263,7 @@ class Vehicle:
         self.ftp.tick(wall_now)
         self.logs.tick(wall_now)
         due = self.streams.due(t)
-        if due:
+        if due and self.links:
             links = self.links
             for mid in due:
                 m = telemetry.encode(snap, mid, links[0].mav)  # the same fields for every link
