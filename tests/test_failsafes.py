@@ -48,6 +48,9 @@ def test_geofence_refuses_outside_setpoints_and_a_breach_returns_home(sil_vehicl
 @pytest.mark.sil(speed=10, params={"NAV_DLL_ACT": 3, "COM_DL_LOSS_T": 1})  # GCS silent 1 s -> land
 def test_gcs_heartbeat_loss_lands_when_enabled(sil_vehicle, sil_truth):
     sil_vehicle.takeoff(sim_timeout=10.0)
+    # a fast stack can take off within the client's first heartbeat period (1 s of wall time,
+    # and udpin drops what it sends before the vehicle spoke): make sure one got through
+    sil_vehicle.link.conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE)
     sil_vehicle.link.gcs_heartbeat_period_s = None  # the ground station goes silent
     sil_vehicle.wait_until(lambda: sil_vehicle.mode == "AUTO.LAND", 60.0, "data link loss -> AUTO.LAND")
     assert any("Data link lost" in t for t in sil_vehicle.texts)
