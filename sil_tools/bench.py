@@ -181,6 +181,28 @@ def round_trip(transport: str, n: int, how: str, lowlatency: bool = True, spin_u
             "machine": probe.result}
 
 
+def paced_floor(seconds: float) -> dict:
+    """The bare lockstep exchange at --speed 1 (250 Hz, 20 ms quantum, one CPU, low-latency,
+    blocking): two processes that only ping and echo. CPU of both [% of one core]: the floor
+    under the idle-CPU target, with no physics, control or MAVLink at all."""
+    ping_cpus, echo_cpus = _cpus_for("same")
+    ep = f"tcp/127.0.0.1:{procs.free_port(socket.SOCK_STREAM)}"
+    hz = os.sysconf("SC_CLK_TCK")
+    with Probe() as probe:
+        echo = _echo("zenoh-echo", ep, "--listen", "--spin", "0", "--lowlatency", "1", cpus=echo_cpus)
+        try:
+            time.sleep(0.3)
+            c0 = _cpu_ticks(echo.pid)
+            res = _ping("zenoh-ping", ep, str(int(seconds * 250)), "--spin", "0", "--lowlatency", "1",
+                        "--pace-hz", "250", cpus=ping_cpus)
+            echo_s = (_cpu_ticks(echo.pid) - c0) / hz
+        finally:
+            procs.stop_processes([echo], grace=10.0)
+    total = (res["cpu_s"] + echo_s) / res["wall_s"] * 100.0
+    return {"total_pct": total, "ping_pct": res["cpu_s"] / res["wall_s"] * 100.0,
+            "echo_pct": echo_s / res["wall_s"] * 100.0, "machine": probe.result}
+
+
 def round_trips(n: int) -> list[dict]:
     rows = []
     for how in ("same", "none", "split"):
@@ -479,7 +501,8 @@ def run(args) -> dict:
     res["hot_path"] = hot_path(quick)
     _progress("sil up --speed 1: CPU while hovering, and while disarmed")
     idle_s = 5.0 if quick else 20.0
-    res["idle_cpu"] = {"hovering": idle_cpu(idle_s, True), "disarmed": idle_cpu(idle_s, False)}
+    res["idle_cpu"] = {"hovering": idle_cpu(idle_s, True), "disarmed": idle_cpu(idle_s, False),
+                       "bare_exchange": paced_floor(idle_s)}
     res["round_trips"] = round_trips(300 if quick else 2000)
     if not quick:
         _progress("cold compile of the hot path (empty cache)")

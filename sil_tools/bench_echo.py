@@ -102,7 +102,8 @@ def zenoh_echo(endpoint: str, listen: bool, spin: float, lowlatency: bool, mode:
             pub.undeclare()
 
 
-def zenoh_ping(endpoint: str, n: int, listen: bool, spin: float, lowlatency: bool, mode: str) -> dict:
+def zenoh_ping(endpoint: str, n: int, listen: bool, spin: float, lowlatency: bool, mode: str,
+               pace_hz: float = 0.0, quantum: float = 0.02) -> dict:
     with _session(endpoint, listen, lowlatency, mode) as session:
         pub = bus.lockstep_publisher(session, PING)
         rx = bus.LockstepReceiver(session, PONG, spin=spin)
@@ -121,20 +122,25 @@ def zenoh_ping(endpoint: str, n: int, listen: bool, spin: float, lowlatency: boo
                 if rx.recv(5.0) is None:
                     raise SystemExit("zenoh echo peer stopped answering")
             out = []
-            c0 = _cpu()
-            for _ in range(n):
+            c0, w0 = _cpu(), time.monotonic()
+            for k in range(n):
                 t0 = time.perf_counter()
                 pub.put(payload)
                 if rx.recv(5.0) is None:
                     raise SystemExit("zenoh echo peer stopped answering")
                 out.append(time.perf_counter() - t0)
+                if pace_hz > 0:  # paced as the simulator at --speed 1: a quantum ahead, then sleep
+                    delay = w0 + (k + 1) / pace_hz - time.monotonic()
+                    if delay > quantum:
+                        time.sleep(delay)
             cpu = _cpu() - c0
+            wall = time.monotonic() - w0
             pub.put(STOP)
             time.sleep(0.05)
         finally:
             rx.close()
             pub.undeclare()
-    return {"round_trips_s": out, "cpu_per_round_trip_s": cpu / n}
+    return {"round_trips_s": out, "cpu_per_round_trip_s": cpu / n, "wall_s": wall, "cpu_s": cpu}
 
 
 def zenoh_router(endpoint: str, lowlatency: bool) -> None:
@@ -152,6 +158,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--spin", type=float, default=0.0)
     p.add_argument("--lowlatency", type=int, default=1)
     p.add_argument("--cpus", type=placement.parse_cpus, default=None)
+    p.add_argument("--pace-hz", type=float, default=0.0, help="pace the pings at this rate (0: back to back)")
     a = p.parse_args(argv)
     if a.cpus is not None:
         placement.apply(a.cpus)  # before any Zenoh thread exists
@@ -164,7 +171,7 @@ def main(argv: list[str] | None = None) -> int:
     elif a.kind == "zenoh-echo":
         zenoh_echo(a.where, a.listen, a.spin, ll, mode)
     elif a.kind == "zenoh-ping":
-        print(json.dumps(zenoh_ping(a.where, a.n, a.listen, a.spin, ll, mode)), flush=True)
+        print(json.dumps(zenoh_ping(a.where, a.n, a.listen, a.spin, ll, mode, a.pace_hz)), flush=True)
     else:
         zenoh_router(a.where, ll)
     return 0

@@ -62,7 +62,8 @@ def _this_run(res: dict, key: str) -> str:
     fs = res.get("full_stack", {})
     if key == "full_stack_rtf":
         s = fs.get("same")
-        return "-" if not s else ", ".join(f"{w:.1f}x" for w in s["windows_rtf"]) + " (`--pin same`, 8 s windows)"
+        secs = res.get("settings", {}).get("seconds", 8.0)
+        return "-" if not s else ", ".join(f"{w:.1f}x" for w in s["windows_rtf"]) + f" (`--pin same`, {secs:g} s windows)"
     if key == "zenoh_spin_none":
         r = _rt(res, "zenoh", "none", True, 300.0)
         return "-" if not r else f"{r['median_us']:.0f} us unpinned (low-latency)"
@@ -282,6 +283,11 @@ def bounds(res: dict) -> list[str]:
         lines.append(f"- **Idle CPU**: {idle['total_pct']:.1f} % of a core at --speed 1 is {per:.0f} us of CPU "
                      f"per period for both processes (run cold, between sleeps); 5 % needs 200 us, i.e. "
                      f"the same work that runs the full stack at 20x.")
+        bare = res.get("idle_cpu", {}).get("bare_exchange")
+        if bare:
+            lines.append(f"  The bare exchange alone (two processes that only ping and echo at 250 Hz, paced the "
+                         f"same way, on one CPU) costs {bare['total_pct']:.1f} % here: that much of the target is "
+                         f"Zenoh's, before any physics, control or MAVLink.")
         lines.append(f"- **Vehicles at --speed 1**: one hovering pair costs {idle['total_pct']:.1f} % of a core, so "
                      f"the CPUs of this machine ({res['machine']['cpus']}) hold about "
                      f"{100.0 * res['machine']['cpus'] / max(idle['total_pct'], 0.1):.0f} pairs at best; 30 on 2 "

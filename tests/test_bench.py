@@ -19,6 +19,8 @@ def test_raw_round_trips_run_between_placed_processes():
         assert r["n"] == 50 and 0 < r["median_us"] <= r["p99_us"] and r["cpu_per_round_trip_us"] >= 0
         assert "load_avg_1m" in r["machine"]
     assert rows[3]["link"] == "router"
+    floor = bench.paced_floor(0.5)  # the bare 250 Hz exchange, paced as at --speed 1
+    assert floor["total_pct"] > 0 and floor["ping_pct"] > 0 and floor["echo_pct"] >= 0
 
 
 def test_full_stack_and_idle_measurements_fly_the_real_stack():
