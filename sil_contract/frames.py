@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import math
 
+from sil_contract.jit import hot
+
 Vec3 = tuple[float, float, float]
 
 
@@ -76,6 +78,14 @@ def body_rates_flu_to_frd(p: float, q: float, r: float) -> Vec3:
     return (p, -q, -r)
 
 
+@hot
+def hypot2(a: float, b: float) -> float:
+    """sqrt(a^2 + b^2), the same in the compiled and the plain path (``math.hypot`` is not:
+    CPython's is more exact than libm's, so the two would differ in the last bit)."""
+    return math.sqrt(a * a + b * b)
+
+
+@hot("float64(float64)")
 def wrap_pi(a: float) -> float:
     """Wrap an angle to [-pi, pi)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi

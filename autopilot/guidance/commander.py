@@ -545,6 +545,11 @@ class Commander:
 
     # --- events ---------------------------------------------------------------------------
 
+    def has_events(self) -> bool:
+        """Whether :meth:`drain` has anything to give (cheap: asked every control step)."""
+        nav = self.nav
+        return bool(self._events or nav.events or nav.reached or nav.changed)
+
     def drain(self) -> Events:
         """Everything to tell the ground since the last call (the one place events are taken)."""
         nav = self.nav
