@@ -63,6 +63,11 @@ class Session:
                 return m
         raise AssertionError(f"MAVProxy never printed /{pattern}/; output:\n" + "\n".join(self.log[-40:]))
 
+    def seen(self, pattern: str) -> None:
+        """Wait for `pattern` unless an earlier expect already read past it."""
+        if not any(re.search(pattern, line) for line in self.log):
+            self.expect(pattern)
+
     def close(self) -> None:
         self.p.kill()
         self.p.wait()
@@ -101,6 +106,9 @@ def test_mavproxy_fetches_params_switches_modes_arms_and_takes_off(stack, tmp_pa
         mp.send("takeoff 3")  # MAVProxy: p7 = 3 m relative (accepted while disarmed, like QGC)
         mp.expect(r"NAV_TAKEOFF: ACCEPTED")
         mp.expect(r"Mode TAKEOFF")
+        # as a pilot waits for the vehicle to be ready: a slow start (a loaded machine, the
+        # compiled kernels loading) leaves the simulator's first sample seconds behind
+        mp.seen(r"State stream from the simulator is live")
         mp.send("arm throttle")
         mp.expect(r"COMPONENT_ARM_DISARM: ACCEPTED")
         mp.expect(r"ARMED")

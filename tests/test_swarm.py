@@ -21,7 +21,9 @@ TARGETS = {1: (2.0, 0.0, -2.5), 2: (0.0, 2.0, -3.0), 3: (-2.0, -1.0, -2.0)}  # N
 TOLERANCE = 0.15  # m, as the single-vehicle mission test
 
 
-@pytest.mark.sil(vehicles=N)
+# vehicle 2 waits armed on the ground while the others take off one after another, on
+# pairs that each run at their own pace: longer than the 10 s default pre-flight disarm
+@pytest.mark.sil(vehicles=N, params={"COM_DISARM_PRFLT": 60})
 def test_three_vehicles_fly_their_own_targets_and_ignore_each_others_commands(sil_stack):
     vehicles = {i: sil_stack.vehicle(i) for i in range(1, N + 1)}
     truth = {i: sil_stack.truth(i) for i in range(1, N + 1)}
@@ -32,8 +34,7 @@ def test_three_vehicles_fly_their_own_targets_and_ignore_each_others_commands(si
         v.link.conn.mav.command_long_send(2, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
     sil_stack.wait_until(lambda: [v.armed for v in vehicles.values()] == [False, True, False], 6.0,
                          "only sysid 2 armed")
-    # and it stays that way (heartbeats at 1 Hz of sim time), on the armed one's clock: each
-    # pair runs at its own pace, and 10 s on the ground disarms it (COM_DISARM_PRFLT)
+    # and it stays that way (heartbeats at 1 Hz of sim time), on the armed one's clock
     truth[2].sleep(2.5)
     assert [v.armed for v in vehicles.values()] == [False, True, False]
 
