@@ -154,6 +154,21 @@ def vehicle(tmp_path_factory):
     stack.stop()
 
 
+def _download_fence(fence, tries: int = 20):
+    """download_geofence(), again while MAVSDK says BUSY: its own transfer of a refused upload
+    can outlive the error it returned (seen on a loaded machine), as a user's script retries."""
+    from mavsdk.plugins.geofence import GeofenceError
+
+    for _ in range(tries - 1):
+        try:
+            return fence.download_geofence()
+        except GeofenceError as e:
+            if e.result.name != "BUSY":
+                raise
+            time.sleep(0.1)
+    return fence.download_geofence()
+
+
 def test_geofence_inclusion_polygon_uploads_and_leaving_it_holds(vehicle):
     v = vehicle
     fence = Geofence(v.system)
@@ -165,7 +180,7 @@ def test_geofence_inclusion_polygon_uploads_and_leaving_it_holds(vehicle):
     # a polygon of two vertices is refused (MISSION_ACK INVALID_PARAM1 -> MAVSDK error)
     with pytest.raises(GeofenceError):
         fence.upload_geofence(GeofenceData([Polygon(square[:2], FenceType.INCLUSION)], []))
-    assert len(fence.download_geofence().polygons) == 1  # the previous fence stays
+    assert len(_download_fence(fence).polygons) == 1  # the previous fence stays
     v.take_off()
     v.offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
     v.offboard.start()
