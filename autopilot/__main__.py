@@ -259,9 +259,6 @@ def _loop(stack: FlightStack, pub, rx, stop, faults=None, observers: Observers |
     while not stop:
         payload = rx.recv(0.05)
         wall = time.monotonic()
-        table = injection.outgoing(wall) if faults is not None else None
-        if table is not None:  # injected faults: the whole table, on change and once a second
-            faults.put(table)
         sample = None
         if payload is not None:
             try:
@@ -271,12 +268,21 @@ def _loop(stack: FlightStack, pub, rx, stop, faults=None, observers: Observers |
         if sample is None:
             stack.idle(wall)
             continue
+        if sample.held:  # a gated clock holds: everything of the earlier steps is out, say so
+            pub.put(stack.hold(sample, wall).encode())
+            continue
+        # a gated clock (sil up --gated): sim time stands in for the wall clock everywhere,
+        # so what the autopilot does depends on the sim step alone
+        now = sample.t if sample.gated else wall
+        table = injection.outgoing(now) if faults is not None else None
+        if table is not None:  # injected faults: the whole table, on change and once a second
+            faults.put(table)
         rx.spin = 0.0 if sample.paced else spin  # a paced simulator: the next sample is not imminent
-        answer = stack.control(sample, wall)
+        answer = stack.control(sample, now, watch=wall)
         pub.put(answer.encode())  # answer first: the simulator waits
         if observers is not None:  # sil view: decimated, dropped under load, never waits
             observers.update(stack, answer)
-        stack.service(wall)  # MAVLink while the simulator integrates
+        stack.service(now)  # MAVLink while the simulator integrates
 
 
 if __name__ == "__main__":

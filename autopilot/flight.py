@@ -60,6 +60,7 @@ class FlightStack:
         self.guidance: Guidance | None = None  # what the commander asked for, last step
         self.last_output: ControlOutput | None = None  # the controller's last flying step
         self._last_answer: bus.ActuatorCommand | None = None
+        self.held = False  # the last sample was a gated clock's hold: frozen in sim time
         self._rejected_reported = 0  # signing rejections already reported
         self._rejected_wall = 0.0  # wall time of that report
 
@@ -71,8 +72,24 @@ class FlightStack:
         """What telemetry reports at sim time ``t``."""
         return FlightView(t, self.state_live, self.estimate, self.rotors, self.battery, self.guidance)
 
-    def control(self, sample: bus.StateSample, wall: float) -> bus.ActuatorCommand:
-        """One control step: the answer to ``sample``.
+    def hold(self, sample: bus.StateSample, watch: float) -> bus.ActuatorCommand:
+        """The answer to a held sample (a gated clock): nothing steps, the state watchdog is
+        fed (``watch``: wall time), and the answer says every earlier output is sent."""
+        self.last_wall = watch
+        if not self.held and self.last_t is None and self.vehicle is not None:
+            # a gated clock's first hold: what streamed so far was timed on the wall clock
+            # (how long this process waited for it); the streams start over on sim time
+            self.clock = sample.t
+            self.vehicle.streams.schedules.restart()
+        self.held = True
+        last = self._last_answer
+        w = last.w if last is not None else _OFF
+        return bus.ActuatorCommand(sample.seq, sample.t, w, self.commander.armed, held=True)
+
+    def control(self, sample: bus.StateSample, wall: float, watch: float | None = None) -> bus.ActuatorCommand:
+        """One control step: the answer to ``sample``; ``wall`` is the clock failsafes and
+        clients' streams are judged on (sim time under a gated clock), ``watch`` the wall
+        time the state watchdog counts from (default ``wall``).
 
         A re-sent sample (same seq and time, e.g. the simulator repeating itself while the
         autopilot started) gets the same answer without stepping anything twice, so a run
@@ -83,6 +100,7 @@ class FlightStack:
         last = self._last_answer
         if last is not None and last.seq == sample.seq and last.t == t:
             return last
+        self.held = False
         last_t = self.last_t
         if last_t is None or not (0.0 < t - last_t <= 0.1):
             if last_t is not None and t <= last_t:
@@ -93,7 +111,7 @@ class FlightStack:
         else:
             dt = t - last_t
             self.dt_nominal = dt
-        self.last_t, self.last_wall = t, wall
+        self.last_t, self.last_wall = t, wall if watch is None else watch
         X = self.estimator.update(sample.x, sample.w, dt, sample.landed)
         cmd.on_state(t, X, sample.landed, sample.pos_valid)
         if self.script is not None:
@@ -154,7 +172,10 @@ class FlightStack:
         vehicle = self.vehicle
         if self.last_wall is None:
             self.last_wall = wall
-        if self.state_live and wall - self.last_wall > self.state_timeout:
+        lost = wall - self.last_wall > self.state_timeout
+        if self.held and not lost:
+            return  # a gated clock holds: the vehicle is frozen in sim time, nothing is due
+        if self.state_live and lost:
             self.state_live = False
             if vehicle is not None:
                 vehicle.statustext(None, "State stream lost: simulator not answering",

@@ -52,7 +52,12 @@ STATE_FLAG_LANDED = 0x0001  # the vehicle rests on the ground (ground contact ac
 STATE_FLAG_POS_INVALID = 0x0002  # the horizontal position/velocity are not measured (GPS off):
 #                                  the sample holds their last values (an injected fault)
 STATE_FLAG_PACED = 0x0004  # the simulator paces to the wall clock (--speed > 0): do not spin
+STATE_FLAG_GATED = 0x0008  # a client gates the sim clock (sil up --gated): the autopilot times
+#                            what it would time on the wall clock on sim time instead
+STATE_FLAG_HELD = 0x0010  # the clock is held at this sample's time: answer it (ACT_FLAG_HELD)
+#                           once the previous step's work is done, step nothing
 ACT_FLAG_ARMED = 0x0001  # the autopilot is armed (informational; speeds are authoritative)
+ACT_FLAG_HELD = 0x0002  # the answer to a held sample: every earlier step's output is sent
 
 
 NO_BATTERY = (math.nan,) * 4
@@ -83,6 +88,8 @@ class _StateFields(NamedTuple):
     battery: tuple
     pos_valid: bool
     paced: bool
+    gated: bool
+    held: bool
 
 
 class StateSample(_StateFields):
@@ -94,7 +101,9 @@ class StateSample(_StateFields):
     ``landed`` (ground contact), ``battery`` ((voltage [V], current [A], consumed [mAh],
     remaining [0..1]); NaN = no battery model), ``pos_valid`` (False: the horizontal position
     and velocity are not measured, STATE_FLAG_POS_INVALID), ``paced`` (the simulator paces to
-    the wall clock, so the next sample is not imminent: the autopilot does not spin for it).
+    the wall clock, so the next sample is not imminent: the autopilot does not spin for it),
+    ``gated`` (a client gates the sim clock: sim time stands in for the wall clock) and
+    ``held`` (the clock is held here: acknowledge, step nothing; docs/testing.md "Determinism").
 
     An immutable tuple (cheap to build and read on the lockstep path); compares by value.
     """
@@ -102,9 +111,10 @@ class StateSample(_StateFields):
     __slots__ = ()
 
     def __new__(cls, seq: int, t: float, x, w, landed: bool = False, battery: tuple = NO_BATTERY,
-                pos_valid: bool = True, paced: bool = False) -> "StateSample":
+                pos_valid: bool = True, paced: bool = False, gated: bool = False,
+                held: bool = False) -> "StateSample":
         return _new(cls, (seq, t, x if type(x) is State else State.of(tuple(x)), tuple(w), landed,
-                          tuple(battery), pos_valid, paced))
+                          tuple(battery), pos_valid, paced, gated, held))
 
     def encode(self) -> bytes:
         return encode_state(*self)
@@ -118,14 +128,17 @@ class StateSample(_StateFields):
             _check_header(v, _MAGIC_STATE, "state sample")
         flags = v[2]
         return _new(StateSample, (v[3], v[4], _new(State, v[5:17]), v[17:21], bool(flags & STATE_FLAG_LANDED),
-                                  v[21:25], not flags & STATE_FLAG_POS_INVALID, bool(flags & STATE_FLAG_PACED)))
+                                  v[21:25], not flags & STATE_FLAG_POS_INVALID, bool(flags & STATE_FLAG_PACED),
+                                  bool(flags & STATE_FLAG_GATED), bool(flags & STATE_FLAG_HELD)))
 
 
 def encode_state(seq: int, t: float, x, w, landed: bool = False, battery: tuple = NO_BATTERY,
-                 pos_valid: bool = True, paced: bool = False) -> bytes:
+                 pos_valid: bool = True, paced: bool = False, gated: bool = False,
+                 held: bool = False) -> bytes:
     """``StateSample(...).encode()`` without building the sample (the simulator's hot path)."""
     flags = ((STATE_FLAG_LANDED if landed else 0) | (0 if pos_valid else STATE_FLAG_POS_INVALID)
-             | (STATE_FLAG_PACED if paced else 0))
+             | (STATE_FLAG_PACED if paced else 0) | (STATE_FLAG_GATED if gated else 0)
+             | (STATE_FLAG_HELD if held else 0))
     return _STATE.pack(_MAGIC_STATE, WIRE_VERSION, flags, seq, t, *x, *w, *battery)
 
 
@@ -134,21 +147,24 @@ class _ActFields(NamedTuple):
     t: float
     w: tuple
     armed: bool
+    held: bool
 
 
 class ActuatorCommand(_ActFields):
     """The autopilot's answer to one :class:`StateSample`: the same ``seq`` and ``t``, the
     commanded rotor speeds ``w`` [rad/s] held for one control period, and ``armed``
-    (informational; the speeds are authoritative). An immutable tuple, like the sample."""
+    (informational; the speeds are authoritative); ``held``: the acknowledgement of a held
+    sample (no control step; ``w`` is the last command). An immutable tuple, like the sample."""
 
     __slots__ = ()
 
-    def __new__(cls, seq: int, t: float, w, armed: bool = False) -> "ActuatorCommand":
-        return _new(cls, (seq, t, tuple(w), armed))
+    def __new__(cls, seq: int, t: float, w, armed: bool = False, held: bool = False) -> "ActuatorCommand":
+        return _new(cls, (seq, t, tuple(w), armed, held))
 
     def encode(self) -> bytes:
-        seq, t, w, armed = self
-        return _ACT.pack(_MAGIC_ACT, WIRE_VERSION, ACT_FLAG_ARMED if armed else 0, seq, t, *w)
+        seq, t, w, armed, held = self
+        return _ACT.pack(_MAGIC_ACT, WIRE_VERSION, (ACT_FLAG_ARMED if armed else 0) | (ACT_FLAG_HELD if held else 0),
+                         seq, t, *w)
 
     @staticmethod
     def decode(data: bytes) -> "ActuatorCommand":
@@ -161,7 +177,7 @@ class ActuatorCommand(_ActFields):
         w1, w2, w3, w4 = w
         if not (_finite(w1) and _finite(w2) and _finite(w3) and _finite(w4)):
             raise CodecError("actuator command: non-finite rotor speed")
-        return _new(ActuatorCommand, (v[3], v[4], w, bool(v[2] & ACT_FLAG_ARMED)))
+        return _new(ActuatorCommand, (v[3], v[4], w, bool(v[2] & ACT_FLAG_ARMED), bool(v[2] & ACT_FLAG_HELD)))
 
 
 def _check_header(v: tuple, magic: int, what: str, version: int = WIRE_VERSION) -> None:
@@ -169,6 +185,37 @@ def _check_header(v: tuple, magic: int, what: str, version: int = WIRE_VERSION) 
         raise CodecError(f"{what}: bad magic 0x{v[0]:02x}")
     if v[1] != version:
         raise CodecError(f"{what}: wire version {v[1]}, this build speaks {version}")
+
+
+# ---- the gated clock (sil up --gated): a client advances the sim clock chunk by chunk -----
+# grant: "run until sim time t" (client -> simulator); held: "held at t, every output of the
+# steps before t sent" (simulator -> client), with the sim time of the last truth sample sent
+# (so the client knows when its truth reader has everything). Same header as the lockstep.
+_MAGIC_CLOCK = 0x43  # 'C'
+_CLOCK = struct.Struct("<BBHQdd")  # magic, version, flags, seq, t, t_truth (held) / 0 (grant)
+
+
+def key_clock_grant(vehicle_id: int) -> str:
+    return f"sil/{vehicle_id}/clock/grant"
+
+
+def key_clock_held(vehicle_id: int) -> str:
+    return f"sil/{vehicle_id}/clock/held"
+
+
+def encode_clock(seq: int, t: float, t_truth: float = 0.0) -> bytes:
+    return _CLOCK.pack(_MAGIC_CLOCK, WIRE_VERSION, 0, seq, t, t_truth)
+
+
+def decode_clock(data: bytes) -> tuple:
+    """``(seq, t, t_truth)`` of a grant or held message."""
+    if len(data) != _CLOCK.size:
+        raise CodecError(f"clock message: {len(data)} bytes, expected {_CLOCK.size}")
+    v = _CLOCK.unpack(data)
+    _check_header(v, _MAGIC_CLOCK, "clock message")
+    if not (_finite(v[4]) and _finite(v[5])):
+        raise CodecError("clock message: non-finite time")
+    return v[3], v[4], v[5]
 
 
 def key_faults(vehicle_id: int) -> str:

@@ -22,6 +22,10 @@ class Periodic:
     def from_rate(cls, rate_hz: float) -> "Periodic":
         return cls(1.0 / rate_hz if rate_hz > 0 else math.inf)
 
+    def restart(self) -> None:
+        """Due at the next ``due(t)``, whatever ``t`` was before (a clock that starts over)."""
+        self._next = -math.inf
+
     def due(self, t: float) -> bool:
         if self.period == math.inf:
             return False
@@ -60,6 +64,12 @@ class Schedules:
 
     def clear(self) -> None:
         self._items.clear()
+        self._lo, self._hi = math.inf, -math.inf
+
+    def restart(self) -> None:
+        """Every schedule due at the next ``due(t)`` (see :meth:`Periodic.restart`)."""
+        for sched in self._items.values():
+            sched.restart()
         self._lo, self._hi = math.inf, -math.inf
 
     def due(self, t: float) -> list:

@@ -73,6 +73,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "use: lockstep is serial, and a wake-up across CPUs costs ~50 us), split "
                         "(one CPU each), none (the kernel decides); see docs/performance.md "
                         "(default: same)")
+    p.add_argument("--gated", action="store_true",
+                   help="each simulator's clock advances only as far as a client grants on "
+                        "sil/<id>/clock/grant (what the pytest plugin's stacks do, for runs that "
+                        "depend on the test's decisions alone; docs/testing.md \"Determinism\"); "
+                        "without a client granting, sim time stays at 0")
     cli.add_spin(p)
     cli.add_pace_quantum(p)
     p.add_argument("--stats-file", default=None, metavar="FILE",
@@ -160,6 +165,8 @@ def child_commands(args) -> dict[str, list[str]]:
             "--pace-quantum", repr(getattr(args, "pace_quantum", 20.0))]
         if getattr(args, "world", None):
             cmds["simulator" + suffix] += ["--world", args.world]
+        if getattr(args, "gated", False):
+            cmds["simulator" + suffix] += ["--gated"]
         if getattr(args, "stats_file", None) and v.sysid == 1:
             cmds["simulator" + suffix] += ["--stats-file", args.stats_file]
         cmds["autopilot" + suffix] = [

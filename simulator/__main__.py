@@ -22,7 +22,7 @@ from sil_contract import bus, cli
 from sil_contract.mavudp import MavUdpLink
 from simulator import worldconfig
 from simulator.battery import Battery
-from simulator.lockstep import Lockstep
+from simulator.lockstep import Gate, Lockstep
 from simulator.plant import Friction
 from simulator.truth import TRUTH_COMPID, TruthStream, ZenohTruth
 from simulator.world import World
@@ -81,6 +81,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--peer-timeout", type=cli.positive_float, default=0.5,
                    help="wall seconds without an actuator answer before the autopilot is "
                         "reported missing and the sample re-sent (default: 0.5)")
+    p.add_argument("--gated", action="store_true",
+                   help="advance the sim clock only as far as a client grants on "
+                        "sil/<id>/clock/grant, acknowledging each hold on sil/<id>/clock/held "
+                        "once the autopilot has sent everything before it: runs that depend on "
+                        "the client's decisions alone, not on scheduling (the pytest plugin's "
+                        "stacks; docs/testing.md \"Determinism\")")
     cli.add_spin(p)
     cli.add_pace_quantum(p)
     cli.add_cpus(p)
@@ -215,12 +221,16 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop, rec
         observe = bus.observer_publisher(session, bus.key_truth(vid)) if args.observe_rate > 0 else None
         if observe is not None:
             clock.observer = ZenohTruth(observe, args.observe_rate)
+        if args.gated:
+            clock.gate = Gate(session, vid)
         alive = session.liveliness().declare_subscriber(bus.key_alive(vid, "autopilot"), clock.on_liveliness)
         wall0 = time.monotonic()
         try:
             clock.run(stop, args.duration if args.duration > 0 else float("inf"))
         finally:
             alive.undeclare()
+            if clock.gate is not None:
+                clock.gate.close()
             faults.undeclare()
             if observe is not None:
                 observe.undeclare()

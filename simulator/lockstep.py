@@ -12,6 +12,16 @@ States (ARCHITECTURE.md "Time"):
   sleeps until on time, so a few periods run back to back per wake-up (hot caches, one
   timer wake-up per quantum instead of per period; docs/performance.md "Idle CPU").
   Pacing never changes what is exchanged: a paced run equals an unpaced one bit for bit.
+- ``HELD`` (``--gated`` only: a client gates the clock, as the pytest plugin does): the sim
+  clock runs only up to the sim time a client granted on ``sil/<id>/clock/grant``. There it
+  holds: it sends the autopilot a held sample (``STATE_FLAG_HELD``, steps nothing), whose
+  answer says every output of the earlier steps has been sent (MAVLink telemetry included),
+  then tells the client on ``sil/<id>/clock/held``. The client reads everything, sends its
+  commands, grants the next chunk; the autopilot reads those commands at the first step
+  after the hold. What happens at which sim step is then the client's decision alone, not
+  the machine's scheduling: the same seed flies the same trajectory (docs/testing.md,
+  "Determinism"). While held, the held sample is re-sent every ``HOLD_KEEPALIVE_S`` (the
+  autopilot's state watchdog stays fed).
 - ``FREE_RUN``: the autopilot stopped answering (no matching answer within
   ``peer_timeout`` wall seconds, or its liveliness token vanished: killed, frozen, network
   gone). The world keeps integrating, paced at ``--speed`` (real time when that is 0),
@@ -34,6 +44,40 @@ from simulator.world import World
 log = logging.getLogger("simulator")
 
 STOPPED = (0.0, 0.0, 0.0, 0.0)
+_NO_STATE = (0.0,) * 12  # a held sample carries no state (the autopilot must not use it)
+HOLD_KEEPALIVE_S = 0.2  # wall seconds between re-sent held samples and held messages
+
+
+class Gate:
+    """The gated clock's two keys: the newest grant (a Zenoh callback stores it) and the
+    held announcement."""
+
+    def __init__(self, session, vehicle_id: int):
+        import threading
+
+        self.until = 0.0  # sim time granted so far: the clock holds at t = 0 until a grant
+        self.granted = threading.Event()
+        self._held = session.declare_publisher(bus.key_clock_held(vehicle_id))
+        self._grants = session.declare_subscriber(bus.key_clock_grant(vehicle_id), self._on_grant)
+        self.bad_payloads = 0
+
+    def _on_grant(self, sample) -> None:  # a Zenoh thread
+        try:
+            _, until, _ = bus.decode_clock(sample.payload.to_bytes())
+        except bus.CodecError as e:
+            self.bad_payloads += 1
+            log.warning("ignoring bad clock grant: %s", e)
+            return
+        if until > self.until:
+            self.until = until
+            self.granted.set()
+
+    def held(self, seq: int, t: float, t_truth: float) -> None:
+        self._held.put(bus.encode_clock(seq, t, t_truth))
+
+    def close(self) -> None:
+        self._grants.undeclare()
+        self._held.undeclare()
 
 
 class State(Enum):
@@ -44,6 +88,7 @@ class State(Enum):
 
 class Lockstep:
     observer = None  # a simulator.truth.ZenohTruth (or anything with its update()), or None
+    gate: Gate | None = None  # --gated: the clock runs only as far as a client granted
 
     def __init__(self, world: World, truth: TruthStream, pub, rx: bus.LockstepReceiver, *,
                  vehicle_id: int, speed: float, peer_timeout: float, esc_timeout: float = 0.25,
@@ -91,12 +136,17 @@ class Lockstep:
         if paced:  # waits last until the next wall-clock slot: spinning would only burn CPU
             self.rx.spin = 0.0
         while not stop and world.t < end_t - 1e-9:
+            if self.gate is not None and world.t >= self.gate.until - 1e-9:
+                if not self._hold(stop):
+                    break
+                continue
             self._poll_faults()
             battery = self.battery.sample() if self.battery else bus.NO_BATTERY
             battery = world.injected.battery(battery)
             # the autopilot gets the measured (noisy) state; truth and record stay exact
             X_s, w_s, landed_s = world.sense()
-            sample = bus.encode_state(self.seq, world.t, X_s, w_s, landed_s, battery, world.pos_valid, paced)
+            sample = bus.encode_state(self.seq, world.t, X_s, w_s, landed_s, battery, world.pos_valid, paced,
+                                      self.gate is not None)
             self.pub.put(sample)
             t_put = time.perf_counter()
             self.truth.update(world.t, world.X, world.w)
@@ -115,6 +165,60 @@ class Lockstep:
                 self.battery.step(world.w, 1.0 / world.control_rate, world.airframe)
             self.seq += 1
             self._pace()
+
+    def _hold(self, stop) -> bool:
+        """Hold the clock at the current sim time until a later grant (False: stopping)."""
+        gate, seq, t = self.gate, self.seq, self.world.t
+        held = bus.encode_state(seq, t, _NO_STATE, STOPPED, gated=True, held=True)
+        gate.granted.clear()
+        self.pub.put(held)
+        acked = self.state is State.FREE_RUN  # no autopilot to wait for
+        asked = time.monotonic()
+        if acked:
+            gate.held(seq, t, self.truth.last_t)
+        while not stop:
+            if gate.until > t + 1e-9:
+                self._drain_answers()
+                self._anchor()  # pace from here: the hold is not time to catch up
+                return True
+            if not acked:
+                payload = self.rx.recv(HOLD_KEEPALIVE_S)
+                cmd = self._decode(payload) if payload is not None else None
+                if cmd is not None and cmd.held and cmd.seq == seq:
+                    if self.state is not State.LOCKSTEP:  # an autopilot answers: it is there
+                        log.info("autopilot answering: lockstep running (clock held at sim t=%.3f s)", t)
+                        self.state = State.LOCKSTEP
+                        self.peer_gone = False
+                    acked = True
+                    gate.held(seq, t, self.truth.last_t)
+                    continue
+                if payload is not None:
+                    continue  # an older answer, or garbage
+                now = time.monotonic()
+                if self.state is State.LOCKSTEP and (self.peer_gone or now - asked > self.peer_timeout):
+                    self.state = State.FREE_RUN
+                    log.warning("autopilot lost at sim t=%.3f s while the clock was held", t)
+                    acked = True
+                    gate.held(seq, t, self.truth.last_t)
+                    continue
+                if self.state is State.WAITING and now - self._report_wall > 10.0:
+                    log.info("no autopilot at sim t=%.3f s: clock held, waiting for an answer on %s",
+                             t, bus.key_actuators(self.vehicle_id))
+                    self._report_wall = now
+            else:
+                if gate.granted.wait(HOLD_KEEPALIVE_S):
+                    gate.granted.clear()
+                    continue
+                self._drain_answers()
+                gate.held(seq, t, self.truth.last_t)  # a client that subscribed late hears it
+            self.truth.heartbeat()
+            self.pub.put(held)  # keepalive (the autopilot's state watchdog), or a late starter's first
+        return False
+
+    def _drain_answers(self) -> None:
+        """Drop the answers to keepalive held samples (never taken for a real answer)."""
+        while self.rx.poll() is not None:
+            pass
 
     def _poll_faults(self) -> None:
         """Apply the newest fault table the autopilot sent, when it differs from the one in
@@ -158,8 +262,8 @@ class Lockstep:
             payload = self.rx.recv(self.peer_timeout)
             if payload is not None:
                 cmd = self._decode(payload)
-                if cmd is None or cmd.seq != self.seq:
-                    continue  # garbage, or an answer to an older (re-sent) sample
+                if cmd is None or cmd.seq != self.seq or cmd.held:
+                    continue  # garbage, an answer to an older (re-sent) sample, or to a held one
                 if self.waits is not None and self.state is State.LOCKSTEP:
                     self.waits.append(time.perf_counter() - t_put)
                 return self._answer(cmd)
@@ -191,7 +295,7 @@ class Lockstep:
                 if payload is None:
                     break
                 cmd = self._decode(payload)
-                if cmd is not None and cmd.seq == self.seq:
+                if cmd is not None and cmd.seq == self.seq and not cmd.held:
                     return self._answer(cmd)
         if self.world.t - self.last_answer_t < self.esc_timeout:
             return self.last_cmd

@@ -25,6 +25,7 @@ class TruthStream:
         self.link = link
         self._stream = Periodic.from_rate(rate)
         self._heartbeat = Periodic(1.0)
+        self.last_t = -1.0  # sim time of the last sample sent (-1: none yet)
 
     def heartbeat(self) -> None:
         self.link.send(self.link.mav.heartbeat_encode(
@@ -37,6 +38,7 @@ class TruthStream:
             self.heartbeat()
         if not self._stream.due(t):
             return
+        self.last_t = t
         ms = int(round(t * 1000.0)) & 0xFFFFFFFF
         pos, vel, att, rates = state_to_mavlink(X)
         link = self.link

@@ -8,6 +8,7 @@ telemetry, with budgets in sim time.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import subprocess
 import sys
@@ -15,7 +16,6 @@ import sys
 import pytest
 from pymavlink import mavutil
 
-from sil_tools.testing.truth import path_distance
 from tests.stack import ROOT, WALL_CAP
 
 M = mavutil.mavlink
@@ -49,6 +49,7 @@ def test_square_mission_reaches_every_waypoint(sil_stack, sil_vehicle, sil_truth
     assert not sil_stack.dead()
 
 
+@pytest.mark.sil(gated=False)  # the script flies the vehicle on its own clock: no gate
 def test_fly_waypoints_script_flies_the_stack(sil_stack, sil_truth):
     """gcs_scripts/fly_waypoints.py as a user runs it (on the GCS link: the plugin's ground
     station holds the API port), judged from truth by this test."""
@@ -73,19 +74,24 @@ def test_fly_waypoints_script_flies_the_stack(sil_stack, sil_truth):
 
 def test_the_same_seed_flies_the_same_path(sil_stack_factory):
     """One seed, the moderate world (sensor noise, wind, turbulence: the same realization),
-    the same flight twice: the two truth paths agree within centimetres (measured 2.5 to
-    10 cm: more on a loaded machine). Not to the bit: a command reaches the autopilot at a
-    control step the wall clock picks (docs/testing.md, "Determinism")."""
+    the same flight twice, as fast as possible and at 10x real time: the plugin's stacks run
+    on a gated clock (docs/testing.md, "Determinism"), so every command lands at the sim
+    step the test's own reads decide and the two truth paths are equal to the bit."""
     paths = []
-    for _ in range(2):
-        stack = sil_stack_factory(world="moderate", seed=3)
-        stack.vehicle().takeoff()
-        stack.truth().sleep(1.0)
-        paths.append([s.pos for s in stack.truth().samples])
+    for speed in (0, 10):
+        stack = sil_stack_factory(world="moderate", seed=3, speed=speed)
+        assert stack.gated
+        vehicle, truth = stack.vehicle(), stack.truth()
+        vehicle.takeoff()
+        vehicle.goto(1.0, 0.5, -2.5, sim_timeout=20)
+        truth.sleep(1.0)
+        paths.append([dataclasses.astuple(s) for s in truth.samples])
         stack.stop()
-    deviation = max(path_distance(p, paths[0]) for p in paths[1])
-    print(f"second flight's largest distance from the first's path: {deviation:.4f} m")
-    assert deviation < 0.3
+    n = min(map(len, paths))
+    assert n > 300  # takeoff, goto and a second of hover at 50 Hz
+    first = next((i for i in range(n) if paths[0][i] != paths[1][i]), None)
+    assert first is None, f"the flights part at sim t={paths[0][first][0]:.2f} s: {paths[0][first]} vs {paths[1][first]}"
+    assert len(paths[0]) == len(paths[1])  # and the test decided the same things at the same times
 
 
 @pytest.mark.sil(mission=ROOT / "gcs_scripts" / "examples" / "square.plan")  # preloaded over MAVLink

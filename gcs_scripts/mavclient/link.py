@@ -95,12 +95,36 @@ class Vehicle:
         self._next_setpoint = 0.0  # monotonic time of the next setpoint
         self._next_gcs_heartbeat = 0.0  # monotonic time of the next GCS heartbeat
         self._boot = time.monotonic()  # our time_boot_ms origin
+        # a gated SIL stack (the pytest plugin): a callable that advances the vehicle's clock
+        # one chunk and returns once everything it sent meanwhile is in our socket. Then
+        # pump() never blocks on the socket, and heartbeats and setpoints are due on the
+        # vehicle's clock: what this client sends lands at sim steps its reads decide
+        self.gate: Optional[Callable[[], None]] = None
 
     # ---- link service --------------------------------------------------------------
 
+    def use_gate(self, gate: Optional[Callable[[], None]]) -> None:
+        """Serve a gated stack (see ``gate``), or stop (None); duties restart on the new clock."""
+        self.gate = gate
+        self._next_gcs_heartbeat = self._next_setpoint = self._duty_now()
+
+    def restart_clock(self) -> None:
+        """Drop what is pending and count the vehicle's clock from its next message (a gated
+        stack starting its clock: what came before was timed on the wall clock)."""
+        while self.conn.recv_match(blocking=False) is not None:
+            pass
+        self._last_boot_ms = None
+        self.vehicle_s = self.heartbeat_at = 0.0
+        self.heartbeat, self.lpos, self.home = None, None, None  # as if nothing came yet
+        self.last = {}
+        self._next_gcs_heartbeat = self._next_setpoint = self._duty_now()
+
+    def _duty_now(self) -> float:
+        return time.monotonic() if self.gate is None else self.vehicle_s
+
     def _service(self) -> float:
         """Send what is due (GCS heartbeat, setpoint); return seconds until the next duty."""
-        now = time.monotonic()
+        now = self._duty_now()
         if self.gcs_heartbeat_period_s is None:
             self._next_gcs_heartbeat = now + 1.0  # silent (a data-link loss, a passive monitor)
         elif now >= self._next_gcs_heartbeat:
@@ -118,7 +142,8 @@ class Vehicle:
 
     def _send_setpoint(self, sp: Setpoint) -> None:
         mask = TYPE_MASK_POSITION if sp.yaw_rad is None else TYPE_MASK_POSITION_YAW
-        time_boot_ms = int((time.monotonic() - self._boot) * 1000) & 0xFFFFFFFF
+        since = self.vehicle_s if self.gate is not None else time.monotonic() - self._boot
+        time_boot_ms = int(since * 1000) & 0xFFFFFFFF
         self.conn.mav.set_position_target_local_ned_send(
             time_boot_ms, self.sysid, VEHICLE_COMPID, mavlink.MAV_FRAME_LOCAL_NED, mask,
             sp.north_m, sp.east_m, sp.down_m, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
@@ -129,7 +154,7 @@ class Vehicle:
         """Start (or retarget) the setpoint stream; None stops it."""
         if sp is not None and self.setpoint is None:
             self.setpoints_sent = 0
-            self._next_setpoint = time.monotonic()
+            self._next_setpoint = self._duty_now()
         self.setpoint = sp
 
     def _from_vehicle(self, msg) -> bool:
@@ -200,8 +225,15 @@ class Vehicle:
                 return None
             for task in self.idle_tasks:
                 task()
-            slice_s = min(self._service(), end - now, self.deadline - now, 0.1)
-            msg = self.conn.recv_match(blocking=True, timeout=max(slice_s, 0.001))
+            if self.gate is not None:  # a gated stack: take what is there, else advance it
+                self._service()
+                msg = self.conn.recv_match(blocking=False)
+                if msg is None:
+                    self.gate()
+                    continue
+            else:
+                slice_s = min(self._service(), end - now, self.deadline - now, 0.1)
+                msg = self.conn.recv_match(blocking=True, timeout=max(slice_s, 0.001))
             if msg is None or msg.get_type() == "BAD_DATA":
                 continue
             if self.sysid is None or not self._from_vehicle(msg):
@@ -254,8 +286,14 @@ class Vehicle:
         wanted = self.sysid
         while time.monotonic() < end:
             self._service()
-            msg = self.conn.recv_match(type="HEARTBEAT", blocking=True,
-                                       timeout=min(0.1, max(0.001, end - time.monotonic())))
+            if self.gate is not None:  # a gated stack speaks only while its clock advances
+                msg = self.conn.recv_match(type="HEARTBEAT", blocking=False)
+                if msg is None:
+                    self.gate()
+                    continue
+            else:
+                msg = self.conn.recv_match(type="HEARTBEAT", blocking=True,
+                                           timeout=min(0.1, max(0.001, end - time.monotonic())))
             if msg is None or msg.get_srcComponent() != VEHICLE_COMPID:
                 continue
             if msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID:

@@ -150,6 +150,8 @@ def sil_stack_factory(request: pytest.FixtureRequest, tmp_path: Path):
     def factory(link: str = "api", **options):
         if "speed" not in options and config.getoption("--sil-speed") is not None:
             options["speed"] = config.getoption("--sil-speed")
+        if options.get("gated") is None:  # gated unless MAVSDK flies it on its own clock
+            options["gated"] = link == "api"
         cfg, error = _usage(lambda: api.StackConfig.from_options("sil_stack_factory", **options))
         if error:
             _fail(error)

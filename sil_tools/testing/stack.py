@@ -26,6 +26,7 @@ from typing import Optional, Union
 
 from sil_contract import airframe as airframe_mod
 from sil_tools import launcher, procs
+from sil_tools.testing.clock import ClockError, ClockGate
 from sil_tools.testing.ports import PortLease, PortsUnavailable, port_free
 from sil_tools.testing.truth import TruthSeries
 from sil_tools.testing.vehicle import M, FlightFailed, Vehicle
@@ -91,6 +92,11 @@ class StackConfig:
     zenoh_port: Optional[int] = None
     gcs_port: Optional[int] = None  # e.g. 14550, so QGroundControl watches the test fly
     log_level: str = "INFO"
+    # the gated clock (docs/testing.md "Determinism"): sim time advances only while the test
+    # waits, in chunks, so the same seed flies the same trajectory. None: the plugin's
+    # fixtures gate it unless MAVSDK drives the vehicle; False for a test whose vehicle an
+    # outside client (a script, MAVProxy) flies on its own clock
+    gated: Optional[bool] = None
 
     @classmethod
     def names(cls) -> list[str]:
@@ -124,6 +130,8 @@ class StackConfig:
         for name in ("sim_args", "autopilot_args", "up_args"):
             if not isinstance(getattr(self, name), (list, tuple)):
                 raise SilUsageError(f"{where}: {name} must be a list of command-line words")
+        if self.gated not in (None, True, False):
+            raise SilUsageError(f"{where}: gated must be True, False or None")
         if not isinstance(self.params, dict):
             raise SilUsageError(f"{where}: params must be a dict NAME -> value")
         if self.world and os.path.exists(self.world):
@@ -180,6 +188,9 @@ class Stack:
         self.vehicles: dict[int, Vehicle] = {}
         self.killed: set[str] = set()  # processes the test killed on purpose (kill -9)
         self.stopped = False
+        self.gated = bool(self.config.gated)
+        self.clock: Optional[ClockGate] = None  # the gated clock's grants (opened by up())
+        self._clock_started = False
 
     # ---- ports and command lines ---------------------------------------------------------
 
@@ -211,9 +222,12 @@ class Stack:
         args = parse_up_options(argv, self.label)
         self.ports = launcher.vehicle_ports(args)
         self.commands = launcher.child_commands(args)
+        self.args = args
         for name, cmd in self.commands.items():
             sim = name.startswith("simulator")
             cmd += list(TOLERANT_SIM if sim else TOLERANT_AUTOPILOT)  # before the test's own
+            if sim and self.gated:
+                cmd.append("--gated")
             cmd += [str(a) for a in (cfg.sim_args if sim else cfg.autopilot_args)]
 
     @property
@@ -285,7 +299,11 @@ class Stack:
         """Close the ground stations, stop and reap every process; exit codes by name
         (0 = a clean SIGTERM shutdown). Safe to call twice."""
         for v in self.vehicles.values():
+            v.link.use_gate(None)
             v.close()
+        if self.clock is not None:
+            self.clock.close()
+            self.clock = None
         for t in self.truths.values():
             t.close()
         if not self.stopped:
@@ -325,11 +343,49 @@ class Stack:
             for other in self.vehicles.values():  # while one waits, the others keep streaming
                 new.link.idle_tasks.append(_every(SIBLING_POLL_S, other.link.poll))
                 other.link.idle_tasks.append(_every(SIBLING_POLL_S, new.link.poll))
+            if self.gated:
+                new.link.use_gate(lambda: self.advance(exclude=sysid))
             self.vehicles[sysid] = new
         return self.vehicles[sysid]
 
+    def _open_clock(self) -> None:
+        if self.clock is None:
+            if self.args.zenoh_connect:  # through a router, as every process of the stack
+                connect, mode = list(self.args.zenoh_connect), "client"
+            else:
+                connect, mode = [f"tcp/127.0.0.1:{v.zenoh}" for v in self.ports], "peer"
+            self.clock = ClockGate([v.sysid for v in self.ports], connect, mode,
+                                   wall_factor=self.timing.wall_factor, truth=self.truths.get)
+
+    def advance(self, exclude: Optional[int] = None) -> None:
+        """Gated clock: every vehicle one chunk further (the other ground stations read what
+        their vehicles sent meanwhile: ``exclude`` is the one whose own pump asks)."""
+        if not self.gated:
+            raise RuntimeError(f"{self.label}: advance() needs a gated stack (gated=True)")
+        self._open_clock()
+        try:
+            if not self._clock_started:
+                self._check_alive("while starting")
+                self.clock.start(START_WALL_S * self.timing.wall_factor)
+                self._clock_started = True
+                for v in self.vehicles.values():  # from here on every message is on sim time
+                    v.link.restart_clock()
+            self.clock.advance()
+        except ClockError as e:
+            self._check_alive("while its clock was granted")
+            raise FlightFailed(f"{self.label}: {e}\n" + self.describe()) from None
+        for sysid, v in self.vehicles.items():
+            if sysid != exclude:
+                v.link.poll()
+
     def pump(self, wall_s: float = 0.01) -> None:
-        """Serve every ground station's link (setpoint streams, heartbeats) for ~``wall_s``."""
+        """Serve every ground station's link (setpoint streams, heartbeats) for ~``wall_s``;
+        gated: read what is pending, then advance the clock one chunk."""
+        if self.gated:
+            for v in self.vehicles.values():
+                v.link.poll()
+            self.advance()
+            return
         if not self.vehicles:
             time.sleep(wall_s)
             return

@@ -112,6 +112,14 @@ class Vehicle:
     def pump(self, wall_s: float = 0.01) -> None:
         """Serve the link (GCS heartbeat, setpoint stream) and take what arrived, for about
         ``wall_s`` wall seconds."""
+        if self.link.gate is not None:  # a gated stack: what is pending, then one chunk
+            try:
+                self.link.poll()
+                self.link.gate()
+                self.link.poll()
+            except errors.FlightError as e:
+                raise FlightFailed(f"{self.label}: {e}") from None
+            return
         end = time.monotonic() + wall_s
         taken = 0
         try:

@@ -1,0 +1,149 @@
+"""The gated clock (sil up --gated, the pytest plugin's stacks): its messages, the simulator's
+hold with a stand-in autopilot, the autopilot's answer to a held sample, and the schedules
+that start over when the clock does."""
+
+from __future__ import annotations
+
+import threading
+
+import pytest
+
+from sil_contract import bus
+from sil_contract.airframe import load
+from sil_contract.schedule import Periodic, Schedules
+
+
+def test_clock_messages_and_flags_round_trip():
+    assert bus.decode_clock(bus.encode_clock(7, 1.25, 1.24)) == (7, 1.25, 1.24)
+    with pytest.raises(bus.CodecError, match="bytes"):
+        bus.decode_clock(b"C" * 5)
+    with pytest.raises(bus.CodecError, match="magic"):
+        bus.decode_clock(bus.encode_state(1, 0.0, (0.0,) * 12, (0.0,) * 4)[:bus._CLOCK.size])
+    with pytest.raises(bus.CodecError, match="non-finite"):
+        bus.decode_clock(bus.encode_clock(1, float("nan")))
+    s = bus.StateSample.decode(bus.encode_state(3, 0.5, (0.0,) * 12, (0.0,) * 4, gated=True, held=True))
+    assert (s.gated, s.held, s.paced) == (True, True, False)
+    assert not bus.StateSample.decode(bus.StateSample(3, 0.5, (0.0,) * 12, (0.0,) * 4).encode()).held
+    a = bus.ActuatorCommand.decode(bus.ActuatorCommand(3, 0.5, (1.0,) * 4, True, held=True).encode())
+    assert (a.armed, a.held) == (True, True)
+    assert bus.key_clock_grant(2) == "sil/2/clock/grant" and bus.key_clock_held(2) == "sil/2/clock/held"
+
+
+class _Autopilot:
+    """Answers every sample at once: a held one with a held answer, the others normally."""
+
+    spin = 0.0
+
+    def __init__(self):
+        self.pending = []
+        self.sent = []  # decoded samples, in order
+
+    def put(self, data):  # the simulator's state publisher
+        s = bus.StateSample.decode(data)
+        self.sent.append(s)
+        self.pending.append(bus.ActuatorCommand(s.seq, s.t, (0.0,) * 4, held=s.held).encode())
+
+    def recv(self, timeout):
+        return self.pending.pop(0) if self.pending else None
+
+    def poll(self):
+        return self.recv(0.0)
+
+
+class _Gate:
+    """Grants 0.02 s more at each hold, three times, then stops the simulator."""
+
+    def __init__(self, stop=None):
+        self.stop = stop
+        self.until = 0.0
+        self.granted = threading.Event()
+        self.holds = []
+
+    def held(self, seq, t, t_truth):
+        self.holds.append((seq, round(t, 6), t_truth))
+        if len(self.holds) <= 3:
+            self.until = round(len(self.holds) * 0.02, 6)
+            self.granted.set()
+        elif self.stop is not None:
+            self.stop.event.set()
+
+
+class _Stop:
+    """A stop flag (truthy once set), as the processes' StopFlag."""
+
+    def __init__(self, after_s: float | None = None):
+        self.event = threading.Event()
+        if after_s is not None:
+            timer = threading.Timer(after_s, self.event.set)  # a bound, should a hold never end
+            timer.daemon = True
+            timer.start()
+
+    def __bool__(self):
+        return self.event.is_set()
+
+
+class _Truth:
+    last_t = -1.0
+
+    def update(self, t, *a):
+        self.last_t = t
+
+    def heartbeat(self):
+        pass
+
+
+def test_the_simulator_holds_at_each_grant_and_steps_only_on_real_answers():
+    from simulator.lockstep import Lockstep, State
+    from simulator.world import World
+
+    stop = _Stop(5.0)
+    ap, gate = _Autopilot(), _Gate(stop)
+    clock = Lockstep(World(load()), _Truth(), ap, ap, vehicle_id=1, speed=0.0, peer_timeout=0.5)
+    clock.gate = gate
+    clock.run(stop)
+    # held at 0 (before any step), then at the first step at or after each grant
+    assert [h[1] for h in gate.holds] == [0.0, 0.02, 0.04, 0.06]
+    assert [h[0] for h in gate.holds] == [0, 5, 10, 15]
+    held = [s for s in ap.sent if s.held]
+    assert [round(s.t, 6) for s in held] == [0.0, 0.02, 0.04, 0.06]
+    assert all(s.gated for s in ap.sent)
+    steps = [s for s in ap.sent if not s.held]
+    assert [s.seq for s in steps] == list(range(len(steps)))  # each step once, none skipped
+    assert clock.state is State.LOCKSTEP
+
+
+def test_a_held_answer_is_never_taken_for_a_step():
+    from simulator.lockstep import Lockstep
+    from simulator.world import World
+
+    ap = _Autopilot()
+    clock = Lockstep(World(load()), _Truth(), ap, ap, vehicle_id=1, speed=0.0, peer_timeout=0.5)
+    ap.pending.append(bus.ActuatorCommand(0, 0.0, (900.0,) * 4, held=True).encode())  # stale keepalive answer
+    clock.run(_Stop(), end_t=0.004)
+    assert clock.last_cmd == (0.0,) * 4  # the real answer's, not the held one's 900 rad/s
+
+
+def test_the_autopilot_answers_a_hold_without_stepping():
+    from autopilot.control.registry import make
+    from autopilot.flight import FlightStack
+    from autopilot.guidance.commander import Commander
+
+    airframe = load()
+    stack = FlightStack(Commander(), make("backstepping", airframe))
+    first = stack.control(bus.StateSample(0, 0.0, (0.0,) * 12, (0.0,) * 4, True, gated=True), 0.0)
+    answer = stack.hold(bus.StateSample(1, 0.004, (0.0,) * 12, (0.0,) * 4, gated=True, held=True), 100.0)
+    assert (answer.seq, answer.t, answer.held, answer.w) == (1, 0.004, True, first.w)
+    assert stack.last_t == 0.0 and stack.held and stack.last_wall == 100.0  # watchdog fed, nothing stepped
+    nxt = stack.control(bus.StateSample(1, 0.004, (0.0,) * 12, (0.0,) * 4, True, gated=True), 0.004, watch=100.1)
+    assert not nxt.held and not stack.held and stack.last_t == 0.004 and stack.last_wall == 100.1
+
+
+def test_schedules_start_over_when_the_clock_does():
+    p = Periodic(1.0)
+    assert p.due(5.3) and not p.due(5.9)
+    p.restart()
+    assert p.due(0.0)  # a clock that starts at 0 again: due at once, not at 6.3
+    s = Schedules({"hb": Periodic(1.0), "pos": Periodic(0.1)})
+    assert sorted(s.due(3.5)) == ["hb", "pos"] and s.due(3.55) == []
+    s.restart()
+    assert sorted(s.due(0.0)) == ["hb", "pos"]
