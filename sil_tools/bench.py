@@ -21,6 +21,7 @@ writes everything; ``sil bench report FILE`` renders docs/performance.md from it
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -404,6 +405,10 @@ def hot_path(quick: bool) -> dict:
     return out
 
 
+class _NotOnTime(Exception):
+    """A capacity run that could not even start every vehicle."""
+
+
 def vehicles_at_real_time(n: int, wall_seconds: float) -> dict:
     """N hovering vehicles at --speed 1: does every sim clock keep within 1 % of the wall?"""
     from pymavlink import mavutil
@@ -413,7 +418,8 @@ def vehicles_at_real_time(n: int, wall_seconds: float) -> dict:
     _progress(f"vehicles: {n} at --speed 1, hovering {wall_seconds:g} s")
     api, truth = procs.free_port_range(n), procs.free_port_range(n)
     zen = procs.free_port_range(n, socket.SOCK_STREAM)
-    with Probe() as probe:
+    failed = None
+    with contextlib.suppress(_NotOnTime), Probe() as probe:
         proc = subprocess.Popen([PY, "-m", "sil_tools", "up", "--vehicles", str(n), "--speed", "1",
                                  "--api-port", str(api), "--truth-port", str(truth), "--zenoh-port", str(zen),
                                  "--gcs-port", str(procs.free_port()), "--gcs-bind-port", "0",
@@ -425,36 +431,57 @@ def vehicles_at_real_time(n: int, wall_seconds: float) -> dict:
             for k, link in enumerate(links):
                 if link.wait_heartbeat(timeout=120) is None:
                     raise RuntimeError(f"vehicle {k + 1} sent no heartbeat")
-            for k, link in enumerate(links):
-                arm_and_take_off(link, k + 1)
+            try:
+                for k, link in enumerate(links):
+                    arm_and_take_off(link, k + 1)
+            except RuntimeError as e:  # too many for this machine: some never got going
+                _progress(f"  {e}: these vehicles do not keep up")
+                failed = str(e)
+                raise _NotOnTime from None
             time.sleep(4.0)  # climb
+
+            def newest(o):
+                """Drain the truth socket; (wall, time_boot_ms) of its newest sample, or None.
+                Read after a full drain, a clock is never a stale sample of a backlog (a
+                starved reader would otherwise see sim time leap when it catches up)."""
+                ms = None
+                for m in iter(o.recv_msg, None):
+                    if m.get_type() == "LOCAL_POSITION_NED":
+                        ms = m.time_boot_ms
+                return None if ms is None else (time.monotonic(), ms)
+
             first: list = [None] * n
-            last: list = [None] * n
-            for o in obs + links:
-                while o.recv_msg() is not None:
-                    pass
-            t0 = time.monotonic()
-            while time.monotonic() - t0 < wall_seconds:
+            for _ in range(3):  # every stream drained at least once; keep the newest
                 for k, o in enumerate(obs):
-                    for m in iter(o.recv_msg, None):
-                        if m.get_type() == "LOCAL_POSITION_NED":
-                            sample = (time.monotonic(), m.time_boot_ms)
-                            first[k] = first[k] or sample
-                            last[k] = sample
+                    first[k] = newest(o) or first[k]
                 for link in links:
                     while link.recv_msg() is not None:
                         pass
-                time.sleep(0.002)
-            if None in first or None in last:
+            last: list = list(first)
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < wall_seconds:
+                for k, o in enumerate(obs):
+                    last[k] = newest(o) or last[k]
+                for link in links:
+                    while link.recv_msg() is not None:
+                        pass
+                time.sleep(0.02)
+            for k, o in enumerate(obs):
+                last[k] = newest(o) or last[k]
+            if None in first or any(a is b for a, b in zip(first, last)):
                 raise RuntimeError("a truth stream stopped")
         finally:
             proc.terminate()
             proc.wait(timeout=60)
             for c in links + obs:
                 c.close()
+    if failed is not None:
+        return {"vehicles": n, "min_sim_over_wall": 0.0, "max_sim_over_wall": None,
+                "on_time": False, "failed": failed, "machine": probe.result}
     ratios = [(b[1] - a[1]) / 1000.0 / (b[0] - a[0]) for a, b in zip(first, last)]
-    _progress(f"  slowest vehicle: {min(ratios):.3f} sim s per wall s")
-    return {"vehicles": n, "min_sim_over_wall": min(ratios), "on_time": min(ratios) >= 0.99,
+    _progress(f"  sim s per wall s: slowest vehicle {min(ratios):.3f}, fastest {max(ratios):.3f}")
+    return {"vehicles": n, "min_sim_over_wall": min(ratios), "max_sim_over_wall": max(ratios),
+            "on_time": 0.99 <= min(ratios) and max(ratios) <= 1.01,
             "machine": probe.result}
 
 
