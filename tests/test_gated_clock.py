@@ -147,3 +147,20 @@ def test_schedules_start_over_when_the_clock_does():
     assert sorted(s.due(3.5)) == ["hb", "pos"] and s.due(3.55) == []
     s.restart()
     assert sorted(s.due(0.0)) == ["hb", "pos"]
+
+
+def test_a_restarted_simulator_joins_the_gated_clock_again(sil_stack_factory):
+    """Real processes: a gated stack's simulator killed and started again (a new world at
+    t = 0) runs up to the time granted so far and then advances with the test's grants."""
+    stack = sil_stack_factory()
+    truth = stack.truth()
+    stack.wait_until(lambda: truth.t > 6.0, 10.0, "6 s of sim time")
+    granted = stack.clock.t
+    stack.kill("simulator")
+    stack.restart("simulator")
+    # the new world's truth starts again at 0 (the series starts over); it catches up to the
+    # grants, then moves only as the test waits
+    stack.wait_until(lambda: truth.samples and truth.samples[0].t < 1.0 and truth.t > granted + 1.0,
+                     30.0, "the restarted simulator past the time granted before")
+    held = stack.clock.held[1][1]
+    assert abs(held - stack.clock.t) < 0.01  # held where the test granted, with the clock

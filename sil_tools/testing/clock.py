@@ -20,6 +20,7 @@ from sil_contract import bus
 
 CHUNK_S = 0.05  # sim seconds per grant: 12.5 control periods at 250 Hz, the 20 Hz of a setpoint stream
 CHUNK_WALL_S = 30.0  # wall seconds a simulator may take for one chunk before the test fails
+GRANT_RESEND_S = 0.25  # wall seconds after which a grant not yet acted on is sent again
 TRUTH_CATCH_UP_S = 2.0  # wall seconds the truth readers get to take what was sent before a hold
 
 
@@ -52,7 +53,9 @@ class ClockGate:
                 return
             with self._cv:
                 old = self.held.get(sysid)
-                if old is None or held[1] >= old[1]:
+                # newer, or a restarted simulator (its samples count from 0 again: it runs
+                # up to the time granted so far, then holds with the others)
+                if old is None or held[1] >= old[1] or held[0] < old[0]:
                     self.held[sysid] = held
                 self._cv.notify_all()
         return callback
@@ -62,8 +65,9 @@ class ClockGate:
         """The sim time granted so far."""
         return self.k * self.chunk_s
 
-    def _wait_held(self, until: float, wall_s: float, what: str) -> None:
+    def _wait_held(self, until: float, wall_s: float, what: str, grant: Optional[bytes] = None) -> None:
         end = time.monotonic() + wall_s * self.wall_factor
+        resend = time.monotonic() + GRANT_RESEND_S
         with self._cv:
             while True:
                 behind = [v for v in self._grants if v not in self.held or self.held[v][1] < until - 1e-9]
@@ -75,7 +79,12 @@ class ClockGate:
                                       else f"vehicle {v} never held" for v in behind)
                     raise ClockError(f"gated clock: {what} within {wall_s * self.wall_factor:g} s of wall "
                                      f"time ({where})")
-                self._cv.wait(min(left, 0.5))
+                if grant is not None and time.monotonic() >= resend:
+                    # a simulator that (re)connected after the grant went out has not heard it
+                    for v in behind:
+                        self._grants[v].put(grant)
+                    resend = time.monotonic() + GRANT_RESEND_S
+                self._cv.wait(min(left, GRANT_RESEND_S))
 
     def start(self, wall_s: float) -> None:
         """Wait for every simulator's first hold (sim time 0, its autopilot answering)."""
@@ -89,7 +98,7 @@ class ClockGate:
         payload = bus.encode_clock(self.k, until)
         for pub in self._grants.values():
             pub.put(payload)
-        self._wait_held(until, CHUNK_WALL_S, f"the simulators did not reach sim t={until:.3f} s")
+        self._wait_held(until, CHUNK_WALL_S, f"the simulators did not reach sim t={until:.3f} s", payload)
         self._truth_catch_up()
 
     def _truth_catch_up(self) -> None:

@@ -366,7 +366,7 @@ class Stack:
         try:
             if not self._clock_started:
                 self._check_alive("while starting")
-                self.clock.start(START_WALL_S * self.timing.wall_factor)
+                self.clock.start(START_WALL_S)  # (the gate scales it by the wall factor)
                 self._clock_started = True
                 for v in self.vehicles.values():  # from here on every message is on sim time
                     v.link.restart_clock()
