@@ -225,21 +225,24 @@ class Vehicle:
                 return None
             for task in self.idle_tasks:
                 task()
-            if self.gate is not None:  # a gated stack: take what is there, else advance it
-                self._service()
-                msg = self.conn.recv_match(blocking=False)
-                if msg is None:
-                    self.gate()
-                    continue
-            else:
-                slice_s = min(self._service(), end - now, self.deadline - now, 0.1)
-                msg = self.conn.recv_match(blocking=True, timeout=max(slice_s, 0.001))
+            slice_s = min(self._service(), end - now, self.deadline - now, 0.1)
+            msg = self._receive(max(slice_s, 0.001))
             if msg is None or msg.get_type() == "BAD_DATA":
                 continue
             if self.sysid is None or not self._from_vehicle(msg):
                 continue
             self._absorb(msg)
             return msg
+
+    def _receive(self, timeout: float, kind: Optional[str] = None):
+        """One message (of ``kind``) within ``timeout`` s, or None. A gated stack speaks
+        only while its clock advances: take what is there, else advance it one chunk."""
+        if self.gate is None:
+            return self.conn.recv_match(type=kind, blocking=True, timeout=timeout)
+        msg = self.conn.recv_match(type=kind, blocking=False)
+        if msg is None:
+            self.gate()
+        return msg
 
     def poll(self, limit: int = 2000) -> int:
         """Serve the link and take the vehicle messages already received, without blocking
@@ -286,14 +289,7 @@ class Vehicle:
         wanted = self.sysid
         while time.monotonic() < end:
             self._service()
-            if self.gate is not None:  # a gated stack speaks only while its clock advances
-                msg = self.conn.recv_match(type="HEARTBEAT", blocking=False)
-                if msg is None:
-                    self.gate()
-                    continue
-            else:
-                msg = self.conn.recv_match(type="HEARTBEAT", blocking=True,
-                                           timeout=min(0.1, max(0.001, end - time.monotonic())))
+            msg = self._receive(min(0.1, max(0.001, end - time.monotonic())), "HEARTBEAT")
             if msg is None or msg.get_srcComponent() != VEHICLE_COMPID:
                 continue
             if msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
