@@ -450,24 +450,24 @@ def vehicles_at_real_time(n: int, wall_seconds: float) -> dict:
                         ms = m.time_boot_ms
                 return None if ms is None else (time.monotonic(), ms)
 
+            def read_clocks(clocks: list) -> list:
+                """Each vehicle's newest clock (the one before where nothing came); the GCS
+                links drained as well."""
+                out = [newest(o) or c for o, c in zip(obs, clocks)]
+                for link in links:
+                    while link.recv_msg() is not None:
+                        pass
+                return out
+
             first: list = [None] * n
             for _ in range(3):  # every stream drained at least once; keep the newest
-                for k, o in enumerate(obs):
-                    first[k] = newest(o) or first[k]
-                for link in links:
-                    while link.recv_msg() is not None:
-                        pass
-            last: list = list(first)
+                first = read_clocks(first)
+            last = list(first)
             t0 = time.monotonic()
             while time.monotonic() - t0 < wall_seconds:
-                for k, o in enumerate(obs):
-                    last[k] = newest(o) or last[k]
-                for link in links:
-                    while link.recv_msg() is not None:
-                        pass
+                last = read_clocks(last)
                 time.sleep(0.02)
-            for k, o in enumerate(obs):
-                last[k] = newest(o) or last[k]
+            last = read_clocks(last)
             if None in first or any(a is b for a, b in zip(first, last)):
                 raise RuntimeError("a truth stream stopped")
         finally:
