@@ -10,45 +10,32 @@ checks the flush deadline.
 
 from __future__ import annotations
 
-import logging
 import struct
 import time
 from pathlib import Path
 
-log = logging.getLogger("autopilot.mavlink.tlog")
+from autopilot.mavlink.logfile import LogFile
 
 _STAMP = struct.Struct(">Q")
 
 
 class Tlog:
     def __init__(self, path: str | Path, flush_period: float = 1.0):
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._f = open(self.path, "ab", buffering=64 * 1024)
-        self._period = flush_period
-        self._next_flush = time.monotonic() + flush_period
+        self._file = LogFile(path, "ab", "tlog", flush_period)
+        self.path = self._file.path
         self.packets = 0
-        self.failed = False  # a write failed (disk full): logging stopped, flying goes on
+
+    @property
+    def failed(self) -> bool:
+        """A write failed (disk full): logging stopped, flying goes on."""
+        return self._file.failed
 
     def write(self, packet: bytes) -> None:
-        if self.failed:
-            return
-        try:
-            self._f.write(_STAMP.pack(int(time.time() * 1e6)) + packet)
+        if self._file.write(_STAMP.pack(int(time.time() * 1e6)) + packet):
             self.packets += 1
-            now = time.monotonic()
-            if now >= self._next_flush:
-                self._f.flush()
-                self._next_flush = now + self._period
-        except (OSError, ValueError) as e:
-            self.failed = True
-            log.error("tlog %s: write failed, logging stopped: %s", self.path, e)
 
     def close(self) -> None:
-        try:
-            self._f.close()
-        except OSError:
-            pass
+        self._file.close()
 
 
 def default_name(vehicle_id: int) -> str:

@@ -13,12 +13,10 @@ flushed at least once a second of wall time, as the tlog is.
 
 from __future__ import annotations
 
-import logging
 import struct
-import time
 from pathlib import Path
 
-log = logging.getLogger("autopilot.mavlink.ulog")
+from autopilot.mavlink.logfile import LogFile
 
 MAGIC = b"ULog\x01\x12\x35"
 SYNC = bytes([0x2F, 0x73, 0x13, 0x20, 0x25, 0x0C, 0xBB, 0x12])
@@ -74,14 +72,10 @@ class ULogWriter:
 
     def __init__(self, path: str | Path, t0_us: int, topics: list[Topic], infos: dict,
                  params: list[tuple[str, float, bool]], flush_period: float = 1.0):
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = LogFile(path, "wb", "ulog", flush_period)
+        self.path = self._file.path
         self.topics = {t.name: t for t in topics}
-        self._f = open(self.path, "wb", buffering=64 * 1024)
-        self._period = flush_period
-        self._next_flush = time.monotonic() + flush_period
         self._next_sync_us = t0_us
-        self.failed = False
         head = MAGIC + b"\x01" + struct.pack("<Q", t0_us)
         head += _msg("B", bytes(8) + bytes(8) + bytes(24))  # no flags, nothing appended
         for t in topics:
@@ -93,20 +87,15 @@ class ULogWriter:
         for t in topics:
             head += _msg("A", struct.pack("<BH", 0, t.msg_id) + t.name.encode())
         self._write(head)
-        self._f.flush()
+        self._file.flush()
+
+    @property
+    def failed(self) -> bool:
+        """A write failed (disk full): logging stopped, flying goes on."""
+        return self._file.failed
 
     def _write(self, data: bytes) -> None:
-        if self.failed:
-            return
-        try:
-            self._f.write(data)
-            now = time.monotonic()
-            if now >= self._next_flush:
-                self._f.flush()
-                self._next_flush = now + self._period
-        except (OSError, ValueError) as e:
-            self.failed = True
-            log.error("ulog %s: write failed, logging stopped: %s", self.path, e)
+        self._file.write(data)
 
     def data(self, topic: str, t_us: int, *values) -> None:
         """One sample of ``topic`` at ``t_us`` (the remaining fields in order)."""
@@ -126,12 +115,9 @@ class ULogWriter:
 
     def flush(self) -> None:
         try:
-            self._f.flush()
+            self._file.flush()
         except (OSError, ValueError):
             pass
 
     def close(self) -> None:
-        try:
-            self._f.close()
-        except OSError:
-            pass
+        self._file.close()
