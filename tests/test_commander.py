@@ -247,11 +247,18 @@ def test_a_new_mode_during_the_offboard_loss_hold_cancels_the_landing():
     assert c.mode is Mode.RTL
 
 
+def battery(c: Commander, remaining: float) -> None:
+    """A sample's battery charge, decided at its control step (as the flight loop does)."""
+    c.on_battery(remaining)
+    c.update(0.004)
+
+
 def test_battery_levels_warn_once_each():
     c = flying_commander()
     c.drain()
     for remaining in (0.5, 0.14, 0.13, 0.06, 0.04, 0.04):
-        c.on_battery(remaining)
+        c.on_battery(remaining)  # several samples before one step: each level reported, in order
+    c.update(0.004)
     assert c.events == ["Low battery: 14% remaining", "Critical battery: 6% remaining",
                         "Emergency battery: 4% remaining"]
     assert c.failsafes.battery_level == 3
@@ -272,33 +279,33 @@ def test_events_are_drained_once_with_the_navigators():
 ])
 def test_com_low_bat_act_acts_per_level_in_px4_numbering(act, critical, emergency):
     c = flying_commander(COM_LOW_BAT_ACT=act)
-    c.on_battery(0.9)
-    c.on_battery(0.14)  # low: a warning whatever the action
+    battery(c, 0.9)
+    battery(c, 0.14)  # low: a warning whatever the action
     assert c.mode is Mode.LOITER and c.events[-1] == "Low battery: 14% remaining"
-    c.on_battery(0.069)  # strictly below BAT_CRIT_THR 0.07
+    battery(c, 0.069)  # strictly below BAT_CRIT_THR 0.07
     assert c.mode is critical
-    c.on_battery(0.049)
+    battery(c, 0.049)
     assert c.mode is emergency and "Emergency battery: 5% remaining" in c.events[-1]
 
 
 def test_battery_only_acts_on_a_level_worse_than_at_arming_and_in_flight():
     c = Commander(failsafe=values_to_fs(COM_LOW_BAT_ACT=3))
     c.on_state(0.0, GROUND, True)
-    c.on_battery(0.06)  # critical on the ground: a warning, and arming is allowed
+    battery(c, 0.06)  # critical on the ground: a warning, and arming is allowed
     assert c.mode is Mode.LOITER
     c.arm()
     c.on_state(1.0, at(2.0), False)
     c.set_mode(Mode.LOITER)
-    c.on_battery(0.06)
+    battery(c, 0.06)
     assert c.mode is Mode.LOITER  # the level it armed with does not act
-    c.on_battery(0.04)
+    battery(c, 0.04)
     assert c.mode is Mode.LAND  # emergency: worse than at arming
 
 
 def test_com_fail_act_t_holds_before_a_deferrable_action_unless_the_pilot_takes_over():
     c = flying_commander(COM_LOW_BAT_ACT=3, COM_FAIL_ACT_T=2.0)
-    c.on_battery(0.9)
-    c.on_battery(0.06)
+    battery(c, 0.9)
+    battery(c, 0.06)
     assert c.mode is Mode.LOITER and "return in 2 s" in c.events[-1]
     c.on_state(2.5, at(2.0), False)
     c.update(0.004)
@@ -307,8 +314,8 @@ def test_com_fail_act_t_holds_before_a_deferrable_action_unless_the_pilot_takes_
     c.update(0.004)
     assert c.mode is Mode.RTL
     c = flying_commander(COM_LOW_BAT_ACT=3, COM_FAIL_ACT_T=2.0)
-    c.on_battery(0.9)
-    c.on_battery(0.06)
+    battery(c, 0.9)
+    battery(c, 0.06)
     c.set_mode(Mode.LAND)  # the pilot takes over: no RTL later
     c.on_state(3.5, at(2.0), False)
     c.update(0.004)

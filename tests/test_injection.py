@@ -64,6 +64,7 @@ def test_outgoing_sends_the_table_on_change_and_once_a_second():
 def test_a_known_motor_failure_applies_com_act_fail_act(act, mode):
     c = flying_commander(SYS_FAILURE_EN=1, COM_ACT_FAIL_ACT=act)
     c.inject_failure(fi.MOTOR, fi.WRONG, 3, True)
+    c.update(0.004)  # decided at the next control step
     assert c.mode is mode and any("Motor failure (motor 3 wrong)" in e for e in c.events)
 
 
@@ -87,7 +88,7 @@ def test_position_loss_descends_level_or_falls_to_altctl_with_sticks():
     c = flying_commander()
     c.on_state(1.1, at(2.0), False, pos_valid=False)
     g = c.update(0.004)
-    assert c.mode is Mode.LAND and g.att == (0.0, 0.0, c._hold_yaw) and g.z_ref[1] < 0
+    assert c.mode is Mode.LAND and g.att == (0.0, 0.0, c.task.yaw) and g.z_ref[1] < 0
     with pytest.raises(NotNow, match="no position"):
         c.set_mode(Mode.LOITER)
     c = flying_commander(COM_RC_LOSS_T=10.0)

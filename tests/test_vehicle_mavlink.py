@@ -47,6 +47,7 @@ class Rig:
         """A battery sample as the flight loop hands it on."""
         self.battery = battery
         self.vehicle.cmd.on_battery(battery[3])
+        self.vehicle.cmd.update(0.004)  # the step that decides it
 
 
 @pytest.fixture
@@ -261,7 +262,7 @@ def test_do_reposition_as_command_int_and_long(rig):
     # param4 is a yaw in radians (PX4, MAVSDK goto_location, QGC's change heading): east = pi/2
     assert command(v, client, M.MAV_CMD_DO_REPOSITION, -1, 1, 0, math.pi / 2, math.nan, math.nan,
                    math.nan).result == 0
-    assert v.cmd._hold_yaw == pytest.approx(-math.pi / 2)  # paper psi: east is -90 deg
+    assert v.cmd.task.yaw == pytest.approx(-math.pi / 2)  # paper psi: east is -90 deg
 
 
 def test_mavlink_ftp_is_nakked_so_clients_fall_back(rig):

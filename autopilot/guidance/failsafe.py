@@ -1,130 +1,31 @@
-"""Failsafes: what triggers them, what each PX4 parameter's number means, and what follows.
+"""Failsafes: what triggers them, and the one decision taken per control step.
 
-Every failsafe of the vehicle is detected here and answered with an :class:`Action`; the
-commander only applies the action (a mode change, a warning, or motors off). Pure and on
-sim time; wall time counts where a client's own clock does (heartbeats and setpoint
-streams are sent on the wall clock: at ``--speed 0`` sim time may run 20x faster).
+Every failsafe of the vehicle is detected here. Triggers that arrive by input (a battery
+sample, a motor failure) are recorded; once per step :meth:`Failsafes.update` evaluates
+every row of :data:`CHECKS` and returns one :class:`Decision`: the trigger whose action
+ranks highest in :data:`PRECEDENCE` (PX4's order: an action further down takes precedence),
+ties going to the row listed first. The commander only carries it out (a mode change, a
+warning, or motors off). Pure and on sim time; wall time counts where a client's own clock
+does (heartbeats and setpoint streams are sent on the wall clock: at ``--speed 0`` sim time
+may run 20x faster).
 
-PX4 numbers the actions differently per parameter (``GF_ACTION`` 4 is terminate,
-``COM_OBL_RC_ACT`` 4 is land), so each parameter has its own table below, written as PX4
-documents it; values this vehicle cannot fly (manual modes without sticks) say what they
-do instead. The trigger/action/recovery matrix with its tests is ``docs/failsafes.md``.
+The actions, PX4's numbering of them and the parameters are
+:mod:`autopilot.guidance.failsafe_params`; the trigger/action/recovery matrix and the
+precedence table are ``docs/failsafes.md``.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from enum import Enum
+from typing import Callable
 
+from autopilot.guidance.failsafe_params import (  # noqa: F401 (the failsafe's names, in one place)
+    BATTERY_LEVELS, CBRK_FLIGHTTERM_OFF, COM_ACT_FAIL_ACT, COM_LOW_BAT_ACT, COM_OBL_RC_ACT, GF_ACTION,
+    NAV_DLL_ACT, NAV_RCL_ACT, PRECEDENCE, RANK, RCL_EXCEPT_HOLD, RCL_EXCEPT_MISSION, RCL_EXCEPT_OFFBOARD,
+    Action, FailsafeSettings)
 from autopilot.guidance.geofence import Fence
 from autopilot.guidance.modes import Mode
-from autopilot.params.spec import param
-
-
-class Action(Enum):
-    """What a failsafe does (the commander applies it)."""
-
-    NONE = "none"  # nothing, not even a message
-    WARN = "warning"  # STATUSTEXT, the flight goes on
-    HOLD = "hold"  # AUTO.LOITER where the vehicle is
-    RTL = "return"  # AUTO.RTL (AUTO.LAND when there is no home)
-    LAND = "land"  # AUTO.LAND where the vehicle is
-    TERMINATE = "terminate"  # motors off at once: the vehicle falls
-    DISARM = "disarm"  # motors off (PX4's disarm action: a kill, the vehicle falls if airborne)
-    POSCTL = "position mode"  # a manual mode, flown from the sticks (only while they are live)
-    ALTCTL = "altitude mode"
-    STABILIZED = "stabilized mode"
-
-
-# PX4's numbering, per parameter (PX4 parameter reference, v1.14/1.15)
-GF_ACTION = {0: Action.NONE, 1: Action.WARN, 2: Action.HOLD, 3: Action.RTL, 4: Action.TERMINATE,
-             5: Action.LAND}
-NAV_DLL_ACT = {0: Action.NONE, 1: Action.HOLD, 2: Action.RTL, 3: Action.LAND, 5: Action.TERMINATE,
-               6: Action.DISARM}
-# PX4: 0 position mode, 1 altitude mode, 2 manual (stabilized here), 3 return, 4 land, 5 hold,
-# 6 terminate, 7 disarm. A manual mode needs live sticks: without them the manual-control
-# loss action NAV_RCL_ACT applies instead (PX4's checkModeFallback).
-COM_OBL_RC_ACT = {0: Action.POSCTL, 1: Action.ALTCTL, 2: Action.STABILIZED, 3: Action.RTL,
-                  4: Action.LAND, 5: Action.HOLD, 6: Action.TERMINATE, 7: Action.DISARM}
-# PX4 1.14/1.15: 1 hold, 2 return, 3 land, 5 terminate, 6 disarm (0 is not offered)
-NAV_RCL_ACT = {k: v for k, v in NAV_DLL_ACT.items() if k != 0}
-RCL_EXCEPT_MISSION, RCL_EXCEPT_HOLD, RCL_EXCEPT_OFFBOARD = 1, 2, 4  # COM_RCL_EXCEPT bits
-# PX4: 0 disabled (a warning here), 1 hold, 2 land, 3 return, 4 terminate
-COM_ACT_FAIL_ACT = {0: Action.WARN, 1: Action.HOLD, 2: Action.LAND, 3: Action.RTL, 4: Action.TERMINATE}
-CBRK_FLIGHTTERM_OFF = 121212  # the circuit breaker's value that disables flight termination
-# PX4 1.14+ (failsafe.cpp fromBatteryWarningActParam), per level (low, critical, emergency):
-# 0 warning, 2 land at critical, 3 return at critical and land at emergency (1 is undefined)
-COM_LOW_BAT_ACT = {0: (Action.WARN, Action.WARN, Action.WARN),
-                   2: (Action.WARN, Action.LAND, Action.LAND),
-                   3: (Action.WARN, Action.RTL, Action.LAND)}
-
-BATTERY_LEVELS = ("ok", "Low battery", "Critical battery", "Emergency battery")
-
-
-@dataclass(frozen=True)
-class FailsafeSettings:
-    """The failsafe parameters (PX4 names and meanings)."""
-
-    offboard_loss_timeout: float = param(
-        "COM_OF_LOSS_T", 1.0, 0.1, 60.0, "s", "offboard setpoint stream loss timeout")
-    offboard_loss_action: Action = param(
-        "COM_OBL_RC_ACT", 5, 0, 7, "", "offboard loss action: 0 position, 1 altitude, 2 "
-        "stabilized mode (with live sticks, else NAV_RCL_ACT), 3 RTL, 4 land, 5 hold, 6 terminate, "
-        "7 disarm", integer=True, to_field=COM_OBL_RC_ACT.__getitem__)
-    offboard_loss_land_delay: float = param(
-        "SIL_OBL_LAND_T", 10.0, -1.0, 600.0, "s", "after an offboard-loss hold, land after this "
-        "long; -1 = hold forever")
-    fence_hor: float = param(
-        "GF_MAX_HOR_DIST", 0.0, 0.0, 10000.0, "m", "geofence: max horizontal distance from home "
-        "(0 = off)")
-    fence_ver: float = param(
-        "GF_MAX_VER_DIST", 0.0, 0.0, 10000.0, "m", "geofence: max height above home (0 = off)")
-    fence_action: Action = param(
-        "GF_ACTION", 2, 0, 5, "", "geofence breach action: 0 none, 1 warn, 2 hold, 3 RTL, "
-        "4 terminate, 5 land", integer=True, to_field=GF_ACTION.__getitem__)
-    dl_loss_timeout: float = param(
-        "COM_DL_LOSS_T", 10, 1, 300, "s", "GCS heartbeat silence that counts as data link loss",
-        integer=True, to_field=float)
-    dl_loss_action: Action = param(
-        "NAV_DLL_ACT", 0, 0, 6, "", "data link loss action: 0 none (PX4's default), 1 hold, "
-        "2 RTL, 3 land, 5 terminate, 6 disarm", integer=True, to_field=NAV_DLL_ACT.__getitem__,
-        values=tuple(NAV_DLL_ACT))
-    rc_loss_timeout: float = param(
-        "COM_RC_LOSS_T", 0.5, 0.0, 35.0, "s", "manual control (MANUAL_CONTROL) silence that counts "
-        "as lost, once it has been seen")
-    rc_loss_action: Action = param(
-        "NAV_RCL_ACT", 2, 1, 6, "", "manual control loss action: 1 hold, 2 RTL, 3 land, "
-        "5 terminate, 6 disarm", integer=True, to_field=NAV_RCL_ACT.__getitem__,
-        values=tuple(NAV_RCL_ACT))
-    rc_loss_except: int = param(
-        "COM_RCL_EXCEPT", 0, 0, 7, "", "modes without the manual control loss failsafe (bits): "
-        "1 mission, 2 hold, 4 offboard", integer=True)
-    flight_term_breaker: int = param(
-        "CBRK_FLIGHTTERM", 121212, 0, 121212, "", "flight termination circuit breaker: 121212 = "
-        "failsafes never terminate (attitude failure only warns), anything else enables it",
-        integer=True)
-    fd_roll: float = param("FD_FAIL_R", 60, 0, 180, "deg", "attitude failure: roll beyond this "
-                           "(0 = off)", integer=True, to_field=math.radians)
-    fd_pitch: float = param("FD_FAIL_P", 60, 0, 180, "deg", "attitude failure: pitch beyond this "
-                            "(0 = off)", integer=True, to_field=math.radians)
-    fd_time: float = param("FD_FAIL_R_TTRI", 0.3, 0.02, 5.0, "s", "attitude failure: for this long")
-    actuator_action: Action = param(
-        "COM_ACT_FAIL_ACT", 0, 0, 4, "", "motor failure action: 0 warning (PX4: disabled), 1 hold, "
-        "2 land, 3 RTL, 4 terminate", integer=True, to_field=COM_ACT_FAIL_ACT.__getitem__)
-    battery_low: float = param(
-        "BAT_LOW_THR", 0.15, 0.12, 0.5, "", "low battery warning threshold (remaining fraction)")
-    battery_critical: float = param(
-        "BAT_CRIT_THR", 0.07, 0.05, 0.5, "", "critical battery threshold (remaining fraction)")
-    battery_emergency: float = param(
-        "BAT_EMERGEN_THR", 0.05, 0.03, 0.5, "", "emergency battery threshold (remaining fraction)")
-    battery_action: tuple = param(
-        "COM_LOW_BAT_ACT", 0, 0, 3, "", "battery failsafe: 0 warning only, 2 land at critical, "
-        "3 RTL at critical and land at emergency", integer=True, to_field=COM_LOW_BAT_ACT.__getitem__,
-        values=tuple(COM_LOW_BAT_ACT))
-    action_delay: float = param(
-        "COM_FAIL_ACT_T", 0.0, 0.0, 25.0, "s", "hold this long before a deferrable failsafe action "
-        "(battery, manual-control loss) takes over (PX4: 5; 0 = at once)")
 
 
 @dataclass(frozen=True)
@@ -133,6 +34,20 @@ class Trigger:
 
     action: Action
     reason: str
+    timed: bool = False  # a hold that lands after SIL_OBL_LAND_T (the offboard-loss hold)
+
+
+@dataclass(frozen=True)
+class Decision:
+    """The one thing the failsafes decided this step: ``act`` (None: nothing), and every
+    trigger that fired, in row order (the others are reported as warnings)."""
+
+    act: Trigger | None = None
+    fired: tuple = ()
+    winner: Trigger | None = None  # the trigger of ``fired`` that ``act`` carries out
+
+
+NOTHING = Decision()
 
 
 @dataclass
@@ -143,7 +58,6 @@ class Failsafes:
     fence_breached: bool = False  # outside the fence, action taken (until back inside)
     gcs_seen: tuple | None = None  # (sim t, wall) of the last GCS heartbeat
     link_lost: bool = False  # data link declared lost (until a GCS heartbeat returns)
-    hold_since: float | None = None  # sim time an offboard-loss hold began
     battery_level: int = 0  # 0 ok, 1 low, 2 critical, 3 emergency
     battery_level_armed: int = 0  # the level at arming: only worse levels act (PX4)
     deferred: tuple | None = None  # (Trigger, sim t due): a deferrable action held for COM_FAIL_ACT_T
@@ -153,6 +67,7 @@ class Failsafes:
     manual_lost: bool = False  # manual control declared lost (until it returns)
     fence: Fence = field(default_factory=Fence)  # uploaded polygons and circles (mission type FENCE)
     fence_enforced: bool = True  # False: the uploaded fence does not contain home (PX4 ignores it)
+    pending: dict = field(default_factory=dict)  # row name -> [Trigger]: arrived by input, not decided yet
 
     # --- geofence (PX4 GF_*: a cylinder around home, and the uploaded shapes) ---------
 
@@ -243,9 +158,11 @@ class Failsafes:
             return Trigger(Action.WARN, why + ": termination disabled (CBRK_FLIGHTTERM)")
         return Trigger(Action.TERMINATE, why)
 
-    def motor_failure(self, text: str) -> Trigger:
-        """A motor failure became known (injected: PX4 learns it from ESC telemetry)."""
-        return Trigger(self.settings.actuator_action, f"Motor failure ({text})")
+    def motor_failure(self, text: str) -> None:
+        """A motor failure became known in flight (injected: PX4 learns it from ESC
+        telemetry): COM_ACT_FAIL_ACT, decided at the next step."""
+        self.pending.setdefault("motor failure", []).append(
+            Trigger(self.settings.actuator_action, f"Motor failure ({text})"))
 
     # --- every control step in flight -------------------------------------------------
 
@@ -273,28 +190,23 @@ class Failsafes:
     def offboard_lost(self, t: float) -> Trigger:
         """The offboard stream stopped: COM_OBL_RC_ACT; a hold lands after SIL_OBL_LAND_T."""
         action = self.settings.offboard_loss_action
-        self.hold_since = t if action is Action.HOLD else None
-        return Trigger(action, "Failsafe: offboard lost")
+        return Trigger(action, "Failsafe: offboard lost", timed=action is Action.HOLD)
 
-    def hold_expired(self, t: float) -> Trigger | None:
-        """An offboard-loss hold that has lasted SIL_OBL_LAND_T: land now."""
+    def hold_expired(self, t: float, since: float | None) -> Trigger | None:
+        """An offboard-loss hold (begun at ``since``) that has lasted SIL_OBL_LAND_T: land now."""
         delay = self.settings.offboard_loss_land_delay
-        if self.hold_since is None or delay < 0 or t - self.hold_since < delay:
+        if since is None or delay < 0 or t - since < delay:
             return None
-        self.hold_since = None
         return Trigger(Action.LAND, "Failsafe: offboard lost")
-
-    def hold_ended(self) -> None:
-        """The vehicle left the failsafe hold (a new mode, a reposition): no landing later."""
-        self.hold_since = None
 
     # --- battery (PX4 BAT_*_THR, COM_LOW_BAT_ACT) -------------------------------------
 
-    def battery(self, remaining: float, flying: bool = True) -> Trigger | None:
+    def battery(self, remaining: float, flying: bool = True) -> None:
         """A battery sample's remaining charge (0..1, NaN = unknown): a trigger when the
         level worsens (low, critical, emergency), each level once. The action is
         ``COM_LOW_BAT_ACT``'s for that level, only in flight and only for a level worse than
-        at arming (PX4: arming while low is allowed, later escalations act); else a warning."""
+        at arming (PX4: arming while low is allowed, later escalations act); else a warning.
+        Recorded: decided at the next step."""
         if not math.isfinite(remaining):
             return None
         s = self.settings
@@ -304,11 +216,12 @@ class Failsafes:
         worse = level > self.battery_level
         self.battery_level = level
         if not worse:
-            return None
+            return
         action = s.battery_action[level - 1]
         if not flying or level <= self.battery_level_armed:
             action = Action.WARN
-        return Trigger(action, f"{BATTERY_LEVELS[level]}: {remaining * 100:.0f}% remaining")
+        self.pending.setdefault("battery", []).append(
+            Trigger(action, f"{BATTERY_LEVELS[level]}: {remaining * 100:.0f}% remaining"))
 
     def armed(self) -> None:
         """Arming: the battery level now is the reference later levels are compared with."""
@@ -341,6 +254,95 @@ class Failsafes:
     def reset(self) -> None:
         """A new world (the simulator restarted): nothing of the old flight applies."""
         self.fence_breached = self.link_lost = False
-        self.hold_since = None
         self.deferred = None
         self.manual_lost = False
+        self.pending = {}
+
+    # --- the one decision per step ----------------------------------------------------
+
+    def update(self, ctx) -> Decision:
+        """Evaluate every row of :data:`CHECKS` once (``ctx``: the commander) and decide:
+        the trigger whose action ranks highest in :data:`PRECEDENCE`, the first row on a
+        tie; a deferrable winner holds first (COM_FAIL_ACT_T)."""
+        fired = [(check, trigger) for check in CHECKS for trigger in check.detect(self, ctx)]
+        if not fired:
+            return NOTHING
+        check, winner = max(fired, key=lambda f: RANK[f[1].action])  # max keeps the first
+        act = self.defer(winner, ctx.t) if check.deferrable else winner
+        return Decision(act, tuple(trigger for _, trigger in fired), winner)
+
+
+def _flying(ctx) -> bool:
+    return ctx.armed and not ctx.landed
+
+
+def _pending(name: str):
+    def detect(fs: Failsafes, ctx) -> list:
+        return fs.pending.pop(name, [])
+    return detect
+
+
+def _fence_and_link(fs: Failsafes, ctx) -> list:
+    return fs.check(ctx.t, ctx.wall, ctx.pos, ctx.home) if _flying(ctx) else []
+
+
+def _manual(fs: Failsafes, ctx) -> list:
+    trigger = fs.manual_check(ctx.t, ctx.wall, ctx.mode) if _flying(ctx) else None
+    return [trigger] if trigger else []
+
+
+def _attitude(fs: Failsafes, ctx) -> list:
+    trigger = fs.attitude_check(ctx.t, ctx.state.phi, ctx.state.theta) if _flying(ctx) else None
+    return [trigger] if trigger else []
+
+
+def _position(fs: Failsafes, ctx) -> list:
+    """No horizontal position while the task needs one: ALTCTL with live sticks, else a
+    level descent (PX4's Descend); re-evaluated every step while it lasts."""
+    if not _flying(ctx) or ctx.pos_valid or not ctx.task.uses_position(ctx):
+        return []
+    sticks = ctx.manual_alive(None) and not fs.manual_lost
+    return [Trigger(Action.ALTCTL if sticks else Action.DESCEND, "Failsafe: no position")]
+
+
+def _due(fs: Failsafes, ctx) -> list:
+    trigger = fs.due(ctx.t) if _flying(ctx) else None
+    return [trigger] if trigger else []
+
+
+def _hold_expired(fs: Failsafes, ctx) -> list:
+    if not ctx.armed or ctx.mode is not Mode.LOITER:
+        return []
+    trigger = fs.hold_expired(ctx.t, ctx.task.failsafe_since)
+    return [trigger] if trigger else []
+
+
+def _offboard(fs: Failsafes, ctx) -> list:
+    if not ctx.armed or ctx.mode is not Mode.OFFBOARD or ctx.offboard_alive(ctx.wall):
+        return []
+    return [fs.offboard_lost(ctx.t)]
+
+
+@dataclass(frozen=True)
+class Check:
+    """One row of the failsafe table: a condition, how it is detected, whether its action
+    may wait COM_FAIL_ACT_T in a hold first."""
+
+    name: str  # as docs/failsafes.md names it
+    detect: Callable[[Failsafes, object], list]  # (failsafes, ctx) -> the triggers firing now
+    deferrable: bool = False
+
+
+# Every failsafe, in the order ties are broken (docs/failsafes.md "Precedence"). Adding one:
+# its detector (or Failsafes.pending for one that arrives by input) and one row here.
+CHECKS = (
+    Check("battery", _pending("battery"), deferrable=True),
+    Check("motor failure", _pending("motor failure")),
+    Check("geofence, data link", _fence_and_link),
+    Check("manual control loss", _manual, deferrable=True),
+    Check("attitude failure", _attitude),
+    Check("position loss", _position),
+    Check("deferred action due", _due),
+    Check("offboard hold expired", _hold_expired),
+    Check("offboard loss", _offboard),
+)

@@ -3,13 +3,17 @@
 Pure (no sockets): :func:`execute` runs one :class:`Command` against a :class:`Context` (the
 commander, home, the streams) and returns an :class:`Outcome`: the result for the
 COMMAND_ACK and the messages the requester gets (REQUEST_MESSAGE). A refusal raises
-:class:`~autopilot.guidance.commander.Rejected`, whose text the vehicle sends as STATUSTEXT
-with ``MAV_RESULT_DENIED``; an unknown command is ``MAV_RESULT_UNSUPPORTED``.
+:class:`~autopilot.guidance.types.Rejected` (or its :class:`~autopilot.guidance.types.NotNow`,
+:class:`~autopilot.guidance.types.Unsupported`), whose text the vehicle sends as STATUSTEXT
+with ``MAV_RESULT_DENIED`` (``TEMPORARILY_REJECTED``, ``UNSUPPORTED``); an unknown command is
+``MAV_RESULT_UNSUPPORTED``. A handler only decodes parameters and frames: whether the
+request can be flown now is the commander's and its tasks' to say
+(:mod:`autopilot.guidance.tasks`).
 :class:`Retransmissions` recognises a client's retry of the command it just sent (MAVSDK
 retries 3 times, 0.5 s apart): it is acked again, never run twice.
 
 Adding a command: write ``def _my_command(c: Command, ctx: Context) -> Outcome | int`` and
-add it to :data:`HANDLERS`. Parameter rules follow MAVLINK.md: NaN means "not given"
+add it to :data:`HANDLERS`. Parameter rules (docs/mavlink.md): NaN means "not given"
 (check :func:`finite` before ``int()``), COMMAND_INT's x/y are raw integers (1e7 degrees
 in global frames).
 """
@@ -20,9 +24,9 @@ import math
 from dataclasses import dataclass
 from typing import Callable
 
-from autopilot.guidance.commander import Commander, Rejected
-from autopilot.guidance.failsafe import Action, Trigger
-from autopilot.guidance.modes import Mode, from_main_sub
+from autopilot.guidance.commander import Commander
+from autopilot.guidance.modes import from_main_sub
+from autopilot.guidance.types import Rejected
 from autopilot.guidance.navigator import ROI_NEXT_WAYPOINT
 from autopilot.mavlink import telemetry
 from sil_contract import frames
@@ -124,24 +128,18 @@ class Retransmissions:
 
 # --- handlers ---------------------------------------------------------------------------
 
-def _check_can_arm(ctx: Context, force: bool) -> None:
-    if not ctx.state_live and not force:
-        raise Rejected("Arming denied: no state from the simulator")
-
-
 def _arm_disarm(c: Command, ctx: Context) -> int:
     p = c.params
     force = finite(p[1]) and int(p[1]) == FORCE_MAGIC
     if finite(p[0]) and p[0] >= 0.5:
-        _check_can_arm(ctx, force)
-        ctx.commander.arm(force=force)
+        ctx.commander.arm(force=force, state_live=ctx.state_live)
     else:
         ctx.commander.disarm(force=force)
     return ACCEPTED
 
 
 def takeoff_altitude(p: tuple, home_geo: tuple) -> float | None:
-    """Altitude above home for NAV_TAKEOFF (MAVLINK.md "NAV_TAKEOFF").
+    """Altitude above home for NAV_TAKEOFF (docs/mavlink.md "NAV_TAKEOFF").
 
     - param7 NaN: MIS_TAKEOFF_ALT (MAVSDK sends all-NaN) -> ``None``.
     - param7 finite: an AMSL altitude, as PX4 and QGC read it, against home's altitude.
@@ -167,17 +165,12 @@ def _takeoff(c: Command, ctx: Context) -> int:
 
 
 def _land(c: Command, ctx: Context) -> int:
-    if not ctx.commander.armed:
-        raise Rejected("Land denied: not armed")
     ctx.commander.land()
     return ACCEPTED
 
 
 def _rtl(c: Command, ctx: Context) -> int:
-    cmd = ctx.commander
-    if not cmd.armed or cmd.landed:
-        raise Rejected("RTL denied: not flying")
-    cmd.set_mode(Mode.RTL, ctx.wall)
+    ctx.commander.return_to_launch(ctx.wall)
     return ACCEPTED
 
 
@@ -232,9 +225,6 @@ def _reposition(c: Command, ctx: Context) -> int:
     p = c.params
     x, y = _xy(c, ctx, "Reposition")
     z = _z(p[6], c.frame, ctx)
-    home = ctx.commander.home
-    if z is not None and z < (home[2] if home else 0.0):
-        raise Rejected("Reposition denied: altitude below home")
     yaw = frames.yaw_ned_to_paper(p[3]) if finite(p[3]) else None
     speed = p[0] if finite(p[0]) and p[0] > 0 else None
     ctx.commander.reposition((x, y, z), yaw, speed)
@@ -246,10 +236,9 @@ def _change_altitude(c: Command, ctx: Context) -> int:
     frame); holds at the new altitude (AUTO.LOITER), x/y kept."""
     frame = int(c.params[1]) if finite(c.params[1]) else M.MAV_FRAME_GLOBAL
     z = _z(c.params[0], frame, ctx)
-    home = ctx.commander.home
-    if z is None or z < (home[2] if home else 0.0):
+    if z is None:
         raise Rejected("Change altitude denied: altitude missing or below home")
-    ctx.commander.reposition((None, None, z), None)
+    ctx.commander.change_altitude(z)
     return ACCEPTED
 
 
@@ -257,16 +246,14 @@ def _orbit(c: Command, ctx: Context) -> int:
     """DO_ORBIT: p1 radius [m] (> 0 clockwise, NaN keep), p2 velocity [m/s] (NaN keep),
     p3 ORBIT_YAW_BEHAVIOUR (NaN or 5: keep / MC_ORBIT_YAW_MOD), p4 orbits (ignored, as PX4),
     lat/lon the centre (NaN: keep / here), p7 altitude (NaN keep) **AMSL whatever the frame**,
-    as PX4 reads it (MAVSDK 4.1 sends GLOBAL_RELATIVE_ALT with an AMSL altitude). A radius
-    outside 1..MC_ORBIT_RAD_MAX is DENIED (PX4 acks it and then fails in the air)."""
+    as PX4 reads it (MAVSDK 4.1 sends GLOBAL_RELATIVE_ALT with an AMSL altitude). The orbit
+    task refuses a radius outside 1..MC_ORBIT_RAD_MAX (PX4 acks it and then fails in the air)."""
     p = c.params
     radius = p[0] if finite(p[0]) else None
     speed = p[1] if finite(p[1]) else None
     yaw = int(p[2]) if finite(p[2]) and p[2] == int(p[2]) else None
     if finite(p[2]) and yaw is None:
         raise Rejected(f"Orbit denied: yaw behaviour {p[2]} unknown")
-    if radius is not None and abs(radius) < 1.0:
-        raise Rejected(f"Orbit denied: radius {radius:g} m below 1 m")
     x, y = _xy(c, ctx, "Orbit")
     z = _z(p[6], M.MAV_FRAME_GLOBAL, ctx)
     ctx.commander.orbit(None if x is None else (x, y), z, radius, speed, yaw)
@@ -334,28 +321,15 @@ def _flight_termination(c: Command, ctx: Context) -> int:
     """DO_FLIGHTTERMINATION: p1 > 0.5 terminates now (motors off), as PX4."""
     if not (finite(c.params[0]) and c.params[0] > 0.5):
         return ACCEPTED
-    if not ctx.commander.armed:
-        raise Rejected("Flight termination denied: not armed")
-    ctx.commander.apply(Trigger(Action.TERMINATE, "Flight termination commanded"))
+    ctx.commander.terminate("Flight termination commanded")
     return ACCEPTED
 
 
 def _mission_start(c: Command, ctx: Context) -> int:
     """MISSION_START from item param1 (none: the current one) = AUTO.MISSION + arm, as PX4."""
-    cmd, p = ctx.commander, c.params
-    n = len(cmd.nav.items)
-    if not n:
-        raise Rejected("Mission start denied: no mission")
+    p = c.params
     first = int(p[0]) if finite(p[0]) and p[0] >= 0 else None
-    if first is not None and first >= n:
-        raise Rejected(f"Mission start denied: no item {first}")
-    if cmd.mode is Mode.MISSION and cmd.armed and first in (None, cmd.nav.current):
-        return ACCEPTED
-    _check_can_arm(ctx, False)
-    if first is not None:
-        cmd.set_mission_current(first)
-    cmd.set_mode(Mode.MISSION, ctx.wall)
-    cmd.arm()
+    ctx.commander.start_mission(first, ctx.wall, ctx.state_live)
     return ACCEPTED
 
 

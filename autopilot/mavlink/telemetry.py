@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from autopilot.guidance.commander import Guidance, Motors
+from autopilot.guidance.types import Guidance, Motors
 from autopilot.guidance.modes import Mode
 from autopilot.guidance.navigator import MissionState
 from sil_contract import frames

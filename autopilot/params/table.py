@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 from autopilot.control.backstepping import Gains
 from autopilot.control.cascade import Limits
-from autopilot.guidance.commander import Settings
+from autopilot.guidance.settings import Settings
 from autopilot.guidance.failsafe import FailsafeSettings
 from autopilot.guidance.injection import InjectionSettings
 from autopilot.guidance.manual import ManualSettings
@@ -143,9 +143,9 @@ def build(values: dict, airframe: Airframe) -> Tuning:
 def apply(tuning: Tuning, commander, controller=None) -> None:
     """Put ``tuning`` into effect: the commander's settings and failsafes, the controller's
     gains, limits and nominal model (at its next step; filter states carry over)."""
-    commander.configure(tuning.commander, tuning.failsafe, tuning.manual, tuning.injection)
-    commander.hover_thrust = hover_thrust(tuning.model)
-    commander.climb_limits = (tuning.limits.v_up_max, tuning.limits.v_down_max)
+    commander.configure(tuning.commander, tuning.failsafe, tuning.manual, tuning.injection,
+                        climb_limits=(tuning.limits.v_up_max, tuning.limits.v_down_max),
+                        hover_thrust=hover_thrust(tuning.model))
     if controller is not None:
         controller.configure(gains=tuning.gains, limits=tuning.limits, model=tuning.model)
 
