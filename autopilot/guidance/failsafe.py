@@ -166,24 +166,28 @@ class Failsafes:
 
     # --- every control step in flight -------------------------------------------------
 
-    def check(self, t: float, wall: float | None, pos: tuple, home: tuple | None) -> list[Trigger]:
-        """The geofence and data-link failsafes that fire now (call while airborne)."""
-        s, out = self.settings, []
+    def fence_check(self, pos: tuple, home: tuple | None) -> Trigger | None:
+        """GF_ACTION once when the vehicle leaves the fence (call while airborne)."""
+        s = self.settings
         why = self.fence_violation(pos, home)
         if why is None:
             self.fence_breached = False
         elif not self.fence_breached and s.fence_action is not Action.NONE:
             self.fence_breached = True
-            out.append(Trigger(s.fence_action, f"Geofence breached ({why})"))
-        if s.dl_loss_action is not Action.NONE and self.gcs_seen is not None and not self.link_lost:
-            t_seen, wall_seen = self.gcs_seen
-            sim_lost = t - t_seen > s.dl_loss_timeout
-            # clients send heartbeats on the wall clock: lost only when both clocks agree
-            wall_lost = wall is None or wall - wall_seen > s.dl_loss_timeout
-            if sim_lost and wall_lost:
-                self.link_lost = True
-                out.append(Trigger(s.dl_loss_action, "Data link lost"))
-        return out
+            return Trigger(s.fence_action, f"Geofence breached ({why})")
+        return None
+
+    def link_check(self, t: float, wall: float | None) -> Trigger | None:
+        """NAV_DLL_ACT once when GCS heartbeats seen before stop for COM_DL_LOSS_T (call while
+        airborne); clients send them on the wall clock: lost only when both clocks agree."""
+        s = self.settings
+        if s.dl_loss_action is Action.NONE or self.gcs_seen is None or self.link_lost:
+            return None
+        t_seen, wall_seen = self.gcs_seen
+        if t - t_seen > s.dl_loss_timeout and (wall is None or wall - wall_seen > s.dl_loss_timeout):
+            self.link_lost = True
+            return Trigger(s.dl_loss_action, "Data link lost")
+        return None
 
     # --- offboard setpoint stream (PX4 COM_OF_LOSS_T, COM_OBL_RC_ACT) -----------------
 
@@ -282,8 +286,14 @@ def _pending(name: str):
     return detect
 
 
-def _fence_and_link(fs: Failsafes, ctx) -> list:
-    return fs.check(ctx.t, ctx.wall, ctx.pos, ctx.home) if _flying(ctx) else []
+def _fence(fs: Failsafes, ctx) -> list:
+    trigger = fs.fence_check(ctx.pos, ctx.home) if _flying(ctx) else None
+    return [trigger] if trigger else []
+
+
+def _link(fs: Failsafes, ctx) -> list:
+    trigger = fs.link_check(ctx.t, ctx.wall) if _flying(ctx) else None
+    return [trigger] if trigger else []
 
 
 def _manual(fs: Failsafes, ctx) -> list:
@@ -338,7 +348,8 @@ class Check:
 CHECKS = (
     Check("battery", _pending("battery"), deferrable=True),
     Check("motor failure", _pending("motor failure")),
-    Check("geofence, data link", _fence_and_link),
+    Check("geofence", _fence),
+    Check("data link", _link),
     Check("manual control loss", _manual, deferrable=True),
     Check("attitude failure", _attitude),
     Check("position loss", _position),

@@ -1,4 +1,4 @@
-"""Flight modes with PX4's custom_mode encoding (MAVLINK.md "Identity").
+"""Flight modes with PX4's custom_mode encoding (docs/mavlink.md "Connection and identity").
 
 PX4 packs ``custom_mode = main_mode << 16 | sub_mode << 24``; QGC, MAVSDK and MAVProxy
 name modes from that word when HEARTBEAT.autopilot is MAV_AUTOPILOT_PX4.

@@ -5,7 +5,7 @@ SET_ATTITUDE_TARGET (MAVSDK ``set_attitude`` / ``set_attitude_rate``) is parsed 
 collective thrust, flown by the controller's inner loop (its attitude entry).
 
 SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT are parsed into a :class:`Target` (PX4
-semantics, MAVLINK.md "Offboard"): every ``type_mask`` combination of position, velocity,
+semantics, docs/mavlink.md "Offboard"): every ``type_mask`` combination of position, velocity,
 acceleration (per axis), yaw and yaw rate; a field the mask uses must be finite. Refused, with the reason: everything ignored, force (bit 9) or PX4's takeoff/land/
 loiter/idle setpoint types (bits 12-15), unsupported frames.
 
