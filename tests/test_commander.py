@@ -33,6 +33,20 @@ def test_px4_custom_mode_words_match_mavlink_md():
     assert from_main_sub(4, 1) is Mode.LOITER and from_main_sub(9, 0) is None
 
 
+def test_the_vehicle_and_the_ground_client_name_px4_modes_alike():
+    """The vehicle's numbers (modes.py) and the ground side's (mavclient.px4, which imports
+    nothing of the project and flies PX4 SITL too) are the same PX4 table."""
+    from mavclient import px4
+
+    for m in Mode:
+        if m is Mode.ORBIT:  # POSCTL's sub mode: the ground names the main mode
+            assert px4.px4_mode_name(m.custom_mode) == "POSCTL"
+            continue
+        assert px4.px4_mode_name(m.custom_mode) == m.px4_name
+        assert px4.px4_mode_numbers(m.px4_name) == m.value
+    assert px4.px4_mode_numbers("hold") == Mode.LOITER.value and px4.px4_mode_numbers("AUTO") is None
+
+
 def test_disarmed_motors_are_off_and_armed_on_ground_idles_then_disarms():
     c = Commander()
     c.on_state(0.0, GROUND, True)

@@ -16,6 +16,10 @@ PX4_MAIN_MODES = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO",
 PX4_AUTO_SUB_MODES = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL",
                       6: "LAND", 8: "FOLLOW_TARGET", 9: "PRECLAND", 10: "VTOL_TAKEOFF"}
 PX4_MAIN_OFFBOARD = 6
+PX4_MAIN_AUTO = 4
+# short names ground stations also use -> the full PX4 name
+PX4_MODE_ALIASES = {"HOLD": "AUTO.LOITER", "MISSION": "AUTO.MISSION", "RTL": "AUTO.RTL",
+                    "LAND": "AUTO.LAND", "TAKEOFF": "AUTO.TAKEOFF"}
 
 
 def px4_mode(custom_mode: int) -> tuple[int, int]:
@@ -29,9 +33,27 @@ def px4_mode_name(custom_mode: int) -> str:
     name = PX4_MAIN_MODES.get(main)
     if name is None:
         return f"MODE({main}/{sub})"
-    if main == 4:
+    if main == PX4_MAIN_AUTO:
         return f"AUTO.{PX4_AUTO_SUB_MODES.get(sub, str(sub))}"
     return name
+
+
+def px4_mode_names() -> list[str]:
+    """Every PX4 mode name :func:`px4_mode_numbers` knows, aliases last."""
+    names = [n for m, n in PX4_MAIN_MODES.items() if m != PX4_MAIN_AUTO]
+    return names + [f"AUTO.{n}" for n in PX4_AUTO_SUB_MODES.values()] + list(PX4_MODE_ALIASES)
+
+
+def px4_mode_numbers(name: str) -> tuple[int, int] | None:
+    """(main_mode, sub_mode) of a PX4 mode name ('AUTO.LOITER', 'HOLD', 'POSCTL'), or None."""
+    name = PX4_MODE_ALIASES.get(name.upper(), name.upper())
+    for main, main_name in PX4_MAIN_MODES.items():
+        if main != PX4_MAIN_AUTO and name == main_name:
+            return main, 0
+    for sub, sub_name in PX4_AUTO_SUB_MODES.items():
+        if name == f"AUTO.{sub_name}":
+            return PX4_MAIN_AUTO, sub
+    return None
 
 
 def enum_name(enum: str, value: int) -> str:

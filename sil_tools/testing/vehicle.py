@@ -21,11 +21,6 @@ from sil_tools.testing.waits import FlightFailed, SafetyNet, SilTimeout, Timing
 
 M = px4.mavlink
 TAKEOFF_TOLERANCE_M = 0.15  # mavclient's: takeoff done within this of the altitude
-MODES = {  # PX4 mode names as QGC shows them -> (main, sub)
-    "MANUAL": (1, 0), "ALTCTL": (2, 0), "POSCTL": (3, 0), "OFFBOARD": (6, 0),
-    "AUTO.TAKEOFF": (4, 2), "AUTO.LOITER": (4, 3), "HOLD": (4, 3), "AUTO.MISSION": (4, 4),
-    "MISSION": (4, 4), "AUTO.RTL": (4, 5), "RTL": (4, 5), "AUTO.LAND": (4, 6), "LAND": (4, 6),
-}
 
 
 class _Progress(link.Progress):
@@ -247,11 +242,11 @@ class Vehicle:
     def set_mode(self, name: str) -> None:
         """Switch to a PX4 mode by name: 'AUTO.LOITER' (or 'HOLD'), 'AUTO.MISSION', 'AUTO.RTL',
         'AUTO.LAND', 'POSCTL', 'OFFBOARD' (use :meth:`start_offboard`: it streams first)."""
-        try:
-            main, sub = MODES[name.upper()]
-        except KeyError:
-            raise ValueError(f"unknown mode {name!r}; known: {', '.join(MODES)}") from None
-        if (main, sub) == MODES["OFFBOARD"]:
+        numbers = px4.px4_mode_numbers(name)  # PX4's numbers, declared once on the ground side
+        if numbers is None:
+            raise ValueError(f"unknown mode {name!r}; known: {', '.join(px4.px4_mode_names())}")
+        main, sub = numbers
+        if main == px4.PX4_MAIN_OFFBOARD:
             return self.start_offboard()
         with self._guarded(f"switch to {name}", 3.0):
             flight.set_mode(self.link, main, sub, f"switch to {name}")
