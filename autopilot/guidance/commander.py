@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from autopilot.control.cascade import Limits
 from autopilot.guidance import actions, tasks
 from autopilot.guidance.failsafe import Action, Failsafes, FailsafeSettings, Trigger
 from autopilot.guidance.injection import Injection, InjectionError, InjectionSettings
@@ -29,6 +30,7 @@ from autopilot.guidance.offboard import NONE3, Offboard, Setpoint
 from autopilot.guidance.tasks.rtl import destination
 from autopilot.guidance.types import Events, Guidance, Motors, NotNow, Rejected, Unsupported  # noqa: F401
 from autopilot.guidance.settings import Settings
+from sil_contract import airframe
 from sil_contract.state import REST, State
 
 
@@ -38,9 +40,6 @@ NOT_ARMABLE = (Mode.RTL, Mode.LAND, Mode.ORBIT)  # PX4's mode_req_prevent_arming
 def _declared_limits() -> tuple:
     """(climb limits [m/s], hover thrust fraction) from the declarations: MPC_Z_VEL_MAX_UP/_DN
     and the default airframe's nominal model (the parameters replace them, ``configure``)."""
-    from autopilot.control.cascade import Limits
-    from sil_contract import airframe
-
     lim, model = Limits(), airframe.load()
     return (lim.v_up_max, lim.v_down_max), model.m * model.g / model.thrust_max
 
@@ -57,7 +56,8 @@ class Commander:
         self.injection_settings = injection or InjectionSettings()
         if climb_limits is None or hover_thrust is None:
             climb, hover = _declared_limits()
-            climb_limits, hover_thrust = climb_limits or climb, hover_thrust or hover
+            climb_limits = climb if climb_limits is None else climb_limits
+            hover_thrust = hover if hover_thrust is None else hover_thrust
         self.climb_limits = climb_limits  # MPC_Z_VEL_MAX_UP / _DN [m/s] (the manual modes')
         self.hover_thrust = hover_thrust  # collective thrust fraction that hovers the nominal model
         self.sticks = Sticks()  # the latest MANUAL_CONTROL
