@@ -29,7 +29,7 @@ from autopilot.guidance.navigator import Navigator
 from autopilot.guidance.offboard import NONE3, Offboard, Setpoint
 from autopilot.guidance.tasks.rtl import destination
 from autopilot.guidance.types import Events, Guidance, Motors, NotNow, Rejected, Unsupported  # noqa: F401
-from autopilot.guidance.settings import Settings
+from autopilot.guidance.settings import Settings, hover_thrust as model_hover_thrust
 from sil_contract import airframe
 from sil_contract.state import REST, State
 
@@ -41,7 +41,7 @@ def _declared_limits() -> tuple:
     """(climb limits [m/s], hover thrust fraction) from the declarations: MPC_Z_VEL_MAX_UP/_DN
     and the default airframe's nominal model (the parameters replace them, ``configure``)."""
     lim, model = Limits(), airframe.load()
-    return (lim.v_up_max, lim.v_down_max), model.m * model.g / model.thrust_max
+    return (lim.v_up_max, lim.v_down_max), model_hover_thrust(model)
 
 
 class Commander:
@@ -54,12 +54,9 @@ class Commander:
         self.failsafes = Failsafes(failsafe or FailsafeSettings())
         self.manual_settings = manual or ManualSettings()
         self.injection_settings = injection or InjectionSettings()
-        if climb_limits is None or hover_thrust is None:
-            climb, hover = _declared_limits()
-            climb_limits = climb if climb_limits is None else climb_limits
-            hover_thrust = hover if hover_thrust is None else hover_thrust
-        self.climb_limits = climb_limits  # MPC_Z_VEL_MAX_UP / _DN [m/s] (the manual modes')
-        self.hover_thrust = hover_thrust  # collective thrust fraction that hovers the nominal model
+        climb, hover = _declared_limits() if climb_limits is None or hover_thrust is None else (None, None)
+        self.climb_limits = climb if climb_limits is None else climb_limits  # MPC_Z_VEL_MAX_UP/_DN [m/s]
+        self.hover_thrust = hover if hover_thrust is None else hover_thrust  # hovers the nominal model
         self.sticks = Sticks()  # the latest MANUAL_CONTROL
         self.offboard = Offboard()  # the latest offboard setpoints
         self.nav = Navigator()  # the mission

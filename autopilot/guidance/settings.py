@@ -1,4 +1,5 @@
-"""The commander's and its tasks' parameters (PX4 names, declared once with ``param()``)."""
+"""The commander's and its tasks' parameters (PX4 names, declared once with ``param()``),
+and what they derive from the nominal model."""
 
 from __future__ import annotations
 
@@ -33,3 +34,9 @@ class Settings:
                                 "3 tangent, 4 RC (held)", integer=True)
     takeoff_accept: float = 0.10  # altitude error at which a takeoff is done [m]
     offboard_z_speed: float = 1.0  # a position-only z among feedforward axes moves this fast [m/s]
+
+
+def hover_thrust(model) -> float:
+    """The collective thrust (fraction of full thrust) that holds the nominal model
+    (an :class:`~sil_contract.airframe.Airframe`) in hover."""
+    return model.m * model.g / model.thrust_max

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 from autopilot.control.backstepping import Gains
 from autopilot.control.cascade import Limits
-from autopilot.guidance.settings import Settings
+from autopilot.guidance.settings import Settings, hover_thrust
 from autopilot.guidance.failsafe import FailsafeSettings
 from autopilot.guidance.injection import InjectionSettings
 from autopilot.guidance.manual import ManualSettings
@@ -93,11 +93,6 @@ PARAMS: tuple[ParamDef, ...] = (
 )
 BY_NAME: dict[str, ParamDef] = {p.name: p for p in PARAMS}
 assert len(BY_NAME) == len(PARAMS) and all(len(p.name) <= 16 for p in PARAMS), "parameter names"
-
-
-def hover_thrust(model: Airframe) -> float:
-    """The collective thrust (fraction of full thrust) that holds the nominal model in hover."""
-    return model.m * model.g / model.thrust_max
 
 
 def defaults(airframe: Airframe, sysid: int = 1) -> dict[str, float]:
