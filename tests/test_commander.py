@@ -353,3 +353,18 @@ def test_rtl_destination_follows_px4s_rally_rules():
     assert c.rtl_destination() == (15.0, 0.0)
     c.set_mode(Mode.RTL)
     assert any("rally point 15.0, 0.0" in e for e in c.events)
+
+
+def test_every_mode_has_its_task_and_a_task_keeps_its_state_between_entries():
+    from autopilot.guidance.tasks import TASKS
+
+    c = Commander()
+    assert set(TASKS) == set(Mode) and all(c.tasks[m].mode is m for m in Mode)
+    c.on_state(0.0, GROUND, True)
+    c.arm()
+    c.takeoff(3.0)
+    assert c.task is c.tasks[Mode.TAKEOFF] and c.takeoff_target == (0.0, 0.0, 3.0)
+    c.on_state(1.0, at(2.0), False)
+    c.set_mode(Mode.LOITER)
+    c.set_mode(Mode.TAKEOFF)  # back in the air: the target it had
+    assert c.takeoff_target == (0.0, 0.0, 3.0) and c.tasks[Mode.TAKEOFF].rel is None
