@@ -29,7 +29,7 @@ class AirframeError(ValueError):
 
 @dataclass(frozen=True)
 class Airframe:
-    """Quadrotor parameters (PAPER.md "Plant"), SI units throughout."""
+    """Quadrotor parameters (docs/model.md "Plant"), SI units throughout."""
 
     name: str
     m: float  # mass [kg]

@@ -1,4 +1,4 @@
-"""The one place where frames convert (PAPER.md "Frames").
+"""The one place where frames convert (docs/model.md "Frames").
 
 Inside the stack everything is in the paper's frames: world NWU (x North, y West, z Up),
 body FLU (x forward, y left, z up), ZYX Euler angles (psi, theta, phi) with Euler-angle

@@ -1,8 +1,9 @@
 """``sil-sim`` / ``python -m simulator``: the simulator process.
 
-Lockstep (ARCHITECTURE.md "Time"): publish the state sample for sim time t, wait for the
-autopilot's actuator message with the same sequence number, integrate one control period,
-repeat. The simulator is the clock; ``--speed`` paces it against the wall clock.
+Lockstep (docs/lockstep.md "Time: the simulator is the clock"): publish the state sample
+for sim time t, wait for the autopilot's actuator message with the same sequence number,
+integrate one control period, repeat. The simulator is the clock; ``--speed`` paces it
+against the wall clock.
 
 Until an autopilot first answers, the sim clock is paused; an autopilot lost later
 (``--peer-timeout`` or its liveliness token) leaves the world free-running with the

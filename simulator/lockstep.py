@@ -1,6 +1,6 @@
 """The simulator's clock: lockstep with the autopilot, and what happens without one.
 
-States (ARCHITECTURE.md "Time"):
+States (docs/lockstep.md "The clock's states"):
 
 - ``WAITING``: no autopilot has answered yet. The sim clock is paused (nothing would move
   anyway: the vehicle rests, motors off), the current sample is re-sent every

@@ -1,4 +1,4 @@
-"""The paper's quadrotor plant (PAPER.md "Plant": eqs. 7, 13, 14 with corrections 1-5).
+"""The paper's quadrotor plant (eqs. 7, 13, 14: docs/model.md "Plant", with its corrections 1-5).
 
 Pure functions over plain floats and tuples, compiled on the hot path (sil_contract.jit):
 the kernels (``_inputs``, ``_dynamics``, ``rk4``, ``ground``, ``motor_step``,
@@ -29,7 +29,7 @@ _P = VECTOR_TYPE
 
 
 class Friction(str, Enum):
-    """Form of the aerodynamic friction torque (PAPER.md correction 2)."""
+    """Form of the aerodynamic friction torque (docs/model.md "Correction 2 (friction torque)")."""
 
     QUADRATIC = "quadratic"  # -Ca w|w|: always opposes the rotation (default)
     PAPER = "paper"  # -Ca w^2: as printed in eq. 11, opposes positive rotation only

@@ -1,4 +1,4 @@
-"""The simulator's MAVLink ground-truth stream (ARCHITECTURE.md "Data flow").
+"""The simulator's MAVLink ground-truth stream (docs/lockstep.md "Data flow").
 
 HEARTBEAT (same sysid as the vehicle, a non-autopilot component id, MAV_AUTOPILOT_INVALID),
 ATTITUDE and LOCAL_POSITION_NED in NED/FRD with ``time_boot_ms`` in sim time, so tests and

@@ -1,4 +1,4 @@
-"""Frames: paper NWU/FLU <-> MAVLink NED/FRD (PAPER.md "Frames")."""
+"""Frames: paper NWU/FLU <-> MAVLink NED/FRD (docs/model.md "Frames")."""
 
 from __future__ import annotations
 

@@ -25,7 +25,7 @@ def test_table_has_every_gain_limit_model_constant_and_px4_name():
     names = set(BY_NAME)
     for g in ("CZ1", "CZ2", "CX1", "CX2", "CY1", "CY2", "CPHI1", "CPHI2", "CTH1", "CTH2", "CPSI1", "CPSI2"):
         assert f"BS_{g}" in names
-    # what QGC, MAVSDK and PX4-aware tools read (MAVLINK.md "Parameters")
+    # what QGC, MAVSDK and PX4-aware tools read (docs/mavlink.md "Parameters clients read")
     for n in ("MIS_TAKEOFF_ALT", "COM_OF_LOSS_T", "COM_OBL_RC_ACT", "RTL_RETURN_ALT", "MPC_XY_CRUISE",
               "MPC_TILTMAX_AIR", "SYS_AUTOSTART", "CAL_GYRO0_ID", "CAL_ACC0_ID", "CAL_MAG0_ID",
               "COM_RC_IN_MODE", "BAT1_N_CELLS", "NAV_DLL_ACT", "MDL_MASS", "MAV_SYS_ID",

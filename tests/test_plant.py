@@ -1,4 +1,4 @@
-"""The plant against hand-computed values of eqs. 7 and 13 (PAPER.md "Plant")."""
+"""The plant against hand-computed values of eqs. 7 and 13 (docs/model.md "Plant")."""
 
 from __future__ import annotations
 

@@ -1,10 +1,11 @@
 """QGroundControl's connect sequence replayed with pymavlink; persistence across restarts;
 the flight log read back by pymavlink's mavlogdump.
 
-The replay follows InitialConnectStateMachine.cc (MAVLINK.md "Connecting"): AUTOPILOT_VERSION
-by REQUEST_MESSAGE (ack and message), the metadata requests QGC makes (answered
-UNSUPPORTED at once), the full parameter list with gaps re-requested by index, the mission
-list. At --speed 1 sim time is wall time, so the budget is in sim seconds all the same.
+The replay follows InitialConnectStateMachine.cc (docs/mavlink.md "Connecting: what
+QGroundControl does"): AUTOPILOT_VERSION by REQUEST_MESSAGE (ack and message), the
+metadata requests QGC makes (answered UNSUPPORTED at once), the full parameter list with
+gaps re-requested by index, the mission list. At --speed 1 sim time is wall time, so the
+budget is in sim seconds all the same.
 """
 
 from __future__ import annotations

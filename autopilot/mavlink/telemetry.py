@@ -1,6 +1,6 @@
 """Telemetry: the messages the vehicle streams unasked, from a typed snapshot, on sim time.
 
-PX4 clients never request streams (MAVLINK.md "Telemetry clients read"): everything MAVSDK
+PX4 clients never request streams (docs/mavlink.md "Telemetry clients read"): everything MAVSDK
 and QGC read is sent by default; SET_MESSAGE_INTERVAL and REQUEST_MESSAGE work for each.
 :func:`encode` builds one message from a :class:`Snapshot` (everything a message may say,
 named and typed; nothing else is read), ``None`` when there is nothing to say yet (no state

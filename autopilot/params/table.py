@@ -8,10 +8,11 @@ controller's nominal model ``MDL_*`` (defaults: the loaded airframe) and the PX4
 clients read but nothing here flies (:class:`Reported`). :func:`build` turns a value set into
 a :class:`Tuning` (all or nothing) and :func:`apply` puts it into effect.
 
-Names: PX4's where PX4 has the same quantity (clients read them: MAVLINK.md "Parameters"),
-``BS_*`` for the paper's backstepping gains and filters, ``MDL_*`` for the nominal model,
-``SIL_*`` for what PX4 lacks. Units are SI except where PX4 uses degrees (its names, its
-units). ``python -m autopilot.params.table`` prints the table of ``docs/mavlink.md``.
+Names: PX4's where PX4 has the same quantity (clients read them: docs/mavlink.md
+"Parameters clients read"), ``BS_*`` for the paper's backstepping gains and filters,
+``MDL_*`` for the nominal model, ``SIL_*`` for what PX4 lacks. Units are SI except where
+PX4 uses degrees (its names, its units). ``python -m autopilot.params.table`` prints the
+table of ``docs/mavlink.md``.
 """
 
 from __future__ import annotations
@@ -54,9 +55,9 @@ MODEL = (
 
 @dataclass(frozen=True)
 class Reported:
-    """PX4 names QGC's setup checks and MAVSDK read (MAVLINK.md "Parameters"); reported,
-    nothing here flies them. BAT1_* describe the pack for QGC; the simulated pack itself is
-    ``sil-sim --battery-mah`` (3S LiPo)."""
+    """PX4 names QGC's setup checks and MAVSDK read (docs/mavlink.md "Parameters clients
+    read"); reported, nothing here flies them. BAT1_* describe the pack for QGC; the
+    simulated pack itself is ``sil-sim --battery-mah`` (3S LiPo)."""
 
     autostart: int = param("SYS_AUTOSTART", 4001, 0, 9999999, "", "airframe id (4001 = generic "
                            "quadcopter)", integer=True, readonly=True)
