@@ -36,7 +36,8 @@ from autopilot.observe import Observers
 from autopilot.params import table
 from autopilot.params.store import ParamStore
 from sil_contract import airframe as airframe_mod
-from sil_contract import bus, cli, signing
+from sil_contract import cli, signing
+from sil_contract.bus import keys, link, wire
 from sil_contract.mavudp import MavUdpLink
 
 log = logging.getLogger("autopilot")
@@ -228,15 +229,15 @@ def run(args, stack: FlightStack, stop) -> int:
     connect = args.zenoh_connect or [f"tcp/127.0.0.1:{port}"]
     try:
         mode = "client" if args.zenoh_connect else "peer"  # client of a router, or the sim's peer
-        session = zenoh.open(bus.session_config(listen=[], connect=connect, mode=mode,
+        session = zenoh.open(link.session_config(listen=[], connect=connect, mode=mode,
                                                 base_file=args.zenoh_config, explicit=explicit))
     except zenoh.ZError as e:
         cli.fail("sil-autopilot", f"cannot open the Zenoh session to {connect}: {e}")
     with session:
-        token = session.liveliness().declare_token(bus.key_alive(vid, "autopilot"))
-        pub = bus.lockstep_publisher(session, bus.key_actuators(vid))
-        faults = session.declare_publisher(bus.key_faults(vid))
-        rx = bus.LockstepReceiver(session, bus.key_state(vid), spin=args.spin_us * 1e-6)
+        token = session.liveliness().declare_token(keys.alive(vid, keys.AUTOPILOT))
+        pub = link.lockstep_publisher(session, keys.actuators(vid))
+        faults = session.declare_publisher(keys.faults(vid))
+        rx = link.LockstepReceiver(session, keys.state(vid), spin=args.spin_us * 1e-6)
         observers = Observers(session, vid, args.observe_rate) if args.observe_rate > 0 else None
         gcs, api = stack.vehicle.links
         log.info("autopilot up: sysid %d; GCS link %s:%d -> %s:%d, API link %s:%d -> %s:%d; zenoh %s",
@@ -262,8 +263,8 @@ def _loop(stack: FlightStack, pub, rx, stop, faults=None, observers: Observers |
         sample = None
         if payload is not None:
             try:
-                sample = bus.StateSample.decode(payload)
-            except bus.CodecError as e:
+                sample = wire.StateSample.decode(payload)
+            except wire.CodecError as e:
                 log.warning("ignoring bad state payload: %s", e)
         if sample is None:
             stack.idle(wall)

@@ -3,7 +3,7 @@
 :class:`FlightStack` is what the autopilot process runs per lockstep exchange, and what an
 in-process loop (tests, the lab, benchmarks) runs without Zenoh, so both fly the same code:
 
-- :meth:`FlightStack.control`: one control step for one :class:`~sil_contract.bus.StateSample`
+- :meth:`FlightStack.control`: one control step for one :class:`~sil_contract.bus.wire.StateSample`
   (state filter, commander, controller); deterministic given the sample and what the
   commander was told;
 - :meth:`FlightStack.service`: MAVLink input and telemetry after that step (while the
@@ -24,7 +24,7 @@ from autopilot.guidance.commander import Commander, Guidance, Motors
 from autopilot.mavlink.telemetry import FlightView
 from autopilot.mavlink.vehicle import Vehicle
 from autopilot.params import table
-from sil_contract import bus
+from sil_contract.bus import wire
 from sil_contract.mavudp import mavlink
 from sil_contract.state import State
 
@@ -59,7 +59,7 @@ class FlightStack:
         self.battery: tuple | None = None  # battery of the last sample
         self.guidance: Guidance | None = None  # what the commander asked for, last step
         self.last_output: ControlOutput | None = None  # the controller's last flying step
-        self._last_answer: bus.ActuatorCommand | None = None
+        self._last_answer: wire.ActuatorCommand | None = None
         self.held = False  # the last sample was a gated clock's hold: frozen in sim time
         self._rejected_reported = 0  # signing rejections already reported
         self._rejected_wall = 0.0  # wall time of that report
@@ -72,7 +72,7 @@ class FlightStack:
         """What telemetry reports at sim time ``t``."""
         return FlightView(t, self.state_live, self.estimate, self.rotors, self.battery, self.guidance)
 
-    def hold(self, sample: bus.StateSample, watch: float) -> bus.ActuatorCommand:
+    def hold(self, sample: wire.StateSample, watch: float) -> wire.ActuatorCommand:
         """The answer to a held sample (a gated clock): nothing steps, the state watchdog is
         fed (``watch``: wall time), and the answer says every earlier output is sent."""
         self.last_wall = watch
@@ -84,9 +84,9 @@ class FlightStack:
         self.held = True
         last = self._last_answer
         w = last.w if last is not None else _OFF
-        return bus.ActuatorCommand(sample.seq, sample.t, w, self.commander.armed, held=True)
+        return wire.ActuatorCommand(sample.seq, sample.t, w, self.commander.armed, held=True)
 
-    def control(self, sample: bus.StateSample, wall: float, watch: float | None = None) -> bus.ActuatorCommand:
+    def control(self, sample: wire.StateSample, wall: float, watch: float | None = None) -> wire.ActuatorCommand:
         """One control step: the answer to ``sample``; ``wall`` is the clock failsafes and
         clients' streams are judged on (sim time under a gated clock), ``watch`` the wall
         time the state watchdog counts from (default ``wall``).
@@ -133,7 +133,7 @@ class FlightStack:
         else:
             self.flying = False
             w = (controller.airframe.w_min,) * 4 if g.motors is Motors.IDLE else _OFF
-        self._last_answer = bus.ActuatorCommand(sample.seq, t, w, cmd.armed)
+        self._last_answer = wire.ActuatorCommand(sample.seq, t, w, cmd.armed)
         return self._last_answer
 
     def service(self, wall: float) -> None:

@@ -49,7 +49,7 @@ def check_zenoh_config(prog: str, path: str | None) -> None:
         return
     import zenoh
 
-    from sil_contract.bus import config_file_keys
+    from sil_contract.bus.link import config_file_keys
 
     try:
         zenoh.Config.from_file(path)
@@ -101,7 +101,7 @@ vehicle_id = whole_number(1, 254, "vehicle id (MAVLink sysid)")
 
 
 def add_spin(parser: argparse.ArgumentParser) -> None:
-    """``--spin-us``: the lockstep receive's polling window (sil_contract.bus.LockstepReceiver)."""
+    """``--spin-us``: the lockstep receive's polling window (sil_contract.bus.link.LockstepReceiver)."""
     parser.add_argument("--spin-us", type=non_negative_float, default=DEFAULT_SPIN_US,
                         help="poll this many microseconds for the lockstep peer's message before "
                              "blocking; saves ~40 us per exchange at the cost of CPU "

@@ -21,15 +21,16 @@ import socket
 import sys
 import time
 
-from sil_contract import bus, placement
+from sil_contract import placement
+from sil_contract.bus import keys, link, wire
 
 STOP = b"stop"
-PING, PONG = "bench/ping", "bench/pong"
+PING, PONG = keys.BENCH_PING, keys.BENCH_PONG
 WARMUP = 300
 
 
 def _payload() -> bytes:
-    return bus.StateSample(0, 0.0, (0.0,) * 12, (0.0,) * 4).encode()
+    return wire.StateSample(0, 0.0, (0.0,) * 12, (0.0,) * 4).encode()
 
 
 def _cpu() -> float:
@@ -79,16 +80,16 @@ def _session(endpoint: str, listen: bool, lowlatency: bool, mode: str = "peer"):
     import zenoh
 
     if listen:
-        cfg = bus.session_config(listen=[endpoint], mode=mode, lowlatency=lowlatency)
+        cfg = link.session_config(listen=[endpoint], mode=mode, lowlatency=lowlatency)
     else:
-        cfg = bus.session_config(connect=[endpoint], mode=mode, lowlatency=lowlatency)
+        cfg = link.session_config(connect=[endpoint], mode=mode, lowlatency=lowlatency)
     return zenoh.open(cfg)
 
 
 def zenoh_echo(endpoint: str, listen: bool, spin: float, lowlatency: bool, mode: str) -> None:
     with _session(endpoint, listen, lowlatency, mode) as session:
-        pub = bus.lockstep_publisher(session, PONG)
-        rx = bus.LockstepReceiver(session, PING, spin=spin)
+        pub = link.lockstep_publisher(session, PONG)
+        rx = link.LockstepReceiver(session, PING, spin=spin)
         try:
             while True:
                 data = rx.recv(60.0)
@@ -105,10 +106,10 @@ def zenoh_echo(endpoint: str, listen: bool, spin: float, lowlatency: bool, mode:
 def zenoh_ping(endpoint: str, n: int, listen: bool, spin: float, lowlatency: bool, mode: str,
                pace_hz: float = 0.0, quantum: float = 0.02) -> dict:
     with _session(endpoint, listen, lowlatency, mode) as session:
-        pub = bus.lockstep_publisher(session, PING)
-        rx = bus.LockstepReceiver(session, PONG, spin=spin)
+        pub = link.lockstep_publisher(session, PING)
+        rx = link.LockstepReceiver(session, PONG, spin=spin)
         try:
-            if not bus.wait_matching(pub, 20.0):
+            if not link.wait_matching(pub, 20.0):
                 raise SystemExit("zenoh echo peer did not come up")
             payload = _payload()
             for _ in range(100):  # the echo's publisher must match our subscriber too

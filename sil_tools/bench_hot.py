@@ -37,7 +37,7 @@ def measure(quick: bool) -> dict:
     import_s = time.perf_counter() - t0
 
     from autopilot.guidance.trajectories import scenario
-    from sil_contract import bus
+    from sil_contract.bus import wire
     from sil_contract.airframe import load
     from sil_contract.state import State
     from sil_tools.lab.inprocess import fly
@@ -61,15 +61,15 @@ def measure(quick: bool) -> dict:
     ctl = Cascade(af)
     ctl.reset(X)
     out["controller_step_us"] = _per_call_us(lambda: ctl.update(X, w, (1.0, 2.0, 3.0), None, 0.004), n)
-    sample = bus.StateSample(7, 1.0, X, w, False)
+    sample = wire.StateSample(7, 1.0, X, w, False)
     data = sample.encode()
-    act = bus.ActuatorCommand(7, 1.0, w, True)
+    act = wire.ActuatorCommand(7, 1.0, w, True)
     adata = act.encode()
     out["codec_us"] = {
-        "state_encode": _per_call_us(lambda: bus.StateSample(7, 1.0, X, w, False).encode(), n),
-        "state_decode": _per_call_us(lambda: bus.StateSample.decode(data), n),
-        "actuator_encode": _per_call_us(lambda: bus.ActuatorCommand(7, 1.0, w, True).encode(), n),
-        "actuator_decode": _per_call_us(lambda: bus.ActuatorCommand.decode(adata), n),
+        "state_encode": _per_call_us(lambda: wire.StateSample(7, 1.0, X, w, False).encode(), n),
+        "state_decode": _per_call_us(lambda: wire.StateSample.decode(data), n),
+        "actuator_encode": _per_call_us(lambda: wire.ActuatorCommand(7, 1.0, w, True).encode(), n),
+        "actuator_decode": _per_call_us(lambda: wire.ActuatorCommand.decode(adata), n),
     }
     t_end = 12.0 if quick else 28.0
     for world_name in ("calm", "moderate"):

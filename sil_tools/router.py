@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import json
 
-from sil_contract import bus, cli
+from sil_contract import cli
+from sil_contract.bus import link
 
 
 def register(sub) -> None:
@@ -30,11 +31,11 @@ def main(args) -> int:
     # --listen wins over the --zenoh-config file's listen endpoints, which win over the default
     listen = args.listen or [f"tcp/127.0.0.1:{cli.DEFAULT_ZENOH_PORT}"]
     explicit = frozenset({"mode"} | ({"listen"} if args.listen else set()))
-    if not args.listen and args.zenoh_config and "listen/endpoints" in bus.config_file_keys(args.zenoh_config):
+    if not args.listen and args.zenoh_config and "listen/endpoints" in link.config_file_keys(args.zenoh_config):
         listen = json.loads(zenoh.Config.from_file(args.zenoh_config).get_json("listen/endpoints"))
     stop = cli.StopFlag()
     try:
-        session = zenoh.open(bus.session_config(listen=listen, mode="router", base_file=args.zenoh_config,
+        session = zenoh.open(link.session_config(listen=listen, mode="router", base_file=args.zenoh_config,
                                                 explicit=explicit))
     except zenoh.ZError as e:
         cli.fail("sil router", f"cannot listen on {listen}: {e}")

@@ -18,7 +18,8 @@ import sys
 import time
 
 from sil_contract import airframe as airframe_mod
-from sil_contract import bus, cli
+from sil_contract import cli
+from sil_contract.bus import keys, link
 from sil_contract.mavudp import MavUdpLink
 from simulator import worldconfig
 from simulator.battery import Battery
@@ -195,20 +196,20 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop, rec
     vid = args.vehicle_id
     try:
         mode = "client" if args.zenoh_connect and not listen else "peer"  # client: via a router
-        session = zenoh.open(bus.session_config(listen=listen, connect=args.zenoh_connect, mode=mode,
+        session = zenoh.open(link.session_config(listen=listen, connect=args.zenoh_connect, mode=mode,
                                                 base_file=args.zenoh_config, explicit=explicit))
     except zenoh.ZError as e:
         cli.fail("sil-sim", f"cannot open the Zenoh session on {listen or args.zenoh_connect}: {e}")
     with session:
-        token = session.liveliness().declare_token(bus.key_alive(vid, "simulator"))
-        pub = bus.lockstep_publisher(session, bus.key_state(vid))
-        rx = bus.LockstepReceiver(session, bus.key_actuators(vid), spin=args.spin_us * 1e-6)
+        token = session.liveliness().declare_token(keys.alive(vid, keys.SIMULATOR))
+        pub = link.lockstep_publisher(session, keys.state(vid))
+        rx = link.LockstepReceiver(session, keys.actuators(vid), spin=args.spin_us * 1e-6)
         log.info("simulator up: airframe %s, world %s (seed %d), physics %g Hz, control %g Hz, "
                  "speed %s; zenoh %s; truth -> udp %s:%d", world.airframe.name, world.config.name,
                  args.seed, world.physics_rate,
                  world.control_rate, args.speed or "max", listen or args.zenoh_connect,
                  args.truth_host, args.truth_port)
-        faults = session.declare_subscriber(bus.key_faults(vid), zenoh.handlers.FifoChannel(64))
+        faults = session.declare_subscriber(keys.faults(vid), zenoh.handlers.FifoChannel(64))
 
         def poll_faults():
             s = faults.try_recv()
@@ -218,12 +219,12 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop, rec
                          keep_waits=bool(args.stats_file),
                          battery=Battery(args.battery_mah) if args.battery_mah > 0 else None,
                          record=record, faults=poll_faults, pace_quantum=args.pace_quantum * 1e-3)
-        observe = bus.observer_publisher(session, bus.key_truth(vid)) if args.observe_rate > 0 else None
+        observe = link.observer_publisher(session, keys.truth(vid)) if args.observe_rate > 0 else None
         if observe is not None:
             clock.observer = ZenohTruth(observe, args.observe_rate)
         if args.gated:
             clock.gate = Gate(session, vid)
-        alive = session.liveliness().declare_subscriber(bus.key_alive(vid, "autopilot"), clock.on_liveliness)
+        alive = session.liveliness().declare_subscriber(keys.alive(vid, keys.AUTOPILOT), clock.on_liveliness)
         wall0 = time.monotonic()
         try:
             clock.run(stop, args.duration if args.duration > 0 else float("inf"))

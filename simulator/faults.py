@@ -16,7 +16,7 @@ efficiency k must spin at w_h / sqrt(k); hover exists only while k >= (w_h / w_m
 (0.468 for the os4 airframe: one rotor may lose up to 53 %).
 
 **Injected at run time** (MAV_CMD_INJECT_FAILURE on the autopilot, sent over the bus as a
-:class:`~sil_contract.bus.FaultCommand`): :meth:`RotorHealth.inject` multiplies the configured
+:class:`~sil_contract.bus.wire.FaultCommand`): :meth:`RotorHealth.inject` multiplies the configured
 efficiencies by the injected ones (OFF = 0, WRONG = a factor) and marks rotors STUCK (their
 speed frozen); :class:`SensorFaults` corrupts the sample the autopilot gets (GPS off / stuck /
 offset, gyro / mag / baro stuck or garbage) and the battery (off = empty). The truth stream
@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sil_contract import bus
+from sil_contract.bus import wire
 
 HEALTHY = (1.0, 1.0, 1.0, 1.0)
 
@@ -85,12 +85,12 @@ class RotorHealth:
         return k
 
     def inject(self, motors: tuple) -> None:
-        """The motor part of a :class:`~sil_contract.bus.FaultCommand`: per rotor (mode, value)."""
+        """The motor part of a :class:`~sil_contract.bus.wire.FaultCommand`: per rotor (mode, value)."""
         k, stuck = [], []
         for mode, value in motors:
-            k.append(0.0 if mode == bus.FAULT_OFF else min(max(value, 0.0), 1.0)
-                     if mode == bus.FAULT_WRONG else 1.0)
-            stuck.append(mode == bus.FAULT_STUCK)
+            k.append(0.0 if mode == wire.FAULT_OFF else min(max(value, 0.0), 1.0)
+                     if mode == wire.FAULT_WRONG else 1.0)
+            stuck.append(mode == wire.FAULT_STUCK)
         self.injected = tuple(k) if any(x != 1.0 for x in k) else HEALTHY
         self.stuck = tuple(stuck)
 
@@ -109,11 +109,11 @@ class SensorFaults:
     """Injected sensor and battery faults on the autopilot's sample (the truth stays exact)."""
 
     def __init__(self, rng: np.random.Generator | None = None):
-        self.command = bus.FaultCommand(0)
+        self.command = wire.FaultCommand(0)
         self.rng = rng if rng is not None else np.random.default_rng(7)
         self._held: dict[str, tuple] = {}  # frozen entries per fault (STUCK / GPS OFF)
 
-    def apply(self, command: bus.FaultCommand) -> None:
+    def apply(self, command: wire.FaultCommand) -> None:
         """A newer fault table: what changed starts from the next sample (held values too)."""
         old, self.command = self.command, command
         for name, mode in (("gps", command.gps[0]), ("gyro", command.gyro), ("mag", command.mag),
@@ -125,8 +125,8 @@ class SensorFaults:
     @property
     def active(self) -> bool:
         c = self.command
-        return c.gps[0] != bus.FAULT_OK or c.gyro != bus.FAULT_OK or c.mag != bus.FAULT_OK \
-            or c.baro != bus.FAULT_OK
+        return c.gps[0] != wire.FAULT_OK or c.gyro != wire.FAULT_OK or c.mag != wire.FAULT_OK \
+            or c.baro != wire.FAULT_OK
 
     def measure(self, X: tuple) -> tuple[tuple, bool]:
         """(the sample's state, horizontal position valid) for the measured state ``X``."""
@@ -134,21 +134,21 @@ class SensorFaults:
         out = list(X)
         pos_valid = True
         gps_mode, offset = c.gps
-        if gps_mode in (bus.FAULT_OFF, bus.FAULT_STUCK):
+        if gps_mode in (wire.FAULT_OFF, wire.FAULT_STUCK):
             held = self._held.setdefault("gps", (X[0], X[2]))
             out[0], out[2] = held
             out[1] = out[3] = 0.0  # a position that does not move has no velocity either
-            pos_valid = gps_mode != bus.FAULT_OFF
-        elif gps_mode == bus.FAULT_WRONG:
+            pos_valid = gps_mode != wire.FAULT_OFF
+        elif gps_mode == wire.FAULT_WRONG:
             out[0] += offset
         for name in ("gyro", "mag", "baro"):
             mode = getattr(c, name)
             idx = _SENSOR_ENTRIES[name]
-            if mode in (bus.FAULT_STUCK, bus.FAULT_OFF):
+            if mode in (wire.FAULT_STUCK, wire.FAULT_OFF):
                 held = self._held.setdefault(name, tuple(X[i] for i in idx))
                 for i, v in zip(idx, held):
                     out[i] = v
-            elif mode == bus.FAULT_GARBAGE:
+            elif mode == wire.FAULT_GARBAGE:
                 sigma = GARBAGE_SIGMA[name] * c.garbage
                 for i in idx:
                     out[i] += float(self.rng.standard_normal()) * sigma
@@ -156,6 +156,6 @@ class SensorFaults:
 
     def battery(self, sample: tuple) -> tuple:
         """The battery fields of the sample: OFF = empty (remaining 0, cells at 3.0 V)."""
-        if self.command.battery == bus.FAULT_OFF and math.isfinite(sample[0]):
+        if self.command.battery == wire.FAULT_OFF and math.isfinite(sample[0]):
             return (min(sample[0], 9.0), sample[1], sample[2], 0.0)
         return sample

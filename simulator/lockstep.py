@@ -37,7 +37,7 @@ import logging
 import time
 from enum import Enum
 
-from sil_contract import bus
+from sil_contract.bus import keys, link, wire
 from simulator.truth import TruthStream
 from simulator.world import World
 
@@ -57,14 +57,14 @@ class Gate:
 
         self.until = 0.0  # sim time granted so far: the clock holds at t = 0 until a grant
         self.granted = threading.Event()
-        self._held = session.declare_publisher(bus.key_clock_held(vehicle_id))
-        self._grants = session.declare_subscriber(bus.key_clock_grant(vehicle_id), self._on_grant)
+        self._held = session.declare_publisher(keys.clock_held(vehicle_id))
+        self._grants = session.declare_subscriber(keys.clock_grant(vehicle_id), self._on_grant)
         self.bad_payloads = 0
 
     def _on_grant(self, sample) -> None:  # a Zenoh thread
         try:
-            _, until, _ = bus.decode_clock(sample.payload.to_bytes())
-        except bus.CodecError as e:
+            _, until, _ = wire.ClockMessage.decode(sample.payload.to_bytes())
+        except wire.CodecError as e:
             self.bad_payloads += 1
             log.warning("ignoring bad clock grant: %s", e)
             return
@@ -73,7 +73,7 @@ class Gate:
             self.granted.set()
 
     def held(self, seq: int, t: float, t_truth: float) -> None:
-        self._held.put(bus.encode_clock(seq, t, t_truth))
+        self._held.put(wire.ClockMessage(seq, t, t_truth).encode())
 
     def close(self) -> None:
         self._grants.undeclare()
@@ -90,7 +90,7 @@ class Lockstep:
     observer = None  # a simulator.truth.ZenohTruth (or anything with its update()), or None
     gate: Gate | None = None  # --gated: the clock runs only as far as a client granted
 
-    def __init__(self, world: World, truth: TruthStream, pub, rx: bus.LockstepReceiver, *,
+    def __init__(self, world: World, truth: TruthStream, pub, rx: link.LockstepReceiver, *,
                  vehicle_id: int, speed: float, peer_timeout: float, esc_timeout: float = 0.25,
                  keep_waits: bool = False, battery=None, record=None, faults=None,
                  pace_quantum: float = 0.02):
@@ -141,11 +141,11 @@ class Lockstep:
                     break
                 continue
             self._poll_faults()
-            battery = self.battery.sample() if self.battery else bus.NO_BATTERY
+            battery = self.battery.sample() if self.battery else wire.NO_BATTERY
             battery = world.injected.battery(battery)
             # the autopilot gets the measured (noisy) state; truth and record stay exact
             X_s, w_s, landed_s = world.sense()
-            sample = bus.encode_state(self.seq, world.t, X_s, w_s, landed_s, battery, world.pos_valid, paced,
+            sample = wire.encode_state(self.seq, world.t, X_s, w_s, landed_s, battery, world.pos_valid, paced,
                                       self.gate is not None)
             self.pub.put(sample)
             t_put = time.perf_counter()
@@ -169,7 +169,7 @@ class Lockstep:
     def _hold(self, stop) -> bool:
         """Hold the clock at the current sim time until a later grant (False: stopping)."""
         gate, seq, t = self.gate, self.seq, self.world.t
-        held = bus.encode_state(seq, t, _NO_STATE, STOPPED, gated=True, held=True)
+        held = wire.encode_state(seq, t, _NO_STATE, STOPPED, gated=True, held=True)
         gate.granted.clear()
         self.pub.put(held)
         acked = self.state is State.FREE_RUN  # no autopilot to wait for
@@ -203,7 +203,7 @@ class Lockstep:
                     continue
                 if self.state is State.WAITING and now - self._report_wall > 10.0:
                     log.info("no autopilot at sim t=%.3f s: clock held, waiting for an answer on %s",
-                             t, bus.key_actuators(self.vehicle_id))
+                             t, keys.actuators(self.vehicle_id))
                     self._report_wall = now
             else:
                 if gate.granted.wait(HOLD_KEEPALIVE_S):
@@ -228,8 +228,8 @@ class Lockstep:
         newest = None
         while (payload := self.faults()) is not None:
             try:
-                newest = bus.FaultCommand.decode(payload)
-            except bus.CodecError as e:
+                newest = wire.FaultCommand.decode(payload)
+            except wire.CodecError as e:
                 self.bad_payloads += 1
                 log.warning("ignoring bad fault payload: %s", e)
         if newest is None:
@@ -239,16 +239,16 @@ class Lockstep:
             log.info("faults injected at sim t=%.3f s: %s", self.world.t, newest)
             self.world.inject(newest)
 
-    def _decode(self, payload: bytes) -> bus.ActuatorCommand | None:
+    def _decode(self, payload: bytes) -> wire.ActuatorCommand | None:
         try:
-            return bus.ActuatorCommand.decode(payload)
-        except bus.CodecError as e:
+            return wire.ActuatorCommand.decode(payload)
+        except wire.CodecError as e:
             self.bad_payloads += 1
             if self.bad_payloads in (1, 10, 100, 1000, 10000):
                 log.warning("ignoring bad actuator payload (%d so far): %s", self.bad_payloads, e)
             return None
 
-    def _answer(self, cmd: bus.ActuatorCommand) -> tuple:
+    def _answer(self, cmd: wire.ActuatorCommand) -> tuple:
         if self.state is not State.LOCKSTEP:
             log.info("autopilot answering: lockstep running at sim t=%.3f s", self.world.t)
             self.state = State.LOCKSTEP
@@ -281,7 +281,7 @@ class Lockstep:
             now = time.monotonic()  # WAITING: paused until an autopilot answers
             if now - self._report_wall > 10.0:
                 log.info("no autopilot at sim t=%.3f s: sim clock paused, waiting for actuator "
-                         "answers on %s", self.world.t, bus.key_actuators(self.vehicle_id))
+                         "answers on %s", self.world.t, keys.actuators(self.vehicle_id))
                 self._report_wall = now
             self.truth.heartbeat()
             self.pub.put(sample)  # an autopilot that starts now answers this one

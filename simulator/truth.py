@@ -10,7 +10,7 @@ Zenoh observers (``sil/<id>/truth``, :class:`ZenohTruth`), for ``sil view``.
 
 from __future__ import annotations
 
-from sil_contract.bus import TruthSample
+from sil_contract.bus.observers import TruthSample
 from sil_contract.frames import state_to_mavlink
 from sil_contract.mavudp import MavUdpLink, mavlink
 from sil_contract.schedule import Periodic
@@ -52,9 +52,10 @@ class TruthStream:
 
 class ZenohTruth:
     """The true state for observers on Zenoh ``sil/<id>/truth`` (``sil view``), at ``rate``
-    Hz of sim time: a :class:`~sil_contract.bus.TruthSample` per due control period.
+    Hz of sim time: a :class:`~sil_contract.bus.observers.TruthSample` per due control period.
 
-    Off the lockstep path: the publisher drops under congestion (``bus.observer_publisher``),
+    Off the lockstep path: the publisher drops under congestion
+    (``sil_contract.bus.link.observer_publisher``),
     and with no subscriber a put costs about a microsecond. Called right after the state
     sample is published, so it overlaps with the autopilot's control step.
     """

@@ -103,7 +103,7 @@ class World:
         return X, w, landed
 
     def inject(self, command) -> None:
-        """A :class:`~sil_contract.bus.FaultCommand` from the autopilot (MAV_CMD_INJECT_FAILURE)."""
+        """A :class:`~sil_contract.bus.wire.FaultCommand` from the autopilot (MAV_CMD_INJECT_FAILURE)."""
         self.rotors.inject(command.motors)
         self.injected.apply(command)
 

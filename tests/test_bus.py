@@ -9,23 +9,23 @@ import time
 import pytest
 import zenoh
 
-from sil_contract import bus
+from sil_contract.bus import keys, link, observers, wire
 from tests.stack import free_port
 import socket
 
 
 def test_state_sample_round_trips_bit_exact():
-    s = bus.StateSample(seq=2**40 + 7, t=12.344, x=tuple(0.1 * i - 0.5 for i in range(12)),
+    s = wire.StateSample(seq=2**40 + 7, t=12.344, x=tuple(0.1 * i - 0.5 for i in range(12)),
                         w=(226.1, 227.2, 228.3, 229.4), landed=True,
                         battery=(11.9, 5.2, 130.5, 0.94))
     data = s.encode()
-    assert bus.StateSample.decode(data) == s
-    assert data[0] == 0x53 and data[1] == bus.WIRE_VERSION
+    assert wire.StateSample.decode(data) == s
+    assert data[0] == 0x53 and data[1] == wire.StateSample.VERSION == 2
 
 
 def test_actuator_command_round_trips_bit_exact():
-    c = bus.ActuatorCommand(seq=99, t=0.396, w=(60.0, 300.5, 0.0, 330.0), armed=True)
-    assert bus.ActuatorCommand.decode(c.encode()) == c
+    c = wire.ActuatorCommand(seq=99, t=0.396, w=(60.0, 300.5, 0.0, 330.0), armed=True)
+    assert wire.ActuatorCommand.decode(c.encode()) == c
 
 
 @pytest.mark.parametrize("mutate,match", [
@@ -34,39 +34,39 @@ def test_actuator_command_round_trips_bit_exact():
     (lambda d: d[:1] + b"\x09" + d[2:], "version"),
 ])
 def test_decoders_refuse_foreign_payloads(mutate, match):
-    s = bus.StateSample(1, 0.0, (0.0,) * 12, (0.0,) * 4).encode()
-    with pytest.raises(bus.CodecError, match=match):
-        bus.StateSample.decode(mutate(s))
-    a = bus.ActuatorCommand(1, 0.0, (0.0,) * 4).encode()
-    with pytest.raises(bus.CodecError, match=match):
-        bus.ActuatorCommand.decode(mutate(a))
+    s = wire.StateSample(1, 0.0, (0.0,) * 12, (0.0,) * 4).encode()
+    with pytest.raises(wire.CodecError, match=match):
+        wire.StateSample.decode(mutate(s))
+    a = wire.ActuatorCommand(1, 0.0, (0.0,) * 4).encode()
+    with pytest.raises(wire.CodecError, match=match):
+        wire.ActuatorCommand.decode(mutate(a))
 
 
 def test_actuator_decoder_refuses_non_finite_speeds():
-    raw = bytearray(bus.ActuatorCommand(1, 0.0, (0.0,) * 4).encode())
+    raw = bytearray(wire.ActuatorCommand(1, 0.0, (0.0,) * 4).encode())
     struct.pack_into("<d", raw, 20, math.nan)
-    with pytest.raises(bus.CodecError, match="non-finite"):
-        bus.ActuatorCommand.decode(bytes(raw))
+    with pytest.raises(wire.CodecError, match="non-finite"):
+        wire.ActuatorCommand.decode(bytes(raw))
 
 
 def test_keys_follow_the_contract():
-    assert bus.key_state(3) == "sil/3/state"
-    assert bus.key_actuators(3) == "sil/3/actuators"
-    assert bus.key_alive(3, "autopilot") == "sil/3/alive/autopilot"
+    assert keys.state(3) == "sil/3/state"
+    assert keys.actuators(3) == "sil/3/actuators"
+    assert keys.alive(3, "autopilot") == "sil/3/alive/autopilot"
 
 
 def test_two_real_sessions_exchange_and_receiver_times_out():
     port = free_port(socket.SOCK_STREAM)
     ep = f"tcp/127.0.0.1:{port}"
-    with zenoh.open(bus.session_config(listen=[ep])) as a, \
-            zenoh.open(bus.session_config(connect=[ep])) as b:
-        pub = bus.lockstep_publisher(a, "sil/9/state")
-        rx = bus.LockstepReceiver(b, "sil/9/state")
+    with zenoh.open(link.session_config(listen=[ep])) as a, \
+            zenoh.open(link.session_config(connect=[ep])) as b:
+        pub = link.lockstep_publisher(a, "sil/9/state")
+        rx = link.LockstepReceiver(b, "sil/9/state")
         try:
-            assert bus.wait_matching(pub, 5.0)
-            sample = bus.StateSample(5, 0.02, (1.0,) * 12, (2.0,) * 4, battery=(12.0, 1.0, 0.0, 1.0))
+            assert link.wait_matching(pub, 5.0)
+            sample = wire.StateSample(5, 0.02, (1.0,) * 12, (2.0,) * 4, battery=(12.0, 1.0, 0.0, 1.0))
             pub.put(sample.encode())
-            assert bus.StateSample.decode(rx.recv(timeout=5.0)) == sample
+            assert wire.StateSample.decode(rx.recv(timeout=5.0)) == sample
             t0 = time.monotonic()
             assert rx.recv(timeout=0.1) is None  # nothing sent: woken by the watchdog
             assert time.monotonic() - t0 < 5.0  # hang guard only, not a latency claim
@@ -76,30 +76,30 @@ def test_two_real_sessions_exchange_and_receiver_times_out():
 
 
 def test_lockstep_link_is_low_latency_unless_a_config_file_decides(tmp_path):
-    cfg = bus.session_config(listen=[], connect=["tcp/127.0.0.1:7447"])
+    cfg = link.session_config(listen=[], connect=["tcp/127.0.0.1:7447"])
     assert cfg.get_json("transport/unicast/lowlatency") == "true"
     assert cfg.get_json("transport/unicast/qos/enabled") == "false"  # lowlatency requires QoS off
     own = tmp_path / "qos.json5"
     own.write_text("{ transport: { unicast: { qos: { enabled: true } } } }")
-    cfg = bus.session_config(listen=[], connect=["tcp/127.0.0.1:7447"], base_file=str(own))
+    cfg = link.session_config(listen=[], connect=["tcp/127.0.0.1:7447"], base_file=str(own))
     assert cfg.get_json("transport/unicast/lowlatency") == "false"  # the file's QoS wins, whole
     assert cfg.get_json("transport/unicast/qos/enabled") == "true"
 
 
 def test_a_paced_sample_says_so_and_decodes_as_tuples():
-    s = bus.StateSample(3, 0.012, (0.5,) * 12, (1, 2, 3, 4), battery=(12.0, 1.0, 5.0, 0.9), paced=True)
-    d = bus.StateSample.decode(s.encode())
+    s = wire.StateSample(3, 0.012, (0.5,) * 12, (1, 2, 3, 4), battery=(12.0, 1.0, 5.0, 0.9), paced=True)
+    d = wire.StateSample.decode(s.encode())
     assert d.paced and not d.landed and d == s and d.w == (1.0, 2.0, 3.0, 4.0)
-    assert bus.encode_state(*s) == s.encode()
-    assert not bus.StateSample.decode(bus.StateSample(3, 0.0, (0.0,) * 12, (0.0,) * 4).encode()).paced
+    assert wire.encode_state(*s) == s.encode()
+    assert not wire.StateSample.decode(wire.StateSample(3, 0.0, (0.0,) * 12, (0.0,) * 4).encode()).paced
 
 
 def test_receiver_times_out_on_time_without_a_periodic_tick():
     """The watchdog sleeps to the wait's deadline: a 0.3 s timeout ends after ~0.3 s, not at
     the next tick of an idle period (0.5 s here)."""
     port = free_port(socket.SOCK_STREAM)
-    with zenoh.open(bus.session_config(listen=[f"tcp/127.0.0.1:{port}"])) as a:
-        rx = bus.LockstepReceiver(a, "sil/9/none", tick=5.0)
+    with zenoh.open(link.session_config(listen=[f"tcp/127.0.0.1:{port}"])) as a:
+        rx = link.LockstepReceiver(a, "sil/9/none", tick=5.0)
         try:
             for timeout in (0.3, 0.2):
                 t0 = time.monotonic()
@@ -110,7 +110,7 @@ def test_receiver_times_out_on_time_without_a_periodic_tick():
 
 
 def test_loopback_config_listens_only_where_told():
-    cfg = bus.session_config(listen=[], connect=["tcp/127.0.0.1:7447"])
+    cfg = link.session_config(listen=[], connect=["tcp/127.0.0.1:7447"])
     assert '"listen"' not in cfg.get_json("listen/endpoints")
     assert cfg.get_json("listen/endpoints") == "[]"
     assert cfg.get_json("scouting/multicast/enabled") == "false"
@@ -126,14 +126,14 @@ def test_zenoh_config_file_passes_authentication_through(tmp_path):
         return str(tmp_path / name)
 
     ep = f"tcp/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
-    sim_cfg = bus.session_config(listen=[ep], base_file=cfg("sim.json5", "sim", "simpass"))
+    sim_cfg = link.session_config(listen=[ep], base_file=cfg("sim.json5", "sim", "simpass"))
     results = {}
     for name, path in (("right", cfg("ap.json5", "ap", "appass")),
                        ("wrong", cfg("bad.json5", "ap", "nope", dictionary=False)), ("none", None)):
-        with zenoh.open(sim_cfg) as a, zenoh.open(bus.session_config(connect=[ep], base_file=path)) as b:
+        with zenoh.open(sim_cfg) as a, zenoh.open(link.session_config(connect=[ep], base_file=path)) as b:
             pub = a.declare_publisher("sil/1/state")
             sub = b.declare_subscriber("sil/1/state", zenoh.handlers.FifoChannel(4))
-            results[name] = bus.wait_matching(pub, 3.0)
+            results[name] = link.wait_matching(pub, 3.0)
             sub.undeclare()
             pub.undeclare()
     assert results == {"right": True, "wrong": False, "none": False}
@@ -146,12 +146,12 @@ def test_zenoh_config_file_wins_over_defaults_and_flags_win_over_the_file(tmp_pa
       scouting: { multicast: { enabled: true } },
       transport: { link: { tx: { lease: 4000 } } },
     }""")
-    cfg = bus.session_config(listen=["tcp/127.0.0.1:7447"], mode="router", base_file=str(path),
+    cfg = link.session_config(listen=["tcp/127.0.0.1:7447"], mode="router", base_file=str(path),
                              explicit=frozenset({"mode"}))
     assert cfg.get_json("listen/endpoints") == '["tcp/127.0.0.1:17001"]'  # the file's, not the default
     assert cfg.get_json("transport/link/tx/lease") == "4000" and cfg.get_json("scouting/multicast/enabled") == "true"
     assert cfg.get_json("mode") == '"router"' and cfg.get_json("connect/timeout_ms") == "1000"  # not in the file
-    flagged = bus.session_config(listen=["tcp/127.0.0.1:17002"], mode="router", base_file=str(path),
+    flagged = link.session_config(listen=["tcp/127.0.0.1:17002"], mode="router", base_file=str(path),
                                  explicit=frozenset({"mode", "listen"}))
     assert flagged.get_json("listen/endpoints") == '["tcp/127.0.0.1:17002"]'  # --listen wins
 
@@ -186,34 +186,34 @@ def test_sil_router_listens_where_its_config_file_says_unless_told_otherwise(tmp
 
 
 def test_fault_command_round_trips_and_refuses_foreign_payloads():
-    f = bus.FaultCommand(7, ((bus.FAULT_OFF, 0.0), (bus.FAULT_OK, 1.0), (bus.FAULT_WRONG, 0.5),
-                             (bus.FAULT_STUCK, 1.0)), (bus.FAULT_WRONG, 5.0), bus.FAULT_STUCK,
-                         bus.FAULT_GARBAGE, bus.FAULT_OFF, 1.0, bus.FAULT_OFF)
+    f = wire.FaultCommand(7, ((wire.FAULT_OFF, 0.0), (wire.FAULT_OK, 1.0), (wire.FAULT_WRONG, 0.5),
+                             (wire.FAULT_STUCK, 1.0)), (wire.FAULT_WRONG, 5.0), wire.FAULT_STUCK,
+                         wire.FAULT_GARBAGE, wire.FAULT_OFF, 1.0, wire.FAULT_OFF)
     data = f.encode()
-    assert bus.FaultCommand.decode(data) == f and data[0] == 0x46 and data[1] == bus.FAULTS_VERSION
-    assert f.same_table(bus.FaultCommand(99, f.motors, f.gps, f.gyro, f.mag, f.baro, f.garbage, f.battery))
-    assert bus.FaultCommand(0).healthy and not f.healthy
+    assert wire.FaultCommand.decode(data) == f and data[0] == 0x46 and data[1] == wire.FaultCommand.VERSION == 1
+    assert f.same_table(wire.FaultCommand(99, f.motors, f.gps, f.gyro, f.mag, f.baro, f.garbage, f.battery))
+    assert wire.FaultCommand(0).healthy and not f.healthy
     for bad, match in ((data[:-1], "bytes"), (data[:1] + b"\x09" + data[2:], "version"),
                        (b"\x00" + data[1:], "magic")):
-        with pytest.raises(bus.CodecError, match=match):
-            bus.FaultCommand.decode(bad)
+        with pytest.raises(wire.CodecError, match=match):
+            wire.FaultCommand.decode(bad)
     nan = bytearray(data)
     nan[13:21] = struct.pack("<d", math.nan)  # motor 1 value
-    with pytest.raises(bus.CodecError, match="non-finite"):
-        bus.FaultCommand.decode(bytes(nan))
+    with pytest.raises(wire.CodecError, match="non-finite"):
+        wire.FaultCommand.decode(bytes(nan))
 
 
 def test_state_sample_carries_the_position_invalid_flag():
-    s = bus.StateSample(1, 0.5, (0.0,) * 12, (0.0,) * 4, pos_valid=False)
-    d = bus.StateSample.decode(s.encode())
+    s = wire.StateSample(1, 0.5, (0.0,) * 12, (0.0,) * 4, pos_valid=False)
+    d = wire.StateSample.decode(s.encode())
     assert not d.pos_valid and d.landed is False
-    assert bus.StateSample.decode(bus.StateSample(1, 0.5, (0.0,) * 12, (0.0,) * 4).encode()).pos_valid
+    assert wire.StateSample.decode(wire.StateSample(1, 0.5, (0.0,) * 12, (0.0,) * 4).encode()).pos_valid
 
 
 # --- observer messages (sil view) -------------------------------------------------------
 
 def _status():
-    return bus.PilotStatus(seq=123456, t=4.92, flags=bus.STATUS_FLAG_ARMED | bus.STATUS_FLAG_FLYING,
+    return observers.PilotStatus(seq=123456, t=4.92, flags=observers.STATUS_FLAG_ARMED | observers.STATUS_FLAG_FLYING,
                            custom_mode=6 << 16, mission_current=2, mission_count=5,
                            target=(1.0, -2.0, 2.5), ref_pos=(0.9, -1.9, 2.45), ref_vel=(0.5, 0.0, 0.1),
                            att_ref=(0.01, -0.02, 1.5), estimate=tuple(0.01 * i for i in range(12)),
@@ -222,23 +222,24 @@ def _status():
 
 
 def test_observer_messages_round_trip_bit_exact():
-    truth = bus.TruthSample(seq=77, t=0.308, x=tuple(0.3 * i - 1 for i in range(12)),
+    truth = observers.TruthSample(seq=77, t=0.308, x=tuple(0.3 * i - 1 for i in range(12)),
                             w=(225.0, 226.0, 227.0, 228.0), landed=True, battery=(12.4, 0.5, 1.0, 1.0))
-    assert bus.TruthSample.decode(truth.encode()) == truth
+    assert observers.TruthSample.decode(truth.encode()) == truth
     st = _status()
-    assert bus.PilotStatus.decode(st.encode()) == st
-    assert st.has(bus.STATUS_FLAG_FLYING) and not st.has(bus.STATUS_FLAG_SATURATED)
-    nothing = bus.PilotStatus(seq=1, t=0.0)  # NaN: not available
-    back = bus.PilotStatus.decode(nothing.encode())
+    assert observers.PilotStatus.decode(st.encode()) == st
+    assert st.has(observers.STATUS_FLAG_FLYING) and not st.has(observers.STATUS_FLAG_SATURATED)
+    nothing = observers.PilotStatus(seq=1, t=0.0)  # NaN: not available
+    back = observers.PilotStatus.decode(nothing.encode())
     assert back.seq == 1 and all(math.isnan(v) for v in back.ref_pos + back.u)
-    path = bus.MissionPath(((16, 5.0, 0.0, 3.0), (178, math.nan, math.nan, math.nan), (21, 0.0, 0.0, 0.0)))
-    back = bus.MissionPath.decode(path.encode())
+    path = observers.MissionPath(((16, 5.0, 0.0, 3.0), (178, math.nan, math.nan, math.nan), (21, 0.0, 0.0, 0.0)))
+    back = observers.MissionPath.decode(path.encode())
     assert back.items[0] == path.items[0] and back.items[2] == path.items[2]
     assert back.items[1][0] == 178 and all(math.isnan(v) for v in back.items[1][1:])
-    assert bus.MissionPath.decode(bus.MissionPath().encode()) == bus.MissionPath()
-    # fixed layouts, each with its own magic and the observer version
+    assert observers.MissionPath.decode(observers.MissionPath().encode()) == observers.MissionPath()
+    # fixed layouts, each with its own magic and version (all 1 so far)
     assert len(truth.encode()) == 180 and len(st.encode()) == 316
-    assert [m.encode()[:2] for m in (truth, st, path)] == [bytes([c, bus.OBSERVER_VERSION]) for c in b"TPM"]
+    assert [m.encode()[:2] for m in (truth, st, path)] == [bytes([c, 1]) for c in b"TPM"]
+    assert [type(m).MAGIC for m in (truth, st, path)] == list(b"TPM")
 
 
 @pytest.mark.parametrize("mutate,match", [
@@ -248,31 +249,31 @@ def test_observer_messages_round_trip_bit_exact():
     (lambda d: d[:1], "bytes"),
 ])
 def test_observer_decoders_refuse_foreign_payloads(mutate, match):
-    truth = bus.TruthSample(1, 0.0, (0.0,) * 12, (0.0,) * 4).encode()
+    truth = observers.TruthSample(1, 0.0, (0.0,) * 12, (0.0,) * 4).encode()
     status = _status().encode()
-    path = bus.MissionPath(((16, 1.0, 2.0, 3.0),)).encode()
-    for codec, data in ((bus.TruthSample, truth), (bus.PilotStatus, status), (bus.MissionPath, path)):
-        with pytest.raises(bus.CodecError, match=match):
+    path = observers.MissionPath(((16, 1.0, 2.0, 3.0),)).encode()
+    for codec, data in ((observers.TruthSample, truth), (observers.PilotStatus, status), (observers.MissionPath, path)):
+        with pytest.raises(wire.CodecError, match=match):
             codec.decode(mutate(data))
     # a lockstep state sample on an observer key (same size as a truth sample): refused
-    with pytest.raises(bus.CodecError, match="magic"):
-        bus.TruthSample.decode(bus.StateSample(1, 0.0, (0.0,) * 12, (0.0,) * 4).encode())
+    with pytest.raises(wire.CodecError, match="magic"):
+        observers.TruthSample.decode(wire.StateSample(1, 0.0, (0.0,) * 12, (0.0,) * 4).encode())
 
 
 def test_observer_keys_and_publisher_never_block():
-    assert (bus.key_truth(2), bus.key_status(2), bus.key_mission(2)) == \
+    assert (keys.truth(2), keys.status(2), keys.mission(2)) == \
         ("sil/2/truth", "sil/2/status", "sil/2/mission")
     port = free_port(socket.SOCK_STREAM)
     ep = f"tcp/127.0.0.1:{port}"
-    with zenoh.open(bus.session_config(listen=[ep])) as a, \
-            zenoh.open(bus.session_config(connect=[ep])) as b:
-        pub = bus.observer_publisher(a, bus.key_truth(9))
+    with zenoh.open(link.session_config(listen=[ep])) as a, \
+            zenoh.open(link.session_config(connect=[ep])) as b:
+        pub = link.observer_publisher(a, keys.truth(9))
         assert pub.congestion_control == zenoh.CongestionControl.DROP
         assert pub.priority == zenoh.Priority.DATA
         sub = b.declare_subscriber("sil/*/truth", zenoh.handlers.RingChannel(8))
         try:
-            assert bus.wait_matching(pub, 5.0)
-            sample = bus.TruthSample(5, 0.02, (1.0,) * 12, (2.0,) * 4, battery=(12.0, 1.0, 0.0, 1.0))
+            assert link.wait_matching(pub, 5.0)
+            sample = observers.TruthSample(5, 0.02, (1.0,) * 12, (2.0,) * 4, battery=(12.0, 1.0, 0.0, 1.0))
             for _ in range(200):  # more than the ring holds: the oldest go, nothing waits
                 pub.put(sample.encode())
             end = time.monotonic() + 5.0
@@ -280,7 +281,7 @@ def test_observer_keys_and_publisher_never_block():
             while got is None and time.monotonic() < end:
                 got = sub.try_recv()
                 time.sleep(0.01)
-            assert got is not None and bus.TruthSample.decode(got.payload.to_bytes()) == sample
+            assert got is not None and observers.TruthSample.decode(got.payload.to_bytes()) == sample
         finally:
             sub.undeclare()
             pub.undeclare()

@@ -23,7 +23,8 @@ from autopilot.mavlink.mission import MissionItem, to_nav
 from autopilot.guidance.modes import Mode
 from autopilot.guidance.navigator import MissionState
 from autopilot.mavlink.vehicle import DEFAULT_HOME, Vehicle
-from sil_contract import airframe, bus, frames
+from sil_contract import airframe, frames
+from sil_contract.bus import wire
 from simulator.world import World
 
 AF = airframe.load(None)
@@ -48,7 +49,7 @@ class Sim:
         end = self.world.t + seconds
         while self.world.t < end - 1e-9:
             w = self.world
-            s = bus.StateSample(self.seq, w.t, w.X, w.w, w.landed)
+            s = wire.StateSample(self.seq, w.t, w.X, w.w, w.landed)
             out = self.stack.control(s, wall=w.t)
             if every:
                 every(self)

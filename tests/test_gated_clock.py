@@ -8,25 +8,25 @@ import threading
 
 import pytest
 
-from sil_contract import bus
+from sil_contract.bus import keys, wire
 from sil_contract.airframe import load
 from sil_contract.schedule import Periodic, Schedules
 
 
 def test_clock_messages_and_flags_round_trip():
-    assert bus.decode_clock(bus.encode_clock(7, 1.25, 1.24)) == (7, 1.25, 1.24)
-    with pytest.raises(bus.CodecError, match="bytes"):
-        bus.decode_clock(b"C" * 5)
-    with pytest.raises(bus.CodecError, match="magic"):
-        bus.decode_clock(bus.encode_state(1, 0.0, (0.0,) * 12, (0.0,) * 4)[:bus._CLOCK.size])
-    with pytest.raises(bus.CodecError, match="non-finite"):
-        bus.decode_clock(bus.encode_clock(1, float("nan")))
-    s = bus.StateSample.decode(bus.encode_state(3, 0.5, (0.0,) * 12, (0.0,) * 4, gated=True, held=True))
+    assert wire.ClockMessage.decode(wire.ClockMessage(7, 1.25, 1.24).encode()) == (7, 1.25, 1.24)
+    with pytest.raises(wire.CodecError, match="bytes"):
+        wire.ClockMessage.decode(b"C" * 5)
+    with pytest.raises(wire.CodecError, match="magic"):
+        wire.ClockMessage.decode(wire.encode_state(1, 0.0, (0.0,) * 12, (0.0,) * 4)[:wire._CLOCK.size])
+    with pytest.raises(wire.CodecError, match="non-finite"):
+        wire.ClockMessage.decode(wire.ClockMessage(1, float("nan")).encode())
+    s = wire.StateSample.decode(wire.encode_state(3, 0.5, (0.0,) * 12, (0.0,) * 4, gated=True, held=True))
     assert (s.gated, s.held, s.paced) == (True, True, False)
-    assert not bus.StateSample.decode(bus.StateSample(3, 0.5, (0.0,) * 12, (0.0,) * 4).encode()).held
-    a = bus.ActuatorCommand.decode(bus.ActuatorCommand(3, 0.5, (1.0,) * 4, True, held=True).encode())
+    assert not wire.StateSample.decode(wire.StateSample(3, 0.5, (0.0,) * 12, (0.0,) * 4).encode()).held
+    a = wire.ActuatorCommand.decode(wire.ActuatorCommand(3, 0.5, (1.0,) * 4, True, held=True).encode())
     assert (a.armed, a.held) == (True, True)
-    assert bus.key_clock_grant(2) == "sil/2/clock/grant" and bus.key_clock_held(2) == "sil/2/clock/held"
+    assert keys.clock_grant(2) == "sil/2/clock/grant" and keys.clock_held(2) == "sil/2/clock/held"
 
 
 class _Autopilot:
@@ -39,9 +39,9 @@ class _Autopilot:
         self.sent = []  # decoded samples, in order
 
     def put(self, data):  # the simulator's state publisher
-        s = bus.StateSample.decode(data)
+        s = wire.StateSample.decode(data)
         self.sent.append(s)
-        self.pending.append(bus.ActuatorCommand(s.seq, s.t, (0.0,) * 4, held=s.held).encode())
+        self.pending.append(wire.ActuatorCommand(s.seq, s.t, (0.0,) * 4, held=s.held).encode())
 
     def recv(self, timeout):
         return self.pending.pop(0) if self.pending else None
@@ -118,7 +118,7 @@ def test_a_held_answer_is_never_taken_for_a_step():
 
     ap = _Autopilot()
     clock = Lockstep(World(load()), _Truth(), ap, ap, vehicle_id=1, speed=0.0, peer_timeout=0.5)
-    ap.pending.append(bus.ActuatorCommand(0, 0.0, (900.0,) * 4, held=True).encode())  # stale keepalive answer
+    ap.pending.append(wire.ActuatorCommand(0, 0.0, (900.0,) * 4, held=True).encode())  # stale keepalive answer
     clock.run(_Stop(), end_t=0.004)
     assert clock.last_cmd == (0.0,) * 4  # the real answer's, not the held one's 900 rad/s
 
@@ -130,11 +130,11 @@ def test_the_autopilot_answers_a_hold_without_stepping():
 
     airframe = load()
     stack = FlightStack(Commander(), make("backstepping", airframe))
-    first = stack.control(bus.StateSample(0, 0.0, (0.0,) * 12, (0.0,) * 4, True, gated=True), 0.0)
-    answer = stack.hold(bus.StateSample(1, 0.004, (0.0,) * 12, (0.0,) * 4, gated=True, held=True), 100.0)
+    first = stack.control(wire.StateSample(0, 0.0, (0.0,) * 12, (0.0,) * 4, True, gated=True), 0.0)
+    answer = stack.hold(wire.StateSample(1, 0.004, (0.0,) * 12, (0.0,) * 4, gated=True, held=True), 100.0)
     assert (answer.seq, answer.t, answer.held, answer.w) == (1, 0.004, True, first.w)
     assert stack.last_t == 0.0 and stack.held and stack.last_wall == 100.0  # watchdog fed, nothing stepped
-    nxt = stack.control(bus.StateSample(1, 0.004, (0.0,) * 12, (0.0,) * 4, True, gated=True), 0.004, watch=100.1)
+    nxt = stack.control(wire.StateSample(1, 0.004, (0.0,) * 12, (0.0,) * 4, True, gated=True), 0.004, watch=100.1)
     assert not nxt.held and not stack.held and stack.last_t == 0.004 and stack.last_wall == 100.1
 
 

@@ -229,7 +229,7 @@ def test_plain_path_needs_no_numba():
 
 def test_lockstep_spins_only_unpaced():
     """A paced simulator never spins for its answer and tells the autopilot so."""
-    from sil_contract import bus
+    from sil_contract.bus import wire
     from simulator.lockstep import Lockstep
     from simulator.world import World
     from sil_contract.airframe import load
@@ -267,7 +267,7 @@ def test_lockstep_spins_only_unpaced():
         clock = Lockstep(World(load()), Truth(), pub, rx, vehicle_id=1, speed=speed, peer_timeout=0.01)
         clock.run(Stop(3))
         assert rx.spin == spin
-        assert bus.StateSample.decode(pub.sent[0]).paced is paced
+        assert wire.StateSample.decode(pub.sent[0]).paced is paced
 
 
 def test_pacing_runs_a_quantum_ahead_then_sleeps_until_on_time(monkeypatch):

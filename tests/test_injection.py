@@ -11,7 +11,8 @@ from autopilot.guidance import injection as fi
 from autopilot.guidance.commander import NotNow, Rejected, Unsupported
 from autopilot.guidance.modes import Mode
 from autopilot.mavlink.commands import execute
-from sil_contract import airframe, bus
+from sil_contract import airframe
+from sil_contract.bus import wire
 from simulator.world import World
 from tests.test_commander import PARAM_DEFAULTS, at
 from tests.test_commander import flying_commander as _flying
@@ -45,18 +46,18 @@ def test_injection_is_gated_validated_and_acked_with_the_right_result():
         execute(long(INJECT, 101, math.nan, 1), ctx(c))
     assert execute(long(INJECT, fi.MOTOR, fi.WRONG, 2), ctx(c)).result == 0
     t = c.injection.table()
-    assert t.motors[1] == (bus.FAULT_WRONG, 0.5) and t.motors[0] == (bus.FAULT_OK, 1.0) and t.seq == 1
+    assert t.motors[1] == (wire.FAULT_WRONG, 0.5) and t.motors[0] == (wire.FAULT_OK, 1.0) and t.seq == 1
     c.inject_failure(fi.RC_SIGNAL, fi.OFF, 0, False)  # autopilot-local: no simulator needed
     assert c.injection.rc_off and c.injection.table().seq == 1
 
 
 def test_outgoing_sends_the_table_on_change_and_once_a_second():
     inj = fi.Injection()
-    assert bus.FaultCommand.decode(inj.outgoing(0.0)).healthy  # at start: no faults
+    assert wire.FaultCommand.decode(inj.outgoing(0.0)).healthy  # at start: no faults
     assert inj.outgoing(0.05) is None
     inj.inject(fi.GPS, fi.WRONG, 0, fi.InjectionSettings(enabled=1), True)
     first = inj.outgoing(0.1)
-    assert bus.FaultCommand.decode(first).gps == (bus.FAULT_WRONG, 5.0)
+    assert wire.FaultCommand.decode(first).gps == (wire.FAULT_WRONG, 5.0)
     assert inj.outgoing(0.5) is None and inj.outgoing(1.2) == first
 
 
@@ -100,15 +101,15 @@ def test_position_loss_descends_level_or_falls_to_altctl_with_sticks():
 def test_the_simulator_applies_injected_rotor_sensor_and_battery_faults():
     w = World(AF)
     hover = (AF.w_hover,) * 4
-    w.inject(bus.FaultCommand(1, ((bus.FAULT_OFF, 0.0), (bus.FAULT_WRONG, 0.5), (bus.FAULT_STUCK, 1.0),
-                                  (bus.FAULT_OK, 1.0))))
+    w.inject(wire.FaultCommand(1, ((wire.FAULT_OFF, 0.0), (wire.FAULT_WRONG, 0.5), (wire.FAULT_STUCK, 1.0),
+                                  (wire.FAULT_OK, 1.0))))
     assert w.rotors.at(0) == (0.0, 0.5, 1.0, 1.0) and w.rotors.stuck == (False, False, True, False)
     w.advance(hover)
     assert w.w[2] == 0.0 and w.w[0] == pytest.approx(AF.w_hover)  # rotor 3 stuck at rest
-    w.inject(bus.FaultCommand(2, gps=(bus.FAULT_OFF, 0.0), gyro=bus.FAULT_STUCK, battery=bus.FAULT_OFF))
+    w.inject(wire.FaultCommand(2, gps=(wire.FAULT_OFF, 0.0), gyro=wire.FAULT_STUCK, battery=wire.FAULT_OFF))
     X, _, _ = w.sense()
     assert not w.pos_valid
     assert w.injected.battery((12.0, 5.0, 100.0, 0.9)) == (9.0, 5.0, 100.0, 0.0)
-    w.inject(bus.FaultCommand(3))  # all healthy again
+    w.inject(wire.FaultCommand(3))  # all healthy again
     X, _, _ = w.sense()
     assert w.pos_valid and w.rotors.plain

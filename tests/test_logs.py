@@ -16,7 +16,8 @@ from autopilot.mavlink import logs
 from autopilot.mavlink.logs import LogSettings
 from autopilot.mavlink.vehicle import Vehicle
 from autopilot.params.table import PARAMS
-from sil_contract import airframe, bus
+from sil_contract import airframe
+from sil_contract.bus import wire
 from sil_contract.mavudp import MavUdpLink
 from simulator.world import World
 from tests.stack import free_port
@@ -40,7 +41,7 @@ def fly(log_dir, port=None):
         nonlocal seq
         end = world.t + seconds
         while world.t < end - 1e-9 and not (until and until()):
-            out = stack.control(bus.StateSample(seq, world.t, world.X, world.w, world.landed), wall=world.t)
+            out = stack.control(wire.StateSample(seq, world.t, world.X, world.w, world.landed), wall=world.t)
             stack.service(wall=world.t)
             world.advance(out.w)
             seq += 1

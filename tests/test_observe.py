@@ -10,7 +10,8 @@ from autopilot.guidance.commander import Commander
 from autopilot.guidance.modes import Mode
 from autopilot.guidance.navigator import NAV_LAND, NAV_TAKEOFF, NAV_WAYPOINT, NavItem
 from autopilot.observe import mission_path, status
-from sil_contract import airframe, bus
+from sil_contract import airframe
+from sil_contract.bus import observers, wire
 from simulator.world import World
 
 AF = airframe.load(None)
@@ -20,7 +21,7 @@ def fly(stack, world, seconds, seq=0):
     answer = None
     end = world.t + seconds
     while world.t < end - 1e-9:
-        answer = stack.control(bus.StateSample(seq, world.t, world.X, world.w, world.landed), world.t)
+        answer = stack.control(wire.StateSample(seq, world.t, world.X, world.w, world.landed), world.t)
         stack.service(world.t)
         world.advance(answer.w)
         seq += 1
@@ -33,14 +34,14 @@ def test_status_reports_mode_targets_references_and_the_answer():
     answer, seq = fly(stack, world, 0.2)
     st = status(stack, answer)
     assert (st.seq, st.t) == (answer.seq, answer.t)
-    assert not st.has(bus.STATUS_FLAG_ARMED) and not st.has(bus.STATUS_FLAG_FLYING)
-    assert st.has(bus.STATUS_FLAG_LANDED) and st.has(bus.STATUS_FLAG_STATE_LIVE)
+    assert not st.has(observers.STATUS_FLAG_ARMED) and not st.has(observers.STATUS_FLAG_FLYING)
+    assert st.has(observers.STATUS_FLAG_LANDED) and st.has(observers.STATUS_FLAG_STATE_LIVE)
     assert all(math.isnan(v) for v in st.ref_pos + st.att_ref + st.u)  # no controller output yet
     cmd.arm()
     cmd.takeoff(2.0)
     answer, _ = fly(stack, world, 3.0, seq)
-    st = bus.PilotStatus.decode(status(stack, answer).encode())
-    assert st.has(bus.STATUS_FLAG_ARMED) and st.has(bus.STATUS_FLAG_FLYING)
+    st = observers.PilotStatus.decode(status(stack, answer).encode())
+    assert st.has(observers.STATUS_FLAG_ARMED) and st.has(observers.STATUS_FLAG_FLYING)
     assert st.custom_mode == cmd.mode.custom_mode
     assert st.w_cmd == answer.w and st.estimate == tuple(stack.estimate)
     assert st.target == tuple(stack.guidance.pos) and st.target[2] > 1.5
@@ -59,7 +60,7 @@ def test_mission_path_is_local_with_altitudes_above_home_resolved():
         NavItem(3, 178, None, None, None, False, 1.0, 2.0),
         NavItem(4, NAV_LAND, 0.0, 0.0, None, False),
     ])
-    items = bus.MissionPath.decode(mission_path(cmd).encode()).items
+    items = observers.MissionPath.decode(mission_path(cmd).encode()).items
     assert [it[0] for it in items] == [NAV_TAKEOFF, NAV_WAYPOINT, NAV_WAYPOINT, 178, NAV_LAND]
     assert math.isnan(items[0][1]) and items[0][3] == 3.5
     assert items[1][1:] == (5.0, -2.0, 3.5) and items[2][1:] == (5.0, 0.0, 4.0)

@@ -290,14 +290,14 @@ def test_tlog_replay_dedupes_links_and_places_the_mission(tmp_path):
 def test_flight_log_draws_the_autopilots_mission(tmp_path):
     import rerun as rr
 
-    from sil_contract import bus
+    from sil_contract.bus import observers
     from sil_tools.view import log
 
     path = tmp_path / "mission.rrd"
     rec = log.new_recording()
     rec.set_sinks(rr.FileSink(str(path)))
     fl = log.FlightLog(rec, 3)
-    fl.mission_path(1_000, bus.MissionPath(((22, math.nan, math.nan, 2.5), (16, 5.0, -2.0, 3.0),
+    fl.mission_path(1_000, observers.MissionPath(((22, math.nan, math.nan, 2.5), (16, 5.0, -2.0, 3.0),
                                             (178, math.nan, math.nan, math.nan), (21, 0.0, 0.0, math.nan))))
     rec.flush()
     rec.disconnect()

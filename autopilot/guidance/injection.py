@@ -15,7 +15,7 @@ What is injected where (PX4 splits the units over its modules; here one table):
 
 The sample stands for an estimator's output, so "sensor" faults corrupt the matching sample
 entries. Plant and sensor faults travel to the simulator as one table
-(:class:`sil_contract.bus.FaultCommand`, Zenoh ``sil/<id>/faults``); the autopilot knows what
+(:class:`sil_contract.bus.wire.FaultCommand`, Zenoh ``sil/<id>/faults``); the autopilot knows what
 it injected (as PX4 knows a motor failure from ESC telemetry) and its failsafes react
 (:mod:`autopilot.guidance.failsafe`). Pure.
 """
@@ -26,7 +26,7 @@ import math
 from dataclasses import dataclass
 
 from autopilot.params.spec import param
-from sil_contract import bus
+from sil_contract.bus import wire
 
 GYRO, ACCEL, MAG, BARO, GPS, FLOW, VIO, DISTANCE, AIRSPEED = 0, 1, 2, 3, 4, 5, 6, 7, 8
 BATTERY, MOTOR, SERVO, AVOIDANCE, RC_SIGNAL, MAVLINK_SIGNAL = 100, 101, 102, 103, 104, 105
@@ -119,8 +119,8 @@ class Injection:
     def motor_failed(self) -> bool:
         return any(m != OK for m, _ in self.motors)
 
-    def table(self) -> bus.FaultCommand:
-        return bus.FaultCommand(self.seq, tuple(self.motors), self.gps, self.gyro, self.mag, self.baro,
+    def table(self) -> wire.FaultCommand:
+        return wire.FaultCommand(self.seq, tuple(self.motors), self.gps, self.gyro, self.mag, self.baro,
                                 1.0, self.battery)
 
     def outgoing(self, wall: float) -> bytes | None:

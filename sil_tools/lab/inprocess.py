@@ -16,7 +16,7 @@ import numpy as np
 from autopilot.guidance.commander import Commander
 from autopilot.control import registry
 from autopilot.flight import FlightStack
-from sil_contract import bus
+from sil_contract.bus import wire
 from sil_contract.airframe import Airframe
 from autopilot.guidance.scripted import pilot
 from autopilot.guidance.trajectories import T0, Scenario
@@ -66,7 +66,7 @@ def fly(scenario: Scenario, config: WorldConfig | None = None, seed: int = 0,
     n = int(round(end * control_rate))
     rows_t, rows_X, rows_w, rows_ref = [], [], [], []  # lists while flying, arrays at the end
     at, sense, advance, control = scenario.at, world.sense, world.advance, stack.control
-    encode, decode, below = bus.encode_state, bus.StateSample.decode, _LIMIT.__gt__
+    encode, decode, below = wire.encode_state, wire.StateSample.decode, _LIMIT.__gt__
     for seq in range(n + 1):
         t = world.t
         rows_t.append(t)

@@ -16,7 +16,7 @@ import threading
 import time
 from typing import Callable, Optional
 
-from sil_contract import bus
+from sil_contract.bus import keys, link, wire
 
 CHUNK_S = 0.05  # sim seconds per grant: 12.5 control periods at 250 Hz, the 20 Hz of a setpoint stream
 CHUNK_WALL_S = 30.0  # wall seconds a simulator may take for one chunk before the test fails
@@ -40,16 +40,16 @@ class ClockGate:
         self.k = 0  # grants so far: the clock is granted k * chunk_s
         self.held: dict[int, tuple] = {}  # sysid -> (seq, t, t_truth) of its newest hold
         self._cv = threading.Condition()
-        self._session = zenoh.open(bus.session_config(listen=[], connect=connect, mode=mode))
-        self._grants = {v: self._session.declare_publisher(bus.key_clock_grant(v)) for v in vehicle_ids}
-        self._subs = [self._session.declare_subscriber(bus.key_clock_held(v), self._on_held(v))
+        self._session = zenoh.open(link.session_config(listen=[], connect=connect, mode=mode))
+        self._grants = {v: self._session.declare_publisher(keys.clock_grant(v)) for v in vehicle_ids}
+        self._subs = [self._session.declare_subscriber(keys.clock_held(v), self._on_held(v))
                       for v in vehicle_ids]
 
     def _on_held(self, sysid: int):
         def callback(sample) -> None:  # a Zenoh thread
             try:
-                held = bus.decode_clock(sample.payload.to_bytes())
-            except bus.CodecError:
+                held = wire.ClockMessage.decode(sample.payload.to_bytes())
+            except wire.CodecError:
                 return
             with self._cv:
                 old = self.held.get(sysid)
@@ -95,7 +95,7 @@ class ClockGate:
         """Grant the next chunk to every vehicle; return once each is held there."""
         self.k += 1
         until = self.k * self.chunk_s
-        payload = bus.encode_clock(self.k, until)
+        payload = wire.ClockMessage(self.k, until).encode()
         for pub in self._grants.values():
             pub.put(payload)
         self._wait_held(until, CHUNK_WALL_S, f"the simulators did not reach sim t={until:.3f} s", payload)

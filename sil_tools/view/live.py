@@ -20,7 +20,7 @@ import math
 import sys
 import time
 
-from sil_contract import bus
+from sil_contract.bus import keys, link, observers, wire
 from sil_contract.cli import CliError
 from sil_tools.view import log
 
@@ -41,7 +41,7 @@ def open_session(args):
         mode = "peer"
     explicit = frozenset({"listen", "connect", "mode"})
     try:
-        return zenoh.open(bus.session_config(listen=listen, connect=connect, mode=mode,
+        return zenoh.open(link.session_config(listen=listen, connect=connect, mode=mode,
                                              base_file=args.zenoh_config, explicit=explicit))
     except zenoh.ZError as e:
         raise CliError(f"cannot open the Zenoh session to {connect}: {e}") from None
@@ -61,11 +61,10 @@ def find_vehicles(session, wait: float, stop=None, expect: int = 1) -> list[int]
     end = time.monotonic() + wait
     while not stop:
         ids = set()
-        for reply in session.liveliness().get("sil/*/alive/simulator", timeout=1.0):
-            if reply.ok is not None:
-                part = str(reply.ok.key_expr).split("/")
-                if len(part) > 1 and part[1].isdigit():
-                    ids.add(int(part[1]))
+        for reply in session.liveliness().get(keys.alive("*", keys.SIMULATOR), timeout=1.0):
+            vid = keys.vehicle_of(reply.ok.key_expr) if reply.ok is not None else None
+            if vid is not None:
+                ids.add(vid)
         if len(ids) >= expect or time.monotonic() >= end:
             return sorted(ids)
         time.sleep(0.2)
@@ -101,8 +100,8 @@ def run(args, rec, session, vehicle_ids: list[int], stop, alive, on_blueprint,
     wanted = set(args.vehicle_id) if args.vehicle_id else None
     vehicles: dict[int, _Vehicle] = {}
     shown = set(vehicle_ids)
-    subs = [(kind, session.declare_subscriber(f"sil/*/{kind}", zenoh.handlers.RingChannel(RING)))
-            for kind in ("truth", "status", "mission")]
+    subs = [(kind, session.declare_subscriber(keys.every(kind), zenoh.handlers.RingChannel(RING)))
+            for kind in keys.OBSERVED]
     on_ready()
     bad = 0
     last_flush = time.monotonic()
@@ -115,10 +114,9 @@ def run(args, rec, session, vehicle_ids: list[int], stop, alive, on_blueprint,
                     if sample is None:
                         break
                     got += 1
-                    part = str(sample.key_expr).split("/")
-                    if len(part) != 3 or not part[1].isdigit():
+                    vid = keys.vehicle_of(sample.key_expr)
+                    if vid is None:
                         continue
-                    vid = int(part[1])
                     if wanted is not None and vid not in wanted:
                         continue
                     v = vehicles.get(vid)
@@ -129,7 +127,7 @@ def run(args, rec, session, vehicle_ids: list[int], stop, alive, on_blueprint,
                             on_blueprint(sorted(shown))
                     try:
                         _handle(v, kind, sample.payload.to_bytes())
-                    except bus.CodecError as e:
+                    except wire.CodecError as e:
                         bad += 1
                         if bad in (1, 100, 10000):
                             print(f"sil view: ignoring a bad {kind} payload ({bad} so far): {e}",
@@ -157,15 +155,15 @@ def run(args, rec, session, vehicle_ids: list[int], stop, alive, on_blueprint,
 
 def _handle(v: _Vehicle, kind: str, payload: bytes) -> None:
     if kind == "truth":
-        s = bus.TruthSample.decode(payload)
+        s = observers.TruthSample.decode(payload)
         v.truth += 1
         v.count(s.seq)
         v.t = s.t
         v.log.truth(s)
     elif kind == "status":
-        st = bus.PilotStatus.decode(payload)
+        st = observers.PilotStatus.decode(payload)
         v.status += 1
         v.log.status(st)
     else:
-        path = bus.MissionPath.decode(payload)
+        path = observers.MissionPath.decode(payload)
         v.log.mission_path(v.log.last_t or 0, path)

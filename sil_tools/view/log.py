@@ -29,7 +29,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from autopilot.guidance.modes import from_custom_mode
-from sil_contract import bus, frames
+from sil_contract import frames
+from sil_contract.bus import observers
 
 TIMELINE = "sim_time"
 APP_ID = "sil-quad"
@@ -219,7 +220,7 @@ class FlightLog:
             sc["battery"].add(t, (battery_v,))
         self.last_t = t
 
-    def truth(self, sample: bus.TruthSample) -> None:
+    def truth(self, sample: observers.TruthSample) -> None:
         """A true-state sample from the simulator (paper frames)."""
         pos, _, rpy, rates = frames.state_to_mavlink(sample.x)
         self.pose(ns(sample.t), pos, rpy, rates, sample.w, sample.battery[0])
@@ -246,12 +247,12 @@ class FlightLog:
     def dropped(self, t: int, count: int) -> None:
         self._scalars["dropped"].add(t, (float(count),))
 
-    def status(self, st: bus.PilotStatus) -> None:
+    def status(self, st: observers.PilotStatus) -> None:
         """What the autopilot did (paper frames): references, errors, mode, battery."""
         t = ns(st.t)
         if all(math.isfinite(v) for v in st.target):
             self.target(t, frames.nwu_to_ned(st.target))
-        if st.has(bus.STATUS_FLAG_FLYING) and all(math.isfinite(v) for v in st.ref_pos):
+        if st.has(observers.STATUS_FLAG_FLYING) and all(math.isfinite(v) for v in st.ref_pos):
             X = st.estimate
             est = frames.nwu_to_ned((X[0], X[2], X[4]))
             ref = frames.nwu_to_ned(st.ref_pos)
@@ -262,8 +263,8 @@ class FlightLog:
             self.thrust(t, st.u[0])
         mode = from_custom_mode(st.custom_mode)
         self.state(t, mode.px4_name if mode else f"custom_mode {st.custom_mode:#x}",
-                   st.has(bus.STATUS_FLAG_ARMED), st.battery[0], st.battery[3],
-                   (st.mission_current, st.mission_count), st.has(bus.STATUS_FLAG_FLYING))
+                   st.has(observers.STATUS_FLAG_ARMED), st.battery[0], st.battery[3],
+                   (st.mission_current, st.mission_count), st.has(observers.STATUS_FLAG_FLYING))
 
     def state(self, t: int, mode: str, armed: bool, volts: float = math.nan,
               remaining: float = math.nan, mission: tuple | None = None, flying: bool | None = None) -> None:
@@ -312,7 +313,7 @@ class FlightLog:
             wps, radii=0.08, colors=[MISSION_COLOR],
             labels=list(labels) if labels is not None else [str(i) for i in range(len(wps))]))
 
-    def mission_path(self, t: int, path: bus.MissionPath) -> None:
+    def mission_path(self, t: int, path: observers.MissionPath) -> None:
         """The autopilot's mission (NWU; items without a position are left out)."""
         wps, labels = [], []
         for seq, (command, x, y, z) in enumerate(path.items):
