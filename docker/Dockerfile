@@ -9,7 +9,7 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     PIP_NO_CACHE_DIR=1 \
     SIL_JIT_CACHE=/opt/sil-jit \
     NUMBA_CPU_NAME=generic
-# The compiled hot path's cache (sil_contract/jit.py) is filled at build time by `sil warm`,
+# The compiled hot path's cache (sil_runtime/jit.py) is filled at build time by `sil warm`,
 # for a generic CPU of the architecture, so the image starts fast on any host CPU.
 
 WORKDIR /opt/sil

@@ -17,7 +17,7 @@ from pathlib import Path
 DEFAULT_AIRFRAME = "os4"
 
 # Airframe.vector: the parameters as one tuple of floats, in this order (the compiled hot
-# path reads P[M], P[B], ...; sil_contract.jit). Derived values are computed once, in Python.
+# path reads P[M], P[B], ...; sil_runtime.jit). Derived values are computed once, in Python.
 (M, L, B, D, IX, IY, IZ, JR, CDX, CDY, CDZ, CAX, CAY, CAZ, W_MIN, W_MAX, G,
  THRUST_MAX, COM_X, COM_Y) = range(20)
 VECTOR_TYPE = "UniTuple(float64, 20)"  # its numba type, for the kernels' signatures

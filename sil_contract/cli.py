@@ -15,7 +15,7 @@ import signal
 import sys
 import threading
 
-from sil_contract import placement
+from sil_runtime import placement
 
 DEFAULT_GCS_PORT = 14550  # QGroundControl listens here (PX4 SITL convention)
 DEFAULT_API_PORT = 14540  # MAVSDK / scripts listen here
@@ -124,7 +124,7 @@ def cpu_list(text: str) -> frozenset[int]:
 
 
 def add_cpus(parser: argparse.ArgumentParser) -> None:
-    """``--cpus``: pin the process, every thread it will start included (sil_contract.placement)."""
+    """``--cpus``: pin the process, every thread it will start included (sil_runtime.placement)."""
     parser.add_argument("--cpus", type=cpu_list, default=None, metavar="LIST",
                         help="run this process, Zenoh's threads included, on these CPUs only "
                              "(a Linux CPU list: 0, 0-3, 0,2); `sil up --pin` sets it "

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 
-from sil_contract.jit import hot
+from sil_runtime.jit import hot
 
 Vec3 = tuple[float, float, float]
 

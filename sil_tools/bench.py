@@ -33,7 +33,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from sil_contract import cli, jit, placement
+from sil_contract import cli
+
+from sil_runtime import jit, placement
 from sil_tools import perfdoc, procs
 from sil_tools.bench_targets import verdicts
 

@@ -21,7 +21,7 @@ import socket
 import sys
 import time
 
-from sil_contract import placement
+from sil_runtime import placement
 from sil_contract.bus import keys, link, wire
 
 STOP = b"stop"

@@ -30,7 +30,7 @@ def _per_call_us(fn, n: int) -> float:
 
 def measure(quick: bool) -> dict:
     t0 = time.perf_counter()
-    from sil_contract import jit
+    from sil_runtime import jit
     from autopilot.control.cascade import BacksteppingCascade as Cascade  # compiled kernels load here
     from autopilot.control.estimator import StateFilter
     from simulator.world import World

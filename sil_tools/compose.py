@@ -25,7 +25,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from sil_contract import cli, placement
+from sil_contract import cli
+
+from sil_runtime import placement
 
 ZENOH_IMAGE = "eclipse/zenoh:1.10.2"  # pinned: the same Zenoh version as the Python package
 IMAGE = "sil-quad:latest"

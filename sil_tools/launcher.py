@@ -19,7 +19,8 @@ from dataclasses import dataclass
 
 from autopilot.control import registry
 from sil_contract import airframe as airframe_mod
-from sil_contract import cli, jit, placement
+from sil_contract import cli
+from sil_runtime import jit, placement
 from sil_tools import procs
 
 GRACE_S = 5.0  # seconds a child gets to exit after SIGTERM before SIGKILL

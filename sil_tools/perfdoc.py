@@ -329,7 +329,7 @@ WHAT_WAS_DONE = [
     "every 20 ms.",
     "- **A compiled hot path, one source.** The plant's control period, the state filter and "
     "the cascade (reference model, command filters, backstepping laws, decoupling, mixer) are "
-    "plain-float Python marked `@hot` (sil_contract/jit.py): numba compiles them when it is "
+    "plain-float Python marked `@hot` (sil_runtime/jit.py): numba compiles them when it is "
     "installed (`cache=True`, no fastmath), the plain functions run otherwise (`SIL_JIT=0`). "
     "The tests check the laws through the same functions, and a test flies the same scenario "
     "both ways and compares the floats bit for bit. numba was chosen on the numbers in the "

@@ -1,4 +1,4 @@
-"""``sil warm``: compile the hot path once and cache it (sil_contract.jit).
+"""``sil warm``: compile the hot path once and cache it (sil_runtime.jit).
 
 Flies a fraction of a second of the in-process loop with every controller in a world with
 every disturbance on, so every compiled kernel the processes use is compiled with the types
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 
-from sil_contract import jit
+from sil_runtime import jit
 
 
 def warm() -> float:

@@ -14,7 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from sil_contract.airframe import D, Airframe
-from sil_contract.jit import hot
+from sil_runtime.jit import hot
 
 # LiPo cell open-circuit voltage [V] at state of charge 0, 0.1, ..., 1.0 (typical curve)
 _OCV = (3.50, 3.68, 3.74, 3.77, 3.79, 3.82, 3.87, 3.92, 3.98, 4.06, 4.20)

@@ -1,6 +1,6 @@
 """The paper's quadrotor plant (PAPER.md "Plant": eqs. 7, 13, 14 with corrections 1-5).
 
-Pure functions over plain floats and tuples, compiled on the hot path (sil_contract.jit):
+Pure functions over plain floats and tuples, compiled on the hot path (sil_runtime.jit):
 the kernels (``_inputs``, ``_dynamics``, ``rk4``, ``ground``, ``motor_step``,
 ``clamp_rotors``, :func:`advance_period`) take the airframe as ``Airframe.vector`` (``P``)
 and the friction form as a flag; the public functions below (:func:`inputs`,
@@ -17,7 +17,7 @@ from enum import Enum
 
 from sil_contract.airframe import (B, CAX, CAY, CAZ, CDX, CDY, CDZ, COM_X, COM_Y, D, G, IX, IY, IZ, JR, L, M,
                                    VECTOR_TYPE, W_MAX, Airframe)
-from sil_contract.jit import hot
+from sil_runtime.jit import hot
 from sil_contract.state import State
 from simulator.faults import HEALTHY
 

@@ -8,9 +8,9 @@ os.environ["MAVLINK20"] = "1"  # pymavlink picks its MAVLink version at import (
 # tlogs under $XDG_STATE_HOME: a throwaway directory here, never the user's ~/.local/state.
 os.environ["XDG_STATE_HOME"] = tempfile.mkdtemp(prefix="sil-test-state-")
 
-# The compiled hot path (sil_contract.jit): compile it once here if its cache is cold, rather
+# The compiled hot path (sil_runtime.jit): compile it once here if its cache is cold, rather
 # than in every simulator and autopilot process the tests start at the same time.
-from sil_contract import jit  # noqa: E402
+from sil_runtime import jit  # noqa: E402
 
 if jit.ENABLED and not jit.is_warm():
     from sil_tools.warm import warm  # noqa: E402

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sil_contract import jit, placement
+from sil_runtime import jit, placement
 from tests.stack import ROOT, Stack
 
 PY = sys.executable
@@ -122,7 +122,7 @@ def _in_subprocess(env: dict, code: str) -> str:
 
 @needs_numba
 def test_every_kernel_gives_the_plain_sources_floats():
-    code = "import tests.test_hot_path as t, sil_contract.jit as j; print(j.ENABLED, t._digest(t.kernel_results()))"
+    code = "import tests.test_hot_path as t, sil_runtime.jit as j; print(j.ENABLED, t._digest(t.kernel_results()))"
     plain = _in_subprocess(_plain_env(), code)
     compiled = _in_subprocess(_compiled_env(), code)
     assert plain.startswith("False ") and compiled.startswith("True ")
@@ -135,7 +135,8 @@ from sil_tools.lab.inprocess import fly
 from autopilot.guidance.trajectories import scenario
 from simulator import worldconfig
 from simulator.faults import RotorFault
-from sil_contract import airframe, jit
+from sil_contract import airframe
+from sil_runtime import jit
 mod = worldconfig.load("moderate")
 plant = dataclasses.replace(airframe.load(), com_x=0.008, com_y=-0.004)
 worlds = [dataclasses.replace(mod, rotor_efficiency=(0.92, 1.0, 0.97, 1.0), fault=RotorFault(3, 9.0, 0.25), tau_m=0.03),
@@ -191,7 +192,8 @@ def test_cache_key_follows_every_hot_module(tmp_path):
     own index on the calling file only: a callee's edit would otherwise run stale code)."""
     names = {p.relative_to(ROOT).as_posix() for p in jit.hot_files()}
     for must in ("simulator/plant.py", "autopilot/control/cascade.py", "autopilot/control/mixer.py",
-                 "autopilot/control/reference.py", "autopilot/control/estimator.py", "sil_contract/frames.py"):
+                 "autopilot/control/reference.py", "autopilot/control/estimator.py", "sil_contract/frames.py",
+                 "sil_runtime/jit.py"):
         assert must in names
     for d in jit._HOT_DIRS:
         (tmp_path / d).mkdir(parents=True)
@@ -212,7 +214,7 @@ def test_cache_falls_back_when_home_is_read_only(tmp_path):
     try:
         env = {**_compiled_env(), "SIL_JIT_CACHE": str(ro / "cache"), "TMPDIR": str(tmp_path / "tmp")}
         (tmp_path / "tmp").mkdir()
-        out = _in_subprocess(env, "from sil_contract import jit, frames; print(jit.CACHE_DIR)")
+        out = _in_subprocess(env, "from sil_runtime import jit; from sil_contract import frames; print(jit.CACHE_DIR)")
         if os.geteuid() == 0:  # root writes anywhere: the first choice is kept
             assert out.startswith(str(ro))
         else:
@@ -222,7 +224,7 @@ def test_cache_falls_back_when_home_is_read_only(tmp_path):
 
 
 def test_plain_path_needs_no_numba():
-    code = "from sil_contract import jit; import sil_tools.warm as w; print(jit.summary(), w.warm())"
+    code = "from sil_runtime import jit; import sil_tools.warm as w; print(jit.summary(), w.warm())"
     out = _in_subprocess(_plain_env(), code)
     assert out.startswith("hot path: plain Python (SIL_JIT=0)") and out.endswith(" 0.0")
 

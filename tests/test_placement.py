@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from sil_contract import placement
+from sil_runtime import placement
 from sil_tools.launcher import child_commands, up_options
 from sil_tools.procs import stop_processes
 from tests.stack import ROOT, free_port

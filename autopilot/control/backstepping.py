@@ -9,7 +9,7 @@ One pattern serves all six loops. For a pair (q1, q2 = q1') tracking q1* with de
 
 With q1'' = v the Lyapunov function V = (e1^2 + e2^2)/2 has V' = -C1 e1^2 - C2 e2^2.
 Each law then inverts its row of the plant (eqs. 31-37) to turn ``v`` into an input.
-Pure functions, no state, over plain floats: the hot path compiles them (sil_contract.jit),
+Pure functions, no state, over plain floats: the hot path compiles them (sil_runtime.jit),
 so the airframe comes in as ``Airframe.vector`` and the state as a plain 12-tuple.
 """
 
@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 from autopilot.params.spec import param
 from sil_contract.airframe import CAX, CAY, CAZ, CDX, CDY, CDZ, IX, IY, IZ, JR, M, G
-from sil_contract.jit import hot
+from sil_runtime.jit import hot
 
 
 def _gain(name: str, default: float, what: str):

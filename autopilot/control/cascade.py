@@ -6,7 +6,7 @@
 
 Everything is in the paper's frames (NWU world, ZYX Euler). Pure: state in, rotor speeds
 out, time only through ``dt``; the autopilot process wires it to Zenoh and MAVLink. One
-step is one call of the compiled :func:`cascade_step` (sil_contract.jit), which calls the
+step is one call of the compiled :func:`cascade_step` (sil_runtime.jit), which calls the
 same laws the unit tests check (backstepping, decoupling, mixer, reference).
 :class:`Limits` (shared with the PID baseline) are MAVLink parameters, declared here.
 """
@@ -24,7 +24,7 @@ from autopilot.control.reference import References, cmd_filter_step, heading_tar
 from autopilot.params.spec import param
 from sil_contract.airframe import VECTOR_TYPE, G, M, THRUST_MAX, Airframe
 from sil_contract.frames import wrap_pi
-from sil_contract.jit import hot
+from sil_runtime.jit import hot
 from sil_contract.state import State
 
 

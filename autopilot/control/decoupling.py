@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from sil_contract.frames import hypot2
-from sil_contract.jit import hot
+from sil_runtime.jit import hot
 
 
 @hot

@@ -27,7 +27,7 @@ import math
 from dataclasses import dataclass
 
 from sil_contract.airframe import VECTOR_TYPE, Airframe, B, CDX, CDY, CDZ, G, M
-from sil_contract.jit import hot
+from sil_runtime.jit import hot
 from sil_contract.state import State
 
 _T3 = "UniTuple(float64, 3)"

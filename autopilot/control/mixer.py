@@ -16,7 +16,7 @@ import math
 from typing import NamedTuple
 
 from sil_contract.airframe import B, D, L, W_MAX, W_MIN
-from sil_contract.jit import hot
+from sil_runtime.jit import hot
 
 
 class MixerResult(NamedTuple):

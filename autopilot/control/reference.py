@@ -21,7 +21,7 @@ import math
 from dataclasses import dataclass
 
 from sil_contract.frames import hypot2, wrap_pi
-from sil_contract.jit import hot
+from sil_runtime.jit import hot
 
 
 @hot
