@@ -27,13 +27,16 @@ from autopilot.flight import FlightStack
 from autopilot.guidance.commander import Commander
 from autopilot.guidance.scripted import pilot
 from autopilot.guidance.trajectories import scenario
-from autopilot.mavlink.logs import rotate
+from autopilot.mavlink.ftp import FtpServer
+from autopilot.mavlink.logs import FlightLog, LogService, LogSettings, rotate
 from autopilot.mavlink.mission import MissionService
 from autopilot.mavlink.params import ParamService
+from autopilot.mavlink.statustext import StatusText
 from autopilot.mavlink.tlog import Tlog, default_name
 from autopilot.mavlink.vehicle import COMPID, DEFAULT_HOME, Vehicle
 from autopilot.observe import Observers
 from autopilot.params import table
+from autopilot.params.spec import values_to
 from autopilot.params.store import ParamStore
 from sil_contract import airframe as airframe_mod
 from sil_contract import cli, signing
@@ -126,6 +129,29 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+
+def build_vehicle(sysid: int, links: list, commander: Commander, af=None, store: ParamStore | None = None,
+                  *, controller=None, home: tuple = DEFAULT_HOME, mission_file=None, ftp_root=None,
+                  log_dir=None, keep_open: tuple = ()) -> Vehicle:
+    """The MAVLink vehicle and its collaborators, built and wired to each other here only:
+    one STATUSTEXT sender (into the flight log) for the vehicle and every service, the
+    flight log configured by the parameters. Nothing is put into effect: the caller
+    configures ``vehicle.params`` (``controller`` None: only the commander's part applies).
+    ``af`` None: the default airframe; ``store`` None: its default values, kept nowhere."""
+    af = af or airframe_mod.load()
+    store = store or ParamStore(defaults=table.defaults(af, sysid))
+    flightlog = FlightLog(log_dir, sysid, store, values_to(LogSettings(), store.values), keep_open)
+    say = StatusText(links, flightlog, lambda: commander.t)
+    params = ParamService(store, af, commander, controller, say, links,
+                          listeners=(lambda tuning: flightlog.configure(tuning.logs),),
+                          on_change=lambda name, value, integer: flightlog.param_changed(
+                              name, value, integer, commander.t))
+    return Vehicle(sysid, links, commander, statustext=say, params=params,
+                   missions=MissionService(commander, home, mission_file, sysid, say),
+                   flightlog=flightlog, logs=LogService(flightlog, say), ftp=FtpServer(ftp_root),
+                   airframe=af, home=home)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     cli.apply_cpus("sil-autopilot", args.cpus)  # first: every thread started from here inherits it
@@ -164,34 +190,33 @@ def main(argv: list[str] | None = None) -> int:
     store = ParamStore(args.param_file or data_dir / "params.json", table.defaults(af, args.vehicle_id))
     for warning in store.load_warnings:
         log.warning("%s", warning)
-    service = ParamService(store, af, commander, controller)
+    tlog_path = None if args.no_tlog else Path(args.tlog) if args.tlog else \
+        data_dir / "logs" / default_name(args.vehicle_id).replace(".tlog", f"-{os.getpid()}.tlog")
+    vehicle = build_vehicle(args.vehicle_id, links, commander, af, store, controller=controller,
+                            home=args.home, mission_file=args.mission_file or data_dir / "mission.json",
+                            ftp_root=data_dir, log_dir=data_dir / "logs",
+                            keep_open=(tlog_path,) if tlog_path else ())
+    missions = vehicle.missions
     try:
-        service.configure(store.values)
+        vehicle.params.configure(store.values)
     except table.ParamError as e:  # a saved set that no longer fits this airframe
         log.warning("saved parameters refused (%s): defaults used", e)
         store.values = dict(store.defaults)
-        service.configure(store.values)
-    missions = MissionService(commander, args.home, args.mission_file or data_dir / "mission.json",
-                              args.vehicle_id)
+        vehicle.params.configure(store.values)
     try:
         data_dir.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         cli.fail("sil-autopilot", f"cannot create the data directory {data_dir}: {e.strerror}")
-    vehicle = Vehicle(args.vehicle_id, links, commander, home=args.home, params=service,
-                      missions=missions, airframe=af, ftp_root=data_dir, log_dir=data_dir / "logs")
     rotate(data_dir / "logs", vehicle.flightlog.settings)  # before this run's logs exist
     tlog = None
-    if not args.no_tlog:
-        path = Path(args.tlog) if args.tlog else \
-            data_dir / "logs" / default_name(args.vehicle_id).replace(".tlog", f"-{os.getpid()}.tlog")
+    if tlog_path is not None:
         try:
-            tlog = Tlog(path)
+            tlog = Tlog(tlog_path)
         except OSError as e:
-            cli.fail("sil-autopilot", f"cannot open the telemetry log {path}: {e}")
+            cli.fail("sil-autopilot", f"cannot open the telemetry log {tlog_path}: {e}")
         for lk in links:
             lk.tlog = tlog
-        vehicle.flightlog.keep_open = (path,)
-        log.info("telemetry log: %s", path)
+        log.info("telemetry log: %s", tlog_path)
     log.info("%d parameters (%s), %d mission items (%s)", len(store), store.path,
              len(missions.items), missions.path)
     script = None

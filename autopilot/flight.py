@@ -9,8 +9,10 @@ in-process loop (tests, the lab, benchmarks) runs without Zenoh, so both fly the
 - :meth:`FlightStack.service`: MAVLink input and telemetry after that step (while the
   simulator integrates);
 - :meth:`FlightStack.idle`: called when no sample came: state-stream watchdog, and MAVLink
-  on the wall clock so ground stations still see the vehicle;
-- :meth:`FlightStack.configure`: new parameter values (the typed configure step).
+  on the wall clock so ground stations still see the vehicle.
+
+New parameter values go into effect through the vehicle's ``ParamService`` (the typed
+configure step ``table.apply``), not through the stack.
 """
 
 from __future__ import annotations
@@ -23,7 +25,6 @@ from autopilot.control.interface import ControlOutput, Controller
 from autopilot.guidance.commander import Commander, Guidance, Motors
 from autopilot.mavlink.telemetry import FlightView
 from autopilot.mavlink.vehicle import Vehicle
-from autopilot.params import table
 from sil_contract.bus import wire
 from sil_contract.mavudp import mavlink
 from sil_contract.state import State
@@ -63,10 +64,6 @@ class FlightStack:
         self.held = False  # the last sample was a gated clock's hold: frozen in sim time
         self._rejected_reported = 0  # signing rejections already reported
         self._rejected_wall = 0.0  # wall time of that report
-
-    def configure(self, tuning: table.Tuning) -> None:
-        """Put new parameter values into effect (commander, controller) at the next step."""
-        table.apply(tuning, self.commander, self.controller)
 
     def view(self, t: float) -> FlightView:
         """What telemetry reports at sim time ``t``."""

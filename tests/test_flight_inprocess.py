@@ -22,7 +22,8 @@ from autopilot.params.store import ParamStore
 from autopilot.mavlink.mission import MissionItem, to_nav
 from autopilot.guidance.modes import Mode
 from autopilot.guidance.navigator import MissionState
-from autopilot.mavlink.vehicle import DEFAULT_HOME, Vehicle
+from autopilot.mavlink.vehicle import DEFAULT_HOME
+from autopilot.__main__ import build_vehicle
 from sil_contract import airframe, frames
 from sil_contract.bus import wire
 from simulator.world import World
@@ -35,7 +36,7 @@ class Sim:
         self.world = World(AF)
         self.cmd = Commander()
         self.ctl = BacksteppingCascade(AF)
-        self.vehicle = Vehicle(1, [], self.cmd, airframe=AF)
+        self.vehicle = build_vehicle(1, [], self.cmd, AF)
         self.stack = FlightStack(self.cmd, self.ctl, self.vehicle)
         self.seq = 0
         self.run(0.1)

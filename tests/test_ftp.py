@@ -12,7 +12,7 @@ from pymavlink import mavutil
 
 from autopilot.guidance.commander import Commander
 from autopilot.mavlink import ftp
-from autopilot.mavlink.vehicle import Vehicle
+from autopilot.__main__ import build_vehicle
 from sil_contract.mavudp import MavUdpLink
 from tests.stack import free_port
 
@@ -29,7 +29,7 @@ def rig(tmp_path):
     os.symlink(tmp_path / "secret.txt", root / "escape")
     port = free_port()
     link = MavUdpLink("api", ("127.0.0.1", port), ("127.0.0.1", 0), sysid=1, compid=1)
-    v = Vehicle(1, [link], Commander(), ftp_root=root)
+    v = build_vehicle(1, [link], Commander(), ftp_root=root)
     client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
     v.statustext(None, "hello", 6)
     assert client.recv_match(type="STATUSTEXT", blocking=True, timeout=2.0) is not None
@@ -135,7 +135,7 @@ def test_burst_read_streams_the_file_in_sequence_paced_and_ends_with_eof(rig):
 def test_a_vehicle_without_a_sandbox_naks_everything(tmp_path):
     port = free_port()
     link = MavUdpLink("api", ("127.0.0.1", port), ("127.0.0.1", 0), sysid=1, compid=1)
-    v = Vehicle(1, [link], Commander())
+    v = build_vehicle(1, [link], Commander())
     c = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
     try:
         v.statustext(None, "hello", 6)

@@ -30,13 +30,11 @@ from hypothesis import strategies as st  # noqa: E402
 from autopilot.mavlink import mission as mission_mod  # noqa: E402
 from autopilot.control import registry  # noqa: E402
 from autopilot.guidance.commander import Commander  # noqa: E402
-from autopilot.mavlink.params import ParamService  # noqa: E402
 from autopilot.mavlink.telemetry import FlightView  # noqa: E402
 from autopilot.params import store as params_mod  # noqa: E402
 from autopilot.params import table  # noqa: E402
-from autopilot.mavlink.mission import MissionService  # noqa: E402
 from autopilot.guidance.modes import Mode  # noqa: E402
-from autopilot.mavlink.vehicle import Vehicle  # noqa: E402
+from autopilot.__main__ import build_vehicle  # noqa: E402
 from sil_contract import airframe as airframe_mod  # noqa: E402
 from sil_contract.mavudp import MavUdpLink, mavlink  # noqa: E402
 from tests.stack import Gcs, free_port  # noqa: E402
@@ -142,9 +140,9 @@ class Rig:
         self.cmd = Commander()
         self.ctl = registry.make("backstepping", af)
         store = params_mod.ParamStore(d / "params.json", table.defaults(af, 1))
-        svc = ParamService(store, af, self.cmd, self.ctl)
-        self.missions = MissionService(self.cmd, HOME, d / "mission.json", 1)
-        self.v = Vehicle(1, [self.link], self.cmd, home=HOME, params=svc, missions=self.missions, airframe=af)
+        self.v = build_vehicle(1, [self.link], self.cmd, af, store, controller=self.ctl, home=HOME,
+                               mission_file=d / "mission.json")
+        self.missions = self.v.missions
         self.t = 0.0
         self.cmd.on_state(0.0, GROUND, True)
         self.X = GROUND

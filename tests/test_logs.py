@@ -14,7 +14,7 @@ from autopilot.flight import FlightStack
 from autopilot.guidance.commander import Commander
 from autopilot.mavlink import logs
 from autopilot.mavlink.logs import LogSettings
-from autopilot.mavlink.vehicle import Vehicle
+from autopilot.__main__ import build_vehicle
 from autopilot.params.table import PARAMS
 from sil_contract import airframe
 from sil_contract.bus import wire
@@ -33,7 +33,7 @@ def fly(log_dir, port=None):
     if port is not None:
         links = [MavUdpLink("api", ("127.0.0.1", port), ("127.0.0.1", 0), sysid=1, compid=1)]
     world, cmd = World(AF), Commander()
-    v = Vehicle(1, links, cmd, airframe=AF, log_dir=log_dir)
+    v = build_vehicle(1, links, cmd, AF, log_dir=log_dir)
     stack = FlightStack(cmd, BacksteppingCascade(AF), v)
     seq = 0
 

@@ -16,11 +16,10 @@ from autopilot.guidance.commander import Commander
 from autopilot.mavlink.mission import MissionService
 from autopilot.guidance.modes import Mode
 from autopilot.guidance.navigator import MissionState
-from autopilot.mavlink.params import ParamService
 from autopilot.params.spec import INT32, REAL32
 from autopilot.params.store import ParamStore, decode_value
 from sil_contract import airframe
-from autopilot.mavlink.vehicle import Vehicle
+from autopilot.__main__ import build_vehicle
 from sil_contract.mavudp import MavUdpLink
 from tests.stack import free_port
 from tests.test_vehicle_mavlink import Rig, command, exchange
@@ -35,9 +34,8 @@ def _rig(tmp_path):
     port = free_port()
     link = MavUdpLink("api", ("127.0.0.1", port), ("127.0.0.1", 0), sysid=1, compid=1)
     cmd = Commander()
-    missions = MissionService(cmd, HOME, tmp_path / "mission.json")
     store = ParamStore(tmp_path / "params.json")
-    v = Rig(Vehicle(1, [link], cmd, home=HOME, params=ParamService(store, AF, cmd), missions=missions))
+    v = Rig(build_vehicle(1, [link], cmd, AF, store, home=HOME, mission_file=tmp_path / "mission.json"))
     cmd.on_state(0.0, GROUND, True)
     client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
     v.stream(0.0)
@@ -362,7 +360,7 @@ def test_an_accepted_param_set_is_echoed_on_every_link(tmp_path):
     links = [MavUdpLink(name, ("127.0.0.1", port), ("127.0.0.1", 0), sysid=1, compid=1)
              for name, port in (("gcs", port_a), ("api", port_b))]
     cmd = Commander()
-    v = Rig(Vehicle(1, links, cmd, home=HOME, params=ParamService(ParamStore(tmp_path / "p.json"), AF, cmd)))
+    v = Rig(build_vehicle(1, links, cmd, AF, ParamStore(tmp_path / "p.json"), home=HOME))
     cmd.on_state(0.0, GROUND, True)
     a, b = (mavutil.mavlink_connection(f"udpin:127.0.0.1:{p}", source_system=255, source_component=190)
             for p in (port_a, port_b))

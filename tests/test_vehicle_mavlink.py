@@ -15,6 +15,7 @@ from autopilot.guidance.commander import Commander
 from autopilot.guidance.modes import Mode
 from autopilot.mavlink.telemetry import FlightView
 from autopilot.mavlink.vehicle import Vehicle
+from autopilot.__main__ import build_vehicle
 from sil_contract.state import State
 from sil_contract.mavudp import MavUdpLink
 from tests.stack import free_port
@@ -53,7 +54,7 @@ class Rig:
 def rig():
     port = free_port()
     link = MavUdpLink("api", ("127.0.0.1", port), ("127.0.0.1", 0), sysid=1, compid=1)
-    v = Rig(Vehicle(1, [link], Commander()))
+    v = Rig(build_vehicle(1, [link], Commander()))
     v.cmd.on_state(0.0, GROUND, True)
     client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
     v.stream(0.0)  # udpin learns where to answer from the first packet it receives
@@ -192,7 +193,7 @@ def test_setpoint_with_nan_or_bad_mask_is_refused_and_keeps_the_target(rig):
             0, 1, 1, frame, mask, x, 0.0, -1.0, 0, 0, 0, 0, 0, 0, 0, 0), "STATUSTEXT")
         assert "refused" in text.text
         assert v.cmd.setpoint.pos == sp.pos
-        v._status_last.clear()
+        v.statustext._last.clear()
 
 
 def test_set_message_interval_changes_a_rate(rig):

@@ -125,11 +125,12 @@ def rotate(directory: Path, settings: LogSettings, keep_open: tuple = ()) -> lis
 class FlightLog:
     """Writes the ULog of each flight from the vehicle's telemetry snapshots."""
 
-    def __init__(self, directory: Path | None, sysid: int = 1, params=None, keep_open: tuple = ()):
+    def __init__(self, directory: Path | None, sysid: int = 1, store=None,
+                 settings: LogSettings = LogSettings(), keep_open: tuple = ()):
         self.dir = Path(directory) if directory else None
         self.sysid = sysid
-        self.params = params  # ParamService: the values logged at the start
-        self.settings = LogSettings()
+        self.store = store  # ParamStore: the values logged at the start
+        self.settings = settings
         self.keep_open = tuple(keep_open)  # files other writers hold (the tlog)
         self.writer: ULogWriter | None = None
         self._armed = False
@@ -147,9 +148,9 @@ class FlightLog:
         return self.writer.path if self.writer else None
 
     def _param_list(self) -> list:
-        if self.params is None:
+        store = self.store
+        if store is None:
             return []
-        store = self.params.store
         return [(p.name, store.get(p.name), p.type == INT32) for p in store.defs]
 
     def _start(self, t: float) -> None:

@@ -22,15 +22,16 @@ class ParamService:
     """The parameter protocol on the vehicle's links, for the commander and the controller
     it configures (``controller`` None: the commander's part only, e.g. without a flight loop)."""
 
-    def __init__(self, store: ParamStore, airframe, commander, controller=None, statustext=None):
+    def __init__(self, store: ParamStore, airframe, commander, controller=None, statustext=None,
+                 links: list = (), listeners: tuple = (), on_change=None):
         self.store = store
         self.airframe = airframe  # the loaded airframe: name and g of the nominal model
         self.commander = commander
         self.controller = controller
         self.statustext = statustext or (lambda link, text, sev: None)
-        self.links: list = []  # every link of the vehicle (set by the vehicle): echoes go to all
-        self.listeners: list = []  # called with each Tuning put into effect (the flight log's settings)
-        self.on_change = lambda name, value, integer: None  # an accepted PARAM_SET (the flight log)
+        self.links = links  # every link of the vehicle: echoes go to all
+        self.listeners = tuple(listeners)  # called with each Tuning put into effect (the flight log's settings)
+        self.on_change = on_change or (lambda name, value, integer: None)  # an accepted PARAM_SET (the flight log)
 
     def configure(self, values: dict) -> None:
         """Put a complete value set into effect, or raise :class:`ParamError` (nothing changed)."""

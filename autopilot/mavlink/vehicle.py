@@ -1,4 +1,4 @@
-"""The MAVLink vehicle: what QGC, MAVSDK, MAVProxy and scripts talk to (MAVLINK.md).
+"""The MAVLink vehicle: what QGC, MAVSDK, MAVProxy and scripts talk to (docs/mavlink.md).
 
 Owns the vehicle's identity (sysid, compid 1, PX4 autopilot type) and routes every message
 for it: commands to :mod:`autopilot.mavlink.commands` (each answered: COMMAND_ACK result,
@@ -16,7 +16,6 @@ so what the vehicle does is a function of sim time and of the order in which mes
 from __future__ import annotations
 
 import logging
-import math
 import select
 import time
 
@@ -26,14 +25,12 @@ from autopilot.guidance.commander import Commander, NotNow, Rejected, Unsupporte
 from autopilot.guidance.modes import from_custom_mode
 from autopilot.mavlink import commands, telemetry
 from autopilot.mavlink.ftp import FtpServer
-from autopilot.mavlink.logs import FlightLog, LogService, LogSettings
+from autopilot.mavlink.logs import FlightLog, LogService
 from autopilot.mavlink.mission import MissionService
 from autopilot.mavlink.params import ParamService
+from autopilot.mavlink.statustext import StatusText
 from autopilot.mavlink.telemetry import FlightView, Snapshot
-from autopilot.params.store import ParamStore
-from autopilot.params.spec import values_to
-from autopilot.params.table import defaults as param_defaults
-from sil_contract import airframe as airframe_mod
+from sil_contract.airframe import Airframe
 from sil_contract.mavudp import MavUdpLink, mavlink
 
 log = logging.getLogger("autopilot.vehicle")
@@ -46,40 +43,26 @@ NO_VIEW = FlightView(0.0, False, None, None, None, None)  # before the flight lo
 class Vehicle:
     """MAVLink face of one autopilot."""
 
-    def __init__(self, sysid: int, links: list[MavUdpLink], commander: Commander,
-                 home: tuple = DEFAULT_HOME, params: ParamService | None = None,
-                 missions: MissionService | None = None, airframe=None, ftp_root=None,
-                 log_dir=None):
+    def __init__(self, sysid: int, links: list[MavUdpLink], commander: Commander, *,
+                 statustext: StatusText, params: ParamService, missions: MissionService,
+                 flightlog: FlightLog, logs: LogService, ftp: FtpServer, airframe: Airframe,
+                 home: tuple = DEFAULT_HOME):
+        """Every collaborator comes built and wired (``autopilot.__main__.build_vehicle``):
+        the services speak through the same ``statustext``, which writes to ``flightlog``."""
         self.sysid = sysid
         self.links = links
         self._socks = [lk.sock for lk in links]
         self.cmd = commander
         self.home_geo = home  # (lat deg, lon deg, alt m AMSL) of the local origin
-        self.airframe = airframe or airframe_mod.load()  # the nominal model (VFR_HUD throttle)
+        self.airframe = airframe  # the nominal model (VFR_HUD throttle)
         self.streams = telemetry.Streams()
         self.retransmissions = commands.Retransmissions()
-        self._status_last: dict[str, float] = {}  # STATUSTEXT text -> wall time last sent
-        self._text_id = 0  # id of the last chunked STATUSTEXT
-        if params is None:  # without a flight loop (tests): the commander's part applies
-            params = ParamService(ParamStore(defaults=param_defaults(self.airframe, sysid)),
-                                  self.airframe, commander)
-        params.statustext = self._say
-        params.links = links
+        self.statustext = statustext
         self.params = params
-        if missions is None:
-            missions = MissionService(commander, home, None, sysid)
-        missions.statustext = self._say
         self.missions = missions
-        self.ftp = FtpServer(ftp_root)  # MAVLink FTP, read-only inside the data directory
-        self.flightlog = FlightLog(log_dir, sysid, params)  # the ULog of each flight
-        self.flightlog.configure(values_to(LogSettings(), params.store.values))
-        params.listeners.append(lambda tuning: self.flightlog.configure(tuning.logs))
-        params.on_change = lambda name, value, integer: self.flightlog.param_changed(
-            name, value, integer, self.cmd.t)
-        self.logs = LogService(self.flightlog, self._say)  # LOG_* (QGC's Log Download, MAVSDK)
-
-    def _say(self, link, text: str, severity: int) -> None:
-        self.statustext(link, text, severity)
+        self.ftp = ftp  # MAVLink FTP, read-only inside the data directory
+        self.flightlog = flightlog  # the ULog of each flight
+        self.logs = logs  # LOG_* (QGC's Log Download, MAVSDK)
 
     def snapshot(self, view: FlightView) -> Snapshot:
         """What telemetry reports now, from the flight loop's view and the commander's state."""
@@ -220,28 +203,6 @@ class Vehicle:
             self.statustext(link, str(e), mavlink.MAV_SEVERITY_WARNING, wall)
 
     # --- output -------------------------------------------------------------------------
-
-    def statustext(self, link: MavUdpLink | None, text: str, severity: int,
-                   wall: float | None = None, min_interval: float = 1.0) -> None:
-        """Send STATUSTEXT (on one link, or all); the same text at most once per interval."""
-        wall = time.monotonic() if wall is None else wall
-        if wall - self._status_last.get(text, -math.inf) < min_interval:
-            return
-        self._status_last[text] = wall
-        log.info("STATUSTEXT: %s", text)
-        self.flightlog.text(self.cmd.t, severity, text)
-        data = text.encode("utf-8")
-        if len(data) <= 50:
-            chunks, text_id = [data], 0
-        else:  # MAVLink 2: chunks of 50 bytes sharing an id; a short (or empty) last one ends it
-            chunks = [data[i:i + 50] for i in range(0, len(data), 50)]
-            if len(chunks[-1]) == 50:
-                chunks.append(b"")
-            self._text_id = self._text_id % 0xFFFF + 1
-            text_id = self._text_id
-        for lk in ([link] if link else self.links):
-            for seq, chunk in enumerate(chunks):
-                lk.send(lk.mav.statustext_encode(severity, chunk, text_id, seq))
 
     def stream(self, view: FlightView, wall: float | None = None) -> None:
         """Send what is due at the view's sim time on every link, and the commander's events."""
