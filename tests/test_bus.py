@@ -52,7 +52,38 @@ def test_actuator_decoder_refuses_non_finite_speeds():
 def test_keys_follow_the_contract():
     assert keys.state(3) == "sil/3/state"
     assert keys.actuators(3) == "sil/3/actuators"
-    assert keys.alive(3, "autopilot") == "sil/3/alive/autopilot"
+    assert keys.alive(3, keys.AUTOPILOT) == "sil/3/alive/autopilot"
+    assert keys.faults(3) == "sil/3/faults"
+    assert keys.every("truth") == "sil/*/truth" and keys.alive("*", keys.SIMULATOR) == "sil/*/alive/simulator"
+    assert [keys.vehicle_of(k) for k in ("sil/12/truth", "sil/3/alive/simulator", "sil/x/truth",
+                                         "bench/ping", "other/3/truth", "sil/3")] == [12, 3, None, None, None, None]
+
+
+def _one_of_each():
+    x, w = tuple(0.1 * i for i in range(12)), (1.0, 2.0, 3.0, 4.0)
+    return (wire.StateSample(1, 0.5, x, w), wire.ActuatorCommand(1, 0.5, w), wire.ClockMessage(1, 0.5),
+            wire.FaultCommand(1), observers.TruthSample(1, 0.5, x, w), observers.PilotStatus(1, 0.5),
+            observers.MissionPath(((16, 1.0, 2.0, 3.0),)))
+
+
+def test_every_message_follows_the_one_wire_rule():
+    """Each message starts with its own magic and its own version (docs/zenoh.md "Wire
+    format"), the versions are the documented ones, and a decoder refuses any other version
+    of its message: the same shape, the same refusal, for all seven."""
+    messages = _one_of_each()
+    assert {type(m).__name__: (chr(type(m).MAGIC), type(m).VERSION) for m in messages} == {
+        "StateSample": ("S", 2), "ActuatorCommand": ("A", 2), "ClockMessage": ("C", 2), "FaultCommand": ("F", 1),
+        "TruthSample": ("T", 1), "PilotStatus": ("P", 1), "MissionPath": ("M", 1)}
+    for m in messages:
+        cls, data = type(m), m.encode()
+        assert isinstance(m, tuple) and data[:2] == bytes([cls.MAGIC, cls.VERSION])
+        assert type(cls.decode(data)) is cls and cls.decode(data).encode() == data  # bit-exact (NaN != NaN)
+        with pytest.raises(wire.CodecError, match=f"version {cls.VERSION + 1}, this build speaks {cls.VERSION}"):
+            cls.decode(data[:1] + bytes([cls.VERSION + 1]) + data[2:])
+        others = [o.encode() for o in messages if type(o) is not cls]
+        for other in others:  # another message's payload is never read as this one
+            with pytest.raises(wire.CodecError):
+                cls.decode(other)
 
 
 def test_two_real_sessions_exchange_and_receiver_times_out():
