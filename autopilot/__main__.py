@@ -129,7 +129,6 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-
 def build_vehicle(sysid: int, links: list, commander: Commander, af=None, store: ParamStore | None = None,
                   *, controller=None, home: tuple = DEFAULT_HOME, mission_file=None, ftp_root=None,
                   log_dir=None, keep_open: tuple = ()) -> Vehicle:
@@ -138,8 +137,8 @@ def build_vehicle(sysid: int, links: list, commander: Commander, af=None, store:
     flight log configured by the parameters. Nothing is put into effect: the caller
     configures ``vehicle.params`` (``controller`` None: only the commander's part applies).
     ``af`` None: the default airframe; ``store`` None: its default values, kept nowhere."""
-    af = af or airframe_mod.load()
-    store = store or ParamStore(defaults=table.defaults(af, sysid))
+    af = airframe_mod.load() if af is None else af
+    store = ParamStore(defaults=table.defaults(af, sysid)) if store is None else store
     flightlog = FlightLog(log_dir, sysid, store, values_to(LogSettings(), store.values), keep_open)
     say = StatusText(links, flightlog, lambda: commander.t)
     params = ParamService(store, af, commander, controller, say, links,
