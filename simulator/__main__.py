@@ -214,16 +214,14 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop, rec
         def poll_faults():
             s = faults.try_recv()
             return None if s is None else s.payload.to_bytes()
+        observe = link.observer_publisher(session, keys.truth(vid)) if args.observe_rate > 0 else None
         clock = Lockstep(world, truth, pub, rx, vehicle_id=vid, speed=args.speed,
                          peer_timeout=args.peer_timeout, esc_timeout=args.esc_timeout,
                          keep_waits=bool(args.stats_file),
                          battery=Battery(args.battery_mah) if args.battery_mah > 0 else None,
-                         record=record, faults=poll_faults, pace_quantum=args.pace_quantum * 1e-3)
-        observe = link.observer_publisher(session, keys.truth(vid)) if args.observe_rate > 0 else None
-        if observe is not None:
-            clock.observer = ZenohTruth(observe, args.observe_rate)
-        if args.gated:
-            clock.gate = Gate(session, vid)
+                         record=record, faults=poll_faults, pace_quantum=args.pace_quantum * 1e-3,
+                         observer=ZenohTruth(observe, args.observe_rate) if observe is not None else None,
+                         gate=Gate(session, vid) if args.gated else None)
         alive = session.liveliness().declare_subscriber(keys.alive(vid, keys.AUTOPILOT), clock.on_liveliness)
         wall0 = time.monotonic()
         try:

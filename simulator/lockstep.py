@@ -87,14 +87,13 @@ class State(Enum):
 
 
 class Lockstep:
-    observer = None  # a simulator.truth.ZenohTruth (or anything with its update()), or None
-    gate: Gate | None = None  # --gated: the clock runs only as far as a client granted
-
     def __init__(self, world: World, truth: TruthStream, pub, rx: link.LockstepReceiver, *,
                  vehicle_id: int, speed: float, peer_timeout: float, esc_timeout: float = 0.25,
                  keep_waits: bool = False, battery=None, record=None, faults=None,
-                 pace_quantum: float = 0.02):
+                 pace_quantum: float = 0.02, observer=None, gate: Gate | None = None):
         self.world, self.truth, self.pub, self.rx = world, truth, pub, rx
+        self.observer = observer  # a simulator.truth.ZenohTruth (or anything with its update()), or None
+        self.gate = gate  # --gated: the clock runs only as far as a client granted
         self.battery = battery  # simulator.battery.Battery or None (no battery model)
         self.record = record  # text file: one CSV line (t, truth state, rotor speeds) per sample
         self.faults = faults  # poll() -> payload | None: FaultCommands from the autopilot (sil/<id>/faults)

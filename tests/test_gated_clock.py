@@ -98,8 +98,7 @@ def test_the_simulator_holds_at_each_grant_and_steps_only_on_real_answers():
 
     stop = _Stop(5.0)
     ap, gate = _Autopilot(), _Gate(stop)
-    clock = Lockstep(World(load()), _Truth(), ap, ap, vehicle_id=1, speed=0.0, peer_timeout=0.5)
-    clock.gate = gate
+    clock = Lockstep(World(load()), _Truth(), ap, ap, vehicle_id=1, speed=0.0, peer_timeout=0.5, gate=gate)
     clock.run(stop)
     # held at 0 (before any step), then at the first step at or after each grant
     assert [h[1] for h in gate.holds] == [0.0, 0.02, 0.04, 0.06]
