@@ -254,7 +254,7 @@ def run(args, stack: FlightStack, stop) -> int:
     try:
         mode = "client" if args.zenoh_connect else "peer"  # client of a router, or the sim's peer
         session = zenoh.open(link.session_config(listen=[], connect=connect, mode=mode,
-                                                base_file=args.zenoh_config, explicit=explicit))
+                                                 base_file=args.zenoh_config, explicit=explicit))
     except zenoh.ZError as e:
         cli.fail("sil-autopilot", f"cannot open the Zenoh session to {connect}: {e}")
     with session:

@@ -36,7 +36,7 @@ def main(args) -> int:
     stop = cli.StopFlag()
     try:
         session = zenoh.open(link.session_config(listen=listen, mode="router", base_file=args.zenoh_config,
-                                                explicit=explicit))
+                                                 explicit=explicit))
     except zenoh.ZError as e:
         cli.fail("sil router", f"cannot listen on {listen}: {e}")
     with session:

@@ -197,7 +197,7 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop, rec
     try:
         mode = "client" if args.zenoh_connect and not listen else "peer"  # client: via a router
         session = zenoh.open(link.session_config(listen=listen, connect=args.zenoh_connect, mode=mode,
-                                                base_file=args.zenoh_config, explicit=explicit))
+                                                 base_file=args.zenoh_config, explicit=explicit))
     except zenoh.ZError as e:
         cli.fail("sil-sim", f"cannot open the Zenoh session on {listen or args.zenoh_connect}: {e}")
     with session:

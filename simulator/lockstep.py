@@ -145,7 +145,7 @@ class Lockstep:
             # the autopilot gets the measured (noisy) state; truth and record stay exact
             X_s, w_s, landed_s = world.sense()
             sample = wire.encode_state(self.seq, world.t, X_s, w_s, landed_s, battery, world.pos_valid, paced,
-                                      self.gate is not None)
+                                       self.gate is not None)
             self.pub.put(sample)
             t_put = time.perf_counter()
             self.truth.update(world.t, world.X, world.w)

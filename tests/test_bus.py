@@ -16,8 +16,8 @@ import socket
 
 def test_state_sample_round_trips_bit_exact():
     s = wire.StateSample(seq=2**40 + 7, t=12.344, x=tuple(0.1 * i - 0.5 for i in range(12)),
-                        w=(226.1, 227.2, 228.3, 229.4), landed=True,
-                        battery=(11.9, 5.2, 130.5, 0.94))
+                         w=(226.1, 227.2, 228.3, 229.4), landed=True,
+                         battery=(11.9, 5.2, 130.5, 0.94))
     data = s.encode()
     assert wire.StateSample.decode(data) == s
     assert data[0] == 0x53 and data[1] == wire.StateSample.VERSION == 2
@@ -178,12 +178,12 @@ def test_zenoh_config_file_wins_over_defaults_and_flags_win_over_the_file(tmp_pa
       transport: { link: { tx: { lease: 4000 } } },
     }""")
     cfg = link.session_config(listen=["tcp/127.0.0.1:7447"], mode="router", base_file=str(path),
-                             explicit=frozenset({"mode"}))
+                              explicit=frozenset({"mode"}))
     assert cfg.get_json("listen/endpoints") == '["tcp/127.0.0.1:17001"]'  # the file's, not the default
     assert cfg.get_json("transport/link/tx/lease") == "4000" and cfg.get_json("scouting/multicast/enabled") == "true"
     assert cfg.get_json("mode") == '"router"' and cfg.get_json("connect/timeout_ms") == "1000"  # not in the file
     flagged = link.session_config(listen=["tcp/127.0.0.1:17002"], mode="router", base_file=str(path),
-                                 explicit=frozenset({"mode", "listen"}))
+                                  explicit=frozenset({"mode", "listen"}))
     assert flagged.get_json("listen/endpoints") == '["tcp/127.0.0.1:17002"]'  # --listen wins
 
 
@@ -218,8 +218,8 @@ def test_sil_router_listens_where_its_config_file_says_unless_told_otherwise(tmp
 
 def test_fault_command_round_trips_and_refuses_foreign_payloads():
     f = wire.FaultCommand(7, ((wire.FAULT_OFF, 0.0), (wire.FAULT_OK, 1.0), (wire.FAULT_WRONG, 0.5),
-                             (wire.FAULT_STUCK, 1.0)), (wire.FAULT_WRONG, 5.0), wire.FAULT_STUCK,
-                         wire.FAULT_GARBAGE, wire.FAULT_OFF, 1.0, wire.FAULT_OFF)
+                              (wire.FAULT_STUCK, 1.0)), (wire.FAULT_WRONG, 5.0), wire.FAULT_STUCK,
+                          wire.FAULT_GARBAGE, wire.FAULT_OFF, 1.0, wire.FAULT_OFF)
     data = f.encode()
     assert wire.FaultCommand.decode(data) == f and data[0] == 0x46 and data[1] == wire.FaultCommand.VERSION == 1
     assert f.same_table(wire.FaultCommand(99, f.motors, f.gps, f.gyro, f.mag, f.baro, f.garbage, f.battery))
@@ -245,16 +245,16 @@ def test_state_sample_carries_the_position_invalid_flag():
 
 def _status():
     return observers.PilotStatus(seq=123456, t=4.92, flags=observers.STATUS_FLAG_ARMED | observers.STATUS_FLAG_FLYING,
-                           custom_mode=6 << 16, mission_current=2, mission_count=5,
-                           target=(1.0, -2.0, 2.5), ref_pos=(0.9, -1.9, 2.45), ref_vel=(0.5, 0.0, 0.1),
-                           att_ref=(0.01, -0.02, 1.5), estimate=tuple(0.01 * i for i in range(12)),
-                           u=(6.4, 0.001, -0.002, 0.0), w_cmd=(230.0, 231.0, 232.0, 233.0),
-                           battery=(12.1, 4.0, 55.0, 0.97))
+                                 custom_mode=6 << 16, mission_current=2, mission_count=5,
+                                 target=(1.0, -2.0, 2.5), ref_pos=(0.9, -1.9, 2.45), ref_vel=(0.5, 0.0, 0.1),
+                                 att_ref=(0.01, -0.02, 1.5), estimate=tuple(0.01 * i for i in range(12)),
+                                 u=(6.4, 0.001, -0.002, 0.0), w_cmd=(230.0, 231.0, 232.0, 233.0),
+                                 battery=(12.1, 4.0, 55.0, 0.97))
 
 
 def test_observer_messages_round_trip_bit_exact():
     truth = observers.TruthSample(seq=77, t=0.308, x=tuple(0.3 * i - 1 for i in range(12)),
-                            w=(225.0, 226.0, 227.0, 228.0), landed=True, battery=(12.4, 0.5, 1.0, 1.0))
+                                  w=(225.0, 226.0, 227.0, 228.0), landed=True, battery=(12.4, 0.5, 1.0, 1.0))
     assert observers.TruthSample.decode(truth.encode()) == truth
     st = _status()
     assert observers.PilotStatus.decode(st.encode()) == st

@@ -102,7 +102,7 @@ def test_the_simulator_applies_injected_rotor_sensor_and_battery_faults():
     w = World(AF)
     hover = (AF.w_hover,) * 4
     w.inject(wire.FaultCommand(1, ((wire.FAULT_OFF, 0.0), (wire.FAULT_WRONG, 0.5), (wire.FAULT_STUCK, 1.0),
-                                  (wire.FAULT_OK, 1.0))))
+                                   (wire.FAULT_OK, 1.0))))
     assert w.rotors.at(0) == (0.0, 0.5, 1.0, 1.0) and w.rotors.stuck == (False, False, True, False)
     w.advance(hover)
     assert w.w[2] == 0.0 and w.w[0] == pytest.approx(AF.w_hover)  # rotor 3 stuck at rest

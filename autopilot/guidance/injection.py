@@ -121,7 +121,7 @@ class Injection:
 
     def table(self) -> wire.FaultCommand:
         return wire.FaultCommand(self.seq, tuple(self.motors), self.gps, self.gyro, self.mag, self.baro,
-                                1.0, self.battery)
+                                 1.0, self.battery)
 
     def outgoing(self, wall: float) -> bytes | None:
         """The table to publish now: at start and at once after a change, then once every

@@ -42,7 +42,7 @@ def open_session(args):
     explicit = frozenset({"listen", "connect", "mode"})
     try:
         return zenoh.open(link.session_config(listen=listen, connect=connect, mode=mode,
-                                             base_file=args.zenoh_config, explicit=explicit))
+                                              base_file=args.zenoh_config, explicit=explicit))
     except zenoh.ZError as e:
         raise CliError(f"cannot open the Zenoh session to {connect}: {e}") from None
 
