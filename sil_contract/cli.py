@@ -15,7 +15,7 @@ import signal
 import sys
 import threading
 
-from sil_contract import placement
+from sil_runtime import placement
 
 DEFAULT_GCS_PORT = 14550  # QGroundControl listens here (PX4 SITL convention)
 DEFAULT_API_PORT = 14540  # MAVSDK / scripts listen here
@@ -49,7 +49,7 @@ def check_zenoh_config(prog: str, path: str | None) -> None:
         return
     import zenoh
 
-    from sil_contract.bus import config_file_keys
+    from sil_contract.bus.link import config_file_keys
 
     try:
         zenoh.Config.from_file(path)
@@ -101,7 +101,7 @@ vehicle_id = whole_number(1, 254, "vehicle id (MAVLink sysid)")
 
 
 def add_spin(parser: argparse.ArgumentParser) -> None:
-    """``--spin-us``: the lockstep receive's polling window (sil_contract.bus.LockstepReceiver)."""
+    """``--spin-us``: the lockstep receive's polling window (sil_contract.bus.link.LockstepReceiver)."""
     parser.add_argument("--spin-us", type=non_negative_float, default=DEFAULT_SPIN_US,
                         help="poll this many microseconds for the lockstep peer's message before "
                              "blocking; saves ~40 us per exchange at the cost of CPU "
@@ -124,7 +124,7 @@ def cpu_list(text: str) -> frozenset[int]:
 
 
 def add_cpus(parser: argparse.ArgumentParser) -> None:
-    """``--cpus``: pin the process, every thread it will start included (sil_contract.placement)."""
+    """``--cpus``: pin the process, every thread it will start included (sil_runtime.placement)."""
     parser.add_argument("--cpus", type=cpu_list, default=None, metavar="LIST",
                         help="run this process, Zenoh's threads included, on these CPUs only "
                              "(a Linux CPU list: 0, 0-3, 0,2); `sil up --pin` sets it "
