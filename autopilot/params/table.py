@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 from autopilot.control.backstepping import Gains
 from autopilot.control.cascade import Limits
-from autopilot.guidance.commander import Settings
+from autopilot.guidance.settings import Settings, hover_thrust
 from autopilot.guidance.failsafe import FailsafeSettings
 from autopilot.guidance.injection import InjectionSettings
 from autopilot.guidance.manual import ManualSettings
@@ -96,11 +96,6 @@ BY_NAME: dict[str, ParamDef] = {p.name: p for p in PARAMS}
 assert len(BY_NAME) == len(PARAMS) and all(len(p.name) <= 16 for p in PARAMS), "parameter names"
 
 
-def hover_thrust(model: Airframe) -> float:
-    """The collective thrust (fraction of full thrust) that holds the nominal model in hover."""
-    return model.m * model.g / model.thrust_max
-
-
 def defaults(airframe: Airframe, sysid: int = 1) -> dict[str, float]:
     """Every parameter's default for this airframe and system id."""
     out = {p.name: p.default for p in PARAMS if p.default is not None}
@@ -144,9 +139,9 @@ def build(values: dict, airframe: Airframe) -> Tuning:
 def apply(tuning: Tuning, commander, controller=None) -> None:
     """Put ``tuning`` into effect: the commander's settings and failsafes, the controller's
     gains, limits and nominal model (at its next step; filter states carry over)."""
-    commander.configure(tuning.commander, tuning.failsafe, tuning.manual, tuning.injection)
-    commander.hover_thrust = hover_thrust(tuning.model)
-    commander.climb_limits = (tuning.limits.v_up_max, tuning.limits.v_down_max)
+    commander.configure(tuning.commander, tuning.failsafe, tuning.manual, tuning.injection,
+                        climb_limits=(tuning.limits.v_up_max, tuning.limits.v_down_max),
+                        hover_thrust=hover_thrust(tuning.model))
     if controller is not None:
         controller.configure(gains=tuning.gains, limits=tuning.limits, model=tuning.model)
 
