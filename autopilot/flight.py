@@ -22,7 +22,8 @@ from typing import Callable
 
 from autopilot.control.estimator import StateFilter
 from autopilot.control.interface import ControlOutput, Controller
-from autopilot.guidance.commander import Commander, Guidance, Motors
+from autopilot.guidance.commander import Commander
+from autopilot.guidance.types import Guidance, Motors
 from autopilot.mavlink.telemetry import FlightView
 from autopilot.mavlink.vehicle import Vehicle
 from sil_contract.bus import wire

@@ -7,7 +7,8 @@ from dataclasses import replace
 
 import pytest
 
-from autopilot.guidance.commander import Commander, Motors, Rejected
+from autopilot.guidance.commander import Commander
+from autopilot.guidance.types import Motors, Rejected
 from autopilot.guidance.failsafe import COM_OBL_RC_ACT, GF_ACTION, NAV_DLL_ACT, Action, FailsafeSettings
 from autopilot.params.table import BY_NAME
 from autopilot.guidance.manual import Sticks

@@ -8,7 +8,8 @@ import math
 import pytest
 from pymavlink import mavutil
 
-from autopilot.guidance.commander import Commander, Guidance, Motors, Rejected
+from autopilot.guidance.commander import Commander
+from autopilot.guidance.types import Guidance, Motors, Rejected
 from autopilot.guidance.modes import Mode
 from autopilot.guidance.navigator import MissionState, NavItem
 from autopilot.mavlink import commands, telemetry

@@ -132,7 +132,7 @@ def test_offboard_stream_loss_holds_then_lands():
 def test_offboard_needs_a_live_stream_to_enter():
     s = Sim()
     s.takeoff()
-    from autopilot.guidance.commander import Rejected
+    from autopilot.guidance.types import Rejected
     with pytest.raises(Rejected):
         s.cmd.set_mode(Mode.OFFBOARD, s.world.t)
 

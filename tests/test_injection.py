@@ -8,7 +8,7 @@ import math
 import pytest
 
 from autopilot.guidance import injection as fi
-from autopilot.guidance.commander import NotNow, Rejected, Unsupported
+from autopilot.guidance.types import NotNow, Rejected, Unsupported
 from autopilot.guidance.modes import Mode
 from autopilot.mavlink.commands import execute
 from sil_contract import airframe

@@ -9,7 +9,7 @@ import pytest
 
 from autopilot.guidance import manual
 from autopilot.guidance.manual import ManualSettings, Sticks
-from autopilot.guidance.commander import Motors, NotNow
+from autopilot.guidance.types import Motors, NotNow
 from autopilot.guidance.modes import Mode
 from tests.test_commander import at, flying_commander
 

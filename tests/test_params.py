@@ -11,7 +11,8 @@ import pytest
 
 from autopilot.control.backstepping import Gains
 from autopilot.control.cascade import BacksteppingCascade, Limits
-from autopilot.guidance.commander import Commander, Settings
+from autopilot.guidance.commander import Commander
+from autopilot.guidance.settings import Settings
 from autopilot.guidance.failsafe import FailsafeSettings
 from autopilot.params import spec, table
 from autopilot.params import store as P

@@ -28,7 +28,7 @@ from autopilot.guidance.modes import Mode
 from autopilot.guidance.navigator import Navigator
 from autopilot.guidance.offboard import NONE3, Offboard, Setpoint
 from autopilot.guidance.tasks.rtl import destination
-from autopilot.guidance.types import Events, Guidance, Motors, NotNow, Rejected, Unsupported  # noqa: F401
+from autopilot.guidance.types import Events, Guidance, Motors, NotNow, Rejected, Unsupported
 from autopilot.guidance.settings import Settings, hover_thrust as model_hover_thrust
 from sil_contract import airframe
 from sil_contract.state import REST, State

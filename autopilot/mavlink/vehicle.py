@@ -21,7 +21,8 @@ import time
 
 from autopilot.guidance import offboard
 from autopilot.guidance import manual
-from autopilot.guidance.commander import Commander, NotNow, Rejected, Unsupported
+from autopilot.guidance.commander import Commander
+from autopilot.guidance.types import NotNow, Rejected, Unsupported
 from autopilot.guidance.modes import from_custom_mode
 from autopilot.mavlink import commands, telemetry
 from autopilot.mavlink.ftp import FtpServer
