@@ -8,7 +8,7 @@ import subprocess
 import sys
 
 from sil_tools import bench, bench_targets, perfdoc
-from tests.stack import ROOT
+from tests import ROOT
 
 
 def test_raw_round_trips_run_between_placed_processes():

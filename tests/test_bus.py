@@ -10,7 +10,7 @@ import pytest
 import zenoh
 
 from sil_contract import bus
-from tests.stack import free_port
+from sil_tools.procs import free_port
 import socket
 
 
@@ -160,7 +160,7 @@ def _router_endpoint(argv) -> str:
     import subprocess
     import sys
 
-    from tests.stack import ROOT
+    from tests import ROOT
     p = subprocess.Popen([sys.executable, "-m", "sil_tools", "router", *argv], cwd=ROOT,
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:

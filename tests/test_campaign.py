@@ -25,7 +25,7 @@ from sil_tools.lab.campaign.store import Store
 from sil_tools.lab.inprocess import fly
 from simulator import worldconfig
 from simulator.worldconfig import Start
-from tests.stack import ROOT
+from tests import ROOT
 
 SMOKE = spec.load("smoke")
 COLS = runs.columns(SMOKE)

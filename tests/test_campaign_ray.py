@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 from sil_tools.lab.campaign import engines
-from tests.stack import free_port
+from sil_tools.procs import free_port
 from tests.test_campaign import SMOKE, reference, stable  # noqa: F401  (fixture)
 
 # before Ray's import (it reads them then): stay on 127.0.0.1 (else Ray swaps a loopback node

@@ -12,7 +12,8 @@ import pytest
 
 from sil_contract import airframe
 from sil_tools.launcher import child_commands, up_options
-from tests.stack import ROOT, free_port
+from tests import ROOT
+from sil_tools.procs import free_port
 
 PY = sys.executable
 

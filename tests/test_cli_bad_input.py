@@ -13,7 +13,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
-from tests.stack import ROOT
+from tests import ROOT
 
 PY = sys.executable
 

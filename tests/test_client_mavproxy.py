@@ -24,7 +24,6 @@ from pathlib import Path
 import pytest
 
 from autopilot.params.table import PARAMS
-from tests.stack import Stack, Truth
 
 MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).parent / "mavproxy.py")
 HANG_GUARD = 60.0  # wall seconds for any one expected line (a hang guard, not a budget)
@@ -74,14 +73,12 @@ class Session:
 
 
 @pytest.fixture
-def stack(tmp_path):
-    s = Stack(log_dir=tmp_path).start()
-    yield s
-    s.stop()
+def stack(sil_stack_factory):
+    return sil_stack_factory(link=None)  # MAVProxy is the ground station, on the API link
 
 
 def test_mavproxy_fetches_params_switches_modes_arms_and_takes_off(stack, tmp_path):
-    truth = Truth(stack.truth_port)
+    truth = stack.truth(1)
     mp = Session(stack.api_port, tmp_path)
     try:
         mp.expect(r"Detected vehicle 1:1")
@@ -114,14 +111,13 @@ def test_mavproxy_fetches_params_switches_modes_arms_and_takes_off(stack, tmp_pa
         mp.expect(r"ARMED")
         mp.expect(r"Takeoff complete")
         mp.expect(r"Mode LOITER")
-        truth.wait(lambda p: abs(p[2] + 3.0) < 0.2, 5.0, "hovering at 3 m (truth)")
+        truth.wait_until(lambda s: abs(s.d + 3.0) < 0.2, 5.0, "hovering at 3 m (truth)")
 
         mp.send("long DO_SET_MODE 1 4 5")  # AUTO.RTL: climb to RTL_RETURN_ALT, home, land
         mp.expect(r"Mode (AUTO\.)?RTL")
         mp.expect(r"Disarmed: landed")
-        truth.wait(lambda p: p[2] > -0.05 and abs(p[0]) < 0.5 and abs(p[1]) < 0.5, 1.0,
+        truth.wait_until(lambda s: s.d > -0.05 and abs(s.n) < 0.5 and abs(s.e) < 0.5, 1.0,
                    "landed at home (truth)")
         assert all(p.poll() is None for p in stack.procs.values())
     finally:
         mp.close()
-        truth.close()

@@ -26,7 +26,6 @@ from mavsdk.plugins.offboard import Offboard, PositionNedYaw, VelocityNedYaw  # 
 from mavsdk.plugins.param import Param  # noqa: E402
 from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
 
-from tests.stack import Stack, Truth  # noqa: E402
 
 HOME = (47.397742, 8.545594, 488.0)
 LOITER = (4 << 16) | (3 << 24)
@@ -42,9 +41,9 @@ def geo(n: float, e: float) -> tuple[float, float]:
 class Vehicle:
     """The module's stack, MAVSDK system and plugins."""
 
-    def __init__(self, stack: Stack):
+    def __init__(self, stack):
         self.stack = stack
-        self.truth = Truth(stack.truth_port)
+        self.truth = stack.truth(1)  # the simulator's truth, every sample since the start
         self.sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         assert self.sdk.add_any_connection(f"udpin://127.0.0.1:{stack.api_port}") == \
             mavsdk.ConnectionResult.SUCCESS
@@ -65,7 +64,7 @@ class Vehicle:
         self.param.set_param_float("MIS_TAKEOFF_ALT", alt)
         self.action.arm()
         self.action.takeoff()
-        self.truth.wait(lambda p: abs(p[2] + alt) < 0.15, 15.0, f"takeoff to {alt} m (truth)")
+        self.truth.wait_until(lambda s: abs(s.d + alt) < 0.15, 15.0, f"takeoff to {alt} m (truth)")
 
     def wait_mode(self, custom_mode: int, what: str, wall: float = 30.0) -> None:
         end = time.monotonic() + wall
@@ -116,12 +115,11 @@ class Vehicle:
 
     def close(self) -> None:
         self.sdk.destroy()
-        self.truth.close()
 
 
 @pytest.fixture(scope="module")
-def vehicle(tmp_path_factory):
-    stack = Stack(log_dir=tmp_path_factory.mktemp("plugins")).start()
+def vehicle(sil_module_stack_factory):
+    stack = sil_module_stack_factory(link=None)  # MAVSDK is the ground station, on the API link
     v = Vehicle(stack)
     v.truth_mode, v.msgs, v.acks, v.texts = {}, {}, [], []
     # HEARTBEAT custom_mode as MAVSDK receives it (flight_mode() folds PX4 modes MAVSDK lacks)
@@ -151,7 +149,6 @@ def vehicle(tmp_path_factory):
     th.join(1.0)
     hb.close()
     v.close()
-    stack.stop()
 
 
 def _download_fence(fence, tries: int = 20):
@@ -187,7 +184,7 @@ def test_geofence_inclusion_polygon_uploads_and_leaving_it_holds(vehicle):
     v.offboard.set_velocity_ned(VelocityNedYaw(1.0, 0.0, 0.0, 0.0))  # north, out of the square
     v.wait_mode(LOITER, "GF_ACTION 2 (hold) on leaving the polygon")
     v.truth.sleep(3.0)
-    n = v.truth.pos[0]
+    n = v.truth.latest.pos[0]
     assert 3.8 < n < 5.5, f"held near the edge (north {n:.2f} m)"
     fence.clear_geofence()
     assert not fence.download_geofence().polygons
@@ -231,9 +228,9 @@ def test_a_qgc_plan_with_mission_fence_and_rally_uploads_whole_and_rtl_lands_at_
         [(i.command, i.x, i.y) for i in d.rally_items]
     v.take_off()
     v.action.goto_location(*geo(12.0, 0.0), HOME[2] + ALT, 0.0)  # nearer the rally point than home
-    v.truth.wait(lambda p: math.dist(p, (12.0, 0.0, -ALT)) < 0.3, 20.0, "goto inside the fence")
+    v.truth.wait_until(lambda s: math.dist(s.pos, (12.0, 0.0, -ALT)) < 0.3, 20.0, "goto inside the fence")
     v.action.return_to_launch()
-    v.truth.wait(lambda p: p[2] > -0.05 and math.hypot(p[0] - 15.0, p[1]) < 0.5, 60.0,
+    v.truth.wait_until(lambda s: s.d > -0.05 and math.hypot(s.n - 15.0, s.e) < 0.5, 60.0,
                  "RTL landed at the rally point (truth)")
     v.wait_disarmed()
     v.clear_all()
@@ -254,24 +251,24 @@ def test_orbit_flies_its_circle_as_px4_reports_it_and_radius_0_is_denied(vehicle
     v.action.do_orbit(3.0, 1.0, OrbitYawBehavior.HOLD_FRONT_TO_CIRCLE_CENTER, *geo(*centre), HOME[2] + ALT)
     assert ORBIT == 16973824
     v.wait_mode(ORBIT, "Mode ORBIT (POSCTL.ORBIT)")
-    v.truth.wait(lambda p: abs(math.hypot(p[0] - centre[0], p[1] - centre[1]) - 3.0) < 0.3, 15.0, "on the circle")
+    v.truth.wait_until(lambda s: abs(math.hypot(s.n - centre[0], s.e - centre[1]) - 3.0) < 0.3, 15.0, "on the circle")
     v.truth.sleep(4.0)  # let the speed ramp up
-    t0 = v.truth.ms
+    t0 = v.truth.t
     v.truth.sleep(6.0)
-    pos = v.truth.since(t0)
-    r = [math.hypot(p[0] - centre[0], p[1] - centre[1]) for _, p in pos]
+    pos = v.truth.between(t0)
+    r = [math.hypot(s.n - centre[0], s.e - centre[1]) for s in pos]
     assert max(abs(x - 3.0) for x in r) < 0.3, (min(r), max(r))
-    path = sum(math.dist(a[1][:2], b[1][:2]) for a, b in zip(pos, pos[1:]))
-    speed = path / ((pos[-1][0] - pos[0][0]) / 1000)
+    path = sum(math.dist(a.pos[:2], b.pos[:2]) for a, b in zip(pos, pos[1:]))
+    speed = path / (pos[-1].t - pos[0].t)
     assert speed == pytest.approx(1.0, abs=0.15)
     # clockwise seen from above: the NED angle about the centre grows
-    a0 = math.atan2(pos[0][1][1] - centre[1], pos[0][1][0] - centre[0])
-    a1 = math.atan2(pos[len(pos) // 4][1][1] - centre[1], pos[len(pos) // 4][1][0] - centre[0])
+    a0 = math.atan2(pos[0].e - centre[1], pos[0].n - centre[0])
+    a1 = math.atan2(pos[len(pos) // 4].e - centre[1], pos[len(pos) // 4].n - centre[0])
     assert math.remainder(a1 - a0, 2 * math.pi) > 0
     # yaw: front to the centre (truth ATTITUDE yaw = bearing from the vehicle to the centre)
-    n, e, _ = v.truth.pos
+    n, e, _ = v.truth.latest.pos
     bearing = math.atan2(centre[1] - e, centre[0] - n)
-    assert abs(math.remainder(v.truth.att[2] - bearing, 2 * math.pi)) < math.radians(10)
+    assert abs(math.remainder(v.truth.latest.yaw - bearing, 2 * math.pi)) < math.radians(10)
     st = v.msgs.get("ORBIT_EXECUTION_STATUS")
     assert st is not None and st.radius == pytest.approx(3.0) and st.frame == mavutil.mavlink.MAV_FRAME_GLOBAL
     assert st.x == pytest.approx(geo(*centre)[0] * 1e7, abs=2) and st.z == pytest.approx(HOME[2] + ALT, abs=0.01)
@@ -279,19 +276,19 @@ def test_orbit_flies_its_circle_as_px4_reports_it_and_radius_0_is_denied(vehicle
     M = mavutil.mavlink
     assert v.long(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, *[math.nan] * 4) == M.MAV_RESULT_ACCEPTED
     v.wait_mode(LOITER, "paused: AUTO.LOITER")
-    held = v.truth.pos
+    held = v.truth.latest.pos
     assert v.long(M.MAV_CMD_DO_REPOSITION, -1, 1, 0, math.nan, math.nan, math.nan, HOME[2] + 5.0) == 0
-    v.truth.wait(lambda p: abs(p[2] + 5.0) < 0.15, 10.0, "change altitude to 5 m")
-    assert math.hypot(v.truth.pos[0] - held[0], v.truth.pos[1] - held[1]) < 0.4
+    v.truth.wait_until(lambda s: abs(s.d + 5.0) < 0.15, 10.0, "change altitude to 5 m")
+    assert math.hypot(v.truth.latest.pos[0] - held[0], v.truth.latest.pos[1] - held[1]) < 0.4
     # ROI east of the vehicle: the hold faces it (yaw 90 deg NED); ROI NONE keeps the heading
-    n, e, _ = v.truth.pos
+    n, e, _ = v.truth.latest.pos
     lat, lon = geo(n, e + 20.0)
     assert v.long(M.MAV_CMD_DO_SET_ROI_LOCATION, 0, 0, 0, 0, lat, lon, HOME[2]) == M.MAV_RESULT_ACCEPTED
-    v.truth.wait(lambda p: abs(math.remainder(v.truth.att[2] - math.pi / 2, 2 * math.pi)) < math.radians(5),
+    v.truth.wait_until(lambda s: abs(math.remainder(s.yaw - math.pi / 2, 2 * math.pi)) < math.radians(5),
                  10.0, "yaw toward the ROI (truth)")
     assert v.long(M.MAV_CMD_DO_SET_ROI_NONE) == M.MAV_RESULT_ACCEPTED
     v.truth.sleep(2.0)
-    assert abs(math.remainder(v.truth.att[2] - math.pi / 2, 2 * math.pi)) < math.radians(5)
+    assert abs(math.remainder(v.truth.latest.yaw - math.pi / 2, 2 * math.pi)) < math.radians(5)
     v.land_and_disarm()
 
 
@@ -301,29 +298,29 @@ def test_offboard_attitude_holds_a_tilt_and_attitude_rate_a_yaw_rate_judged_from
     hover = v.param.get_param_float("MPC_THR_HOVER")
     assert 0.4 < hover < 0.55
     v.take_off()
-    yaw0 = math.degrees(v.truth.att[2])
+    yaw0 = math.degrees(v.truth.latest.yaw)
     v.offboard.set_attitude(Attitude(0.0, 0.0, yaw0, hover))  # mask 0x07: quaternion + thrust
     v.offboard.start()
     tilt = 10.0
     v.offboard.set_attitude(Attitude(tilt, 0.0, yaw0, hover / math.cos(math.radians(tilt))))
     v.truth.sleep(1.0)
-    t0, z0 = v.truth.ms, v.truth.pos[2]
+    t0, z0 = v.truth.t, v.truth.latest.pos[2]
     v.truth.sleep(2.0)
-    rolls = [math.degrees(a[0]) for _, a in v.truth.since(t0, attitude=True)]
+    rolls = [math.degrees(s.roll) for s in v.truth.between(t0)]
     assert all(abs(r - tilt) < 1.5 for r in rolls), (min(rolls), max(rolls))
-    assert abs(v.truth.pos[2] - z0) < 1.0
+    assert abs(v.truth.latest.pos[2] - z0) < 1.0
     v.offboard.set_attitude(Attitude(0.0, 0.0, yaw0, hover))  # level again: body rates keep a tilt
     v.truth.sleep(1.0)
     v.offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 30.0, hover))  # mask 0x80: body rates
     v.truth.sleep(1.0)
-    t0, yaw_a = v.truth.ms, v.truth.att[2]
+    t0, yaw_a = v.truth.t, v.truth.latest.yaw
     v.truth.sleep(3.0)
-    att = v.truth.since(t0, attitude=True)
-    rate = math.degrees(sum(math.remainder(b[1][2] - a[1][2], 2 * math.pi) for a, b in zip(att, att[1:]))) \
-        / ((att[-1][0] - att[0][0]) / 1000)
+    att = v.truth.between(t0)
+    rate = math.degrees(sum(math.remainder(b.yaw - a.yaw, 2 * math.pi) for a, b in zip(att, att[1:]))) \
+        / (att[-1].t - att[0].t)
     assert rate == pytest.approx(30.0, abs=3.0), rate
-    assert all(abs(a[0]) < math.radians(3) for _, a in att)  # level while yawing
-    here = v.truth.pos
+    assert all(abs(s.roll) < math.radians(3) for s in att)  # level while yawing
+    here = v.truth.latest.pos
     v.offboard.set_position_ned(PositionNedYaw(here[0], here[1], -ALT, 0.0))
     v.truth.sleep(2.0)
     v.offboard.stop()
@@ -353,33 +350,33 @@ def test_manual_control_flies_a_box_in_posctl_and_its_loss_returns_home(vehicle)
     js = threading.Thread(target=joystick, daemon=True)
     js.start()
     try:
-        armed_at = v.truth.pos  # home: where it arms
+        armed_at = v.truth.latest.pos  # home: where it arms
         v.take_off()
         mc.start_position_control()  # DO_SET_MODE POSCTL: accepted with sticks live
         v.wait_mode(POSCTL, "POSCTL")
         assert v.tel.flight_mode() == FlightMode.POSCTL
         assert v.tel.rc_status().is_available  # SYS_STATUS RC_RECEIVER healthy
-        start, t_start = v.truth.pos, v.truth.ms
+        start, t_start = v.truth.latest.pos, v.truth.t
         corners = [start]
-        yaw = v.truth.att[2]  # the sticks are in the heading frame: forward, right
+        yaw = v.truth.latest.yaw  # the sticks are in the heading frame: forward, right
         fwd, right = (math.cos(yaw), math.sin(yaw)), (-math.sin(yaw), math.cos(yaw))
         for (x, y) in ((1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)):
             dn, de = x * fwd[0] + y * right[0], x * fwd[1] + y * right[1]
-            p0 = v.truth.pos
+            p0 = v.truth.latest.pos
             stick[:2] = [x, y]
-            v.truth.wait(lambda p: (p[0] - p0[0]) * dn + (p[1] - p0[1]) * de > 2.5, 15.0, f"leg {x},{y}")
+            v.truth.wait_until(lambda s: (s.n - p0[0]) * dn + (s.e - p0[1]) * de > 2.5, 15.0, f"leg {x},{y}")
             stick[:2] = [0.0, 0.0]  # centred: brake, then hold
             v.truth.sleep(3.0)
-            t0 = v.truth.ms
+            t0 = v.truth.t
             v.truth.sleep(1.0)
-            held = v.truth.since(t0)
-            assert math.dist(held[0][1], held[-1][1]) < 0.1, "position held with centred sticks"
-            p1 = v.truth.pos
+            held = v.truth.between(t0)
+            assert math.dist(held[0].pos, held[-1].pos) < 0.1, "position held with centred sticks"
+            p1 = v.truth.latest.pos
             along = (p1[0] - p0[0]) * dn + (p1[1] - p0[1]) * de
             across = abs((p1[0] - p0[0]) * de - (p1[1] - p0[1]) * dn)
             assert along > 2.5 and across < 0.3, (along, across)
             corners.append(p1)
-        assert all(abs(p[2] - start[2]) < 0.3 for _, p in v.truth.since(t_start))  # altitude held
+        assert all(abs(s.d - start[2]) < 0.3 for s in v.truth.between(t_start))  # altitude held
         assert math.hypot(corners[-1][0] - start[0], corners[-1][1] - start[1]) < 1.0, corners
     finally:
         stop.set()
@@ -387,7 +384,7 @@ def test_manual_control_flies_a_box_in_posctl_and_its_loss_returns_home(vehicle)
     # the joystick stops: after COM_RC_LOSS_T the vehicle returns (NAV_RCL_ACT 2) and lands
     v.wait_mode(RTL, "manual control loss -> AUTO.RTL")
     assert any("Manual control lost" in t for t in v.texts)
-    v.truth.wait(lambda p: p[2] > -0.05 and math.hypot(p[0] - armed_at[0], p[1] - armed_at[1]) < 0.5,
+    v.truth.wait_until(lambda s: s.d > -0.05 and math.hypot(s.n - armed_at[0], s.e - armed_at[1]) < 0.5,
                  60.0, "RTL landed at home (truth)")
     v.wait_disarmed()
     assert not v.tel.rc_status().is_available
@@ -415,7 +412,7 @@ def test_ftp_lists_downloads_and_refuses_escapes_and_writes(vehicle, tmp_path):
     listing = f.list_directory("/")
     names = {e.name: e for e in listing.entries} if hasattr(listing, "entries") else {}
     assert "logs" in names and names["logs"].entry_type.name == "DIRECTORY", listing
-    want = (v.stack.data_dir / "params.json").read_bytes()
+    want = (v.stack.vehicle_dir(1) / "params.json").read_bytes()
     assert names["params.json"].size_bytes == len(want)
     for burst in (True, False):
         out = tmp_path / ("burst" if burst else "plain")
@@ -434,7 +431,7 @@ def test_ftp_lists_downloads_and_refuses_escapes_and_writes(vehicle, tmp_path):
     (tmp_path / "up.txt").write_text("x")
     result, _ = _until_done(lambda cb: f.upload_async(str(tmp_path / "up.txt"), "/", cb))
     assert result.name == "FILE_PROTECTED"
-    assert not (v.stack.data_dir / "up.txt").exists()
+    assert not (v.stack.vehicle_dir(1) / "up.txt").exists()
 
 
 def test_log_files_lists_and_downloads_a_flight_ulog_that_pyulog_reads_completely(vehicle, tmp_path):
@@ -460,7 +457,7 @@ def test_log_files_lists_and_downloads_a_flight_ulog_that_pyulog_reads_completel
     from mavsdk.plugins.ftp import Ftp
     from pymavlink import mavutil
     tlog = next(e.name for e in Ftp(v.system).list_directory("/logs").entries if e.name.endswith(".tlog"))
-    m = mavutil.mavlink_connection(str(v.stack.data_dir / "logs" / tlog))
+    m = mavutil.mavlink_connection(str(v.stack.vehicle_dir(1) / "logs" / tlog))
     kinds = set()
     while (msg := m.recv_match()) is not None:
         kinds.add(msg.get_type())
@@ -503,7 +500,7 @@ def test_failure_injection_is_gated_and_a_motor_off_terminates_a_gps_loss_descen
     assert any("Injected: motor 1 off" in t for t in v.texts)
     said = "".join(v.texts)  # long texts arrive in chunks
     assert "Attitude failure" in said and "flight terminated" in said, v.texts[-5:]
-    v.truth.wait(lambda p: p[2] > -0.05, 10.0, "fell to the ground (truth)")
+    v.truth.wait_until(lambda s: s.d > -0.05, 10.0, "fell to the ground (truth)")
     v.wait_disarmed(10.0)
     # motor repaired, off again: a GPS loss in HOLD descends level and lands (PX4's DESCEND)
     fail.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OK, 0)
@@ -515,7 +512,7 @@ def test_failure_injection_is_gated_and_a_motor_off_terminates_a_gps_loss_descen
     assert any("no position" in t for t in v.texts)
     with pytest.raises(Exception):
         v.action.hold()  # position modes refused meanwhile
-    v.truth.wait(lambda p: p[2] > -0.05, 15.0, "descended and landed (truth)")
+    v.truth.wait_until(lambda s: s.d > -0.05, 15.0, "descended and landed (truth)")
     v.wait_disarmed(20.0)
     fail.inject(FailureUnit.SENSOR_GPS, FailureType.OK, 0)
     v.param.set_param_int("SYS_FAILURE_EN", 0)

@@ -17,7 +17,8 @@ import yaml
 
 from sil_tools import compose
 from sil_tools.procs import free_port, stop_processes
-from tests.stack import ROOT, WALL_CAP
+from tests import ROOT
+from sil_tools.testing.gcs import WALL_CAP
 
 COMPOSE = ROOT / "docker" / "docker-compose.yml"
 BIN = Path(sys.executable).parent

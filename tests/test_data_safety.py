@@ -22,7 +22,7 @@ from pymavlink import mavutil
 from autopilot.mavlink import mission as mission_mod
 from autopilot.mavlink.mission import MissionItem
 from autopilot.params.store import ParamStore
-from tests.stack import Gcs, Stack
+from sil_tools.testing import Gcs
 
 M = mavutil.mavlink
 KILLS = 100  # iterations of each kill loop
@@ -129,8 +129,8 @@ def test_atomic_write_fsyncs_the_file_and_the_directory(tmp_path, monkeypatch):
     assert synced == [False, True]
 
 
-def test_tlog_is_readable_to_the_end_after_kill_9_mid_flight(tmp_path):
-    stack = Stack(log_dir=tmp_path).start()
+def test_tlog_is_readable_to_the_end_after_kill_9_mid_flight(sil_stack_factory):
+    stack = sil_stack_factory(link=None, truth=False)
     gcs = Gcs(stack)
     try:
         gcs.wait(lambda: gcs.hb is not None and gcs.pos is not None and gcs.hb.system_status != M.MAV_STATE_CRITICAL,
@@ -144,8 +144,8 @@ def test_tlog_is_readable_to_the_end_after_kill_9_mid_flight(tmp_path):
         stack.kill("autopilot")
     finally:
         gcs.close()
-        stack.stop()
-    logs = list((stack.data_dir / "logs").glob("*.tlog"))
+        stack.stop()  # every process reaped: the tlog is read as the killed autopilot left it
+    logs = list((stack.vehicle_dir(1) / "logs").glob("*.tlog"))
     assert len(logs) == 1, logs
     conn = mavutil.mavlink_connection(str(logs[0]))
     types, n, last = set(), 0, 0.0

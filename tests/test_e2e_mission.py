@@ -16,7 +16,8 @@ import sys
 import pytest
 from pymavlink import mavutil
 
-from tests.stack import ROOT, WALL_CAP
+from tests import ROOT
+from sil_tools.testing.gcs import WALL_CAP
 
 M = mavutil.mavlink
 SQUARE_NED = [(2.0, 0.0, -2.5), (2.0, 2.0, -2.5), (0.0, 2.0, -2.5), (0.0, 0.0, -2.5)]

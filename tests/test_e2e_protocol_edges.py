@@ -13,20 +13,18 @@ import time
 import pytest
 from pymavlink import mavutil
 
-from tests.stack import Gcs, Stack
+from sil_tools.testing import Gcs
 
 M = mavutil.mavlink
 HANG = 20.0  # wall s: hang guard per protocol exchange
 
 
 @pytest.fixture
-def gcs(tmp_path):
-    s = Stack(log_dir=tmp_path).start()
-    g = Gcs(s)
+def gcs(sil_stack_factory):
+    g = Gcs(sil_stack_factory(link=None, truth=False))
     g.wait_heartbeat()
     yield g
     g.close()
-    s.stop()
 
 
 def recv(g: Gcs, types, timeout=HANG):

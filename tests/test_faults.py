@@ -8,15 +8,15 @@ import math
 import pytest
 from pymavlink import mavutil
 
-from tests.stack import Gcs, Stack
+from sil_tools.testing import Gcs
 
 M = mavutil.mavlink
 TOLERANCE = 0.15
 
 
 @pytest.fixture
-def flying(tmp_path):
-    stack = Stack(log_dir=tmp_path).start()
+def flying(sil_stack_factory):
+    stack = sil_stack_factory(link=None, truth=False)
     gcs = Gcs(stack)
     gcs.wait(lambda: gcs.hb is not None and gcs.pos is not None and gcs.hb.system_status != M.MAV_STATE_CRITICAL,
              what="stack up")
@@ -25,7 +25,6 @@ def flying(tmp_path):
     gcs.wait(lambda: abs(gcs.pos.z + 2.5) < TOLERANCE, sim_budget=10.0, what="takeoff (truth)")
     yield stack, gcs
     gcs.close()
-    stack.stop()
 
 
 def take_off_again(gcs: Gcs) -> None:

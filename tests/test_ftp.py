@@ -14,7 +14,7 @@ from autopilot.guidance.commander import Commander
 from autopilot.mavlink import ftp
 from autopilot.mavlink.vehicle import Vehicle
 from sil_contract.mavudp import MavUdpLink
-from tests.stack import free_port
+from sil_tools.procs import free_port
 
 M = mavutil.mavlink
 

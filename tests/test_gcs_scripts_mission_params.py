@@ -8,20 +8,18 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
-import time
 
 import pytest
 
-from tests.stack import ROOT, WALL_CAP, Stack, Truth
+from sil_tools.testing.gcs import WALL_CAP
+from tests import ROOT
 
 SCRIPTS = ROOT / "gcs_scripts"
 
 
 @pytest.fixture
-def stack(tmp_path):
-    s = Stack(log_dir=tmp_path).start()
-    yield s
-    s.stop()
+def stack(sil_stack_factory):
+    return sil_stack_factory(link=None)  # the scripts are the ground stations
 
 
 def script(stack, name, *args, timeout=WALL_CAP):
@@ -51,31 +49,30 @@ def test_params_script_gets_sets_dumps_and_loads(stack, tmp_path):
 
 
 def test_upload_plan_flies_a_qgc_plan_while_monitor_reports(stack, tmp_path):
-    truth = Truth(stack.truth_port)
+    truth = stack.truth(1)
     mon = subprocess.Popen([sys.executable, str(SCRIPTS / "monitor.py"), "--connect",
                             f"udpin:127.0.0.1:{stack.gcs_port}", "--period", "0.2", "--lines", "400"],
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    visited = set()
+    run = None
     try:
+        since = truth.t
         run = subprocess.Popen([sys.executable, str(SCRIPTS / "upload_plan.py"), "--connect",
                                 f"udpin:127.0.0.1:{stack.api_port}", str(SCRIPTS / "examples" / "square.plan")],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        end = time.monotonic() + WALL_CAP
-        while run.poll() is None and time.monotonic() < end:
-            if truth.pos:
-                for i, wp in enumerate(((5.0, 0.0), (5.0, 5.0), (0.0, 5.0))):
-                    if math.hypot(truth.pos[0] - wp[0], truth.pos[1] - wp[1]) < 0.5 and abs(truth.pos[2] + 3) < 0.3:
-                        visited.add(i)
-            time.sleep(0.01)
-        out = run.communicate(timeout=5)[0]
+        out = run.communicate(timeout=WALL_CAP)[0]
         assert run.returncode == 0, out
         assert "uploaded 7 items" in out and "landed and disarmed" in out and "reached item 7/7" in out, out
+        visited = {i for s in truth.between(since)  # every truth sample of the flight
+                   for i, wp in enumerate(((5.0, 0.0), (5.0, 5.0), (0.0, 5.0)))
+                   if math.hypot(s.n - wp[0], s.e - wp[1]) < 0.5 and abs(s.d + 3) < 0.3}
         assert visited == {0, 1, 2}, visited
-        assert truth.pos[2] > -0.05 and math.hypot(truth.pos[0], truth.pos[1]) < 0.5  # landed at home
+        last = truth.latest
+        assert last.d > -0.05 and math.hypot(last.n, last.e) < 0.5  # landed at home
     finally:
+        if run is not None and run.poll() is None:
+            run.kill()
         mon.kill()
         mon_out = mon.communicate()[0]
-        truth.close()
     status = [ln for ln in mon_out.splitlines() if " | " in ln]
     assert any("AUTO.MISSION" in ln and "ARMED" in ln and "wp " in ln and " V " in ln for ln in status), mon_out[-2000:]
 

@@ -39,7 +39,8 @@ from autopilot.guidance.modes import Mode  # noqa: E402
 from autopilot.mavlink.vehicle import Vehicle  # noqa: E402
 from sil_contract import airframe as airframe_mod  # noqa: E402
 from sil_contract.mavudp import MavUdpLink, mavlink  # noqa: E402
-from tests.stack import Gcs, free_port  # noqa: E402
+from sil_tools.procs import free_port  # noqa: E402
+from sil_tools.testing import Gcs  # noqa: E402
 
 HOME = (47.397742, 8.545594, 488.0)
 GROUND = (0.0,) * 12
@@ -360,15 +361,15 @@ def _gcs_link_address(stack) -> tuple:
     return addr
 
 
-def test_flood_of_garbage_and_hostile_frames_while_hovering_in_offboard(tmp_path):
+def test_flood_of_garbage_and_hostile_frames_while_hovering_in_offboard(sil_stack_factory):
     import subprocess
     import sys
 
-    from tests.stack import ROOT, Stack
+    from tests import ROOT
 
     M = mavlink
-    stack = Stack(speed=float(os.environ.get("SIL_FLOOD_SPEED", "0")), log_dir=tmp_path,
-                  extra_sim=["--truth-rate", "250"]).start()
+    stack = sil_stack_factory(link=None, truth=False, speed=float(os.environ.get("SIL_FLOOD_SPEED", "0")),
+                              sim_args=["--truth-rate", "250"])
     gcs = RecordingGcs(stack)
     flood = None
     try:

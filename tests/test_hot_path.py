@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 from sil_contract import jit, placement
-from tests.stack import ROOT, Stack
+from tests import ROOT
 
 PY = sys.executable
 needs_numba = pytest.mark.skipif(not jit.ENABLED, reason=f"compiled path not available here ({jit.REASON})")
@@ -158,14 +158,13 @@ def test_compiled_and_plain_paths_fly_identical_trajectories():
     assert plain.split()[1] == compiled.split()[1]
 
 
-def _truth_digest(tmp_path: Path, name: str, speed: float, cpus: str | None) -> str:
+def _truth_digest(start, tmp_path: Path, name: str, speed: float, cpus: str | None) -> str:
     rec = tmp_path / f"{name}.csv"
     pin = ["--cpus", cpus] if cpus else []
-    stack = Stack(speed=speed, log_dir=tmp_path,
-                  extra_sim=["--world", "moderate", "--seed", "9", "--duration", "4", "--record", str(rec),
-                             "--truth-rate", "0", *pin],
-                  extra_ap=["--lab-scenario", "helix", "--no-tlog", *pin])
-    stack.start()
+    stack = start(link=None, truth=False, speed=speed,
+                  sim_args=["--world", "moderate", "--seed", "9", "--duration", "4", "--record", str(rec),
+                            "--truth-rate", "0", *pin],
+                  autopilot_args=["--lab-scenario", "helix", "--no-tlog", *pin])
     try:
         stack.procs["simulator"].wait(timeout=120)  # hang guard; --duration ends it in sim time
     finally:
@@ -175,14 +174,14 @@ def _truth_digest(tmp_path: Path, name: str, speed: float, cpus: str | None) -> 
     return hashlib.sha256(rows.tobytes()).hexdigest()
 
 
-def test_truth_trajectory_does_not_depend_on_speed_or_placement(tmp_path):
+def test_truth_trajectory_does_not_depend_on_speed_or_placement(sil_stack_factory, tmp_path):
     """The same seed and scripted flight: one trajectory at --speed 0 and 5, pinned or not."""
     cpu = placement.format_cpus({placement.allowed_cpus()[0]}) if placement.SUPPORTED else None
     runs = {("0", None): None, ("5", None): None}
     if cpu:
         runs.update({("0", cpu): None, ("5", cpu): None})
     for (speed, cpus) in runs:
-        runs[(speed, cpus)] = _truth_digest(tmp_path, f"s{speed}-{cpus}", float(speed), cpus)
+        runs[(speed, cpus)] = _truth_digest(sil_stack_factory, tmp_path, f"s{speed}-{cpus}", float(speed), cpus)
     assert len(set(runs.values())) == 1, runs
 
 

@@ -24,7 +24,7 @@ from sil_tools.lab import metrics
 from sil_tools.lab.inprocess import fly
 from autopilot.guidance.trajectories import HOVER, T0, scenario
 from simulator import worldconfig
-from tests.stack import ROOT, Stack
+from tests import ROOT
 from tests.test_vehicle_mavlink import rig  # noqa: F401  (fixture)
 
 AF = airframe.load()
@@ -32,13 +32,13 @@ CALM = worldconfig.load("calm")
 MODERATE = worldconfig.load("moderate")
 
 
-def test_in_process_loop_reproduces_the_two_process_stack(tmp_path):
+def test_in_process_loop_reproduces_the_two_process_stack(sil_stack_factory, tmp_path):
     # moderate world: noise and turbulence draw from the seeded streams in both runs
     rec = tmp_path / "truth.csv"
-    stack = Stack(log_dir=tmp_path, extra_sim=["--world", "moderate", "--seed", "5", "--duration", "10",
-                                                "--record", str(rec), "--truth-rate", "0"],
-                  extra_ap=["--lab-scenario", "helix"])
-    stack.start()
+    stack = sil_stack_factory(link=None, truth=False,
+                              sim_args=["--world", "moderate", "--seed", "5", "--duration", "10",
+                                        "--record", str(rec), "--truth-rate", "0"],
+                              autopilot_args=["--lab-scenario", "helix"])
     try:
         stack.procs["simulator"].wait(timeout=120)  # hang guard; --duration ends it in sim time
     finally:

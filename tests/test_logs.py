@@ -19,7 +19,7 @@ from autopilot.params.table import PARAMS
 from sil_contract import airframe, bus
 from sil_contract.mavudp import MavUdpLink
 from simulator.world import World
-from tests.stack import free_port
+from sil_tools.procs import free_port
 
 pyulog = pytest.importorskip("pyulog", reason="pip install pyulog (the test extra)")
 M = mavutil.mavlink

@@ -24,7 +24,9 @@ from autopilot.params import store as params_mod
 from autopilot.params import table
 from autopilot.params.spec import INT32
 from sil_contract import airframe as airframe_mod
-from tests.stack import WALL_CAP, Gcs, Stack, free_port
+from sil_tools.procs import free_port
+from sil_tools.testing import Gcs
+from sil_tools.testing.gcs import WALL_CAP
 
 M = mavutil.mavlink
 LOSS = 0.20
@@ -92,12 +94,11 @@ class LossyRelay(threading.Thread):
 
 
 @pytest.fixture
-def lossy(tmp_path):
-    stack = Stack(log_dir=tmp_path)
+def lossy(sil_stack_factory):
+    stack = sil_stack_factory(link=None, truth=False)
     client_port = free_port()
-    relay = LossyRelay(stack.api_port, client_port, seed=20)
+    relay = LossyRelay(stack.api_port, client_port, seed=20)  # (what the autopilot sent before is lost)
     relay.start()
-    stack.start()
     gcs = QueueGcs(stack, api_port=client_port)
     gcs.wait(lambda: gcs.hb is not None and gcs.pos is not None and gcs.hb.system_status != M.MAV_STATE_CRITICAL,
              what="stack up through the relay")

@@ -22,7 +22,7 @@ from autopilot.params.store import ParamStore, decode_value
 from sil_contract import airframe
 from autopilot.mavlink.vehicle import Vehicle
 from sil_contract.mavudp import MavUdpLink
-from tests.stack import free_port
+from sil_tools.procs import free_port
 from tests.test_vehicle_mavlink import Rig, command, exchange
 
 M = mavutil.mavlink

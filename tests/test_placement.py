@@ -15,7 +15,8 @@ import pytest
 from sil_contract import placement
 from sil_tools.launcher import child_commands, up_options
 from sil_tools.procs import stop_processes
-from tests.stack import ROOT, free_port
+from tests import ROOT
+from sil_tools.procs import free_port
 
 linux_only = pytest.mark.skipif(not placement.SUPPORTED, reason="CPU affinity is Linux-only")
 

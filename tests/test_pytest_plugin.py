@@ -23,7 +23,7 @@ import pytest
 
 from sil_tools.testing import Stack
 from sil_tools.testing.ports import PortLease
-from tests.stack import ROOT
+from tests import ROOT
 
 pytest_plugins = ["pytester"]
 

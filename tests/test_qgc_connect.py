@@ -21,7 +21,7 @@ from pymavlink import mavutil
 
 from autopilot.params.spec import INT32, REAL32
 from autopilot.params.table import PARAMS
-from tests.stack import WALL_CAP, Stack
+from sil_tools.testing.gcs import WALL_CAP
 
 M = mavutil.mavlink
 CONNECT_BUDGET = 3.0  # sim s: "within a few seconds" (QGC itself waits 9 s per silent request)
@@ -113,10 +113,17 @@ def _mission_file(path: Path, n: int) -> None:
     path.write_text(json.dumps({"format": "sil-quad mission 1", "items": items}).replace("NaN", "NaN"))
 
 
-def test_qgc_connect_sequence_completes_within_a_few_seconds(tmp_path):
-    stack = Stack(speed=1.0, log_dir=tmp_path)
-    _mission_file(stack.data_dir / "mission.json", 3)  # a mission from a previous run
-    stack.start()
+def _data_dir(tmp_path: Path) -> list[str]:
+    """The autopilot's --data-dir (parameters, mission, tlogs) in ``tmp_path``, made before it
+    starts; given last, it overrides the stack's own."""
+    (tmp_path / "data").mkdir(exist_ok=True)
+    return ["--data-dir", str(tmp_path / "data")]
+
+
+def test_qgc_connect_sequence_completes_within_a_few_seconds(sil_stack_factory, tmp_path):
+    data = _data_dir(tmp_path)
+    _mission_file(tmp_path / "data" / "mission.json", 3)  # a mission from a previous run
+    stack = sil_stack_factory(link=None, truth=False, speed=1.0, autopilot_args=data)
     q = QgcReplay(stack.api_port)
     try:
         while q.hb is None or q.hb.system_status != M.MAV_STATE_STANDBY:  # simulator live
@@ -156,11 +163,11 @@ def test_qgc_connect_sequence_completes_within_a_few_seconds(tmp_path):
         assert want <= got
     finally:
         q.c.close()
-        stack.stop()
 
 
-def test_parameters_and_mission_survive_a_restart_and_the_tlog_reads_back(tmp_path):
-    first = Stack(log_dir=tmp_path).start()
+def test_parameters_and_mission_survive_a_restart_and_the_tlog_reads_back(sil_stack_factory, tmp_path):
+    data = _data_dir(tmp_path)
+    first = sil_stack_factory(link=None, truth=False, autopilot_args=data)
     q = QgcReplay(first.api_port)
     try:
         q.recv(["HEARTBEAT"], timeout=WALL_CAP)
@@ -170,10 +177,8 @@ def test_parameters_and_mission_survive_a_restart_and_the_tlog_reads_back(tmp_pa
     finally:
         q.c.close()
         assert first.stop() == {"simulator": 0, "autopilot": 0}
-    _mission_file(first.data_dir / "mission.json", 2)
-    second = Stack(log_dir=tmp_path)
-    second.data_dir = first.data_dir
-    second.start()
+    _mission_file(tmp_path / "data" / "mission.json", 2)
+    second = sil_stack_factory(link=None, truth=False, autopilot_args=data)  # the same data directory
     q = QgcReplay(second.api_port)
     try:
         q.recv(["HEARTBEAT"], timeout=WALL_CAP)
@@ -184,7 +189,7 @@ def test_parameters_and_mission_survive_a_restart_and_the_tlog_reads_back(tmp_pa
     finally:
         q.c.close()
         second.stop()
-    logs = sorted((first.data_dir / "logs").glob("*.tlog"))
+    logs = sorted((tmp_path / "data" / "logs").glob("*.tlog"))
     assert len(logs) == 2
     dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types", "PARAM_SET,PARAM_VALUE",
                            str(logs[0])], capture_output=True, text=True, timeout=60)

@@ -13,7 +13,8 @@ import pytest
 from pymavlink import mavutil
 
 from sil_contract import signing
-from tests.stack import ROOT, Gcs, Stack
+from sil_tools.testing import Gcs
+from tests import ROOT
 
 M = mavutil.mavlink
 
@@ -34,10 +35,10 @@ def test_keygen_writes_an_owner_only_key_and_refuses_to_overwrite(key_file):
 
 
 @pytest.fixture
-def signed_stack(tmp_path, key_file):
-    s = Stack(log_dir=tmp_path, extra_ap=["--signing-key", str(key_file), "--signing-policy", "required"]).start()
-    yield s, signing.load_key(key_file)
-    s.stop()
+def signed_stack(sil_stack_factory, key_file):
+    s = sil_stack_factory(link=None, truth=False,
+                          autopilot_args=["--signing-key", str(key_file), "--signing-policy", "required"])
+    return s, signing.load_key(key_file)
 
 
 def test_signed_client_flies_unsigned_cannot_and_replays_are_refused(signed_stack):

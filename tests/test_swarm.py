@@ -13,7 +13,8 @@ import pytest
 from pymavlink import mavutil
 
 from sil_tools.procs import free_port
-from tests.stack import ROOT, Gcs
+from sil_tools.testing import Gcs
+from tests import ROOT
 
 M = mavutil.mavlink
 N = 3
@@ -65,7 +66,7 @@ def test_three_vehicles_fly_their_own_targets_and_ignore_each_others_commands(si
     assert not sil_stack.dead()
 
 
-def test_processes_talk_only_through_a_zenoh_router_when_told(tmp_path):
+def test_processes_talk_only_through_a_zenoh_router_when_told(sil_stack_factory):
     """Multi-host setup on one machine: `sil router` + `sil up --zenoh-connect`; no peer
     listens, so when the router goes, the lockstep stops (sim time freezes)."""
     zport = free_port(socket.SOCK_STREAM)
@@ -73,12 +74,10 @@ def test_processes_talk_only_through_a_zenoh_router_when_told(tmp_path):
     router = subprocess.Popen([sys.executable, "-m", "sil_tools", "router", "--listen", ep], cwd=ROOT,
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     assert "router listening" in router.stdout.readline()
-    api, truth = free_port(), free_port()
-    stack = subprocess.Popen([sys.executable, "-m", "sil_tools", "up", "--speed", "0", "--zenoh-connect", ep,
-                              "--api-port", str(api), "--truth-port", str(truth), "--gcs-port", str(free_port()),
-                              "--gcs-bind-port", "0", "--api-bind-port", "0", "--log-level", "WARNING"],
-                             cwd=ROOT, stdout=open(tmp_path / "sil.log", "wb"), stderr=subprocess.STDOUT)
-    g = Gcs(api_port=api, truth_port=truth)
+    # the children `sil up --zenoh-connect` starts (the plugin's stacks use its command lines)
+    stack = sil_stack_factory(link=None, truth=False, up_args=["--zenoh-connect", ep], log_level="WARNING")
+    assert all(ep in cmd for cmd in map(" ".join, stack.commands.values())), stack.commands
+    g = Gcs(stack)
     try:
         g.wait(lambda: g.hb is not None and g.pos is not None and g.hb.system_status != M.MAV_STATE_CRITICAL,
                what="stack up through the router")
@@ -95,7 +94,5 @@ def test_processes_talk_only_through_a_zenoh_router_when_told(tmp_path):
         assert g.truth_ms - frozen < 100  # sim time no longer advances
     finally:
         g.close()
-        stack.terminate()
-        stack.wait(timeout=30)
         if router.poll() is None:
             router.kill()

@@ -17,7 +17,7 @@ from autopilot.mavlink.telemetry import FlightView
 from autopilot.mavlink.vehicle import Vehicle
 from sil_contract.state import State
 from sil_contract.mavudp import MavUdpLink
-from tests.stack import free_port
+from sil_tools.procs import free_port
 
 M = mavutil.mavlink
 GROUND = (0.0,) * 12

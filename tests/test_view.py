@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.stack import ROOT, Stack, free_port
+from sil_tools.procs import free_port
+from tests import ROOT
 
 PY = sys.executable
 HANG = 120.0  # wall-clock hang guard [s]; what is asserted is in sim time
@@ -83,7 +84,7 @@ def states(rrd: dict, entity: str) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def flight(tmp_path_factory):
+def flight(sil_module_stack_factory, tmp_path_factory):
     """10 s of the lab's square mission at --speed 0 (takeoff, then AUTO.MISSION from 8 s)
     watched by `sil view --save`; the autopilot writes a tlog.
 
@@ -94,10 +95,9 @@ def flight(tmp_path_factory):
         pytest.skip("rerun-sdk is not installed (the [view] extra)")
     d = tmp_path_factory.mktemp("view")
     rrd, csv, tlog = d / "flight.rrd", d / "truth.csv", d / "flight.tlog"
-    stack = Stack(speed=0.0, log_dir=d,
-                  extra_sim=["--record", str(csv), "--duration", "10", "--log-level", "WARNING"],
-                  extra_ap=["--lab-scenario", "square", "--tlog", str(tlog), "--log-level", "WARNING"])
-    stack.start(order=("simulator",))
+    stack = sil_module_stack_factory(link=None, truth=False, order=["simulator"], speed=0.0, log_level="WARNING",
+                                     sim_args=["--record", str(csv), "--duration", "10"],
+                                     autopilot_args=["--lab-scenario", "square", "--tlog", str(tlog)])
     view = subprocess.Popen([PY, "-m", "sil_tools", "view", "--zenoh-port", str(stack.zenoh_port),
                              "--save", str(rrd), "--duration", "9.9", "--wait", "20"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -113,7 +113,7 @@ def flight(tmp_path_factory):
                 break
         assert lines and "showing vehicle(s) 1" in lines[-1], (lines, view.stderr.read())
         time.sleep(0.5)  # the subscriptions reach the simulator
-        stack.start(order=("autopilot",))
+        stack.start(order=["autopilot"])
         out, err = view.communicate(timeout=HANG)
         assert view.returncode == 0, err
         stack.procs["simulator"].wait(timeout=HANG)
@@ -190,17 +190,14 @@ def test_the_autopilots_tlog_replays_into_the_same_views(flight, tmp_path):
 
 
 @needs_rerun
-def test_several_vehicles_in_one_view(tmp_path):
+def test_several_vehicles_in_one_view(sil_stack_factory, tmp_path):
     """Two pairs on consecutive Zenoh ports, as `sil up --vehicles 2` starts them."""
-    from sil_tools import testing
-
-    stack = testing.Stack(testing.StackConfig(
-        speed=0.0, vehicles=2, log_level="WARNING", sim_args=["--duration", "3"],
-        autopilot_args=["--lab-scenario", "helix", "--no-tlog"]), log_dir=tmp_path, truth=False)
+    stack = sil_stack_factory(link=None, truth=False, order=["simulator-1", "simulator-2"], speed=0.0,
+                              vehicles=2, log_level="WARNING", sim_args=["--duration", "3"],
+                              autopilot_args=["--lab-scenario", "helix", "--no-tlog"])
     out = tmp_path / "two.rrd"
     view = None
     try:
-        stack.start(order=["simulator-1", "simulator-2"])
         view = subprocess.Popen([PY, "-m", "sil_tools", "view", "--zenoh-port", str(stack.zenoh_port),
                                  "--vehicles", "2", "--save", str(out), "--duration", "2.9", "--wait", "20"],
                                 cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

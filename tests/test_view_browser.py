@@ -21,7 +21,7 @@ import time
 import pytest
 
 from tests import browser
-from tests.stack import ROOT, Stack
+from tests import ROOT
 
 RENDER_TIMEOUT = 150.0  # wall seconds from opening the page to a rendered 3D view
 LIVE_AFTER = 10.0  # wall seconds between the two screenshots that must differ
@@ -35,7 +35,7 @@ def _cannot_run(reason: str) -> None:
     pytest.skip(reason)
 
 
-def test_a_real_browser_renders_the_live_3d_view(tmp_path):
+def test_a_real_browser_renders_the_live_3d_view(sil_stack_factory, tmp_path):
     try:
         from sil_tools.view.log import trail_color
     except ImportError:
@@ -45,12 +45,11 @@ def test_a_real_browser_renders_the_live_3d_view(tmp_path):
         _cannot_run("not installed: " + ", ".join(missing))
     green = trail_color(1)
     extra_wait = float(os.environ.get("SIL_VIEW_SCREENSHOT_WAIT", "0"))
-    stack = Stack(speed=1.0, log_dir=tmp_path,
-                  extra_sim=["--duration", str(120 + extra_wait), "--log-level", "WARNING"],
-                  extra_ap=["--lab-scenario", "helix", "--no-tlog", "--log-level", "WARNING"])
+    stack = sil_stack_factory(link=None, truth=False, speed=1.0, log_level="WARNING",
+                              sim_args=["--duration", str(120 + extra_wait)],
+                              autopilot_args=["--lab-scenario", "helix", "--no-tlog"])
     view = None
     try:
-        stack.start()
         view = subprocess.Popen([sys.executable, "-m", "sil_tools", "view", "--zenoh-port", str(stack.zenoh_port),
                                  "--web-port", "0", "--wait", "30"], cwd=ROOT, stdout=subprocess.PIPE,
                                 stderr=open(tmp_path / "view.log", "wb"), text=True)

@@ -2,9 +2,10 @@
 
 ``plugin`` (the pytest11 entry point ``sil``: fixtures, marker, options, failure reports),
 ``stack`` (processes on leased ports, their logs), ``vehicle`` (a ground station on the
-gcs_scripts' client, mavclient, waiting in sim time), ``truth`` (the simulator's ground truth
-as a series, with assertions), ``waits`` (sim-time budgets and their wall-clock safety
-nets), ``ports`` (port leases that parallel workers never share). docs/testing.md.
+gcs_scripts' client, mavclient, waiting in sim time), ``gcs`` (a raw pymavlink ground station
+for protocol-level tests), ``truth`` (the simulator's ground truth as a series, with
+assertions), ``waits`` (sim-time budgets and their wall-clock safety nets), ``ports`` (port
+leases that parallel workers never share). docs/testing.md.
 """
 
 import importlib
@@ -14,7 +15,7 @@ os.environ.setdefault("MAVLINK20", "1")  # before pymavlink loads (the stacks sp
 
 _HOMES = {"AttachedStack": "stack", "SilUsageError": "stack", "Stack": "stack", "StackConfig": "stack",
           "TruthSample": "truth", "TruthSeries": "truth", "TruthSkipped": "truth", "Vehicle": "vehicle",
-          "FlightFailed": "waits", "SilHang": "waits", "SilTimeout": "waits", "Timing": "waits"}
+          "FlightFailed": "waits", "Gcs": "gcs", "SilHang": "waits", "SilTimeout": "waits", "Timing": "waits"}
 __all__ = sorted(_HOMES)
 
 

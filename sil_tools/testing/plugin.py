@@ -1,9 +1,10 @@
 """pytest plugin ``sil``: the SIL stack as fixtures (registered by the ``pytest11`` entry point).
 
 Fixtures: ``sil_stack`` (the stack of ``@pytest.mark.sil(...)``, up and ready),
-``sil_stack_factory`` (more stacks, any options), ``sil_vehicle`` (a ground station for
-vehicle 1), ``sil_truth`` (vehicle 1's ground truth), ``sil_mavsdk`` (a connected MAVSDK
-``System``, when ``mavsdk`` is installed). Options: ``--sil-speed``, ``--sil-keep-logs DIR``,
+``sil_stack_factory`` (more stacks, any options), ``sil_module_stack_factory`` (stacks a
+module's tests share), ``sil_vehicle`` (a ground station for vehicle 1), ``sil_truth``
+(vehicle 1's ground truth), ``sil_mavsdk`` (a connected MAVSDK ``System``, when ``mavsdk``
+is installed). Options: ``--sil-speed``, ``--sil-keep-logs DIR``,
 ``--sil-connect URL``, ``--sil-wall-factor``. On failure the report gets a ``sil`` section
 per stack: seed, command lines, each process's last output lines, tlogs, a truth summary.
 See docs/testing.md.
@@ -14,7 +15,9 @@ from __future__ import annotations
 import atexit
 import math
 import re
+import time
 from pathlib import Path
+from typing import Optional
 
 import pytest
 
@@ -134,23 +137,22 @@ def _stop(stack) -> dict:
     return stack.stop()
 
 
-@pytest.fixture
-def sil_stack_factory(request: pytest.FixtureRequest, tmp_path: Path):
-    """``factory(**options) -> Stack``: start a stack with the options of ``sil up`` (world,
-    seed, airframe, controller, vehicles, speed, params, mission, ...), wait until it is
-    ready; stopped and reaped at teardown. With ``--sil-connect``: the external vehicle."""
+def _factory(request: pytest.FixtureRequest, log_dir, started: list):
+    """The factory of ``sil_stack_factory`` (one test's stacks) and ``sil_module_stack_factory``
+    (a module's): yields it, then stops its stacks and fails on a process that died."""
     config = request.config
     url = config.getoption("--sil-connect")
     factor = config.getoption("--sil-wall-factor")
-    started: list = request.node.stash.setdefault(STACKS, [])
     own: list = []
     api, waits = _api()
     _check_mavlink2()
 
-    def factory(link: str = "api", **options):
+    def factory(link: Optional[str] = "api", *, truth: bool = True, order=None, **options):
+        if link not in ("api", "gcs", None):
+            _fail(f"sil_stack_factory: link={link!r}: 'api', 'gcs' or None")
         if "speed" not in options and config.getoption("--sil-speed") is not None:
             options["speed"] = config.getoption("--sil-speed")
-        if options.get("gated") is None:  # gated unless MAVSDK flies it on its own clock
+        if options.get("gated") is None:  # gated unless MAVSDK or the test's own client flies it
             options["gated"] = link == "api"
         cfg, error = _usage(lambda: api.StackConfig.from_options("sil_stack_factory", **options))
         if error:
@@ -159,17 +161,27 @@ def sil_stack_factory(request: pytest.FixtureRequest, tmp_path: Path):
         if url:
             if own:
                 pytest.skip("--sil-connect attaches to one vehicle: this test starts more than one stack")
+            if link is None:
+                pytest.skip("--sil-connect attaches to a vehicle: this test drives its own stack's processes")
             stack = api.AttachedStack(url, timing, cfg, passive=(link == "gcs"))
         else:
             if cfg.vehicles > 1 and link == "gcs":
                 pytest.fail("a MAVSDK System with several vehicles: sil_vehicle needs the API links",
                             pytrace=False)
-            stack = api.Stack(cfg, log_dir=_log_dir(request, tmp_path, len(own) + 1), timing=timing,
-                              link=link, label=f"stack {len(own) + 1}" if own else "stack")
+            stack = api.Stack(cfg, log_dir=log_dir(len(own) + 1), timing=timing, truth=truth,
+                              link=link or "api", label=f"stack {len(own) + 1}" if own else "stack")
         own.append(stack)
         started.append(stack)
         _LIVE.append(stack)
-        _, error = _usage(stack.up, also=(waits.FlightFailed,))  # e.g. a process died while starting
+
+        def start():
+            if order is not None or link is None:
+                stack.start(list(order) if order is not None else None)
+            if link is not None:
+                stack.up()
+            else:
+                _wait_running(stack)
+        _, error = _usage(start, also=(waits.FlightFailed,))  # e.g. a process died while starting
         if error:
             _stop(stack)
             _fail(error)
@@ -188,6 +200,68 @@ def sil_stack_factory(request: pytest.FixtureRequest, tmp_path: Path):
                                 + "\n    ".join(stack.tail(name, 8)))
     if problems:
         pytest.fail("\n".join(problems), pytrace=False)
+
+
+def _wait_running(stack) -> None:
+    """``link=None``: until each started autopilot is running (a HEARTBEAT on its GCS link) with
+    its simulator running too (the HEARTBEAT says the state stream is live, or that simulator
+    has already ended its run): a stack stopped sooner would be killed in the middle of its
+    start, not shut down. The GCS ports are free again when this returns."""
+    from pymavlink import mavutil
+
+    api, waits = _api()
+    end = time.monotonic() + api.START_WALL_S * stack.timing.wall_factor
+    for v in stack.ports:
+        suffix = "" if len(stack.ports) == 1 else f"-{v.sysid}"
+        autopilot, sim = stack.procs.get("autopilot" + suffix), stack.procs.get("simulator" + suffix)
+        if autopilot is None:
+            continue  # not started yet (``order``): the test starts it and waits itself
+        conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{v.gcs}", source_system=254, source_component=191)
+        try:
+            while True:
+                m = conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.1)
+                if m is not None and m.get_srcComponent() == 1 and (
+                        sim is None or sim.poll() is not None or m.system_status != mavutil.mavlink.MAV_STATE_CRITICAL):
+                    break
+                if any(code != 0 for code in stack.dead().values()):
+                    stack._check_alive("while starting")  # fails with that process's last words
+                if autopilot.poll() is not None:
+                    break  # it ran and ended (e.g. a scripted run): nothing left to wait for
+                if time.monotonic() > end:
+                    raise waits.FlightFailed(f"{stack.label}: vehicle {v.sysid} not running within "
+                                             f"{api.START_WALL_S:g} s of wall time\n" + stack.describe())
+        finally:
+            conn.close()
+
+
+@pytest.fixture
+def sil_stack_factory(request: pytest.FixtureRequest, tmp_path: Path):
+    """``factory(link="api", *, truth=True, order=None, **options) -> Stack``: start a stack
+    with the options of ``sil up`` (world, seed, airframe, controller, vehicles, speed, params,
+    mission, ...), wait until it is ready; stopped and reaped at teardown. ``link``: where the
+    plugin's ground station listens ("api", "gcs" when MAVSDK owns the API link), or None: the
+    test brings its own client (``sil_tools.testing.Gcs``, MAVProxy, a script), the processes
+    are started (in ``order``, if given) and not waited for, ungated; ``truth=False`` leaves
+    the truth port to the test. With ``--sil-connect``: the external vehicle."""
+    started: list = request.node.stash.setdefault(STACKS, [])
+    yield from _factory(request, lambda i: _log_dir(request, tmp_path, i), started)
+
+
+@pytest.fixture(scope="module")
+def sil_module_stack_factory(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory):
+    """``sil_stack_factory`` for stacks a whole module's tests share (one start for many
+    tests that do not disturb each other): stopped after the module's last test, and in the
+    failure report of each of its tests."""
+    started: list = request.node.stash.setdefault(STACKS, [])
+    base = tmp_path_factory.mktemp(re.sub(r"[^\w.-]+", "_", request.node.name)[-60:])
+
+    def log_dir(index: int) -> Path:
+        keep = request.config.getoption("--sil-keep-logs")
+        if not keep:
+            return base / f"stack-{index}"
+        name = re.sub(r"[^\w.-]+", "_", request.node.nodeid).strip("_")[-120:]
+        return Path(keep).resolve() / name / f"stack-{index}"
+    yield from _factory(request, log_dir, started)
 
 
 @pytest.fixture
@@ -252,7 +326,8 @@ def pytest_runtest_makereport(item: pytest.Item, call):
     report = outcome.get_result()
     if not report.failed or report.when not in ("setup", "call"):
         return
-    stacks = item.stash.get(STACKS, [])
+    module = item.getparent(pytest.Module)
+    stacks = item.stash.get(STACKS, []) + (module.stash.get(STACKS, []) if module is not None else [])
     if not stacks:
         return
     cfg = item.stash.get(CONFIG, None)

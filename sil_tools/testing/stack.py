@@ -257,6 +257,8 @@ class Stack:
             self._plan()
         if self.listen_truth:
             for v in self.ports:
+                if v.sysid in self.truths:  # started in parts (``order``): read since the first
+                    continue
                 self.truths[v.sysid] = TruthSeries(v.truth, timing=self.timing, pump=self.pump,
                                                    label=self._vlabel(v.sysid))
         names = order or [n for n in self.commands if n.startswith("simulator")] + \

@@ -1,48 +1,34 @@
-"""Test helpers: the plugin's stack as the older tests start it, and a raw-link ground station.
+"""A raw-link ground station for protocol-level tests: pymavlink on a stack's API link, plus an
+observer of the simulator's truth stream, pumped by the test itself (docs/testing.md, "A raw
+MAVLink link").
 
-New end-to-end tests use the pytest plugin's fixtures (sil_stack, sil_vehicle, sil_truth:
-docs/testing.md); ``Gcs`` stays for the protocol-level tests that need the raw link."""
+Where :class:`~sil_tools.testing.vehicle.Vehicle` speaks for a ground station (PX4 phases,
+retries, waits on the vehicle's clock), ``Gcs`` hands the test the bare links: it sends what
+the test asks, records every HEARTBEAT, COMMAND_ACK and STATUSTEXT, streams a position
+setpoint at 20 Hz if one is set, and waits in sim time read from the truth stream. Use it on
+a stack started with ``sil_stack_factory(link=None)``: ungated, no plugin ground station on
+the API link and no truth reader on the truth port (the two ports this class binds).
+"""
 
 from __future__ import annotations
 
 import math
 import os
-import tempfile
 import time
-from pathlib import Path
+from typing import Optional
 
-os.environ.setdefault("MAVLINK20", "1")
+os.environ.setdefault("MAVLINK20", "1")  # before pymavlink loads (the stacks speak MAVLink 2)
 from pymavlink import mavutil  # noqa: E402
 
-from sil_tools import testing  # noqa: E402
-from sil_tools.procs import free_port  # noqa: E402,F401  (tests import free_port from here)
-
-ROOT = Path(__file__).resolve().parent.parent
 WALL_CAP = 120.0  # hang guard for any single wait [wall s]; budgets themselves are sim time
-
-
-class Stack(testing.Stack):
-    """The plugin's stack (sil_tools.testing.Stack) as the older tests build it: started
-    without waiting, without truth readers or ground stations (the test brings its own)."""
-
-    def __init__(self, speed: float = 0.0, extra_sim=(), extra_ap=(), log_dir: Path | None = None):
-        super().__init__(testing.StackConfig(speed=speed, sim_args=list(extra_sim), autopilot_args=list(extra_ap),
-                                             log_level="INFO"),
-                         log_dir=log_dir, truth=False)
-        self._plan()
-        # parameters, mission and tlog of this stack only (a test may point two stacks at one)
-        self.data_dir = Path(tempfile.mkdtemp(prefix="sil-ap-", dir=self.log_dir))
-
-    def start(self, order=("simulator", "autopilot")) -> "Stack":
-        self.commands["autopilot"] += ["--data-dir", str(self.data_dir)]  # the last one counts
-        return super().start(list(order))
+SETPOINT_PERIOD_S = 0.05  # the setpoint stream's period [wall s] (20 Hz, as a ground station)
 
 
 class Gcs:
     """A ground station on the API link plus an observer of the simulator's truth stream."""
 
-    def __init__(self, stack: Stack | None = None, api_port: int | None = None,
-                 truth_port: int | None = None, sysid: int = 1):
+    def __init__(self, stack=None, api_port: Optional[int] = None, truth_port: Optional[int] = None,
+                 sysid: int = 1):
         api_port = api_port or stack.api_port
         truth_port = truth_port or stack.truth_port
         self.sysid = sysid  # the vehicle this ground station commands
@@ -85,7 +71,7 @@ class Gcs:
                 elif t == "STATUSTEXT":
                     self.texts.append(m.text)
         now = time.monotonic()
-        if self.setpoint is not None and now - self._sp_wall >= 0.05:
+        if self.setpoint is not None and now - self._sp_wall >= SETPOINT_PERIOD_S:
             self._sp_wall = now
             n, e, d, yaw = self.setpoint
             mask = 0x9F8 if yaw is not None else 0xDF8
@@ -95,7 +81,7 @@ class Gcs:
         if not got:
             time.sleep(wait)
 
-    def wait(self, pred, sim_budget: float | None = None, what: str = "condition"):
+    def wait(self, pred, sim_budget: Optional[float] = None, what: str = "condition"):
         """Pump until ``pred()`` is truthy; fail after ``sim_budget`` sim seconds."""
         start_ms = self.truth_ms
         wall_end = time.monotonic() + WALL_CAP
@@ -112,7 +98,7 @@ class Gcs:
     def wait_heartbeat(self):
         return self.wait(lambda: self.hb, what="autopilot heartbeat")
 
-    def command(self, cmd: int, *params: float, budget_wall: float = 6.0, target: int | None = None):
+    def command(self, cmd: int, *params: float, budget_wall: float = 6.0, target: Optional[int] = None):
         """COMMAND_LONG to the autopilot; returns its COMMAND_ACK (retries like MAVSDK)."""
         p = list(params) + [0.0] * (7 - len(params))
         for attempt in range(3):
@@ -130,45 +116,9 @@ class Gcs:
     def armed(self) -> bool:
         return bool(self.hb and self.hb.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
 
-    def truth_ned(self) -> tuple[float, float, float] | None:
+    def truth_ned(self) -> Optional[tuple[float, float, float]]:
         return (self.pos.x, self.pos.y, self.pos.z) if self.pos else None
 
     def truth_error(self, target) -> float:
         p = self.truth_ned()
         return math.dist(p, target) if p else math.inf
-
-
-class Truth(testing.TruthSeries):
-    """The simulator's truth stream read on a thread (the plugin's series), for tests whose
-    client blocks (MAVSDK, MAVProxy): ``pos``, ``ms`` and ``wait(pred(pos), ...)``."""
-
-    def __init__(self, port: int):
-        super().__init__(port, timing=testing.Timing(0.0))
-
-    @property
-    def pos(self):
-        s = self.latest
-        return s.pos if s else None
-
-    @property
-    def ms(self) -> int:
-        s = self.latest
-        return int(round(s.t * 1000)) if s else 0
-
-    @property
-    def att(self):
-        """(roll, pitch, yaw, rollspeed, pitchspeed, yawspeed) of the latest sample [rad, rad/s]."""
-        s = self.latest
-        return (s.roll, s.pitch, s.yaw, s.rollspeed, s.pitchspeed, s.yawspeed) if s else None
-
-    def since(self, ms: int, attitude: bool = False) -> list:
-        """The (time_boot_ms, position or attitude) samples from sim time ``ms`` on."""
-        out = []
-        for s in self.between(ms / 1000.0 - 1e-9):
-            value = (s.roll, s.pitch, s.yaw, s.rollspeed, s.pitchspeed, s.yawspeed) if attitude else s.pos
-            out.append((int(round(s.t * 1000)), value))
-        return out
-
-    def wait(self, pred, sim_budget: float, what: str):
-        """Until a truth sample from now on satisfies ``pred(pos)``; its position."""
-        return self.wait_until(lambda s: pred(s.pos), sim_budget, what).pos
