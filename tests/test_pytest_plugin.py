@@ -212,6 +212,23 @@ def test_bad_input_one_clear_error_each_and_nothing_left_running(pytester, tag):
     assert_no_strays(tag)
 
 
+def test_the_factorys_own_keywords_are_checked_before_anything_starts(pytester, tag):
+    pytester.makepyfile(test_factory="""
+        def test_link(sil_stack_factory):
+            sil_stack_factory(link="radio")
+
+        def test_preload_without_a_ground_station(sil_stack_factory):
+            sil_stack_factory(link=None, params={"MIS_TAKEOFF_ALT": 4})
+    """)
+    result = pytester.runpytest_subprocess("-p", "no:cacheprovider", timeout=WALL)
+    result.assert_outcomes(failed=2)
+    out = result.stdout.str()
+    assert "sil_stack_factory: link='radio': 'api', 'gcs' or None" in out
+    assert "sil_stack_factory(link=None): params and mission are preloaded by the plugin's ground station" in out
+    assert "Traceback" not in out and not re.search(r"-+ sil: stack -+", out)  # nothing was started
+    assert_no_strays(tag)
+
+
 def test_marker_values_are_checked_by_sil_ups_own_parser(pytester):
     pytester.makepyfile(test_values="""
         import pytest

@@ -157,6 +157,9 @@ def _factory(request: pytest.FixtureRequest, log_dir, started: list):
         cfg, error = _usage(lambda: api.StackConfig.from_options("sil_stack_factory", **options))
         if error:
             _fail(error)
+        if link is None and (cfg.params or cfg.mission is not None):
+            _fail("sil_stack_factory(link=None): params and mission are preloaded by the plugin's ground "
+                  "station, and link=None has none: set them with the test's own client")
         timing = waits.Timing(cfg.speed, factor)
         if url:
             if own:
