@@ -19,9 +19,11 @@ M = mavutil.mavlink
 HANG = 20.0  # wall s: hang guard per protocol exchange
 
 
-@pytest.fixture
-def gcs(sil_stack_factory):
-    g = Gcs(sil_stack_factory(link=None, truth=False))
+@pytest.fixture(scope="module")
+def gcs(sil_module_stack_factory):
+    # one stack for the module: the upload test leaves a mission, the other arms on the ground
+    # and sends refused PARAM_SETs; neither depends on what the other left
+    g = Gcs(sil_module_stack_factory(link=None, truth=False))
     g.wait_heartbeat()
     yield g
     g.close()

@@ -244,8 +244,8 @@ def sil_stack_factory(request: pytest.FixtureRequest, tmp_path: Path):
     mission, ...), wait until it is ready; stopped and reaped at teardown. ``link``: where the
     plugin's ground station listens ("api", "gcs" when MAVSDK owns the API link), or None: the
     test brings its own client (``sil_tools.testing.Gcs``, MAVProxy, a script), the processes
-    are started (in ``order``, if given) and not waited for, ungated; ``truth=False`` leaves
-    the truth port to the test. With ``--sil-connect``: the external vehicle."""
+    are started (in ``order``, if given) and waited for only until they run, ungated;
+    ``truth=False`` leaves the truth port to the test. With ``--sil-connect``: the external vehicle."""
     started: list = request.node.stash.setdefault(STACKS, [])
     yield from _factory(request, lambda i: _log_dir(request, tmp_path, i), started)
 
@@ -257,14 +257,7 @@ def sil_module_stack_factory(request: pytest.FixtureRequest, tmp_path_factory: p
     failure report of each of its tests."""
     started: list = request.node.stash.setdefault(STACKS, [])
     base = tmp_path_factory.mktemp(re.sub(r"[^\w.-]+", "_", request.node.name)[-60:])
-
-    def log_dir(index: int) -> Path:
-        keep = request.config.getoption("--sil-keep-logs")
-        if not keep:
-            return base / f"stack-{index}"
-        name = re.sub(r"[^\w.-]+", "_", request.node.nodeid).strip("_")[-120:]
-        return Path(keep).resolve() / name / f"stack-{index}"
-    yield from _factory(request, log_dir, started)
+    yield from _factory(request, lambda i: _log_dir(request, base, i), started)
 
 
 @pytest.fixture
