@@ -21,6 +21,7 @@ import threading
 import time
 from pathlib import Path
 
+import psutil
 import pytest
 
 from autopilot.params.table import PARAMS
@@ -42,6 +43,15 @@ class Session:
     def _read(self):
         for line in self.p.stdout:
             self.lines.put(line.rstrip())
+
+    def wait_listening(self, port: int) -> None:
+        """Until MAVProxy has bound its master port (so it hears the vehicle's first message)."""
+        proc = psutil.Process(self.p.pid)
+        sockets = getattr(proc, "net_connections", None) or proc.connections  # psutil < 6
+        end = time.monotonic() + HANG_GUARD
+        while not any(c.laddr and c.laddr.port == port for c in sockets(kind="udp")):
+            assert self.p.poll() is None and time.monotonic() < end, "MAVProxy never opened its master port"
+            time.sleep(0.05)
 
     def send(self, command: str) -> None:
         self.log.append(f">>> {command}")
@@ -74,13 +84,16 @@ class Session:
 
 @pytest.fixture
 def stack(sil_stack_factory):
-    return sil_stack_factory(link=None)  # MAVProxy is the ground station, on the API link
+    # MAVProxy is the ground station, on the API link; the autopilot starts once it listens
+    return sil_stack_factory(link=None, order=["simulator"])
 
 
 def test_mavproxy_fetches_params_switches_modes_arms_and_takes_off(stack, tmp_path):
     truth = stack.truth(1)
     mp = Session(stack.api_port, tmp_path)
     try:
+        mp.wait_listening(stack.api_port)
+        stack.start(["autopilot"])  # MAVProxy sees the vehicle from its first message on
         mp.expect(r"Detected vehicle 1:1")
         n = int(mp.expect(r"Received (\d+) parameters").group(1))
         assert n == len(PARAMS)
