@@ -20,7 +20,7 @@ from sil_contract import airframe
 from sil_contract.bus import wire
 from sil_contract.mavudp import MavUdpLink
 from simulator.world import World
-from tests.stack import free_port
+from sil_tools.procs import free_port
 
 pyulog = pytest.importorskip("pyulog", reason="pip install pyulog (the test extra)")
 M = mavutil.mavlink
