@@ -31,114 +31,40 @@ from autopilot.mavlink.logs import rotate
 from autopilot.mavlink.mission import MissionService
 from autopilot.mavlink.params import ParamService
 from autopilot.mavlink.tlog import Tlog, default_name
-from autopilot.mavlink.vehicle import COMPID, DEFAULT_HOME, Vehicle
+from autopilot.mavlink.vehicle import COMPID, Vehicle
 from autopilot.observe import Observers
 from autopilot.params import table
 from autopilot.params.store import ParamStore
 from sil_contract import airframe as airframe_mod
-from sil_contract import bus, cli, signing
+from sil_contract import bus, runconfig, signing
 from sil_contract.mavudp import MavUdpLink
 
 log = logging.getLogger("autopilot")
-
-
-def _home(text: str) -> tuple[float, float, float]:
-    try:
-        lat, lon, alt = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT (degrees, degrees, m AMSL), got {text!r}") from None
-    if not (-90 <= lat <= 90 and -180 <= lon <= 180 and -500 <= alt <= 10000):
-        raise argparse.ArgumentTypeError(f"home out of range: {text!r}")
-    return lat, lon, alt
+SUPPLIED = {"controller": (registry.NAMES, registry.DEFAULT)}  # the controllers: autopilot.control.registry
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = cli.Parser(
-        prog="sil-autopilot",
+    """``sil-autopilot``'s parser, generated from the run configuration (sil_contract.runconfig)."""
+    return runconfig.parser(
+        runconfig.AUTOPILOT, supplied=SUPPLIED,
         description="Backstepping autopilot (the paper's cascade) as a PX4-compatible MAVLink "
                     "vehicle; flies the simulator over Zenoh in lockstep.")
-    p.add_argument("--vehicle-id", type=cli.vehicle_id, default=1,
-                   help="vehicle id = MAVLink sysid; Zenoh keys sil/<id>/... (default: 1)")
-    p.add_argument("--mavlink-host", default="127.0.0.1",
-                   help="host the GCS and API links send to (default: 127.0.0.1)")
-    p.add_argument("--gcs-port", type=cli.port, default=cli.DEFAULT_GCS_PORT,
-                   help="UDP port the GCS link sends to; QGroundControl listens on 14550 "
-                        "(default: %(default)s)")
-    p.add_argument("--api-port", type=cli.port, default=cli.DEFAULT_API_PORT,
-                   help="UDP port the API link sends to; MAVSDK/scripts listen with "
-                        "udpin:0.0.0.0:PORT (default: %(default)s)")
-    p.add_argument("--gcs-bind-port", type=cli.port, default=cli.DEFAULT_GCS_BIND_PORT,
-                   help="local UDP port of the GCS link (default: %(default)s; 0 = any free)")
-    p.add_argument("--api-bind-port", type=cli.port, default=cli.DEFAULT_API_BIND_PORT,
-                   help="local UDP port of the API link (default: %(default)s; 0 = any free)")
-    p.add_argument("--zenoh-port", type=cli.port, default=None,
-                   help=f"TCP port of the simulator's Zenoh peer at 127.0.0.1 (default: {cli.DEFAULT_ZENOH_PORT}, "
-                        "or the --zenoh-config file's connect endpoints)")
-    p.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT",
-                   help="Zenoh router endpoint to connect to instead, e.g. tcp/zenoh:7447 "
-                        "(repeatable); the autopilot is then a Zenoh client of that router")
-    p.add_argument("--zenoh-config", metavar="FILE",
-                   help="Zenoh JSON5 config to start from, e.g. TLS certificates or user/password "
-                        "authentication for deployments across hosts (docs/zenoh.md)")
-    p.add_argument("--airframe", default=None, metavar="FILE",
-                   help="airframe TOML the controller's nominal model uses (default: os4)")
-    p.add_argument("--home", type=_home, default=DEFAULT_HOME, metavar="LAT,LON,ALT",
-                   help="geodetic position of the local origin (default: %s,%s,%s, PX4 SITL's "
-                        "home in Zurich)" % DEFAULT_HOME)
-    p.add_argument("--signing-key", metavar="FILE",
-                   help="MAVLink 2 signing key file (32 raw bytes or 64 hex digits; `sil keygen FILE` "
-                        "makes one); enables signing on both links")
-    p.add_argument("--signing-policy", choices=list(signing.POLICIES), default="nonlocal",
-                   help="with a key: optional = accept unsigned too; nonlocal = unsigned only from "
-                        "loopback (PX4's USB exception); required = signed only (RADIO_STATUS "
-                        "excepted) (default: %(default)s)")
-    cli.add_spin(p)
-    cli.add_observe_rate(p, "status samples (sil/<id>/status; the mission on sil/<id>/mission)")
-    cli.add_cpus(p)
-    p.add_argument("--data-dir", default=None, metavar="DIR",
-                   help="where parameters, the mission and flight logs persist (default: "
-                        "$XDG_STATE_HOME/sil-quad/vehicle-<id>, i.e. ~/.local/state/...)")
-    p.add_argument("--param-file", default=None, metavar="FILE",
-                   help="parameter file loaded at start, saved atomically on every accepted "
-                        "PARAM_SET (default: DATA_DIR/params.json)")
-    p.add_argument("--mission-file", default=None, metavar="FILE",
-                   help="mission file loaded at start, saved on every upload/clear "
-                        "(default: DATA_DIR/mission.json)")
-    p.add_argument("--tlog", default=None, metavar="FILE",
-                   help="telemetry log of every MAVLink packet sent and received "
-                        "(default: DATA_DIR/logs/vehicle<id>-<date>-<time>-<pid>.tlog)")
-    p.add_argument("--no-tlog", action="store_true", help="do not write a telemetry log")
-    p.add_argument("--state-timeout", type=cli.positive_float, default=0.5,
-                   help="wall seconds without a state sample before the stream is declared "
-                        "lost (default: 0.5)")
-    p.add_argument("--controller", choices=registry.NAMES, default=registry.DEFAULT,
-                   help="flight controller: backstepping (the paper's cascade) or pid (a "
-                        "PX4-style cascaded PID baseline, autopilot/control/pid.py) (default: %(default)s)")
-    p.add_argument("--lab-scenario", default=None, metavar="NAME",
-                   help="fly a lab scenario on sim time without a ground station (arm at t=0, "
-                        "OFFBOARD; square: AUTO.MISSION): step-x, step-y, step-z, helix, line, "
-                        "hover-hold, square; for reproducible runs")
-    p.add_argument("--lab-t0", type=cli.positive_float, default=None, metavar="S",
-                   help="sim time the lab scenario proper starts (default: 8, after the takeoff; "
-                        "shorter for a world that starts the vehicle in the air)")
-    cli.add_logging(p)
-    return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    cli.apply_cpus("sil-autopilot", args.cpus)  # first: every thread started from here inherits it
-    cli.setup_logging(args.log_level, f"autopilot[{args.vehicle_id}]")
+    runconfig.apply_cpus("sil-autopilot", args.cpus)  # first: every thread started from here inherits it
+    runconfig.setup_logging(args.log_level, f"autopilot[{args.vehicle_id}]")
     try:
         af = airframe_mod.load(args.airframe)
     except airframe_mod.AirframeError as e:
-        cli.fail("sil-autopilot", str(e))
+        runconfig.fail("sil-autopilot", str(e))
     try:
         key = signing.load_key(args.signing_key) if args.signing_key else None
         shared_key = signing.SigningKey(key, args.signing_policy,
                                         Path(args.signing_key) if args.signing_key else None)
     except signing.KeyError_ as e:
-        cli.fail("sil-autopilot", str(e))
+        runconfig.fail("sil-autopilot", str(e))
     if key:
         log.info("MAVLink signing on (%s, key %s)", args.signing_policy, signing.fingerprint(key))
     host = args.mavlink_host
@@ -152,13 +78,13 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as e:
         for lk in links:
             lk.close()
-        cli.fail("sil-autopilot", f"cannot open MAVLink link: {e}")
+        runconfig.fail("sil-autopilot", f"cannot open MAVLink link: {e}")
     data_dir = Path(args.data_dir) if args.data_dir else default_data_dir(args.vehicle_id)
-    cli.check_zenoh_config("sil-autopilot", args.zenoh_config)
+    runconfig.check_zenoh_config("sil-autopilot", args.zenoh_config)
     for what, path in (("parameter file", args.param_file or data_dir / "params.json"),
                        ("mission file", args.mission_file or data_dir / "mission.json"),
                        ("telemetry log", args.tlog)):
-        cli.check_file_arg("sil-autopilot", path, what)
+        runconfig.check_file_arg("sil-autopilot", path, what)
     commander, controller = Commander(), registry.make(args.controller, af)
     store = ParamStore(args.param_file or data_dir / "params.json", table.defaults(af, args.vehicle_id))
     for warning in store.load_warnings:
@@ -175,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         data_dir.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        cli.fail("sil-autopilot", f"cannot create the data directory {data_dir}: {e.strerror}")
+        runconfig.fail("sil-autopilot", f"cannot create the data directory {data_dir}: {e.strerror}")
     vehicle = Vehicle(args.vehicle_id, links, commander, home=args.home, params=service,
                       missions=missions, airframe=af, ftp_root=data_dir, log_dir=data_dir / "logs")
     rotate(data_dir / "logs", vehicle.flightlog.settings)  # before this run's logs exist
@@ -186,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             tlog = Tlog(path)
         except OSError as e:
-            cli.fail("sil-autopilot", f"cannot open the telemetry log {path}: {e}")
+            runconfig.fail("sil-autopilot", f"cannot open the telemetry log {path}: {e}")
         for lk in links:
             lk.tlog = tlog
         vehicle.flightlog.keep_open = (path,)
@@ -200,8 +126,8 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as e:
             for lk in links:
                 lk.close()
-            cli.fail("sil-autopilot", str(e))
-    stop = cli.StopFlag()
+            runconfig.fail("sil-autopilot", str(e))
+    stop = runconfig.StopFlag()
     try:
         return run(args, FlightStack(commander, controller, vehicle, args.state_timeout, script), stop)
     finally:
@@ -224,14 +150,14 @@ def run(args, stack: FlightStack, stop) -> int:
     # flags win over a --zenoh-config file, the file wins over the defaults
     given = bool(args.zenoh_connect) or args.zenoh_port is not None
     explicit = frozenset({"listen", "connect", "mode"}) if given else frozenset()
-    port = cli.DEFAULT_ZENOH_PORT if args.zenoh_port is None else args.zenoh_port
+    port = runconfig.DEFAULT_ZENOH_PORT if args.zenoh_port is None else args.zenoh_port
     connect = args.zenoh_connect or [f"tcp/127.0.0.1:{port}"]
     try:
         mode = "client" if args.zenoh_connect else "peer"  # client of a router, or the sim's peer
         session = zenoh.open(bus.session_config(listen=[], connect=connect, mode=mode,
                                                 base_file=args.zenoh_config, explicit=explicit))
     except zenoh.ZError as e:
-        cli.fail("sil-autopilot", f"cannot open the Zenoh session to {connect}: {e}")
+        runconfig.fail("sil-autopilot", f"cannot open the Zenoh session to {connect}: {e}")
     with session:
         token = session.liveliness().declare_token(bus.key_alive(vid, "autopilot"))
         pub = bus.lockstep_publisher(session, bus.key_actuators(vid))

@@ -25,6 +25,7 @@ from autopilot.mavlink.telemetry import FlightView
 from autopilot.mavlink.vehicle import Vehicle
 from autopilot.params import table
 from sil_contract import bus
+from sil_contract.runconfig import CONTROL_PERIOD_S
 from sil_contract.mavudp import mavlink
 from sil_contract.state import State
 
@@ -53,7 +54,7 @@ class FlightStack:
         self.last_wall: float | None = None  # wall time of the previous sample [s]
         self.clock = 0.0  # telemetry clock: sim time while live, advanced by wall time while stale
         self.flying = False  # the controller is engaged (references initialised)
-        self.dt_nominal = 0.004  # last regular control period [s]
+        self.dt_nominal = CONTROL_PERIOD_S  # last regular control period [s]
         self.estimate: State | None = None  # the state filter's output of the last sample
         self.rotors: tuple | None = None  # rotor speeds of the last sample [rad/s]
         self.battery: tuple | None = None  # battery of the last sample

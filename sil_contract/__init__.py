@@ -3,7 +3,8 @@
 The Zenoh bus contract (:mod:`~sil_contract.bus`: keys, wire codecs, session settings),
 the frame conversions (:mod:`~sil_contract.frames`), the airframe data
 (:mod:`~sil_contract.airframe`), MAVLink over UDP (:mod:`~sil_contract.mavudp`) with
-signing (:mod:`~sil_contract.signing`), sim-time schedules and the command-line
-conventions every process follows (:mod:`~sil_contract.cli`). It imports neither process
-and none of the tools above it.
+signing (:mod:`~sil_contract.signing`), sim-time schedules and the run configuration
+(:mod:`~sil_contract.runconfig`: every option of both processes and of ``sil up`` declared
+once, the parsers and command lines generated from it, the command-line conventions).
+It imports neither process and none of the tools above it.
 """

@@ -33,7 +33,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from sil_contract import cli, jit, placement
+from sil_contract import jit, placement, runconfig
 from sil_tools import perfdoc, procs
 from sil_tools.bench_targets import verdicts
 
@@ -194,8 +194,8 @@ def paced_floor(seconds: float) -> dict:
         try:
             time.sleep(0.3)
             c0 = _cpu_ticks(echo.pid)
-            res = _ping("zenoh-ping", ep, str(int(seconds * 250)), "--spin", "0", "--lowlatency", "1",
-                        "--pace-hz", "250", cpus=ping_cpus)
+            res = _ping("zenoh-ping", ep, str(int(seconds * runconfig.CONTROL_RATE_HZ)), "--spin", "0",
+                        "--lowlatency", "1", "--pace-hz", f"{runconfig.CONTROL_RATE_HZ:g}", cpus=ping_cpus)
             echo_s = (_cpu_ticks(echo.pid) - c0) / hz
         finally:
             procs.stop_processes([echo], grace=10.0)
@@ -210,7 +210,7 @@ def round_trips(n: int) -> list[dict]:
         _progress(f"raw round trips, placement {how}: UDP, Zenoh default/low-latency x blocking/spin")
         rows.append(round_trip("udp", n, how))
         for ll in (False, True):
-            for spin in (0.0, cli.DEFAULT_SPIN_US):
+            for spin in (0.0, runconfig.DEFAULT_SPIN_US):
                 rows.append(round_trip("zenoh", n, how, ll, spin))
     _progress("raw round trips through a router (all three on one CPU), default and low-latency")
     for ll in (False, True):
@@ -231,11 +231,15 @@ def _env() -> dict:
     return {**os.environ, "XDG_STATE_HOME": _STATE[0]}
 
 
+def _up_argv(options: dict) -> list[str]:
+    """``sil up`` with ``options`` (by dest), written by the run configuration."""
+    return [PY, "-m", "sil_tools", "up", *runconfig.argv(runconfig.UP, {
+        "gcs_bind_port": 0, "api_bind_port": 0, "log_level": "WARNING", **options})]
 
-def _up(extra: list[str], ports: dict, log: Path | None = None) -> subprocess.Popen:
-    argv = [PY, "-m", "sil_tools", "up", "--gcs-port", str(ports["gcs"]), "--api-port", str(ports["api"]),
-            "--truth-port", str(ports["truth"]), "--zenoh-port", str(ports["zenoh"]), "--gcs-bind-port", "0",
-            "--api-bind-port", "0", "--log-level", "WARNING", *extra]
+
+def _up(options: dict, ports: dict, log: Path | None = None) -> subprocess.Popen:
+    argv = _up_argv({"gcs_port": ports["gcs"], "api_port": ports["api"], "truth_port": ports["truth"],
+                     "zenoh_port": ports["zenoh"], **options})
     out = open(log, "wb") if log else subprocess.DEVNULL
     return subprocess.Popen(argv, stdout=out, stderr=subprocess.STDOUT if log else None,
                             env=_env())
@@ -272,15 +276,15 @@ def _gcs(ports: dict, *argv: str) -> subprocess.Popen:
                              "--truth", str(ports["truth"]), *argv], stdout=subprocess.PIPE, text=True)
 
 
-def full_stack(pin: str, windows: int, seconds: float, physics: float = 1000.0, control: float = 250.0,
-               climb: float = 4.0, spin_us: float = cli.DEFAULT_SPIN_US) -> dict:
+def full_stack(pin: str, windows: int, seconds: float, physics: float = runconfig.PHYSICS_RATE_HZ,
+               control: float = runconfig.CONTROL_RATE_HZ, climb: float = 4.0, spin_us: float = runconfig.DEFAULT_SPIN_US) -> dict:
     """``sil up --speed 0`` flown by an external ground station: RTF per window, exchange."""
     ports = _ports()
     fd, stats_name = tempfile.mkstemp(suffix=".json")
     os.close(fd)
     stats = Path(stats_name)
-    ext = ["--speed", "0", "--pin", pin, "--physics-rate", repr(physics), "--control-rate", repr(control),
-           "--stats-file", str(stats), "--spin-us", repr(spin_us)]
+    ext = {"speed": 0.0, "pin": pin, "physics_rate": physics, "control_rate": control,
+           "stats_file": str(stats), "spin_us": spin_us}
     with Probe() as probe:
         up = _up(ext, ports)
         gcs = _gcs(ports, "--windows", str(windows), "--seconds", repr(seconds), "--climb", repr(climb))
@@ -326,7 +330,7 @@ def idle_cpu(seconds: float, armed: bool) -> dict:
     ports = _ports()
     hz = os.sysconf("SC_CLK_TCK")
     with Probe() as probe:
-        up = _up(["--speed", "1"], ports)
+        up = _up({"speed": 1.0}, ports)
         gcs = _gcs(ports, "--hold", repr(seconds + 30.0), *([] if armed else ["--no-takeoff", "--climb", "1"]))
         try:
             kids = _children(up)
@@ -362,7 +366,7 @@ def startup() -> dict:
     link = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports['api']}", source_system=255)
     with Probe() as probe:
         t0 = time.monotonic()
-        up = _up(["--speed", "1"], ports)
+        up = _up({"speed": 1.0}, ports)
         try:
             hb = None
             while hb is None and time.monotonic() - t0 < 60:
@@ -420,11 +424,9 @@ def vehicles_at_real_time(n: int, wall_seconds: float) -> dict:
     zen = procs.free_port_range(n, socket.SOCK_STREAM)
     failed = None
     with contextlib.suppress(_NotOnTime), Probe() as probe:
-        proc = subprocess.Popen([PY, "-m", "sil_tools", "up", "--vehicles", str(n), "--speed", "1",
-                                 "--api-port", str(api), "--truth-port", str(truth), "--zenoh-port", str(zen),
-                                 "--gcs-port", str(procs.free_port()), "--gcs-bind-port", "0",
-                                 "--api-bind-port", "0", "--log-level", "WARNING"], stdout=subprocess.DEVNULL,
-                                env=_env())
+        proc = subprocess.Popen(_up_argv({"vehicles": n, "speed": 1.0, "api_port": api, "truth_port": truth,
+                                          "zenoh_port": zen, "gcs_port": procs.free_port()}),
+                                stdout=subprocess.DEVNULL, env=_env())
         links = [mavutil.mavlink_connection(f"udpin:127.0.0.1:{api + k}", source_system=255) for k in range(n)]
         obs = [mavutil.mavlink_connection(f"udpin:127.0.0.1:{truth + k}", source_system=254) for k in range(n)]
         try:
@@ -509,7 +511,7 @@ def run(args) -> dict:
     windows = 2 if quick else 5
     res: dict = {"machine": machine(),
                  "settings": {"quick": quick, "seconds": seconds, "windows": windows,
-                              "spin_us": cli.DEFAULT_SPIN_US, "pace_quantum_ms": 20.0}}
+                              "spin_us": runconfig.DEFAULT_SPIN_US, "pace_quantum_ms": runconfig.PACE_QUANTUM_MS}}
     _progress(f"machine: {res['machine']['cpu_model']}, {res['machine']['cpus']} CPUs, "
               f"{res['machine']['virtualization']}; {jit.summary()}")
     if jit.ENABLED and not jit.is_warm():
@@ -564,9 +566,9 @@ def register(sub) -> None:
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--json", metavar="FILE", help="also write the results as JSON to FILE")
     p.add_argument("--quick", action="store_true", help="short runs, few repeats (a smoke test)")
-    p.add_argument("--seconds", type=cli.positive_float, default=8.0,
+    p.add_argument("--seconds", type=runconfig.positive_float, default=8.0,
                    help="wall seconds per full-stack window (default: 8)")
-    p.add_argument("--vehicles", type=cli.whole_number(0, 254, "vehicle count"), default=30,
+    p.add_argument("--vehicles", type=runconfig.whole_number(0, 254, "vehicle count"), default=30,
                    help="vehicles to run at --speed 1 (if they fall behind, fewer are tried to find "
                         "how many keep up); 0 = skip (default: 30)")
     p.set_defaults(run=main)
@@ -595,7 +597,7 @@ def report_main(args) -> int:
     try:
         res = json.loads(Path(args.results).read_text())
     except (OSError, ValueError) as e:
-        cli.fail("sil bench report", f"cannot read {args.results}: {e}")
+        runconfig.fail("sil bench report", f"cannot read {args.results}: {e}")
     text = perfdoc.render(res, args.results)
     if args.output:
         Path(args.output).write_text(text)

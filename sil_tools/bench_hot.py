@@ -39,6 +39,7 @@ def measure(quick: bool) -> dict:
     from autopilot.guidance.trajectories import scenario
     from sil_contract import bus
     from sil_contract.airframe import load
+    from sil_contract.runconfig import CONTROL_PERIOD_S
     from sil_contract.state import State
     from sil_tools.lab.inprocess import fly
     from simulator import worldconfig
@@ -56,11 +57,11 @@ def measure(quick: bool) -> dict:
     moderate.X, moderate.w, moderate.landed = X, w, False
     out["plant_period_moderate_us"] = _per_call_us(lambda: moderate.advance(w), n)
     est = StateFilter(af)
-    est.update(X, w, 0.004)
-    out["state_filter_us"] = _per_call_us(lambda: est.update(X, w, 0.004), n)
+    est.update(X, w, CONTROL_PERIOD_S)
+    out["state_filter_us"] = _per_call_us(lambda: est.update(X, w, CONTROL_PERIOD_S), n)
     ctl = Cascade(af)
     ctl.reset(X)
-    out["controller_step_us"] = _per_call_us(lambda: ctl.update(X, w, (1.0, 2.0, 3.0), None, 0.004), n)
+    out["controller_step_us"] = _per_call_us(lambda: ctl.update(X, w, (1.0, 2.0, 3.0), None, CONTROL_PERIOD_S), n)
     sample = bus.StateSample(7, 1.0, X, w, False)
     data = sample.encode()
     act = bus.ActuatorCommand(7, 1.0, w, True)

@@ -10,14 +10,14 @@ from __future__ import annotations
 import argparse
 import sys
 
-from sil_contract import cli
+from sil_contract import runconfig
 from sil_tools import __version__, bench, compose, keys, launcher, router, warm
 from sil_tools.lab import cli as lab_cli
 from sil_tools.view import cli as view_cli
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = cli.Parser(
+    p = runconfig.Parser(
         prog="sil",
         description="MAVLink software-in-the-loop quadcopter: the paper's Newton-Euler plant "
                     "flown by a backstepping cascade, simulator and autopilot over Zenoh.")

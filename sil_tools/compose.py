@@ -25,7 +25,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from sil_contract import cli, placement
+from sil_contract import placement, runconfig
 
 ZENOH_IMAGE = "eclipse/zenoh:1.10.2"  # pinned: the same Zenoh version as the Python package
 IMAGE = "sil-quad:latest"
@@ -41,23 +41,29 @@ def _list(items: list[str], indent: int) -> list[str]:
     return [f"{pad}- {_q(x)}" for x in items]
 
 
+ROUTER = "tcp/zenoh:7447"  # the zenoh service, every process's router
+
+
 def vehicle_commands(i: int) -> tuple[list[str], list[str]]:
-    """(simulator, autopilot) command lines of vehicle ``i`` (1-based) inside compose."""
+    """(simulator, autopilot) command lines of vehicle ``i`` (1-based) inside compose, from the
+    run configuration; ports are the PX4 SITL bases (the options' defaults) + i - 1."""
     k = i - 1
-    sim = ["sil-sim", "--vehicle-id", str(i), "--speed", "${SIL_SPEED:-1}",
-           "--zenoh-connect", "tcp/zenoh:7447",
-           "--truth-host", "${SIL_OBSERVER_HOST:-host.docker.internal}", "--truth-port", str(14560 + k)]
-    ap = ["sil-autopilot", "--vehicle-id", str(i), "--zenoh-connect", "tcp/zenoh:7447",
-          "--mavlink-host", "${SIL_GCS_HOST:-host.docker.internal}",
-          "--gcs-port", "14550", "--api-port", str(14540 + k),
-          "--gcs-bind-port", str(18570 + k), "--api-bind-port", str(14580 + k)]
-    return sim, ap
+    rc = runconfig
+    sim = rc.argv(rc.SIM, {"vehicle_id": i, "speed": "${SIL_SPEED:-1}", "zenoh_connect": [ROUTER],
+                           "truth_host": "${SIL_OBSERVER_HOST:-host.docker.internal}",
+                           "truth_port": rc.DEFAULT_TRUTH_PORT + k})
+    ap = rc.argv(rc.AUTOPILOT, {"vehicle_id": i, "zenoh_connect": [ROUTER],
+                                "mavlink_host": "${SIL_GCS_HOST:-host.docker.internal}",
+                                "gcs_port": rc.DEFAULT_GCS_PORT, "api_port": rc.DEFAULT_API_PORT + k,
+                                "gcs_bind_port": rc.DEFAULT_GCS_BIND_PORT + k,
+                                "api_bind_port": rc.DEFAULT_API_BIND_PORT + k})
+    return [rc.PROGS[rc.SIM], *sim], [rc.PROGS[rc.AUTOPILOT], *ap]
 
 
 def mission_command(n: int, waypoints: str) -> list[str]:
     """One fly_waypoints.py per vehicle, in parallel; fails if any fails."""
     flights = " ".join(
-        f"python gcs_scripts/fly_waypoints.py --connect udpout:autopilot-{i}:{14580 + i - 1} "
+        f"python gcs_scripts/fly_waypoints.py --connect udpout:autopilot-{i}:{runconfig.DEFAULT_API_BIND_PORT + i - 1} "
         f"--sysid {i} --timeout ${{SIL_MISSION_TIMEOUT:-600}} {waypoints} & pids=\"$$pids $$!\";"
         for i in range(1, n + 1))
     script = f"pids=''; {flights} for p in $$pids; do wait $$p || exit 1; done"
@@ -106,13 +112,14 @@ def render(n: int = 1, waypoints: str = DEFAULT_WAYPOINTS, pin: str = "same",
     ]
     if pinned and n == 1:  # the one pair's messages all cross the router: same CPU
         out.append(f"    cpuset: {_q(cpuset(1, cpus))}")
+    bind_ports = (runconfig.DEFAULT_GCS_BIND_PORT, runconfig.DEFAULT_API_BIND_PORT)  # published
     for i in range(1, n + 1):
         sim, ap = vehicle_commands(i)
         k = i - 1
         pin_lines = [f"    cpuset: {_q(cpuset(i, cpus))}"] if pinned else []
         out += ["", f"  simulator-{i}:", "    <<: *sil", *pin_lines, "    command:", *_list(sim, 6),
                 "", f"  autopilot-{i}:", "    <<: *sil", *pin_lines, "    command:", *_list(ap, 6),
-                "    ports:", f'      - "{18570 + k}:{18570 + k}/udp"', f'      - "{14580 + k}:{14580 + k}/udp"']
+                "    ports:", *[f'      - "{p + k}:{p + k}/udp"' for p in bind_ports]]
     out += ["", "  mission:", "    <<: *sil", '    profiles: ["mission"]',
             "    working_dir: /opt/sil", "    depends_on:",
             *[f"      - autopilot-{i}" for i in range(1, n + 1)],
@@ -131,7 +138,7 @@ def register(sub) -> None:
                    help="same: each vehicle's simulator and autopilot on one host CPU (cpuset), "
                         "round-robin over --host-cpus, overridable per vehicle with SIL_CPUSET_i; "
                         "none: no cpuset (default: same)")
-    p.add_argument("--host-cpus", type=cli.whole_number(1, 4096, "CPU count"), default=None, metavar="N",
+    p.add_argument("--host-cpus", type=runconfig.whole_number(1, 4096, "CPU count"), default=None, metavar="N",
                    help="CPUs of the docker host to spread vehicles over (default: this machine's)")
     p.add_argument("-o", "--output", metavar="FILE", help="write to FILE instead of stdout")
     p.set_defaults(run=main)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from sil_contract import cli, signing
+from sil_contract import runconfig, signing
 
 
 def register(sub) -> None:
@@ -21,11 +21,11 @@ def register(sub) -> None:
 def main(args) -> int:
     path = Path(args.file)
     if path.exists() and not args.force:
-        cli.fail("sil keygen", f"{args.file} exists (use --force to replace it)")
+        runconfig.fail("sil keygen", f"{args.file} exists (use --force to replace it)")
     try:
         signing.write_key(path, os.urandom(32))
     except OSError as e:
-        cli.fail("sil keygen", f"cannot write {args.file}: {e.strerror}")
+        runconfig.fail("sil keygen", f"cannot write {args.file}: {e.strerror}")
     print(f"signing key written to {args.file} (mode 0600, fingerprint "
           f"{signing.fingerprint(signing.load_key(path))})")
     return 0

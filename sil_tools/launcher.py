@@ -19,77 +19,18 @@ from dataclasses import dataclass
 
 from autopilot.control import registry
 from sil_contract import airframe as airframe_mod
-from sil_contract import cli, jit, placement
+from sil_contract import jit, placement, runconfig
 from sil_tools import procs
 
 GRACE_S = 5.0  # seconds a child gets to exit after SIGTERM before SIGKILL
 
 
+SUPPLIED = {"controller": (registry.NAMES, registry.DEFAULT)}  # choices the autopilot declares
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The options of ``sil up``."""
-    p.add_argument("--speed", type=cli.non_negative_float, default=1.0,
-                   help="sim seconds per wall second: 1 = real time (QGC), 0 = as fast as "
-                        "possible (default: 1)")
-    p.add_argument("--gcs-port", type=cli.port, default=cli.DEFAULT_GCS_PORT,
-                   help="UDP port the GCS link sends to, where QGroundControl listens "
-                        "(default: %(default)s)")
-    p.add_argument("--api-port", type=cli.port, default=cli.DEFAULT_API_PORT,
-                   help="UDP port the API link sends to, where MAVSDK/scripts listen "
-                        "(default: %(default)s)")
-    p.add_argument("--truth-port", type=cli.port, default=cli.DEFAULT_TRUTH_PORT,
-                   help="UDP port the simulator's ground-truth stream sends to (default: %(default)s)")
-    p.add_argument("--zenoh-port", type=cli.port, default=cli.DEFAULT_ZENOH_PORT,
-                   help="TCP port the simulator's Zenoh peer listens on, 127.0.0.1 "
-                        "(default: %(default)s)")
-    p.add_argument("--gcs-bind-port", type=cli.port, default=cli.DEFAULT_GCS_BIND_PORT,
-                   help="local UDP port of the GCS link (default: %(default)s; 0 = any free)")
-    p.add_argument("--api-bind-port", type=cli.port, default=cli.DEFAULT_API_BIND_PORT,
-                   help="local UDP port of the API link (default: %(default)s; 0 = any free)")
-    p.add_argument("--airframe", default=None, metavar="FILE",
-                   help="airframe TOML for plant and controller (default: shipped os4)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the world's random sources (default: 0)")
-    p.add_argument("--physics-rate", type=cli.positive_float, default=1000.0,
-                   help="RK4 steps per sim second [Hz] (default: 1000)")
-    p.add_argument("--control-rate", type=cli.positive_float, default=250.0,
-                   help="control steps per sim second [Hz] (default: 250)")
-    p.add_argument("--world", default=None, metavar="FILE",
-                   help="simulator world TOML or shipped name: calm (default) or moderate "
-                        "(noise + 5 m/s wind + light turbulence)")
-    p.add_argument("--controller", choices=registry.NAMES, default=registry.DEFAULT,
-                   help="flight controller (default: backstepping)")
-    p.add_argument("--vehicles", type=_vehicle_count, default=1,
-                   help="number of simulator/autopilot pairs, sysid 1..N; API and truth ports "
-                        "and Zenoh ports count up from their bases (default: 1)")
-    p.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT",
-                   help="connect every process to this Zenoh router (e.g. tcp/host:7447, see "
-                        "`sil router`) instead of peer to peer (repeatable)")
-    p.add_argument("--data-dir", default=None, metavar="DIR",
-                   help="keep each autopilot's parameters, mission and flight logs in "
-                        "DIR/vehicle-<sysid> (default: each autopilot's own default, "
-                        "$XDG_STATE_HOME/sil-quad/vehicle-<sysid>)")
-    p.add_argument("--pin", choices=list(placement.HOWS), default="same",
-                   help="CPU placement of each simulator/autopilot pair, Zenoh threads included: "
-                        "same (both on one CPU, pairs round-robin over the CPUs this process may "
-                        "use: lockstep is serial, and a wake-up across CPUs costs ~50 us), split "
-                        "(one CPU each), none (the kernel decides); see docs/performance.md "
-                        "(default: same)")
-    p.add_argument("--gated", action="store_true",
-                   help="each simulator's clock advances only as far as a client grants on "
-                        "sil/<id>/clock/grant (what the pytest plugin's stacks do, for runs that "
-                        "depend on the test's decisions alone; docs/testing.md \"Determinism\"); "
-                        "without a client granting, sim time stays at 0")
-    cli.add_spin(p)
-    cli.add_pace_quantum(p)
-    p.add_argument("--stats-file", default=None, metavar="FILE",
-                   help="vehicle 1's simulator writes its lockstep statistics (exchange wait median "
-                        "and p99, real-time factor) as JSON to FILE at exit (used by `sil bench`)")
-    cli.add_logging(p)
-    p.add_argument("--view", action="store_true",
-                   help="also start `sil view` (a live 3D view in Rerun's web viewer on 127.0.0.1, "
-                        "the [view] extra): it prints the URL to open; its exit does not stop the "
-                        "stack")
-    p.add_argument("--view-port", type=cli.port, default=9090,
-                   help="with --view: HTTP port of the web viewer; 0 = any free port (default: %(default)s)")
+    """The options of ``sil up``, generated from the run configuration (sil_contract.runconfig)."""
+    runconfig.add_arguments(p, runconfig.UP, SUPPLIED)
 
 
 def register(sub) -> None:
@@ -102,12 +43,9 @@ def register(sub) -> None:
 
 def up_options(argv: list[str]) -> argparse.Namespace:
     """``sil up`` options parsed from ``argv`` (as the command line would give them)."""
-    p = cli.Parser(prog="sil up")
+    p = runconfig.Parser(prog="sil up")
     add_arguments(p)
     return p.parse_args(argv)
-
-
-_vehicle_count = cli.whole_number(1, 254, "vehicles")
 
 
 @dataclass(frozen=True)
@@ -135,49 +73,39 @@ def vehicle_ports(args) -> list[VehiclePorts]:
     udp = [p.gcs for p in out[:1]] + [x for p in out for x in (p.api, p.gcs_bind, p.api_bind, p.truth) if x]
     dup = sorted({x for x in udp if udp.count(x) > 1})
     if dup or any(x > 65535 for x in udp + [p.zenoh for p in out]):
-        raise cli.CliError(f"{args.vehicles} vehicles need distinct UDP ports below 65536; with these base "
+        raise runconfig.CliError(f"{args.vehicles} vehicles need distinct UDP ports below 65536; with these base "
                            f"ports {dup or 'some'} would collide or overflow: move --api-port/--truth-port/"
                            "--gcs-bind-port/--api-bind-port apart")
     return out
 
 
+# the `sil up` options the launcher turns into per-vehicle values (the others that a child
+# takes are forwarded unchanged: Option.forward in sil_contract/runconfig/options.py)
+PER_VEHICLE = frozenset({"gcs_port", "api_port", "gcs_bind_port", "api_bind_port", "truth_port", "zenoh_port",
+                         "zenoh_connect", "seed", "stats_file", "data_dir"})
+
+
 def child_commands(args) -> dict[str, list[str]]:
-    """The exact command lines of the processes ``sil up`` starts, by name."""
+    """The exact command lines of the processes ``sil up`` starts, by name: the options
+    declared ``forward`` as given, the per-vehicle ones (ports, seed, data dir, CPUs) here."""
     py = sys.executable
     cmds = {}
     ports = vehicle_ports(args)
-    cpus = placement.plan(len(ports), getattr(args, "pin", "none"))
+    cpus = placement.plan(len(ports), args.pin)
     for v, (sim_cpus, ap_cpus) in zip(ports, cpus):
-        common = ["--vehicle-id", str(v.sysid), "--log-level", args.log_level, "--spin-us", repr(args.spin_us)]
-        if args.zenoh_connect:  # through a router: nobody listens, everybody connects
-            sim_zenoh = [a for ep in args.zenoh_connect for a in ("--zenoh-connect", ep)]
-            ap_zenoh = sim_zenoh
-        else:
-            sim_zenoh = ["--zenoh-port", str(v.zenoh)]
-            ap_zenoh = ["--zenoh-port", str(v.zenoh)]
-        if args.airframe:
-            common += ["--airframe", args.airframe]
+        # through a router nobody listens, everybody connects; else the pair's own peer port
+        zenoh = {"zenoh_connect": args.zenoh_connect} if args.zenoh_connect else {"zenoh_port": v.zenoh}
+        sim = {"vehicle_id": v.sysid, **zenoh, "truth_port": v.truth, "seed": args.seed + v.sysid - 1,
+               **runconfig.forwarded(runconfig.SIM, args),
+               "stats_file": args.stats_file if v.sysid == 1 else None, "cpus": sim_cpus}
+        data_dir = os.path.join(args.data_dir, f"vehicle-{v.sysid}") if args.data_dir else None
+        ap = {"vehicle_id": v.sysid, **zenoh, **runconfig.forwarded(runconfig.AUTOPILOT, args),
+              "gcs_port": v.gcs, "api_port": v.api, "gcs_bind_port": v.gcs_bind, "api_bind_port": v.api_bind,
+              "data_dir": data_dir, "cpus": ap_cpus}  # --cpus: set by the child, before Zenoh starts a thread
         suffix = "" if args.vehicles == 1 else f"-{v.sysid}"
-        cmds["simulator" + suffix] = [
-            py, "-m", "simulator", *common, *sim_zenoh, "--speed", repr(args.speed),
-            "--truth-port", str(v.truth), "--seed", str(args.seed + v.sysid - 1),
-            "--physics-rate", repr(args.physics_rate), "--control-rate", repr(args.control_rate),
-            "--pace-quantum", repr(getattr(args, "pace_quantum", 20.0))]
-        if getattr(args, "world", None):
-            cmds["simulator" + suffix] += ["--world", args.world]
-        if getattr(args, "gated", False):
-            cmds["simulator" + suffix] += ["--gated"]
-        if getattr(args, "stats_file", None) and v.sysid == 1:
-            cmds["simulator" + suffix] += ["--stats-file", args.stats_file]
-        cmds["autopilot" + suffix] = [
-            py, "-m", "autopilot", *common, *ap_zenoh, "--controller", getattr(args, "controller", "backstepping"),
-            "--gcs-port", str(v.gcs), "--api-port", str(v.api),
-            "--gcs-bind-port", str(v.gcs_bind), "--api-bind-port", str(v.api_bind)]
-        if getattr(args, "data_dir", None):
-            cmds["autopilot" + suffix] += ["--data-dir", os.path.join(args.data_dir, f"vehicle-{v.sysid}")]
-        for name, c in (("simulator", sim_cpus), ("autopilot", ap_cpus)):
-            if c is not None:  # set by the child itself, before Zenoh starts a thread
-                cmds[name + suffix] += ["--cpus", placement.format_cpus(c)]
+        cmds["simulator" + suffix] = [py, "-m", runconfig.MODULES[runconfig.SIM], *runconfig.argv(runconfig.SIM, sim)]
+        cmds["autopilot" + suffix] = [py, "-m", runconfig.MODULES[runconfig.AUTOPILOT],
+                                      *runconfig.argv(runconfig.AUTOPILOT, ap)]
     return cmds
 
 
@@ -188,7 +116,7 @@ def view_command(args) -> list[str]:
     else:
         zen = ["--zenoh-port", str(args.zenoh_port), "--vehicles", str(args.vehicles)]
     return [sys.executable, "-m", "sil_tools", "view", *zen, "--wait", "30",
-            "--web-port", str(getattr(args, "view_port", 9090))]
+            "--web-port", str(args.view_port)]
 
 
 def banner(args) -> str:
@@ -224,18 +152,18 @@ def up_main(args) -> int:
     try:
         airframe_mod.load(args.airframe)  # fail fast, once, before starting anything
         vehicle_ports(args)
-    except (airframe_mod.AirframeError, cli.CliError) as e:
-        cli.fail("sil up", str(e))
+    except (airframe_mod.AirframeError, runconfig.CliError) as e:
+        runconfig.fail("sil up", str(e))
     if args.world:
         from simulator import worldconfig
         try:
             worldconfig.load(args.world)
         except worldconfig.WorldError as e:
-            cli.fail("sil up", str(e))
-    if getattr(args, "view", False):
+            runconfig.fail("sil up", str(e))
+    if args.view:
         from sil_tools.view.cli import check_extra
         check_extra("sil up", "--view")  # a missing [view] extra: one line before anything starts
-    stop = cli.StopFlag()
+    stop = runconfig.StopFlag()
     if jit.ENABLED and not jit.is_warm():  # compile once here, not in every process at once
         print("sil: compiling the hot path once (numba, about 10-20 s; `sil warm` does it ahead)",
               flush=True)
@@ -246,7 +174,7 @@ def up_main(args) -> int:
         for name, argv in child_commands(args).items():
             children[name] = subprocess.Popen(argv)
         print(banner(args), flush=True)
-        if getattr(args, "view", False):
+        if args.view:
             extras["view"] = subprocess.Popen(view_command(args))
         while not stop:
             for name, p in children.items():

@@ -6,6 +6,7 @@ each measurement ran); the text around them says how to read them and what was d
 
 from __future__ import annotations
 
+from sil_contract.runconfig import CONTROL_RATE_HZ
 from sil_tools.bench_targets import TARGETS, measured
 
 # The numbers that opened issue 10 (2-core x86_64 VM, quiet), next to comparable stacks.
@@ -265,7 +266,7 @@ def render(res: dict, source: str = "docs/bench.json") -> str:
 def bounds(res: dict) -> list[str]:
     """What stands in the way of each target, computed from this run's numbers."""
     lines = []
-    period_us = 4000.0  # one control period at 250 Hz [sim us]
+    period_us = 1e6 / CONTROL_RATE_HZ  # one control period [sim us]
     fs = res.get("full_stack", {}).get("same")
     rt = _rt(res, "zenoh", "same", True, 300.0) or _rt(res, "zenoh", "same", True, 0.0)
     if fs:
@@ -279,7 +280,7 @@ def bounds(res: dict) -> list[str]:
                          f"{period_us / rt['median_us']:.0f}x, before any physics, control or MAVLink.")
     idle = res.get("idle_cpu", {}).get("hovering")
     if idle:
-        per = idle["total_pct"] / 100.0 * 1e6 / 250.0
+        per = idle["total_pct"] / 100.0 * 1e6 / CONTROL_RATE_HZ  # us per control period
         lines.append(f"- **Idle CPU**: {idle['total_pct']:.1f} % of a core at --speed 1 is {per:.0f} us of CPU "
                      f"per period for both processes (run cold, between sleeps); 5 % needs 200 us, i.e. "
                      f"the same work that runs the full stack at 20x.")

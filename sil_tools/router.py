@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from sil_contract import bus, cli
+from sil_contract import bus, runconfig
 
 
 def register(sub) -> None:
@@ -16,28 +16,27 @@ def register(sub) -> None:
                              "else tcp/127.0.0.1:7447)")
     router.add_argument("--zenoh-config", metavar="FILE",
                         help="Zenoh JSON5 config to start from (TLS, authentication: docs/zenoh.md)")
-    cli.add_cpus(router)
-    cli.add_logging(router)
+    runconfig.add_arguments(router, runconfig.SIM, names=("cpus", "log-level"))  # as every process
     router.set_defaults(run=main)
 
 
 def main(args) -> int:
-    cli.apply_cpus("sil router", args.cpus)  # first (e.g. the CPU of the one pair it serves)
+    runconfig.apply_cpus("sil router", args.cpus)  # first (e.g. the CPU of the one pair it serves)
     import zenoh  # here, not at import: `sil --help` stays light
 
-    cli.setup_logging(args.log_level, "router")
-    cli.check_zenoh_config("sil router", args.zenoh_config)
+    runconfig.setup_logging(args.log_level, "router")
+    runconfig.check_zenoh_config("sil router", args.zenoh_config)
     # --listen wins over the --zenoh-config file's listen endpoints, which win over the default
-    listen = args.listen or [f"tcp/127.0.0.1:{cli.DEFAULT_ZENOH_PORT}"]
+    listen = args.listen or [f"tcp/127.0.0.1:{runconfig.DEFAULT_ZENOH_PORT}"]
     explicit = frozenset({"mode"} | ({"listen"} if args.listen else set()))
     if not args.listen and args.zenoh_config and "listen/endpoints" in bus.config_file_keys(args.zenoh_config):
         listen = json.loads(zenoh.Config.from_file(args.zenoh_config).get_json("listen/endpoints"))
-    stop = cli.StopFlag()
+    stop = runconfig.StopFlag()
     try:
         session = zenoh.open(bus.session_config(listen=listen, mode="router", base_file=args.zenoh_config,
                                                 explicit=explicit))
     except zenoh.ZError as e:
-        cli.fail("sil router", f"cannot listen on {listen}: {e}")
+        runconfig.fail("sil router", f"cannot listen on {listen}: {e}")
     with session:
         print(f"zenoh router listening on {', '.join(listen)}; Ctrl-C stops it", flush=True)
         stop.event.wait()

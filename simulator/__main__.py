@@ -18,7 +18,7 @@ import sys
 import time
 
 from sil_contract import airframe as airframe_mod
-from sil_contract import bus, cli
+from sil_contract import bus, runconfig
 from sil_contract.mavudp import MavUdpLink
 from simulator import worldconfig
 from simulator.battery import Battery
@@ -30,106 +30,15 @@ from simulator.world import World
 log = logging.getLogger("simulator")
 
 
+SUPPLIED = {"friction": ([f.value for f in Friction], Friction.QUADRATIC.value)}  # its forms: simulator.plant
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = cli.Parser(
-        prog="sil-sim",
+    """``sil-sim``'s parser, generated from the run configuration (sil_contract.runconfig)."""
+    return runconfig.parser(
+        runconfig.SIM, supplied=SUPPLIED,
         description="Quadrotor simulator (the paper's Newton-Euler plant, RK4) in lockstep with "
                     "the autopilot over Zenoh; streams MAVLink ground truth over UDP.")
-    p.add_argument("--vehicle-id", type=cli.vehicle_id, default=1,
-                   help="vehicle id = MAVLink sysid; Zenoh keys sil/<id>/... (default: 1)")
-    p.add_argument("--speed", type=cli.non_negative_float, default=1.0,
-                   help="sim seconds per wall second; 0 = as fast as possible (default: 1)")
-    p.add_argument("--physics-rate", type=cli.positive_float, default=1000.0,
-                   help="RK4 steps per sim second [Hz] (default: 1000)")
-    p.add_argument("--control-rate", type=cli.positive_float, default=250.0,
-                   help="lockstep exchanges per sim second [Hz]; must divide the physics rate "
-                        "(default: 250)")
-    p.add_argument("--truth-host", default="127.0.0.1",
-                   help="host the truth stream is sent to (default: 127.0.0.1)")
-    p.add_argument("--truth-port", type=cli.port, default=cli.DEFAULT_TRUTH_PORT,
-                   help="UDP port the truth stream is sent to, e.g. an observer's "
-                        "udpin:127.0.0.1:PORT (default: %(default)s)")
-    p.add_argument("--truth-bind-port", type=cli.port, default=0,
-                   help="local UDP port of the truth link (default: 0 = any free port)")
-    p.add_argument("--truth-rate", type=cli.non_negative_float, default=50.0,
-                   help="ATTITUDE + LOCAL_POSITION_NED rate in sim time [Hz]; 0 = off (default: 50)")
-    cli.add_observe_rate(p, "true-state samples (sil/<id>/truth)")
-    p.add_argument("--zenoh-port", type=cli.port, default=None,
-                   help=f"TCP port the Zenoh peer listens on at 127.0.0.1 (default: {cli.DEFAULT_ZENOH_PORT}, "
-                        "or the --zenoh-config file's listen endpoints)")
-    p.add_argument("--zenoh-listen", action="append", metavar="ENDPOINT",
-                   help="Zenoh endpoint to listen on instead, e.g. tcp/0.0.0.0:7447 "
-                        "(repeatable; default: tcp/127.0.0.1:<zenoh-port>, none with --zenoh-connect)")
-    p.add_argument("--zenoh-connect", action="append", metavar="ENDPOINT",
-                   help="Zenoh router endpoint to connect to, e.g. tcp/zenoh:7447 (repeatable); "
-                        "without --zenoh-listen the simulator is then a Zenoh client of that router")
-    p.add_argument("--zenoh-config", metavar="FILE",
-                   help="Zenoh JSON5 config to start from, e.g. TLS certificates or user/password "
-                        "authentication for deployments across hosts (docs/zenoh.md)")
-    p.add_argument("--airframe", default=None, metavar="FILE",
-                   help="airframe TOML file or shipped name (default: os4)")
-    p.add_argument("--friction", choices=[f.value for f in Friction], default=Friction.QUADRATIC.value,
-                   help="aerodynamic friction torque: quadratic = -Ca w|w| (default), "
-                        "paper = -Ca w^2 as printed in eq. 11")
-    p.add_argument("--seed", type=int, default=0,
-                   help="seed of the world's random sources (sensor noise, turbulence); the same "
-                        "seed gives the same run (default: 0)")
-    add_world_flags(p)
-    p.add_argument("--record", default=None, metavar="FILE",
-                   help="write the true state every control period to FILE (CSV: t, the 12 "
-                        "paper states, 4 rotor speeds; floats exact) for the lab and its tests")
-    p.add_argument("--peer-timeout", type=cli.positive_float, default=0.5,
-                   help="wall seconds without an actuator answer before the autopilot is "
-                        "reported missing and the sample re-sent (default: 0.5)")
-    p.add_argument("--gated", action="store_true",
-                   help="advance the sim clock only as far as a client grants on "
-                        "sil/<id>/clock/grant, acknowledging each hold on sil/<id>/clock/held "
-                        "once the autopilot has sent everything before it: runs that depend on "
-                        "the client's decisions alone, not on scheduling (the pytest plugin's "
-                        "stacks; docs/testing.md \"Determinism\")")
-    cli.add_spin(p)
-    cli.add_pace_quantum(p)
-    cli.add_cpus(p)
-    p.add_argument("--stats-file", default=None, metavar="FILE",
-                   help="write lockstep statistics (exchange wait median/p99, real-time factor) "
-                        "as JSON to FILE at exit (used by `sil bench`)")
-    p.add_argument("--esc-timeout", type=cli.non_negative_float, default=0.25,
-                   help="after the autopilot is lost, sim seconds its last command is held "
-                        "before the rotors stop (default: 0.25)")
-    p.add_argument("--battery-mah", type=cli.non_negative_float, default=2200.0,
-                   help="battery capacity (3S LiPo, sags under load, sent to the autopilot) "
-                        "[mAh]; 0 = no battery model (default: 2200)")
-    p.add_argument("--duration", type=cli.non_negative_float, default=0.0,
-                   help="stop after this many sim seconds; 0 = run until stopped (default: 0)")
-    cli.add_logging(p)
-    return p
-
-
-def _wind_ned(text: str) -> tuple:
-    try:
-        v = tuple(float(a) for a in text.split(","))
-    except ValueError:
-        v = ()
-    if len(v) != 3 or not all(abs(a) < 100 for a in v):
-        raise argparse.ArgumentTypeError(f"expected N,E,D air velocity in m/s (each below 100), got {text!r}")
-    return v
-
-
-def add_world_flags(p: argparse.ArgumentParser) -> None:
-    """Disturbance flags: a world TOML plus single-field overrides (simulator/worlds/)."""
-    p.add_argument("--world", default=None, metavar="FILE",
-                   help="world TOML file or shipped name: calm (the paper's: no disturbances) "
-                        "or moderate (noise + 5 m/s wind + light turbulence) (default: calm)")
-    p.add_argument("--noise", choices=["on", "off"], default=None,
-                   help="sensor noise on the autopilot's state sample (on = the world's sigmas, "
-                        "or moderate's); the truth stream stays exact (default: the world's)")
-    p.add_argument("--wind", type=_wind_ned, default=None, metavar="N,E,D",
-                   help="mean air velocity in NED [m/s] (default: the world's)")
-    p.add_argument("--turbulence", default=None, metavar="LEVEL",
-                   help="Dryden turbulence (MIL-F-8785C): none, light, moderate, severe or a W20 "
-                        "in m/s (default: the world's)")
-    p.add_argument("--tau-m", type=cli.non_negative_float, default=None, metavar="S",
-                   help="motor time constant [s]; 0 = instantaneous motors (default: the world's)")
 
 
 def world_config(args) -> "worldconfig.WorldConfig":
@@ -142,17 +51,17 @@ def world_config(args) -> "worldconfig.WorldConfig":
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    cli.apply_cpus("sil-sim", args.cpus)  # first: every thread started from here inherits it
-    cli.setup_logging(args.log_level, f"sim[{args.vehicle_id}]")
-    cli.check_zenoh_config("sil-sim", args.zenoh_config)
-    cli.check_file_arg("sil-sim", args.stats_file, "stats file")
-    cli.check_file_arg("sil-sim", args.record, "record file")
+    runconfig.apply_cpus("sil-sim", args.cpus)  # first: every thread started from here inherits it
+    runconfig.setup_logging(args.log_level, f"sim[{args.vehicle_id}]")
+    runconfig.check_zenoh_config("sil-sim", args.zenoh_config)
+    runconfig.check_file_arg("sil-sim", args.stats_file, "stats file")
+    runconfig.check_file_arg("sil-sim", args.record, "record file")
     try:
         af = airframe_mod.load(args.airframe)
         world = World(af, physics_rate=args.physics_rate, control_rate=args.control_rate,
                       friction=Friction(args.friction), config=world_config(args), seed=args.seed)
     except (airframe_mod.AirframeError, ValueError) as e:
-        cli.fail("sil-sim", str(e))
+        runconfig.fail("sil-sim", str(e))
     listen, explicit = zenoh_endpoints(args)
     try:
         truth_link = MavUdpLink("truth", (args.truth_host, args.truth_port),
@@ -160,13 +69,13 @@ def main(argv: list[str] | None = None) -> int:
                                  else "127.0.0.1", args.truth_bind_port),
                                 sysid=args.vehicle_id, compid=TRUTH_COMPID)
     except OSError as e:
-        cli.fail("sil-sim", f"cannot open the truth link: {e}")
-    stop = cli.StopFlag()
+        runconfig.fail("sil-sim", f"cannot open the truth link: {e}")
+    stop = runconfig.StopFlag()
     try:
         record = open(args.record, "w", encoding="utf-8") if args.record else None
     except OSError as e:
         truth_link.close()
-        cli.fail("sil-sim", f"cannot write {args.record!r}: {e.strerror}")
+        runconfig.fail("sil-sim", f"cannot write {args.record!r}: {e.strerror}")
     try:
         return run(args, world, truth_link, listen, stop, record, explicit)
     finally:
@@ -184,7 +93,7 @@ def zenoh_endpoints(args) -> tuple[list[str], frozenset]:
         return [f"tcp/127.0.0.1:{args.zenoh_port}"], frozenset({"listen", "connect", "mode"})
     if args.zenoh_connect:  # through a router: a client that listens nowhere
         return [], frozenset({"listen", "connect", "mode"})
-    return [f"tcp/127.0.0.1:{cli.DEFAULT_ZENOH_PORT}"], frozenset()
+    return [f"tcp/127.0.0.1:{runconfig.DEFAULT_ZENOH_PORT}"], frozenset()
 
 
 def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop, record=None,
@@ -198,7 +107,7 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop, rec
         session = zenoh.open(bus.session_config(listen=listen, connect=args.zenoh_connect, mode=mode,
                                                 base_file=args.zenoh_config, explicit=explicit))
     except zenoh.ZError as e:
-        cli.fail("sil-sim", f"cannot open the Zenoh session on {listen or args.zenoh_connect}: {e}")
+        runconfig.fail("sil-sim", f"cannot open the Zenoh session on {listen or args.zenoh_connect}: {e}")
     with session:
         token = session.liveliness().declare_token(bus.key_alive(vid, "simulator"))
         pub = bus.lockstep_publisher(session, bus.key_state(vid))

@@ -29,6 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sil_contract.runconfig import CONTROL_PERIOD_S
+
 FT = 0.3048  # m per foot
 KT = 0.514444  # m/s per knot
 W20 = {"none": 0.0, "light": 15 * KT, "moderate": 30 * KT, "severe": 45 * KT}  # MIL-F-8785C
@@ -85,7 +87,7 @@ class Wind:
     """Air velocity at sim time t: mean + turbulence + gust, NWU [m/s]."""
 
     def __init__(self, mean: tuple = (0.0, 0.0, 0.0), w20: float = 0.0, altitude: float = 3.0,
-                 gust: Gust | None = None, dt: float = 0.004,
+                 gust: Gust | None = None, dt: float = CONTROL_PERIOD_S,
                  rng: np.random.Generator | None = None):
         self.mean = tuple(float(v) for v in mean)
         self.gust = gust

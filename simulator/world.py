@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sil_contract.airframe import W_MAX, Airframe
+from sil_contract.runconfig import CONTROL_RATE_HZ, PHYSICS_RATE_HZ
 from simulator.faults import RotorHealth, SensorFaults
 from simulator.latency import ActuatorDelay, SensingDelay, steps
 from simulator.motors import Motors
@@ -36,8 +37,8 @@ class World:
     """Plant + clock. ``physics_rate`` RK4 steps per second, ``substeps`` per control period."""
 
     airframe: Airframe
-    physics_rate: float = 1000.0  # RK4 steps per sim second [Hz]
-    control_rate: float = 250.0  # state samples (and actuator answers) per sim second [Hz]
+    physics_rate: float = PHYSICS_RATE_HZ  # RK4 steps per sim second [Hz]
+    control_rate: float = CONTROL_RATE_HZ  # state samples (and actuator answers) per sim second [Hz]
     friction: Friction = Friction.QUADRATIC
     X: State = REST  # paper state, eq. 15 (starts resting on the ground at the origin)
     w: tuple = (0.0, 0.0, 0.0, 0.0)  # rotor speeds acting now [rad/s]

@@ -92,7 +92,7 @@ def test_launcher_passes_the_ports_to_the_right_process():
                                       "--zenoh-port", "4", "--speed", "0", "--seed", "7"])
     cmds = child_commands(args)
     sim, ap = " ".join(cmds["simulator"]), " ".join(cmds["autopilot"])
-    assert "--truth-port 3" in sim and "--zenoh-port 4" in sim and "--speed 0.0" in sim and "--seed 7" in sim
+    assert "--truth-port 3" in sim and "--zenoh-port 4" in sim and "--speed 0 " in sim and "--seed 7" in sim
     assert "--gcs-port 1" in ap and "--api-port 2" in ap and "--zenoh-port 4" in ap
 
 

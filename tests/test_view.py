@@ -331,7 +331,7 @@ def _fake(tmp_path, fail=False) -> tuple[Path, Path]:
 
 
 def test_the_viewer_child_gets_loopback_and_reports_its_ports(tmp_path):
-    from sil_contract.cli import CliError
+    from sil_contract.runconfig import CliError
     from sil_tools.view import serve
 
     exe, out = _fake(tmp_path)

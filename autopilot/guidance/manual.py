@@ -38,6 +38,7 @@ import math
 from dataclasses import dataclass
 
 from autopilot.params.spec import param
+from sil_contract.runconfig import CONTROL_PERIOD_S
 
 INT16_MAX = 32767
 
@@ -175,7 +176,7 @@ class ManualFlight:
         if n < 1e-9:
             self.vel[0] = self.vel[1] = 0.0
             return 0.0, 0.0
-        return -self.vel[0] / n * min(a, n / 0.004), -self.vel[1] / n * min(a, n / 0.004)
+        return -self.vel[0] / n * min(a, n / CONTROL_PERIOD_S), -self.vel[1] / n * min(a, n / CONTROL_PERIOD_S)
 
     def tilt(self, sticks: Sticks, s: ManualSettings, shaped: bool) -> tuple[float, float]:
         """(phi, theta) [rad] from the roll/pitch sticks: forward stick = nose down."""

@@ -34,12 +34,13 @@ from autopilot.params.store import ParamStore
 from autopilot.params.spec import values_to
 from autopilot.params.table import defaults as param_defaults
 from sil_contract import airframe as airframe_mod
+from sil_contract import runconfig
 from sil_contract.mavudp import MavUdpLink, mavlink
 
 log = logging.getLogger("autopilot.vehicle")
 
 COMPID = mavlink.MAV_COMP_ID_AUTOPILOT1  # 1: only compid 1 creates a vehicle in QGC
-DEFAULT_HOME = (47.397742, 8.545594, 488.0)  # PX4 SITL's default home: Zurich, Irchel park
+DEFAULT_HOME = runconfig.DEFAULT_HOME  # PX4 SITL's default home (the --home option's default)
 NO_VIEW = FlightView(0.0, False, None, None, None, None)  # before the flight loop's first step
 
 

@@ -14,16 +14,16 @@ import sys
 from pathlib import Path
 
 from autopilot.control import registry
-from sil_contract import cli
+from sil_contract import runconfig
 
 WORLDS = ("calm", "moderate")
 
 
-_positive_int = cli.whole_number(1, 100_000, "count")
+_positive_int = runconfig.whole_number(1, 100_000, "count")
 
 
-_runs = cli.whole_number(1, 10_000_000, "runs")
-_index = cli.whole_number(0, 10_000_000, "run index")
+_runs = runconfig.whole_number(1, 10_000_000, "runs")
+_index = runconfig.whole_number(0, 10_000_000, "run index")
 
 
 def _common(p: argparse.ArgumentParser, out_default: str = "lab-out") -> None:
@@ -43,7 +43,7 @@ def _flight_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--in-process", action="store_true",
                    help="fly the in-process lockstep loop (same code, no processes, no MAVLink) "
                         "instead of the real stack")
-    p.add_argument("--speed", type=cli.positive_float, default=2.0,
+    p.add_argument("--speed", type=runconfig.positive_float, default=2.0,
                    help="sim speed of the real stack, sim seconds per wall second (default: 2)")
 
 
@@ -117,7 +117,7 @@ def register(sub) -> None:
     p.add_argument("--stack", action="store_true",
                    help="also fly it through the simulator and autopilot processes (Zenoh lockstep) "
                         "and compare their truth with the in-process flight")
-    p.add_argument("--speed", type=cli.non_negative_float, default=0.0,
+    p.add_argument("--speed", type=runconfig.non_negative_float, default=0.0,
                    help="--stack: sim speed, sim seconds per wall second; 0 = as fast as possible (default: 0)")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="campaign output directory to compare with, and where --stack leaves its files")
@@ -131,7 +131,7 @@ def main(args) -> int:
     try:
         import matplotlib  # noqa: F401
     except ImportError:
-        cli.fail("sil lab", "the lab draws figures with matplotlib: pip install -e '.[lab]'")
+        runconfig.fail("sil lab", "the lab draws figures with matplotlib: pip install -e '.[lab]'")
     if getattr(args, "rrd", False):
         from sil_tools.view.cli import check_extra
         check_extra("sil lab", "--rrd")
@@ -142,11 +142,11 @@ def main(args) -> int:
         cmd = args.lab_command
         if cmd in ("campaign", "replay"):
             if args.file is None:
-                cli.fail(f"sil lab {cmd}", "a campaign FILE is needed (or --list-axes)")
+                runconfig.fail(f"sil lab {cmd}", "a campaign FILE is needed (or --list-axes)")
             try:
                 return driver.run(args) if cmd == "campaign" else driver.replay(args)
             except CampaignError as e:
-                cli.fail(f"sil lab {cmd}", str(e))
+                runconfig.fail(f"sil lab {cmd}", str(e))
         if cmd == "step":
             runner.run_scenarios(args, ["step-x", "step-y", "step-z"])
         elif cmd in ("helix", "line"):
@@ -160,4 +160,4 @@ def main(args) -> int:
         print(f"sil lab: error: {e}", file=sys.stderr)
         return 1
     except OSError as e:
-        cli.fail("sil lab", f"{getattr(e, 'filename', '') or ''} {e.strerror or e}".strip())
+        runconfig.fail("sil lab", f"{getattr(e, 'filename', '') or ''} {e.strerror or e}".strip())

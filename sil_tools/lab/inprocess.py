@@ -18,6 +18,7 @@ from autopilot.control import registry
 from autopilot.flight import FlightStack
 from sil_contract import bus
 from sil_contract.airframe import Airframe
+from sil_contract.runconfig import CONTROL_RATE_HZ, PHYSICS_RATE_HZ
 from autopilot.guidance.scripted import pilot
 from autopilot.guidance.trajectories import T0, Scenario
 from simulator.world import World
@@ -48,7 +49,7 @@ class Flight:
 def fly(scenario: Scenario, config: WorldConfig | None = None, seed: int = 0,
         controller: str = "backstepping", plant: Airframe | None = None,
         nominal: Airframe | None = None, t_end: float | None = None,
-        control_rate: float = 250.0, physics_rate: float = 1000.0, limits=None) -> Flight:
+        control_rate: float = CONTROL_RATE_HZ, physics_rate: float = PHYSICS_RATE_HZ, limits=None) -> Flight:
     """Fly ``scenario`` in ``config``; the plant may differ from the controller's nominal model.
 
     ``limits`` (:class:`autopilot.control.cascade.Limits`) replaces the controller's defaults.

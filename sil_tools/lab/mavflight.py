@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from sil_contract import airframe as airframe_mod
-from sil_contract import frames
+from sil_contract import frames, runconfig
 from sil_tools import procs
 from sil_tools.lab.inprocess import Flight
 from autopilot.guidance.trajectories import Scenario
@@ -51,12 +51,13 @@ def fly_mavlink(scenario: Scenario, world: str = "calm", seed: int = 0,
     ports = {"api": procs.free_port(), "gcs": procs.free_port(), "truth": procs.free_port(),
              "zenoh": procs.free_port(socket.SOCK_STREAM)}
     py = sys.executable
-    sim = [py, "-m", "simulator", "--speed", repr(speed), "--truth-port", str(ports["truth"]),
-           "--zenoh-port", str(ports["zenoh"]), "--world", world, "--seed", str(seed),
-           "--truth-rate", "250", "--log-level", "WARNING"]
-    ap = [py, "-m", "autopilot", "--api-port", str(ports["api"]), "--gcs-port", str(ports["gcs"]),
-          "--gcs-bind-port", "0", "--api-bind-port", "0", "--zenoh-port", str(ports["zenoh"]),
-          "--controller", controller, "--log-level", "WARNING"]
+    rc = runconfig  # the children's command lines, written by the run configuration
+    sim = [py, "-m", rc.MODULES[rc.SIM], *rc.argv(rc.SIM, {
+        "speed": speed, "truth_port": ports["truth"], "zenoh_port": ports["zenoh"], "world": world,
+        "seed": seed, "truth_rate": rc.CONTROL_RATE_HZ, "log_level": "WARNING"})]  # truth every period
+    ap = [py, "-m", rc.MODULES[rc.AUTOPILOT], *rc.argv(rc.AUTOPILOT, {
+        "api_port": ports["api"], "gcs_port": ports["gcs"], "gcs_bind_port": 0, "api_bind_port": 0,
+        "zenoh_port": ports["zenoh"], "controller": controller, "log_level": "WARNING"})]
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix="sil-lab-"))
     children = []
     link = truth = None

@@ -1,8 +1,9 @@
 """The SIL stack for a test: simulator and autopilot processes on leased ports.
 
-The children's command lines come from the launcher (``child_commands(up_options(...))``, the
-one source ``sil up`` uses too), so a stack here is exactly what ``sil up`` with the same
-options starts. Ports come from a :class:`~sil_tools.testing.ports.PortLease`, so parallel
+The children's command lines come from the launcher (``child_commands``, the one source
+``sil up`` uses too), so a stack here is exactly what ``sil up`` with the same options starts.
+Every option (the fields, ``up_args``, ``sim_args``, ``autopilot_args``) is checked against the
+run configuration's declaration (:mod:`sil_contract.runconfig`) before anything starts. Ports come from a :class:`~sil_tools.testing.ports.PortLease`, so parallel
 workers never collide. Each child's output goes to ``<log_dir>/<name>.log``; each autopilot
 keeps its parameters, mission and tlog in ``<log_dir>/vehicle-<sysid>``.
 
@@ -12,8 +13,6 @@ test process die first, Linux's parent-death signal stops them too.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import os
 import shlex
 import subprocess
@@ -24,7 +23,10 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Optional, Union
 
+import autopilot.__main__ as ap_main
+import simulator.__main__ as sim_main
 from sil_contract import airframe as airframe_mod
+from sil_contract import runconfig
 from sil_tools import launcher, procs
 from sil_tools.testing.clock import ClockError, ClockGate
 from sil_tools.testing.ports import PortLease, PortsUnavailable, port_free
@@ -112,21 +114,26 @@ class StackConfig:
         cfg.validate(where)
         return cfg
 
-    def up_argv(self, with_ports: bool = True) -> list[str]:
-        """The ``sil up`` options for this configuration (ports as set, if ``with_ports``)."""
-        argv = ["--speed", f"{float(self.speed):g}", "--seed", str(self.seed), "--controller", self.controller,
-                "--vehicles", str(self.vehicles), "--log-level", self.log_level]
-        if self.world:
-            argv += ["--world", self.world]
-        if self.airframe:
-            argv += ["--airframe", self.airframe]
+    def up_values(self, with_ports: bool = True) -> dict:
+        """The ``sil up`` options this configuration sets, by dest (ports as set, if ``with_ports``)."""
+        values = {"speed": self.speed, "seed": self.seed, "controller": self.controller,
+                  "vehicles": self.vehicles, "log_level": self.log_level, "world": self.world,
+                  "airframe": self.airframe}
         if with_ports:
-            for name in ("api_port", "truth_port", "zenoh_port", "gcs_port"):
-                if getattr(self, name) is not None:
-                    argv += ["--" + name.replace("_", "-"), str(getattr(self, name))]
-        return argv + [str(a) for a in self.up_args]
+            values.update({name: getattr(self, name) for name in PORT_FIELDS})
+        return values
+
+    def up_argv(self, with_ports: bool = True) -> list[str]:
+        """The ``sil up`` options for this configuration (ports as set, if ``with_ports``),
+        written by the run configuration (sil_contract.runconfig)."""
+        try:
+            return runconfig.argv(runconfig.UP, self.up_values(with_ports)) + [str(a) for a in self.up_args]
+        except runconfig.OptionError as e:
+            raise SilUsageError(str(e)) from None
 
     def validate(self, where: str = "stack options") -> None:
+        """Every option checked against the run configuration's declaration, before any process
+        starts: a bad name or value is one SilUsageError naming it."""
         for name in ("sim_args", "autopilot_args", "up_args"):
             if not isinstance(getattr(self, name), (list, tuple)):
                 raise SilUsageError(f"{where}: {name} must be a list of command-line words")
@@ -144,7 +151,13 @@ class StackConfig:
                 missions.load_plan(str(self.mission))
             except missions.PlanError as e:
                 raise SilUsageError(f"{where}: mission: {e}") from None
-        parse_up_options(self.up_argv(), where)
+        try:
+            up = self.up_argv()
+        except SilUsageError as e:
+            raise SilUsageError(f"{where}: {e}") from None
+        check_options(runconfig.UP, up, where)
+        check_options(runconfig.SIM, self.sim_args, where)
+        check_options(runconfig.AUTOPILOT, self.autopilot_args, where)
         try:
             airframe_mod.load(self.airframe)
             if self.world:
@@ -153,15 +166,18 @@ class StackConfig:
             raise SilUsageError(f"{where}: {e}") from None
 
 
-def parse_up_options(argv: list[str], where: str):
-    """``launcher.up_options`` with its one-line error turned into SilUsageError."""
-    err = io.StringIO()
+PORT_FIELDS = ("api_port", "truth_port", "zenoh_port", "gcs_port")  # leased unless set
+# the choices each process declares itself (its controllers, its friction forms)
+SUPPLIED = {runconfig.UP: launcher.SUPPLIED, runconfig.SIM: sim_main.SUPPLIED, runconfig.AUTOPILOT: ap_main.SUPPLIED}
+
+
+def check_options(command: str, words, where: str):
+    """``words`` parsed as ``command``'s options by the run configuration, without starting
+    anything; a bad option or value is a SilUsageError."""
     try:
-        with contextlib.redirect_stderr(err):
-            return launcher.up_options(argv)
-    except SystemExit:
-        msg = err.getvalue().strip().replace("sil up: error: ", "").replace(" (see sil up --help)", "")
-        raise SilUsageError(f"{where}: {msg}") from None
+        return runconfig.parse(command, [str(w) for w in words], SUPPLIED[command])
+    except runconfig.OptionError as e:
+        raise SilUsageError(f"{where}: {e}") from None
 
 
 class Stack:
@@ -196,7 +212,7 @@ class Stack:
 
     def _plan(self) -> None:
         cfg, n = self.config, self.config.vehicles
-        fixed = {k: getattr(cfg, k) for k in ("api_port", "truth_port", "zenoh_port")}
+        fixed = {k: getattr(cfg, k) for k in PORT_FIELDS if k != "gcs_port"}  # these count up per vehicle
         for name, base in fixed.items():
             if base is None:
                 continue
@@ -214,12 +230,10 @@ class Stack:
             it = iter(range(self.lease.base, self.lease.base + self.lease.count, n))
             auto = {k: next(it) for k in need}
             auto["gcs_port"] = self.lease.base + self.lease.count - 1
-        argv = cfg.up_argv(with_ports=False)
-        for name in ("api_port", "truth_port", "zenoh_port", "gcs_port"):
-            port = getattr(cfg, name) if getattr(cfg, name) is not None else auto[name]
-            argv += ["--" + name.replace("_", "-"), str(port)]
-        argv += ["--gcs-bind-port", "0", "--api-bind-port", "0", "--data-dir", str(self.log_dir)]
-        args = parse_up_options(argv, self.label)
+        ports = {name: getattr(cfg, name) if getattr(cfg, name) is not None else auto[name] for name in PORT_FIELDS}
+        argv = cfg.up_argv(with_ports=False) + runconfig.argv(runconfig.UP, {
+            **ports, "gcs_bind_port": 0, "api_bind_port": 0, "data_dir": str(self.log_dir)})
+        args = check_options(runconfig.UP, argv, self.label)
         self.ports = launcher.vehicle_ports(args)
         self.commands = launcher.child_commands(args)
         self.args = args

@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from sil_contract import cli
+from sil_contract import runconfig
 
 PROG = "sil view"
 EXTRA = "needs the [view] extra (rerun-sdk): pip install -e '.[view]'"
@@ -21,7 +21,7 @@ EXTRA = "needs the [view] extra (rerun-sdk): pip install -e '.[view]'"
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     src = p.add_argument_group("what to show")
-    src.add_argument("--zenoh-port", type=cli.port, default=cli.DEFAULT_ZENOH_PORT,
+    src.add_argument("--zenoh-port", type=runconfig.port, default=runconfig.DEFAULT_ZENOH_PORT,
                      help="TCP port of the (first) simulator's Zenoh peer at 127.0.0.1, as given to "
                           "`sil up --zenoh-port` (default: %(default)s)")
     src.add_argument("--vehicles", type=_vehicle_count, default=1,
@@ -32,15 +32,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                           "see `sil router`); repeatable")
     src.add_argument("--zenoh-config", metavar="FILE",
                      help="Zenoh JSON5 config to start from (TLS, authentication; docs/zenoh.md)")
-    src.add_argument("--vehicle-id", type=cli.vehicle_id, action="append", metavar="ID",
+    src.add_argument("--vehicle-id", type=runconfig.vehicle_id, action="append", metavar="ID",
                      help="show only this vehicle (repeatable; default: every vehicle found)")
     src.add_argument("--tlog", metavar="FILE",
                      help="replay this tlog (the autopilot's DATA_DIR/logs/*.tlog, or one QGC or "
                           "MAVProxy wrote flying this vehicle) instead of a live stack")
-    src.add_argument("--wait", type=cli.non_negative_float, default=3.0, metavar="S",
+    src.add_argument("--wait", type=runconfig.non_negative_float, default=3.0, metavar="S",
                      help="wall seconds to look for a running stack (each of its --vehicles) before "
                           "giving up (default: 3)")
-    src.add_argument("--duration", type=cli.non_negative_float, default=0.0, metavar="S",
+    src.add_argument("--duration", type=runconfig.non_negative_float, default=0.0, metavar="S",
                      help="stop after S sim seconds of flight (every vehicle); 0 = until Ctrl-C "
                           "(default: 0)")
     out = p.add_argument_group("where it goes")
@@ -56,7 +56,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     out.add_argument("--bind", default="127.0.0.1", metavar="ADDR",
                      help="address the web viewer and its data server listen on; 0.0.0.0 opens "
                           "them to the network (default: %(default)s, this machine only)")
-    out.add_argument("--web-port", type=cli.port, default=9090,
+    out.add_argument("--web-port", type=runconfig.port, default=9090,
                      help="HTTP port of the web viewer; 0 = any free port (default: %(default)s)")
     out.add_argument("--nice", type=_niceness, default=10, metavar="N",
                      help="lower this process's CPU priority (and its viewer's) by N, so that on a "
@@ -67,8 +67,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                           "rerun-sdk wheel)")
 
 
-_vehicle_count = cli.whole_number(1, 254, "vehicles")
-_niceness = cli.whole_number(0, 19, "niceness")
+_vehicle_count = runconfig.whole_number(1, 254, "vehicles")
+_niceness = runconfig.whole_number(0, 19, "niceness")
 
 
 def register(sub) -> None:
@@ -87,7 +87,7 @@ def check_extra(prog: str = PROG, what: str = "") -> None:
     try:
         import rerun  # noqa: F401
     except ImportError:
-        cli.fail(prog, f"{what} {EXTRA}".strip())
+        runconfig.fail(prog, f"{what} {EXTRA}".strip())
 
 
 def main(args) -> int:
@@ -97,21 +97,21 @@ def main(args) -> int:
         from sil_tools.view import run
 
         return run.run(args)
-    except cli.CliError as e:
-        cli.fail(PROG, str(e))
+    except runconfig.CliError as e:
+        runconfig.fail(PROG, str(e))
 
 
 def _check(args) -> None:
     """Bad input that needs no stack, refused before anything starts (raises CliError)."""
-    cli.check_file_arg(PROG, args.save, "--save file")
-    cli.check_zenoh_config(PROG, args.zenoh_config)
+    runconfig.check_file_arg(PROG, args.save, "--save file")
+    runconfig.check_zenoh_config(PROG, args.zenoh_config)
     if args.save:
         parent = os.path.dirname(os.path.abspath(args.save))
         if not os.path.isdir(parent):
-            raise cli.CliError(f"--save {args.save}: directory {parent} does not exist")
+            raise runconfig.CliError(f"--save {args.save}: directory {parent} does not exist")
     if args.spawn and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise cli.CliError("--spawn needs a display (DISPLAY or WAYLAND_DISPLAY is not set): "
+        raise runconfig.CliError("--spawn needs a display (DISPLAY or WAYLAND_DISPLAY is not set): "
                            "serve the web viewer (the default) or --save a file instead")
     if args.viewer_exe and not os.access(args.viewer_exe, os.X_OK):
-        raise cli.CliError(f"--viewer-exe {args.viewer_exe}: not an executable file")
+        raise runconfig.CliError(f"--viewer-exe {args.viewer_exe}: not an executable file")
 

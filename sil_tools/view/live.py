@@ -21,7 +21,7 @@ import sys
 import time
 
 from sil_contract import bus
-from sil_contract.cli import CliError
+from sil_contract.runconfig import CliError
 from sil_tools.view import log
 
 RING = 512  # samples per key the view buffers before dropping the oldest

@@ -8,13 +8,13 @@ import sys
 
 import rerun as rr
 
-from sil_contract import cli
-from sil_contract.cli import CliError
+from sil_contract import runconfig
+from sil_contract.runconfig import CliError
 from sil_tools.view import live, log, serve, tlog
 
 
 def run(args) -> int:
-    stop = cli.StopFlag()
+    stop = runconfig.StopFlag()
     if args.nice:
         os.nice(args.nice)  # an observer yields to the lockstep (the viewer child inherits it)
     session = None

@@ -21,7 +21,7 @@ import time
 from dataclasses import dataclass
 from urllib.parse import quote
 
-from sil_contract.cli import CliError
+from sil_contract.runconfig import CliError
 
 START_TIMEOUT = 20.0  # wall seconds for the viewer to report its ports
 NATIVE_SETTLE = 2.0  # wall seconds the native viewer must survive after that (its window opens)

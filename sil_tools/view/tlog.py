@@ -25,7 +25,7 @@ from pymavlink import mavutil  # noqa: E402
 from autopilot.guidance.modes import from_custom_mode  # noqa: E402
 from autopilot.mavlink.vehicle import COMPID, DEFAULT_HOME  # noqa: E402
 from sil_contract import frames  # noqa: E402
-from sil_contract.cli import CliError  # noqa: E402
+from sil_contract.runconfig import CliError  # noqa: E402
 from sil_tools.view import log  # noqa: E402
 
 M = mavutil.mavlink

@@ -1,0 +1,68 @@
+"""What every process does with its run options at start: apply ``--cpus`` first, set up
+logging, refuse at once a file argument or Zenoh config that can never work (one line,
+exit 2), and stop cleanly on SIGINT/SIGTERM.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import sys
+import threading
+
+from sil_contract import placement
+from sil_contract.runconfig.generate import fail
+
+
+def check_file_arg(prog: str, path, what: str) -> None:
+    """Fail fast (one line, exit 2) for a file argument that can never be written or read:
+    a directory. Checked at start, not when the first save or the shutdown trips over it."""
+    if path is not None and os.path.isdir(path):
+        fail(prog, f"{what} {path} is a directory")
+
+
+def check_zenoh_config(prog: str, path: str | None) -> None:
+    """Parse ``--zenoh-config`` at start: a missing or malformed file is one line, exit 2."""
+    if path is None:
+        return
+    import zenoh
+
+    from sil_contract.bus import config_file_keys
+
+    try:
+        zenoh.Config.from_file(path)
+        config_file_keys(path)
+    except Exception as e:  # zenoh.ZError, or OSError/ValueError from the binding or json5
+        fail(prog, f"bad --zenoh-config {path}: {e}")
+
+
+def apply_cpus(prog: str, cpus: frozenset[int] | None) -> None:
+    """Apply ``--cpus`` before any thread starts; a CPU this process may not use is one line, exit 2."""
+    if cpus is None:
+        return
+    try:
+        placement.apply(cpus)
+    except placement.PlacementError as e:
+        fail(prog, str(e))
+
+
+def setup_logging(level: str, name: str) -> None:
+    logging.basicConfig(level=getattr(logging, level),
+                        format=f"%(asctime)s {name} %(levelname)s %(message)s",
+                        datefmt="%H:%M:%S", stream=sys.stderr)
+
+
+class StopFlag:
+    """Set by SIGINT/SIGTERM; loops poll it and shut down cleanly."""
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, self._handler)
+
+    def _handler(self, signum, frame) -> None:
+        self.event.set()
+
+    def __bool__(self) -> bool:
+        return self.event.is_set()
