@@ -1,6 +1,6 @@
 """``sil-sim`` / ``python -m simulator``: the simulator process.
 
-Lockstep (ARCHITECTURE.md "Time"): publish the state sample for sim time t, wait for the
+Lockstep (README.md, "Time is lockstep"): publish the state sample for sim time t, wait for the
 autopilot's actuator message with the same sequence number, integrate one control period,
 repeat. The simulator is the clock; ``--speed`` paces it against the wall clock.
 

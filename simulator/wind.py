@@ -1,6 +1,8 @@
 """Wind: constant mean vector + Dryden turbulence (MIL-F-8785C low altitude) + optional gust.
 
-The air velocity returned acts through the plant's air-relative drag (PAPER.md correction 3).
+The air velocity returned acts through the plant's air-relative drag (docs/model.md,
+correction 3 to the model of "Modeling of an unmanned aerial vehicle and trajectory tracking
+control using backstepping approach").
 All vectors NWU [m/s]. Pure apart from the seeded ``numpy`` generator it owns.
 
 Dryden, MIL-F-8785C low-altitude forms (h in feet, 10 ft <= h <= 1000 ft):

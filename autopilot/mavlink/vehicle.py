@@ -1,4 +1,4 @@
-"""The MAVLink vehicle: what QGC, MAVSDK, MAVProxy and scripts talk to (MAVLINK.md).
+"""The MAVLink vehicle: what QGC, MAVSDK, MAVProxy and scripts talk to (docs/mavlink.md).
 
 Owns the vehicle's identity (sysid, compid 1, PX4 autopilot type) and routes every message
 for it: commands to :mod:`autopilot.mavlink.commands` (each answered: COMMAND_ACK result,
