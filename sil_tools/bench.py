@@ -277,7 +277,8 @@ def _gcs(ports: dict, *argv: str) -> subprocess.Popen:
 
 
 def full_stack(pin: str, windows: int, seconds: float, physics: float = runconfig.PHYSICS_RATE_HZ,
-               control: float = runconfig.CONTROL_RATE_HZ, climb: float = 4.0, spin_us: float = runconfig.DEFAULT_SPIN_US) -> dict:
+               control: float = runconfig.CONTROL_RATE_HZ, climb: float = 4.0,
+               spin_us: float = runconfig.DEFAULT_SPIN_US) -> dict:
     """``sil up --speed 0`` flown by an external ground station: RTF per window, exchange."""
     ports = _ports()
     fd, stats_name = tempfile.mkstemp(suffix=".json")

@@ -3,9 +3,10 @@
 The children's command lines come from the launcher (``child_commands``, the one source
 ``sil up`` uses too), so a stack here is exactly what ``sil up`` with the same options starts.
 Every option (the fields, ``up_args``, ``sim_args``, ``autopilot_args``) is checked against the
-run configuration's declaration (:mod:`sil_contract.runconfig`) before anything starts. Ports come from a :class:`~sil_tools.testing.ports.PortLease`, so parallel
-workers never collide. Each child's output goes to ``<log_dir>/<name>.log``; each autopilot
-keeps its parameters, mission and tlog in ``<log_dir>/vehicle-<sysid>``.
+run configuration's declaration (:mod:`sil_contract.runconfig`) before anything starts. Ports
+come from a :class:`~sil_tools.testing.ports.PortLease`, so parallel workers never collide.
+Each child's output goes to ``<log_dir>/<name>.log``; each autopilot keeps its parameters,
+mission and tlog in ``<log_dir>/vehicle-<sysid>``.
 
 Children are stopped (SIGTERM, then SIGKILL) and reaped by :meth:`Stack.stop`; should the
 test process die first, Linux's parent-death signal stops them too.
