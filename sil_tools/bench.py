@@ -33,7 +33,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from sil_contract import jit, placement, runconfig
+from sil_contract import runconfig
+from sil_runtime import jit, placement
 from sil_tools import perfdoc, procs
 from sil_tools.bench_targets import verdicts
 

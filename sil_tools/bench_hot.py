@@ -30,14 +30,14 @@ def _per_call_us(fn, n: int) -> float:
 
 def measure(quick: bool) -> dict:
     t0 = time.perf_counter()
-    from sil_contract import jit
+    from sil_runtime import jit
     from autopilot.control.cascade import BacksteppingCascade as Cascade  # compiled kernels load here
     from autopilot.control.estimator import StateFilter
     from simulator.world import World
     import_s = time.perf_counter() - t0
 
     from autopilot.guidance.trajectories import scenario
-    from sil_contract import bus
+    from sil_contract.bus import wire
     from sil_contract.airframe import load
     from sil_contract.runconfig import CONTROL_PERIOD_S
     from sil_contract.state import State
@@ -62,15 +62,15 @@ def measure(quick: bool) -> dict:
     ctl = Cascade(af)
     ctl.reset(X)
     out["controller_step_us"] = _per_call_us(lambda: ctl.update(X, w, (1.0, 2.0, 3.0), None, CONTROL_PERIOD_S), n)
-    sample = bus.StateSample(7, 1.0, X, w, False)
+    sample = wire.StateSample(7, 1.0, X, w, False)
     data = sample.encode()
-    act = bus.ActuatorCommand(7, 1.0, w, True)
+    act = wire.ActuatorCommand(7, 1.0, w, True)
     adata = act.encode()
     out["codec_us"] = {
-        "state_encode": _per_call_us(lambda: bus.StateSample(7, 1.0, X, w, False).encode(), n),
-        "state_decode": _per_call_us(lambda: bus.StateSample.decode(data), n),
-        "actuator_encode": _per_call_us(lambda: bus.ActuatorCommand(7, 1.0, w, True).encode(), n),
-        "actuator_decode": _per_call_us(lambda: bus.ActuatorCommand.decode(adata), n),
+        "state_encode": _per_call_us(lambda: wire.StateSample(7, 1.0, X, w, False).encode(), n),
+        "state_decode": _per_call_us(lambda: wire.StateSample.decode(data), n),
+        "actuator_encode": _per_call_us(lambda: wire.ActuatorCommand(7, 1.0, w, True).encode(), n),
+        "actuator_decode": _per_call_us(lambda: wire.ActuatorCommand.decode(adata), n),
     }
     t_end = 12.0 if quick else 28.0
     for world_name in ("calm", "moderate"):

@@ -11,7 +11,7 @@ import signal
 import sys
 import threading
 
-from sil_contract import placement
+from sil_runtime import placement
 from sil_contract.runconfig.generate import fail
 
 
@@ -28,7 +28,7 @@ def check_zenoh_config(prog: str, path: str | None) -> None:
         return
     import zenoh
 
-    from sil_contract.bus import config_file_keys
+    from sil_contract.bus.link import config_file_keys
 
     try:
         zenoh.Config.from_file(path)

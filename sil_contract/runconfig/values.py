@@ -10,7 +10,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from sil_contract import placement
+from sil_runtime import placement
 
 
 class OptionError(Exception):
