@@ -21,9 +21,11 @@ from typing import Callable
 from autopilot.control.estimator import StateFilter
 from autopilot.control.interface import ControlOutput, Controller
 from autopilot.guidance.commander import Commander, Guidance, Motors
+from autopilot.guidance.rotor_failure import RotorFailure, RotorFailureSettings
 from autopilot.mavlink.telemetry import FlightView
 from autopilot.mavlink.vehicle import Vehicle
 from autopilot.params import table
+from autopilot.params.spec import values_to
 from sil_contract import bus
 from sil_contract.mavudp import mavlink
 from sil_contract.state import State
@@ -63,10 +65,20 @@ class FlightStack:
         self.held = False  # the last sample was a gated clock's hold: frozen in sim time
         self._rejected_reported = 0  # signing rejections already reported
         self._rejected_wall = 0.0  # wall time of that report
+        # the rotor-loss failsafe: flies instead of the controller once a rotor is found lost
+        self.rotor_failure = RotorFailure(controller.airframe)
+        if vehicle is not None:
+            self.rotor_failure.configure(values_to(RotorFailureSettings(), vehicle.params.store.values))
+            vehicle.params.listeners.append(self._tuned)
+
+    def _tuned(self, tuning: table.Tuning) -> None:
+        """Parameters put into effect elsewhere (PARAM_SET): the part the flight stack owns."""
+        self.rotor_failure.configure(tuning.rotor_failure, tuning.model)
 
     def configure(self, tuning: table.Tuning) -> None:
         """Put new parameter values into effect (commander, controller) at the next step."""
         table.apply(tuning, self.commander, self.controller)
+        self._tuned(tuning)
 
     def view(self, t: float) -> FlightView:
         """What telemetry reports at sim time ``t``."""
@@ -119,7 +131,15 @@ class FlightStack:
         cmd.on_battery(sample.battery[3])
         g = cmd.update(dt, wall)
         self.estimate, self.rotors, self.battery, self.guidance = X, sample.w, sample.battery, g
-        if g.motors is Motors.FLY:
+        failed = self.rotor_failure
+        trigger = failed.observe(sample.x, sample.w, dt, g.motors is Motors.FLY and not sample.landed)
+        if trigger is not None:
+            log.warning("%s (sim t=%.3f s)", trigger.reason, t)
+            cmd.apply(trigger)
+        if g.motors is Motors.FLY and failed.lost:  # three rotors: the relaxed hover, not the controller
+            self.flying = False  # the controller restarts from the state if it flies again
+            w = failed.fly(X, sample.w)
+        elif g.motors is Motors.FLY:
             if not self.flying:
                 controller.reset(X)
                 self.flying = True
@@ -132,6 +152,7 @@ class FlightStack:
             w = out.w
         else:
             self.flying = False
+            failed.reset()
             w = (controller.airframe.w_min,) * 4 if g.motors is Motors.IDLE else _OFF
         self._last_answer = bus.ActuatorCommand(sample.seq, t, w, cmd.armed)
         return self._last_answer

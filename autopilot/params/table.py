@@ -27,6 +27,7 @@ from autopilot.guidance.commander import Settings
 from autopilot.guidance.failsafe import FailsafeSettings
 from autopilot.guidance.injection import InjectionSettings
 from autopilot.guidance.manual import ManualSettings
+from autopilot.guidance.rotor_failure import RotorFailureSettings
 from autopilot.mavlink.logs import LogSettings
 from autopilot.params.spec import INT32, REAL32, ParamDef, declared, param, values_to
 from sil_contract.airframe import Airframe, AirframeError
@@ -88,6 +89,7 @@ DERIVED = (
 PARAMS: tuple[ParamDef, ...] = (
     *declared(Gains), *declared(Limits), *MODEL, *DERIVED, *declared(Settings),
     *declared(FailsafeSettings), *declared(ManualSettings), *declared(InjectionSettings),
+    *declared(RotorFailureSettings),
     *declared(LogSettings),
     *declared(Reported),
 )
@@ -125,6 +127,7 @@ class Tuning:
     manual: ManualSettings
     logs: LogSettings
     injection: InjectionSettings
+    rotor_failure: RotorFailureSettings  # applied by the flight stack (autopilot/flight.py)
 
 
 def build(values: dict, airframe: Airframe) -> Tuning:
@@ -137,7 +140,7 @@ def build(values: dict, airframe: Airframe) -> Tuning:
     return Tuning(values_to(Gains(), values), values_to(Limits(), values), model,
                   values_to(Settings(), values), values_to(FailsafeSettings(), values),
                   values_to(ManualSettings(), values), values_to(LogSettings(), values),
-                  values_to(InjectionSettings(), values))
+                  values_to(InjectionSettings(), values), values_to(RotorFailureSettings(), values))
 
 
 def apply(tuning: Tuning, commander, controller=None) -> None:

@@ -1,0 +1,153 @@
+"""The rotor-loss scenario: one rotor lost in flight, the landing dispersion over seeded draws.
+
+Each draw starts airborne at HOVER, flies ``hover-hold`` or ``line`` (in-process: the same
+World and FlightStack code as the processes, :mod:`sil_tools.lab.inprocess`), and loses one
+rotor completely (efficiency 0, as ``MAV_CMD_INJECT_FAILURE`` motor OFF or the campaign's
+``rotor_fault`` at 1.0) at a drawn time. Drawn per run (seeded): the rotor, the failure
+time, the mean wind (speed up to ``wind_max``, any direction), light-to-moderate
+turbulence, the motor time constant and the sensor noise of the ``moderate`` world. Judged
+from truth: detection delay (the failure to the autopilot's verdict), then at touchdown
+(the last truth sample above the ground) the tilt and the vertical speed, and the distance
+from where the rotor failed. A landing is *controlled* when the right rotor was found
+within ``DETECT_MAX`` and the vehicle touched down with tilt <= ``TILT_MAX`` and vertical
+speed <= ``VZ_MAX``.
+
+    python -m sil_tools.lab.rotorloss --draws 40 --seed 1
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from autopilot.control import registry
+from autopilot.flight import FlightStack
+from autopilot.guidance.commander import Commander
+from autopilot.guidance.scripted import pilot
+from autopilot.guidance.trajectories import HOVER, scenario
+from sil_contract import airframe as airframe_mod
+from sil_contract import bus
+from simulator.faults import RotorFault
+from simulator.world import World
+from simulator.worldconfig import Start, load
+
+DETECT_MAX = 0.3  # s: the issue's detection bound
+TILT_MAX = 30.0  # deg: upright at touchdown
+VZ_MAX = 1.5  # m/s: vertical speed at touchdown
+T0 = 3.0  # s: settling before the scenario proper (airborne start)
+
+
+@dataclass(frozen=True)
+class Draw:
+    scenario: str
+    rotor: int
+    t_fail: float  # s
+    wind: tuple  # mean wind NWU [m/s]
+    w20: float  # Dryden turbulence intensity [m/s]
+    tau_m: float  # s
+
+
+@dataclass(frozen=True)
+class Landing:
+    draw: Draw
+    detected: int  # rotor the autopilot declared lost (0: none)
+    delay: float  # s from the failure to the verdict (nan: none)
+    tilt: float  # deg at touchdown (nan: never touched down)
+    vz: float  # m/s at touchdown (down positive)
+    distance: float  # m, horizontal, from where it failed to where it touched down
+    text: str  # the STATUSTEXT it said
+
+    @property
+    def controlled(self) -> bool:
+        return (self.detected == self.draw.rotor and self.delay <= DETECT_MAX
+                and self.tilt <= TILT_MAX and self.vz <= VZ_MAX)
+
+
+def draws(n: int, seed: int, wind_max: float = 5.0, scenarios=("hover-hold", "line")) -> list[Draw]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        speed, heading = rng.uniform(0.0, wind_max), rng.uniform(0.0, 2.0 * math.pi)
+        out.append(Draw(scenarios[i % len(scenarios)], int(rng.integers(1, 5)),
+                        round(float(T0 + rng.uniform(1.0, 4.0)), 3),
+                        (speed * math.cos(heading), speed * math.sin(heading), 0.0),
+                        float(rng.uniform(0.0, 7.7)), float(rng.uniform(0.0, 0.05))))
+    return out
+
+
+def fly(d: Draw, seed: int = 0, controller: str = "backstepping", t_after: float = 8.0) -> Landing:
+    """One draw, in-process; judged from truth."""
+    af = airframe_mod.load()
+    config = replace(load("moderate"), wind_mean=d.wind, w20=d.w20, tau_m=d.tau_m,
+                     start=Start(HOVER, (0.0, 0.0, 0.0)), fault=RotorFault(d.rotor, d.t_fail, 1.0))
+    world = World(af, config=config, seed=seed)
+    sc = scenario(d.scenario, t0=T0)
+    cmd = Commander()
+    stack = FlightStack(cmd, registry.make(controller, af), script=pilot(sc))
+    n = int(round((d.t_fail + t_after) * world.control_rate))
+    fail_xy, touch, delay, detected, prev = None, None, math.nan, 0, world.X
+    for seq in range(n):
+        t = world.t
+        Xs, ws, landed = world.sense()
+        answer = stack.control(bus.StateSample.decode(bus.encode_state(seq, t, Xs, ws, landed)), 0.0)
+        if stack.rotor_failure.lost and not detected:
+            detected, delay = stack.rotor_failure.lost, t - d.t_fail
+        prev = world.X
+        world.advance(answer.w)
+        if fail_xy is None and world.t >= d.t_fail:
+            fail_xy = (prev[0], prev[2])
+        if fail_xy is not None and (world.X[4] <= 0.0 or world.landed) and prev[4] > 0.0:
+            touch = prev  # the last truth sample above the ground
+            break
+        if not all(abs(v) < 1e4 for v in world.X):
+            break
+    text = next((e for e in cmd.events if "failure" in e), "")
+    if touch is None:
+        return Landing(d, detected, delay, math.nan, math.nan, math.nan, text)
+    tilt = math.degrees(math.acos(max(-1.0, min(1.0, math.cos(touch[6]) * math.cos(touch[8])))))
+    return Landing(d, detected, delay, tilt, -touch[5],
+                   math.hypot(touch[0] - fail_xy[0], touch[2] - fail_xy[1]), text)
+
+
+def _pct(a, q):
+    a = [v for v in a if math.isfinite(v)]
+    return float(np.percentile(a, q)) if a else math.nan
+
+
+def report(results: list[Landing]) -> str:
+    n = len(results)
+    ok = sum(r.controlled for r in results)
+    lines = [f"rotor loss, {n} draws (hover-hold and line, wind <= 5 m/s): controlled landing "
+             f"{ok}/{n} = {100.0 * ok / n:.1f} %",
+             "| measure | median | 95th pct | max |", "|---|---|---|---|"]
+    for name, vals in (("detection delay [s]", [r.delay for r in results]),
+                       ("tilt at touchdown [deg]", [r.tilt for r in results]),
+                       ("vertical speed at touchdown [m/s]", [r.vz for r in results]),
+                       ("distance from the failure [m]", [r.distance for r in results])):
+        lines.append(f"| {name} | {_pct(vals, 50):.3f} | {_pct(vals, 95):.3f} | "
+                     f"{max((v for v in vals if math.isfinite(v)), default=math.nan):.3f} |")
+    for r in results:
+        if not r.controlled:
+            lines.append(f"not controlled: {r.draw} -> detected {r.detected} after {r.delay:.3f} s, "
+                         f"tilt {r.tilt:.1f} deg, vz {r.vz:.2f} m/s")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="rotor-loss landing dispersion (in-process)")
+    ap.add_argument("--draws", type=int, default=40)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--controller", default="backstepping", choices=registry.NAMES)
+    args = ap.parse_args(argv)
+    if args.draws < 1:
+        ap.error("--draws must be >= 1")
+    results = [fly(d, args.seed + i, args.controller) for i, d in enumerate(draws(args.draws, args.seed))]
+    print(report(results))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
