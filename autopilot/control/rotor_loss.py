@@ -11,10 +11,11 @@ from the roll, pitch and yaw torques (eq. 17, signs of the inverse mixer):
 
 divided by the inertias. Per step the residual ``rho = alpha_measured - alpha_predicted``
 (the measured one by differencing the Euler rates over the sample period, the predicted one
-from the mean rotor speeds over that period) is low-passed (``tau``), a slow baseline
+from the rotor speeds the sample reports, those that acted through the period) is low-passed (``tau``), a slow baseline
 (``tau_base``) is subtracted (what a centre-of-mass offset, a weak rotor or a model error
 leave for good is not a failure), and each rotor's loss fraction ``f_i`` is the residual's
-projection on its signature. A rotor is declared lost when its ``f_i`` stays above
+projection on its signature (a rotor slower than ``w_hover / sqrt(2)`` is judged against
+that speed: it has little thrust to lose, and a small signature must not magnify noise). A rotor is declared lost when its ``f_i`` stays above
 ``threshold`` for ``hold`` seconds and the residual is that rotor's (what is left after
 removing the signature is at most half of it). Pure: sim time only through ``dt``.
 """
@@ -72,10 +73,12 @@ class RotorLossDetector:
         if prev is None:
             return Verdict(0, (0.0,) * 4, math.nan)
         self.elapsed += dt
-        rates0, w0, X0 = prev
-        w2 = tuple(0.5 * (a * a + b * b) for a, b in zip(w0, w_meas))
+        rates0 = prev[0]
+        # the speeds at the end of the period: what acted through it with instantaneous motors,
+        # the end of a lag's short stretch otherwise
+        w2 = tuple(a * a for a in w_meas)
         p, q, r = rates0
-        omega_r = 0.5 * ((w0[0] - w0[1] + w0[2] - w0[3]) + (w_meas[0] - w_meas[1] + w_meas[2] - w_meas[3]))
+        omega_r = w_meas[0] - w_meas[1] + w_meas[2] - w_meas[3]
         s1, s2, s3, s4 = w2
         # eq. 14 with the nominal model (quadratic friction, gyroscopic and Euler terms)
         a_p = (af.l * af.b * (s4 - s2) - af.Cax * p * abs(p) - af.Jr * omega_r * q
@@ -92,11 +95,13 @@ class RotorLossDetector:
         e = tuple(f - b for f, b in zip(self._res, self._base))
         # per-rotor signatures in rad/s^2 for a full loss of that rotor's present thrust
         lT, dT, Ix, Iy, Iz = af.l * af.b, af.d, af.Ix, af.Iy, af.Iz
+        floor = 0.5 * af.w_hover ** 2  # a slow rotor has little to lose: judged against half hover
         frac = []
         best, best_f, best_fit = 0, 0.0, False
         for i in range(4):
             sr, sp, sy = _SIGN[i]
-            sig = (sr * lT * w2[i] / Ix, sp * lT * w2[i] / Iy, sy * dT * w2[i] / Iz)
+            wi = max(w2[i], floor)
+            sig = (sr * lT * wi / Ix, sp * lT * wi / Iy, sy * dT * wi / Iz)
             n2 = sig[0] * sig[0] + sig[1] * sig[1] + sig[2] * sig[2]
             f = (e[0] * sig[0] + e[1] * sig[1] + e[2] * sig[2]) / n2 if n2 > 0.0 else 0.0
             frac.append(f)
