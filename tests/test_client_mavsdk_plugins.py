@@ -493,6 +493,9 @@ def test_failure_injection_is_gated_and_a_motor_off_terminates_a_gps_loss_descen
     assert v.long(M.MAV_CMD_INJECT_FAILURE, 101, 7, 1) == M.MAV_RESULT_UNSUPPORTED  # intermittent
     assert v.long(M.MAV_CMD_INJECT_FAILURE, 101, math.nan, 1) == M.MAV_RESULT_DENIED
     v.param.set_param_int("CBRK_FLIGHTTERM", 0)  # termination enabled (PX4: 121212 = warn only)
+    # the attitude-failure path as PX4 flies it: without this vehicle's rotor-loss landing
+    # (SIL_RL_EN, tests/test_e2e_rotor_loss.py), the lost motor tips it over
+    v.param.set_param_int("SIL_RL_EN", 0)
     v.take_off(5.0)
     # MAVSDK 4.1's plugin reads SYS_FAILURE_EN when it is created (a later PARAM_SET's echo
     # does not reach its subscription): create it again after enabling
@@ -508,6 +511,7 @@ def test_failure_injection_is_gated_and_a_motor_off_terminates_a_gps_loss_descen
     # motor repaired, off again: a GPS loss in HOLD descends level and lands (PX4's DESCEND)
     fail.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OK, 0)
     v.param.set_param_int("CBRK_FLIGHTTERM", 121212)
+    v.param.set_param_int("SIL_RL_EN", 1)
     v.truth.sleep(1.0)
     v.take_off(3.0)
     fail.inject(FailureUnit.SENSOR_GPS, FailureType.OFF, 0)
