@@ -13,6 +13,13 @@ within ``DETECT_MAX`` and the vehicle touched down with tilt <= ``TILT_MAX`` and
 speed <= ``VZ_MAX``.
 
     python -m sil_tools.lab.rotorloss --draws 40 --seed 1
+    python -m sil_tools.lab.rotorloss --false-alarms 100   # robustness.toml's Monte Carlo runs
+
+False alarms: the Monte Carlo runs of ``campaigns/robustness.toml`` (partial rotor faults up
+to 0.3, weak rotors, motor lag, latency, noise, gusts, ...; no rotor is lost) are flown and a
+run counts as a false alarm when the rotor-loss law engaged: a rotor slower than half the
+idle speed while airborne (no controller's mixer goes below idle; the law stops the rotor
+it found lost).
 """
 
 from __future__ import annotations
@@ -136,14 +143,47 @@ def report(results: list[Landing]) -> str:
     return "\n".join(lines)
 
 
+def false_alarms(runs: int, campaign: str | None = None) -> tuple[int, int, list[str]]:
+    """(runs flown, runs where the rotor-loss law engaged, their descriptions) over the first
+    ``runs`` Monte Carlo runs of ``campaign`` (default: the shipped robustness campaign)."""
+    from importlib import resources
+
+    from sil_tools.lab.campaign import runs as runs_mod
+    from sil_tools.lab.campaign import spec
+
+    path = campaign or str(resources.files("sil_tools.lab.campaigns") / "robustness.toml")
+    c = spec.load(path)
+    flown, alarms, i = 0, [], 0
+    while flown < runs and i < c.runs:
+        if runs_mod.plan(c, i).mode == "mc":
+            try:
+                run, f = runs_mod.flight(c, i)
+            except Exception as e:  # noqa: BLE001 - e.g. a plant that cannot hover: not flown
+                i += 1
+                continue
+            flown += 1
+            idle = 0.5 * f.w_min
+            airborne = f.X[:, 4] > 0.05
+            if (f.w[airborne] < idle).any():
+                alarms.append(f"run {i} ({run.plan.controller}, {run.plan.scenario})")
+        i += 1
+    return flown, len(alarms), alarms
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="rotor-loss landing dispersion (in-process)")
     ap.add_argument("--draws", type=int, default=40)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--controller", default="backstepping", choices=registry.NAMES)
+    ap.add_argument("--false-alarms", type=int, default=0, metavar="N",
+                    help="instead: fly N Monte Carlo runs of robustness.toml and count alarms")
     args = ap.parse_args(argv)
-    if args.draws < 1:
-        ap.error("--draws must be >= 1")
+    if args.draws < 1 or args.false_alarms < 0:
+        ap.error("--draws must be >= 1 and --false-alarms >= 0")
+    if args.false_alarms:
+        flown, n, which = false_alarms(args.false_alarms)
+        print(f"false alarms: {n} of {flown} Monte Carlo runs" + "".join(f"\n  {w}" for w in which))
+        return 0
     results = [fly(d, args.seed + i, args.controller) for i, d in enumerate(draws(args.draws, args.seed))]
     print(report(results))
     return 0
