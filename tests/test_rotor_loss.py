@@ -102,9 +102,11 @@ def _detect(world, t_end):
     return 0, world.t
 
 
-@pytest.mark.parametrize("rotor", [1, 2, 3, 4])
-def test_detector_names_a_lost_rotor_within_0_3_s(rotor):
-    world = _hover_world(RotorFault(rotor, 1.0, 1.0), tau_m=0.03)
+@pytest.mark.parametrize("rotor, lag, latency", [(1, 0.03, 0.0), (2, 0.03, 0.0), (3, 0.03, 0.0),
+                                                 (4, 0.03, 0.0), (2, 0.05, 20.0)])
+def test_detector_names_a_lost_rotor_within_0_3_s(rotor, lag, latency):
+    # the last: the Monte Carlo's slowest motors and longest sensing and actuation latencies
+    world = _hover_world(RotorFault(rotor, 1.0, 1.0), tau_m=lag, sensing_ms=latency, actuator_ms=latency)
     lost, t = _detect(world, 1.5)
     assert lost == rotor
     assert 1.0 <= t <= 1.0 + 0.3
@@ -143,3 +145,26 @@ def test_in_process_rotor_loss_lands_upright():
     assert r.detected == 4 and r.delay <= 0.3
     assert r.tilt <= rotorloss.TILT_MAX and r.vz <= rotorloss.VZ_MAX, r
     assert r.text.startswith("Motor 4 failure: landing")
+
+
+@pytest.mark.parametrize("inertia", [0.7, 1.3])
+def test_detector_quiet_when_the_plant_inertia_is_off_and_the_start_is_tilted(inertia):
+    # the Monte Carlo's inertia range with its largest initial tilt: the controller's
+    # saturated recovery must not read as a lost rotor
+    plant_af = replace(AF, Ix=AF.Ix * inertia, Iy=AF.Iy * inertia, Iz=AF.Iz * inertia)
+    config = replace(load("moderate"), start=Start((0.0, 0.0, 2.0), (0.26, -0.26, 0.8)), tau_m=0.02,
+                     sensing_ms=10.0, actuator_ms=5.0)
+    assert _detect(World(plant_af, config=config, seed=9), 3.0)[0] == 0
+
+
+def test_a_ground_contact_is_not_a_lost_rotor():
+    # falling onto the ground (motors at idle): the contact stops the rates at once
+    det = RotorLossDetector(AF)
+    X = [0.0] * 12
+    X[4], X[7], X[9] = 0.5, 2.0, -1.5
+    w = (AF.w_min,) * 4
+    for _ in range(5):
+        assert det.update(tuple(X), w, 0.004).lost == 0
+    X[7] = X[9] = 0.0  # the ground levelled it
+    for _ in range(5):
+        assert det.update(tuple(X), w, 0.004).lost == 0
