@@ -3,14 +3,16 @@
 :class:`FlightStack` is what the autopilot process runs per lockstep exchange, and what an
 in-process loop (tests, the lab, benchmarks) runs without Zenoh, so both fly the same code:
 
-- :meth:`FlightStack.control`: one control step for one :class:`~sil_contract.bus.StateSample`
+- :meth:`FlightStack.control`: one control step for one :class:`~sil_contract.bus.wire.StateSample`
   (state filter, commander, controller); deterministic given the sample and what the
   commander was told;
 - :meth:`FlightStack.service`: MAVLink input and telemetry after that step (while the
   simulator integrates);
 - :meth:`FlightStack.idle`: called when no sample came: state-stream watchdog, and MAVLink
-  on the wall clock so ground stations still see the vehicle;
-- :meth:`FlightStack.configure`: new parameter values (the typed configure step).
+  on the wall clock so ground stations still see the vehicle.
+
+New parameter values go into effect through the vehicle's ``ParamService`` (the typed
+configure step ``table.apply``), not through the stack.
 """
 
 from __future__ import annotations
@@ -21,12 +23,10 @@ from typing import Callable
 from autopilot.control.estimator import StateFilter
 from autopilot.control.interface import ControlOutput, Controller
 from autopilot.guidance.commander import Commander, Guidance, Motors
-from autopilot.guidance.rotor_failure import RotorFailure, RotorFailureSettings
+from autopilot.guidance.rotor_failure import RotorFailure
 from autopilot.mavlink.telemetry import FlightView
 from autopilot.mavlink.vehicle import Vehicle
-from autopilot.params import table
-from autopilot.params.spec import values_to
-from sil_contract import bus
+from sil_contract.bus import wire
 from sil_contract.mavudp import mavlink
 from sil_contract.state import State
 
@@ -41,7 +41,8 @@ class FlightStack:
 
     def __init__(self, commander: Commander, controller: Controller, vehicle: Vehicle | None = None,
                  state_timeout: float = 0.5,
-                 script: Callable[[Commander, float, float], None] | None = None):
+                 script: Callable[[Commander, float, float], None] | None = None,
+                 rotor_failure: RotorFailure | None = None):
         self.commander = commander
         self.controller = controller
         self.vehicle = vehicle
@@ -61,30 +62,19 @@ class FlightStack:
         self.battery: tuple | None = None  # battery of the last sample
         self.guidance: Guidance | None = None  # what the commander asked for, last step
         self.last_output: ControlOutput | None = None  # the controller's last flying step
-        self._last_answer: bus.ActuatorCommand | None = None
+        self._last_answer: wire.ActuatorCommand | None = None
         self.held = False  # the last sample was a gated clock's hold: frozen in sim time
         self._rejected_reported = 0  # signing rejections already reported
         self._rejected_wall = 0.0  # wall time of that report
-        # the rotor-loss failsafe: flies instead of the controller once a rotor is found lost
-        self.rotor_failure = RotorFailure(controller.airframe)
-        if vehicle is not None:
-            self.rotor_failure.configure(values_to(RotorFailureSettings(), vehicle.params.store.values))
-            vehicle.params.listeners.append(self._tuned)
-
-    def _tuned(self, tuning: table.Tuning) -> None:
-        """Parameters put into effect elsewhere (PARAM_SET): the part the flight stack owns."""
-        self.rotor_failure.configure(tuning.rotor_failure, tuning.model)
-
-    def configure(self, tuning: table.Tuning) -> None:
-        """Put new parameter values into effect (commander, controller) at the next step."""
-        table.apply(tuning, self.commander, self.controller)
-        self._tuned(tuning)
+        # the rotor-loss failsafe (its parameters reach it as a ParamService listener,
+        # autopilot/__main__.py): flies instead of the controller once a rotor is found lost
+        self.rotor_failure = rotor_failure if rotor_failure is not None else RotorFailure(controller.airframe)
 
     def view(self, t: float) -> FlightView:
         """What telemetry reports at sim time ``t``."""
         return FlightView(t, self.state_live, self.estimate, self.rotors, self.battery, self.guidance)
 
-    def hold(self, sample: bus.StateSample, watch: float) -> bus.ActuatorCommand:
+    def hold(self, sample: wire.StateSample, watch: float) -> wire.ActuatorCommand:
         """The answer to a held sample (a gated clock): nothing steps, the state watchdog is
         fed (``watch``: wall time), and the answer says every earlier output is sent."""
         self.last_wall = watch
@@ -96,9 +86,9 @@ class FlightStack:
         self.held = True
         last = self._last_answer
         w = last.w if last is not None else _OFF
-        return bus.ActuatorCommand(sample.seq, sample.t, w, self.commander.armed, held=True)
+        return wire.ActuatorCommand(sample.seq, sample.t, w, self.commander.armed, held=True)
 
-    def control(self, sample: bus.StateSample, wall: float, watch: float | None = None) -> bus.ActuatorCommand:
+    def control(self, sample: wire.StateSample, wall: float, watch: float | None = None) -> wire.ActuatorCommand:
         """One control step: the answer to ``sample``; ``wall`` is the clock failsafes and
         clients' streams are judged on (sim time under a gated clock), ``watch`` the wall
         time the state watchdog counts from (default ``wall``).
@@ -133,9 +123,9 @@ class FlightStack:
         self.estimate, self.rotors, self.battery, self.guidance = X, sample.w, sample.battery, g
         failed = self.rotor_failure
         trigger = failed.observe(sample.x, sample.w, dt, g.motors is Motors.FLY and not sample.landed)
-        if trigger is not None:
+        if trigger is not None:  # decided with the other failsafes at the next step
             log.warning("%s (sim t=%.3f s)", trigger.reason, t)
-            cmd.apply(trigger)
+            failed.report(cmd.failsafes, trigger)
         if g.motors is Motors.FLY and failed.lost:  # three rotors: the relaxed hover, not the controller
             self.flying = False  # the controller restarts from the state if it flies again
             w = failed.fly(X, sample.w)
@@ -154,7 +144,7 @@ class FlightStack:
             self.flying = False
             failed.reset()
             w = (controller.airframe.w_min,) * 4 if g.motors is Motors.IDLE else _OFF
-        self._last_answer = bus.ActuatorCommand(sample.seq, t, w, cmd.armed)
+        self._last_answer = wire.ActuatorCommand(sample.seq, t, w, cmd.armed)
         return self._last_answer
 
     def service(self, wall: float) -> None:

@@ -4,7 +4,9 @@ the controller.
 Each control step :meth:`RotorFailure.observe` gives the sample (state, rotor speeds) to
 the detector (:mod:`autopilot.control.rotor_loss`) while the vehicle flies; the step it
 fires it returns the failsafe's :class:`~autopilot.guidance.failsafe.Trigger` (LAND, with
-the STATUSTEXT "Motor k failure: landing"), and from then on :meth:`RotorFailure.fly`
+the STATUSTEXT "Motor k failure: landing"), which :meth:`RotorFailure.report` hands to the
+failsafe table (``Failsafes.pending``: decided with every other failsafe at the next step,
+by precedence), and from then on :meth:`RotorFailure.fly`
 replaces the controller's rotor speeds with the reduced-attitude law's
 (:mod:`autopilot.control.relaxed_hover`): the controllers assume four rotors, none of them
 can fly three. It stays engaged until the motors stop flying (landed and idle, disarmed,
@@ -18,11 +20,16 @@ from dataclasses import dataclass
 
 from autopilot.control.relaxed_hover import RelaxedHover
 from autopilot.control.rotor_loss import RotorLossDetector
-from autopilot.guidance.failsafe import Action, Trigger
+from autopilot.guidance.failsafe import Trigger
+from autopilot.guidance.failsafe_params import Action
 from autopilot.params.spec import param
 from sil_contract.airframe import Airframe
 
-NAME = "rotor_loss"  # the failsafe's name (the precedence table's row)
+NAME = "rotor loss"  # the failsafe's name (docs/failsafes.md)
+# the row of the failsafe table (autopilot/guidance/failsafe.py CHECKS) that decides its
+# trigger: "motor failure" (input-arrived triggers, LAND outranks its COM_ACT_FAIL_ACT
+# warning) until the table has a row of its own, Check(NAME, _pending(NAME)); then ROW = NAME
+ROW = "motor failure"
 
 
 @dataclass(frozen=True)
@@ -59,6 +66,15 @@ class RotorFailure:
         if model is not None and model != self.airframe:
             self.airframe = model
             self.detector = RotorLossDetector(model)
+
+    def tuned(self, tuning) -> None:
+        """A :class:`~autopilot.params.table.Tuning` put into effect (a ParamService listener)."""
+        self.configure(tuning.rotor_failure, tuning.model)
+
+    @staticmethod
+    def report(failsafes, trigger: Trigger) -> None:
+        """Hand ``trigger`` to the failsafe table (decided at the commander's next step)."""
+        failsafes.pending.setdefault(ROW, []).append(trigger)
 
     def reset(self) -> None:
         self.detector.reset()

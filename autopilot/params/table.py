@@ -8,10 +8,11 @@ controller's nominal model ``MDL_*`` (defaults: the loaded airframe) and the PX4
 clients read but nothing here flies (:class:`Reported`). :func:`build` turns a value set into
 a :class:`Tuning` (all or nothing) and :func:`apply` puts it into effect.
 
-Names: PX4's where PX4 has the same quantity (clients read them: MAVLINK.md "Parameters"),
-``BS_*`` for the paper's backstepping gains and filters, ``MDL_*`` for the nominal model,
-``SIL_*`` for what PX4 lacks. Units are SI except where PX4 uses degrees (its names, its
-units). ``python -m autopilot.params.table`` prints the table of ``docs/mavlink.md``.
+Names: PX4's where PX4 has the same quantity (clients read them: docs/mavlink.md
+"Parameters clients read"), ``BS_*`` for the paper's backstepping gains and filters,
+``MDL_*`` for the nominal model, ``SIL_*`` for what PX4 lacks. Units are SI except where
+PX4 uses degrees (its names, its units). ``python -m autopilot.params.table`` prints the
+table of ``docs/mavlink.md``.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from dataclasses import dataclass
 
 from autopilot.control.backstepping import Gains
 from autopilot.control.cascade import Limits
-from autopilot.guidance.commander import Settings
+from autopilot.guidance.settings import Settings, hover_thrust
 from autopilot.guidance.failsafe import FailsafeSettings
 from autopilot.guidance.injection import InjectionSettings
 from autopilot.guidance.manual import ManualSettings
@@ -55,9 +56,9 @@ MODEL = (
 
 @dataclass(frozen=True)
 class Reported:
-    """PX4 names QGC's setup checks and MAVSDK read (MAVLINK.md "Parameters"); reported,
-    nothing here flies them. BAT1_* describe the pack for QGC; the simulated pack itself is
-    ``sil-sim --battery-mah`` (3S LiPo)."""
+    """PX4 names QGC's setup checks and MAVSDK read (docs/mavlink.md "Parameters clients
+    read"); reported, nothing here flies them. BAT1_* describe the pack for QGC; the
+    simulated pack itself is ``sil-sim --battery-mah`` (3S LiPo)."""
 
     autostart: int = param("SYS_AUTOSTART", 4001, 0, 9999999, "", "airframe id (4001 = generic "
                            "quadcopter)", integer=True, readonly=True)
@@ -97,11 +98,6 @@ BY_NAME: dict[str, ParamDef] = {p.name: p for p in PARAMS}
 assert len(BY_NAME) == len(PARAMS) and all(len(p.name) <= 16 for p in PARAMS), "parameter names"
 
 
-def hover_thrust(model: Airframe) -> float:
-    """The collective thrust (fraction of full thrust) that holds the nominal model in hover."""
-    return model.m * model.g / model.thrust_max
-
-
 def defaults(airframe: Airframe, sysid: int = 1) -> dict[str, float]:
     """Every parameter's default for this airframe and system id."""
     out = {p.name: p.default for p in PARAMS if p.default is not None}
@@ -127,7 +123,7 @@ class Tuning:
     manual: ManualSettings
     logs: LogSettings
     injection: InjectionSettings
-    rotor_failure: RotorFailureSettings  # applied by the flight stack (autopilot/flight.py)
+    rotor_failure: RotorFailureSettings  # the rotor-loss failsafe's (a ParamService listener)
 
 
 def build(values: dict, airframe: Airframe) -> Tuning:
@@ -146,9 +142,9 @@ def build(values: dict, airframe: Airframe) -> Tuning:
 def apply(tuning: Tuning, commander, controller=None) -> None:
     """Put ``tuning`` into effect: the commander's settings and failsafes, the controller's
     gains, limits and nominal model (at its next step; filter states carry over)."""
-    commander.configure(tuning.commander, tuning.failsafe, tuning.manual, tuning.injection)
-    commander.hover_thrust = hover_thrust(tuning.model)
-    commander.climb_limits = (tuning.limits.v_up_max, tuning.limits.v_down_max)
+    commander.configure(tuning.commander, tuning.failsafe, tuning.manual, tuning.injection,
+                        climb_limits=(tuning.limits.v_up_max, tuning.limits.v_down_max),
+                        hover_thrust=hover_thrust(tuning.model))
     if controller is not None:
         controller.configure(gains=tuning.gains, limits=tuning.limits, model=tuning.model)
 

@@ -36,7 +36,7 @@ from autopilot.guidance.commander import Commander
 from autopilot.guidance.scripted import pilot
 from autopilot.guidance.trajectories import HOVER, scenario
 from sil_contract import airframe as airframe_mod
-from sil_contract import bus
+from sil_contract.bus import wire
 from simulator.faults import RotorFault
 from simulator.world import World
 from simulator.worldconfig import Start, load
@@ -99,7 +99,7 @@ def fly(d: Draw, seed: int = 0, controller: str = "backstepping", t_after: float
     for seq in range(n):
         t = world.t
         Xs, ws, landed = world.sense()
-        answer = stack.control(bus.StateSample.decode(bus.encode_state(seq, t, Xs, ws, landed)), 0.0)
+        answer = stack.control(wire.StateSample.decode(wire.encode_state(seq, t, Xs, ws, landed)), 0.0)
         if stack.rotor_failure.lost and not detected:
             detected, delay = stack.rotor_failure.lost, t - d.t_fail
         prev = world.X
