@@ -1,4 +1,4 @@
-"""``sil lab step|helix|line|robustness|report|campaign|replay``: the flight-quality lab's commands.
+"""``sil lab step|helix|line|robustness|report|campaign|replay|rotor-loss``: the flight-quality lab's commands.
 
 Scenario commands fly through the real stack and MAVLink by default (``--in-process`` for the
 same code without processes), judge from the simulator's truth, print a table, and write
@@ -55,7 +55,8 @@ def _rrd_arg(p: argparse.ArgumentParser) -> None:
 
 def register(sub) -> None:
     """Add ``sil lab ...`` to the ``sil`` command's subparsers."""
-    lab = sub.add_parser("lab", help="flight-quality lab: step, helix, line, robustness, report, campaign, replay",
+    lab = sub.add_parser("lab", help="flight-quality lab: step, helix, line, robustness, report, campaign, replay, "
+                         "rotor-loss",
                          description="Fly the paper's scenarios through the stack, measure them "
                                      "against the paper's claims and targets, plot them.")
     lab.set_defaults(run=main)
@@ -108,6 +109,19 @@ def register(sub) -> None:
     p.add_argument("--docs", default=None, metavar="DIR",
                    help="also write the robustness section of DIR/results.md (figures in DIR/results/campaign/)")
     p.add_argument("--list-axes", action="store_true", help="print the dispersion axes and exit")
+    p = lsub.add_parser("rotor-loss", help="one rotor lost in flight: detection and the landing "
+                        "dispersion over seeded draws (in-process)",
+                        description="Hover-hold and line from HOVER, one rotor lost at a drawn time, "
+                                    "wind up to 5 m/s: detection delay, tilt and vertical speed at "
+                                    "touchdown, distance from the failure (truth); or, with "
+                                    "--false-alarms N, robustness.toml's Monte Carlo runs checked "
+                                    "for a rotor-loss alarm.")
+    p.add_argument("--draws", type=_positive_int, default=40, help="seeded draws (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the draws (default: 1)")
+    p.add_argument("--controller", default="backstepping", choices=registry.NAMES,
+                   help="the controller flying until the loss (default: %(default)s)")
+    p.add_argument("--false-alarms", type=cli.whole_number(0, 10_000_000, "runs"), default=0, metavar="N",
+                   help="instead: fly N Monte Carlo runs of robustness.toml and count alarms")
     p = lsub.add_parser("replay", help="fly one campaign run again from its index (in-process, or the stack)",
                         description="Fly run INDEX of a campaign again: in-process with the same result "
                                     "bit for bit (compared with the stored row when FILE is an output "
@@ -147,6 +161,9 @@ def main(args) -> int:
                 return driver.run(args) if cmd == "campaign" else driver.replay(args)
             except CampaignError as e:
                 cli.fail(f"sil lab {cmd}", str(e))
+        if cmd == "rotor-loss":
+            from sil_tools.lab import rotorloss
+            return rotorloss.run(args)
         if cmd == "step":
             runner.run_scenarios(args, ["step-x", "step-y", "step-z"])
         elif cmd in ("helix", "line"):

@@ -12,8 +12,8 @@ from where the rotor failed. A landing is *controlled* when the right rotor was 
 within ``DETECT_MAX`` and the vehicle touched down with tilt <= ``TILT_MAX`` and vertical
 speed <= ``VZ_MAX``.
 
-    python -m sil_tools.lab.rotorloss --draws 40 --seed 1
-    python -m sil_tools.lab.rotorloss --false-alarms 100   # robustness.toml's Monte Carlo runs
+    sil lab rotor-loss --draws 40 --seed 1      (or python -m sil_tools.lab.rotorloss ...)
+    sil lab rotor-loss --false-alarms 100   # robustness.toml's Monte Carlo runs
 
 False alarms: the Monte Carlo runs of ``campaigns/robustness.toml`` (partial rotor faults up
 to 0.3, weak rotors, motor lag, latency, noise, gusts, ...; no rotor is lost) are flown and a
@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -170,16 +171,8 @@ def false_alarms(runs: int, campaign: str | None = None) -> tuple[int, int, list
     return flown, len(alarms), alarms
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description="rotor-loss landing dispersion (in-process)")
-    ap.add_argument("--draws", type=int, default=40)
-    ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--controller", default="backstepping", choices=registry.NAMES)
-    ap.add_argument("--false-alarms", type=int, default=0, metavar="N",
-                    help="instead: fly N Monte Carlo runs of robustness.toml and count alarms")
-    args = ap.parse_args(argv)
-    if args.draws < 1 or args.false_alarms < 0:
-        ap.error("--draws must be >= 1 and --false-alarms >= 0")
+def run(args) -> int:
+    """Fly the draws (or the false-alarm runs) and print the report."""
     if args.false_alarms:
         flown, n, which = false_alarms(args.false_alarms)
         print(f"false alarms: {n} of {flown} Monte Carlo runs" + "".join(f"\n  {w}" for w in which))
@@ -187,6 +180,15 @@ def main(argv=None) -> int:
     results = [fly(d, args.seed + i, args.controller) for i, d in enumerate(draws(args.draws, args.seed))]
     print(report(results))
     return 0
+
+
+def main(argv=None) -> int:
+    """``python -m sil_tools.lab.rotorloss``: the options of ``sil lab rotor-loss``."""
+    from sil_tools.lab.cli import register
+
+    ap = argparse.ArgumentParser(prog="sil")
+    register(ap.add_subparsers(dest="command"))
+    return run(ap.parse_args(["lab", "rotor-loss", *(argv if argv is not None else sys.argv[1:])]))
 
 
 if __name__ == "__main__":
