@@ -144,7 +144,7 @@ def test_in_process_rotor_loss_lands_upright():
     r = rotorloss.fly(d, seed=2)
     assert r.detected == 4 and r.delay <= 0.3
     assert r.tilt <= rotorloss.TILT_MAX and r.vz <= rotorloss.VZ_MAX, r
-    assert r.text.startswith("Motor 4 failure: landing")
+    assert r.text == "Motor 4 failure: landing, Mode AUTO.LAND"  # decided by the failsafe table
 
 
 @pytest.mark.parametrize("inertia", [0.7, 1.3])
@@ -168,3 +168,19 @@ def test_a_ground_contact_is_not_a_lost_rotor():
     X[7] = X[9] = 0.0  # the ground levelled it
     for _ in range(5):
         assert det.update(tuple(X), w, 0.004).lost == 0
+
+
+def test_the_parameters_reach_the_failsafe_through_the_param_service():
+    from autopilot.__main__ import build_vehicle
+    from autopilot.guidance.commander import Commander
+    from autopilot.params import table
+
+    rf = RotorFailure(AF)
+    cmd = Commander()
+    vehicle = build_vehicle(1, [], cmd, AF, listeners=(rf.tuned,))
+    values = dict(table.defaults(AF), SIL_RL_EN=0, SIL_RL_DESC_SPD=1.2)
+    vehicle.params.configure(values)
+    assert rf.settings == RotorFailureSettings(enabled=0, descent=1.2)
+    with pytest.raises(table.ParamError):  # all or nothing: a refused set changes nothing
+        vehicle.params.configure(dict(values, SIL_RL_EN=1, MDL_W_MAX=100.0))
+    assert rf.settings.enabled == 0
