@@ -10,7 +10,7 @@ by precedence), and from then on :meth:`RotorFailure.fly`
 replaces the controller's rotor speeds with the reduced-attitude law's
 (:mod:`autopilot.control.relaxed_hover`): the controllers assume four rotors, none of them
 can fly three. It stays engaged until the motors stop flying (landed and idle, disarmed,
-terminated): the rotor does not come back in flight. Failsafe name: ``rotor_loss``
+terminated): the rotor does not come back in flight. Failsafe name: ``rotor loss``
 (docs/failsafes.md). Pure: sim time only through ``dt``.
 """
 

@@ -159,7 +159,7 @@ def false_alarms(runs: int, campaign: str | None = None) -> tuple[int, int, list
         if runs_mod.plan(c, i).mode == "mc":
             try:
                 run, f = runs_mod.flight(c, i)
-            except Exception as e:  # noqa: BLE001 - e.g. a plant that cannot hover: not flown
+            except Exception:  # noqa: BLE001 - e.g. a plant that cannot hover: not flown
                 i += 1
                 continue
             flown += 1
