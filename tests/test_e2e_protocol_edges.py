@@ -13,20 +13,20 @@ import time
 import pytest
 from pymavlink import mavutil
 
-from tests.stack import Gcs, Stack
+from sil_tools.testing import Gcs
 
 M = mavutil.mavlink
 HANG = 20.0  # wall s: hang guard per protocol exchange
 
 
-@pytest.fixture
-def gcs(tmp_path):
-    s = Stack(log_dir=tmp_path).start()
-    g = Gcs(s)
+@pytest.fixture(scope="module")
+def gcs(sil_module_stack_factory):
+    # one stack for the module: the upload test leaves a mission, the other arms on the ground
+    # and sends refused PARAM_SETs; neither depends on what the other left
+    g = Gcs(sil_module_stack_factory(link=None, truth=False))
     g.wait_heartbeat()
     yield g
     g.close()
-    s.stop()
 
 
 def recv(g: Gcs, types, timeout=HANG):

@@ -18,7 +18,7 @@ from autopilot.mavlink.vehicle import Vehicle
 from autopilot.__main__ import build_vehicle
 from sil_contract.state import State
 from sil_contract.mavudp import MavUdpLink
-from tests.stack import free_port
+from sil_tools.procs import free_port
 
 M = mavutil.mavlink
 GROUND = (0.0,) * 12
