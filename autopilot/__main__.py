@@ -25,6 +25,7 @@ from pathlib import Path
 from autopilot.control import registry
 from autopilot.flight import FlightStack
 from autopilot.guidance.commander import Commander
+from autopilot.guidance.rotor_failure import RotorFailure
 from autopilot.guidance.scripted import pilot
 from autopilot.guidance.trajectories import scenario
 from autopilot.mavlink.ftp import FtpServer
@@ -57,18 +58,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 def build_vehicle(sysid: int, links: list, commander: Commander, af=None, store: ParamStore | None = None,
                   *, controller=None, home: tuple = runconfig.DEFAULT_HOME, mission_file=None, ftp_root=None,
-                  log_dir=None, keep_open: tuple = ()) -> Vehicle:
+                  log_dir=None, keep_open: tuple = (), listeners: tuple = ()) -> Vehicle:
     """The MAVLink vehicle and its collaborators, built and wired to each other here only:
     one STATUSTEXT sender (into the flight log) for the vehicle and every service, the
     flight log configured by the parameters. Nothing is put into effect: the caller
     configures ``vehicle.params`` (``controller`` None: only the commander's part applies).
-    ``af`` None: the default airframe; ``store`` None: its default values, kept nowhere."""
+    ``af`` None: the default airframe; ``store`` None: its default values, kept nowhere;
+    ``listeners``: more parts configured by each Tuning (the flight stack's rotor-loss failsafe)."""
     af = airframe_mod.load() if af is None else af
     store = ParamStore(defaults=table.defaults(af, sysid)) if store is None else store
     flightlog = FlightLog(log_dir, sysid, store, values_to(LogSettings(), store.values), keep_open)
     say = StatusText(links, flightlog, lambda: commander.t)
     params = ParamService(store, af, commander, controller, say, links,
-                          listeners=(lambda tuning: flightlog.configure(tuning.logs),),
+                          listeners=(lambda tuning: flightlog.configure(tuning.logs), *listeners),
                           on_change=lambda name, value, integer: flightlog.param_changed(
                               name, value, integer, commander.t))
     return Vehicle(sysid, links, commander, statustext=say, params=params,
@@ -112,6 +114,7 @@ def main(argv: list[str] | None = None) -> int:
                        ("telemetry log", args.tlog)):
         runconfig.check_file_arg("sil-autopilot", path, what)
     commander, controller = Commander(), registry.make(args.controller, af)
+    rotor_failure = RotorFailure(controller.airframe)
     store = ParamStore(args.param_file or data_dir / "params.json", table.defaults(af, args.vehicle_id))
     for warning in store.load_warnings:
         log.warning("%s", warning)
@@ -120,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
     vehicle = build_vehicle(args.vehicle_id, links, commander, af, store, controller=controller,
                             home=args.home, mission_file=args.mission_file or data_dir / "mission.json",
                             ftp_root=data_dir, log_dir=data_dir / "logs",
-                            keep_open=(tlog_path,) if tlog_path else ())
+                            keep_open=(tlog_path,) if tlog_path else (), listeners=(rotor_failure.tuned,))
     missions = vehicle.missions
     try:
         vehicle.params.configure(store.values)
@@ -154,7 +157,8 @@ def main(argv: list[str] | None = None) -> int:
             runconfig.fail("sil-autopilot", str(e))
     stop = runconfig.StopFlag()
     try:
-        return run(args, FlightStack(commander, controller, vehicle, args.state_timeout, script), stop)
+        return run(args, FlightStack(commander, controller, vehicle, args.state_timeout, script,
+                                     rotor_failure), stop)
     finally:
         vehicle.flightlog.stop()
         for lk in links:

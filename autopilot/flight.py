@@ -23,6 +23,7 @@ from typing import Callable
 from autopilot.control.estimator import StateFilter
 from autopilot.control.interface import ControlOutput, Controller
 from autopilot.guidance.commander import Commander
+from autopilot.guidance.rotor_failure import RotorFailure
 from autopilot.guidance.types import Guidance, Motors
 from autopilot.mavlink.telemetry import FlightView
 from autopilot.mavlink.vehicle import Vehicle
@@ -42,7 +43,8 @@ class FlightStack:
 
     def __init__(self, commander: Commander, controller: Controller, vehicle: Vehicle | None = None,
                  state_timeout: float = 0.5,
-                 script: Callable[[Commander, float, float], None] | None = None):
+                 script: Callable[[Commander, float, float], None] | None = None,
+                 rotor_failure: RotorFailure | None = None):
         self.commander = commander
         self.controller = controller
         self.vehicle = vehicle
@@ -66,6 +68,9 @@ class FlightStack:
         self.held = False  # the last sample was a gated clock's hold: frozen in sim time
         self._rejected_reported = 0  # signing rejections already reported
         self._rejected_wall = 0.0  # wall time of that report
+        # the rotor-loss failsafe (its parameters reach it as a ParamService listener,
+        # autopilot/__main__.py): flies instead of the controller once a rotor is found lost
+        self.rotor_failure = rotor_failure if rotor_failure is not None else RotorFailure(controller.airframe)
 
     def view(self, t: float) -> FlightView:
         """What telemetry reports at sim time ``t``."""
@@ -118,7 +123,15 @@ class FlightStack:
         cmd.on_battery(sample.battery[3])
         g = cmd.update(dt, wall)
         self.estimate, self.rotors, self.battery, self.guidance = X, sample.w, sample.battery, g
-        if g.motors is Motors.FLY:
+        failed = self.rotor_failure
+        trigger = failed.observe(sample.x, sample.w, dt, g.motors is Motors.FLY and not sample.landed)
+        if trigger is not None:  # decided with the other failsafes at the next step
+            log.warning("%s (sim t=%.3f s)", trigger.reason, t)
+            failed.report(cmd.failsafes, trigger)
+        if g.motors is Motors.FLY and failed.lost:  # three rotors: the relaxed hover, not the controller
+            self.flying = False  # the controller restarts from the state if it flies again
+            w = failed.fly(X, sample.w)
+        elif g.motors is Motors.FLY:
             if not self.flying:
                 controller.reset(X)
                 self.flying = True
@@ -131,6 +144,7 @@ class FlightStack:
             w = out.w
         else:
             self.flying = False
+            failed.reset()
             w = (controller.airframe.w_min,) * 4 if g.motors is Motors.IDLE else _OFF
         self._last_answer = wire.ActuatorCommand(sample.seq, t, w, cmd.armed)
         return self._last_answer

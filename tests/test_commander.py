@@ -9,7 +9,7 @@ import pytest
 
 from autopilot.guidance.commander import Commander
 from autopilot.guidance.types import Motors, Rejected
-from autopilot.guidance.failsafe import COM_OBL_RC_ACT, GF_ACTION, NAV_DLL_ACT, Action, FailsafeSettings
+from autopilot.guidance.failsafe_params import COM_OBL_RC_ACT, GF_ACTION, NAV_DLL_ACT, Action, FailsafeSettings
 from autopilot.params.table import BY_NAME
 from autopilot.guidance.manual import Sticks
 from autopilot.guidance.modes import Mode, from_custom_mode, from_main_sub

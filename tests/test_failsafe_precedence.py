@@ -14,15 +14,17 @@ from types import SimpleNamespace
 import pytest
 
 from autopilot.guidance.commander import Commander
-from autopilot.guidance.failsafe import CHECKS, PRECEDENCE, Action, Failsafes, FailsafeSettings, Trigger
+from autopilot.guidance.failsafe import CHECKS, Failsafes, Trigger
+from autopilot.guidance.failsafe_params import PRECEDENCE, Action, FailsafeSettings
 from autopilot.guidance.modes import Mode
+from autopilot.guidance.rotor_failure import RotorFailure
 
 T, WALL = 100.0, 500.0
 # PX4's FailsafeBase::Action, lowest first (commander/failsafe/framework.h), by Action value
 PX4_ORDER = ["none", "warning", "position mode", "altitude mode", "stabilized mode", "hold", "return",
              "land", "descend", "disarm", "terminate"]
 # the rows of docs/failsafes.md "Precedence", in the order ties are broken
-ROWS = ["battery", "motor failure", "geofence", "data link", "manual control loss", "attitude failure",
+ROWS = ["battery", "motor failure", "rotor loss", "geofence", "data link", "manual control loss", "attitude failure",
         "position loss", "deferred action due", "offboard hold expired", "offboard loss"]
 
 
@@ -34,6 +36,10 @@ def _battery(fs, ctx):
 def _motor(fs, ctx):
     fs.settings = replace(fs.settings, actuator_action=Action.HOLD)
     fs.motor_failure("motor 1 off")
+
+
+def _rotor(fs, ctx):
+    RotorFailure.report(fs, Trigger(Action.LAND, "Motor 3 failure: landing"))
 
 
 def _geofence(fs, ctx):
@@ -78,6 +84,7 @@ def _offboard(fs, ctx):
 SETUPS = {
     "battery": (_battery, "land", "Critical battery"),
     "motor failure": (_motor, "hold", "Motor failure"),
+    "rotor loss": (_rotor, "land", "Motor 3 failure"),
     "geofence": (_geofence, "warning", "Geofence breached"),
     "data link": (_data_link, "disarm", "Data link lost"),
     "manual control loss": (_manual, "return", "Manual control lost"),

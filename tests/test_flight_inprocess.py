@@ -15,7 +15,7 @@ from dataclasses import replace
 from autopilot.control.cascade import BacksteppingCascade
 from autopilot.flight import FlightStack
 from autopilot.guidance.commander import Commander
-from autopilot.guidance.failsafe import COM_OBL_RC_ACT
+from autopilot.guidance.failsafe_params import COM_OBL_RC_ACT
 from autopilot.mavlink.params import ParamService
 from autopilot.params import table
 from autopilot.params.store import ParamStore

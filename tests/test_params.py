@@ -13,7 +13,7 @@ from autopilot.control.backstepping import Gains
 from autopilot.control.cascade import BacksteppingCascade, Limits
 from autopilot.guidance.commander import Commander
 from autopilot.guidance.settings import Settings
-from autopilot.guidance.failsafe import FailsafeSettings
+from autopilot.guidance.failsafe_params import FailsafeSettings
 from autopilot.params import spec, table
 from autopilot.params import store as P
 from autopilot.params.table import BY_NAME, PARAMS, ParamError

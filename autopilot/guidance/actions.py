@@ -8,7 +8,8 @@ The mode a failsafe action flies is the task of that mode, entered as a mode req
 
 from __future__ import annotations
 
-from autopilot.guidance.failsafe import Action, Decision, Trigger
+from autopilot.guidance.failsafe import Decision, Trigger
+from autopilot.guidance.failsafe_params import Action
 from autopilot.guidance.modes import Mode
 
 _MANUAL_ACTION = {Action.POSCTL: Mode.POSCTL, Action.ALTCTL: Mode.ALTCTL, Action.STABILIZED: Mode.STABILIZED}

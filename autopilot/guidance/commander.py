@@ -21,7 +21,8 @@ from dataclasses import replace
 
 from autopilot.control.cascade import Limits
 from autopilot.guidance import actions, tasks
-from autopilot.guidance.failsafe import Action, Failsafes, FailsafeSettings, Trigger
+from autopilot.guidance.failsafe import Failsafes, Trigger
+from autopilot.guidance.failsafe_params import Action, FailsafeSettings
 from autopilot.guidance.injection import Injection, InjectionError, InjectionSettings
 from autopilot.guidance.manual import ManualSettings, Sticks
 from autopilot.guidance.modes import Mode

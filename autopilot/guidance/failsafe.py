@@ -20,10 +20,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Callable
 
-from autopilot.guidance.failsafe_params import (  # noqa: F401 (the failsafe's names, in one place)
-    BATTERY_LEVELS, CBRK_FLIGHTTERM_OFF, COM_ACT_FAIL_ACT, COM_LOW_BAT_ACT, COM_OBL_RC_ACT, GF_ACTION,
-    NAV_DLL_ACT, NAV_RCL_ACT, PRECEDENCE, RANK, RCL_EXCEPT_HOLD, RCL_EXCEPT_MISSION, RCL_EXCEPT_OFFBOARD,
-    Action, FailsafeSettings)
+from autopilot.guidance.failsafe_params import (
+    BATTERY_LEVELS, CBRK_FLIGHTTERM_OFF, RANK, RCL_EXCEPT_HOLD, RCL_EXCEPT_MISSION, RCL_EXCEPT_OFFBOARD, Action,
+    FailsafeSettings)
 from autopilot.guidance.geofence import Fence
 from autopilot.guidance.modes import Mode
 
@@ -348,6 +347,7 @@ class Check:
 CHECKS = (
     Check("battery", _pending("battery"), deferrable=True),
     Check("motor failure", _pending("motor failure")),
+    Check("rotor loss", _pending("rotor loss")),  # LAND (autopilot/guidance/rotor_failure.py)
     Check("geofence", _fence),
     Check("data link", _link),
     Check("manual control loss", _manual, deferrable=True),

@@ -25,9 +25,10 @@ from dataclasses import dataclass
 from autopilot.control.backstepping import Gains
 from autopilot.control.cascade import Limits
 from autopilot.guidance.settings import Settings, hover_thrust
-from autopilot.guidance.failsafe import FailsafeSettings
+from autopilot.guidance.failsafe_params import FailsafeSettings
 from autopilot.guidance.injection import InjectionSettings
 from autopilot.guidance.manual import ManualSettings
+from autopilot.guidance.rotor_failure import RotorFailureSettings
 from autopilot.mavlink.logs import LogSettings
 from autopilot.params.spec import INT32, REAL32, ParamDef, declared, param, values_to
 from sil_contract.airframe import Airframe, AirframeError
@@ -89,6 +90,7 @@ DERIVED = (
 PARAMS: tuple[ParamDef, ...] = (
     *declared(Gains), *declared(Limits), *MODEL, *DERIVED, *declared(Settings),
     *declared(FailsafeSettings), *declared(ManualSettings), *declared(InjectionSettings),
+    *declared(RotorFailureSettings),
     *declared(LogSettings),
     *declared(Reported),
 )
@@ -121,6 +123,7 @@ class Tuning:
     manual: ManualSettings
     logs: LogSettings
     injection: InjectionSettings
+    rotor_failure: RotorFailureSettings  # the rotor-loss failsafe's (a ParamService listener)
 
 
 def build(values: dict, airframe: Airframe) -> Tuning:
@@ -133,7 +136,7 @@ def build(values: dict, airframe: Airframe) -> Tuning:
     return Tuning(values_to(Gains(), values), values_to(Limits(), values), model,
                   values_to(Settings(), values), values_to(FailsafeSettings(), values),
                   values_to(ManualSettings(), values), values_to(LogSettings(), values),
-                  values_to(InjectionSettings(), values))
+                  values_to(InjectionSettings(), values), values_to(RotorFailureSettings(), values))
 
 
 def apply(tuning: Tuning, commander, controller=None) -> None:
