@@ -18,6 +18,7 @@ from sil_contract.airframe import Airframe
 CONTROLLERS: dict[str, tuple[str, str]] = {  # name (the class's ``name``) -> (module, class)
     "backstepping": ("autopilot.control.cascade", "BacksteppingCascade"),
     "pid": ("autopilot.control.pid", "PidCascade"),
+    "px4": ("autopilot.control.px4", "Px4Baseline"),
 }
 NAMES: tuple[str, ...] = tuple(CONTROLLERS)
 DEFAULT = "backstepping"

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 from autopilot.control.backstepping import Gains
 from autopilot.control.cascade import Limits
+from autopilot.control.px4 import Px4Gains, with_thr_max
 from autopilot.guidance.commander import Settings
 from autopilot.guidance.failsafe import FailsafeSettings
 from autopilot.guidance.injection import InjectionSettings
@@ -86,7 +87,7 @@ DERIVED = (
 )
 
 PARAMS: tuple[ParamDef, ...] = (
-    *declared(Gains), *declared(Limits), *MODEL, *DERIVED, *declared(Settings),
+    *declared(Gains), *declared(Limits), *declared(Px4Gains), *MODEL, *DERIVED, *declared(Settings),
     *declared(FailsafeSettings), *declared(ManualSettings), *declared(InjectionSettings),
     *declared(LogSettings),
     *declared(Reported),
@@ -125,6 +126,7 @@ class Tuning:
     manual: ManualSettings
     logs: LogSettings
     injection: InjectionSettings
+    px4: Px4Gains  # the PX4-style baseline's gains (MPC_THR_MAX shared with the manual modes)
 
 
 def build(values: dict, airframe: Airframe) -> Tuning:
@@ -137,17 +139,21 @@ def build(values: dict, airframe: Airframe) -> Tuning:
     return Tuning(values_to(Gains(), values), values_to(Limits(), values), model,
                   values_to(Settings(), values), values_to(FailsafeSettings(), values),
                   values_to(ManualSettings(), values), values_to(LogSettings(), values),
-                  values_to(InjectionSettings(), values))
+                  values_to(InjectionSettings(), values),
+                  with_thr_max(values_to(Px4Gains(), values), values["MPC_THR_MAX"]))
 
 
 def apply(tuning: Tuning, commander, controller=None) -> None:
     """Put ``tuning`` into effect: the commander's settings and failsafes, the controller's
-    gains, limits and nominal model (at its next step; filter states carry over)."""
+    gains, limits and nominal model (at its next step; filter states carry over). A controller
+    with gains of its own names their :class:`Tuning` field in ``tuning_gains`` (the PX4-style
+    baseline: ``px4``); the others get the backstepping gains."""
     commander.configure(tuning.commander, tuning.failsafe, tuning.manual, tuning.injection)
     commander.hover_thrust = hover_thrust(tuning.model)
     commander.climb_limits = (tuning.limits.v_up_max, tuning.limits.v_down_max)
     if controller is not None:
-        controller.configure(gains=tuning.gains, limits=tuning.limits, model=tuning.model)
+        gains = getattr(tuning, getattr(controller, "tuning_gains", "gains"))
+        controller.configure(gains=gains, limits=tuning.limits, model=tuning.model)
 
 
 # --- docs/mavlink.md --------------------------------------------------------------------
