@@ -64,13 +64,13 @@ class Px4Gains:
     shared :class:`~autopilot.control.cascade.Limits`; MPC_THR_MAX is the manual modes'
     (``thr_max`` is filled from it by the parameter table)."""
 
-    xy_p: float = param("MPC_XY_P", 0.95, 0.0, 2.0, "1/s", "PX4 baseline: horizontal position P")
-    z_p: float = param("MPC_Z_P", 1.0, 0.0, 1.5, "1/s", "PX4 baseline: vertical position P")
-    xy_vel_p: float = param("MPC_XY_VEL_P_ACC", 1.8, 1.2, 5.0, "1/s", "PX4 baseline: horizontal velocity P")
-    xy_vel_i: float = param("MPC_XY_VEL_I_ACC", 0.4, 0.0, 60.0, "1/s^2", "PX4 baseline: horizontal velocity I")
-    xy_vel_d: float = param("MPC_XY_VEL_D_ACC", 0.2, 0.0, 2.0, "", "PX4 baseline: horizontal velocity D")
-    z_vel_p: float = param("MPC_Z_VEL_P_ACC", 4.0, 2.0, 15.0, "1/s", "PX4 baseline: vertical velocity P")
-    z_vel_i: float = param("MPC_Z_VEL_I_ACC", 2.0, 0.2, 3.0, "1/s^2", "PX4 baseline: vertical velocity I")
+    xy_p: float = param("MPC_XY_P", 1.5, 0.0, 2.0, "1/s", "PX4 baseline: horizontal position P")
+    z_p: float = param("MPC_Z_P", 1.5, 0.0, 1.5, "1/s", "PX4 baseline: vertical position P")
+    xy_vel_p: float = param("MPC_XY_VEL_P_ACC", 4.0, 1.2, 5.0, "1/s", "PX4 baseline: horizontal velocity P")
+    xy_vel_i: float = param("MPC_XY_VEL_I_ACC", 3.0, 0.0, 60.0, "1/s^2", "PX4 baseline: horizontal velocity I")
+    xy_vel_d: float = param("MPC_XY_VEL_D_ACC", 0.2, 0.1, 2.0, "", "PX4 baseline: horizontal velocity D")
+    z_vel_p: float = param("MPC_Z_VEL_P_ACC", 6.0, 2.0, 15.0, "1/s", "PX4 baseline: vertical velocity P")
+    z_vel_i: float = param("MPC_Z_VEL_I_ACC", 3.0, 0.2, 3.0, "1/s^2", "PX4 baseline: vertical velocity I")
     z_vel_d: float = param("MPC_Z_VEL_D_ACC", 0.0, 0.0, 2.0, "", "PX4 baseline: vertical velocity D")
     veld_lp: float = param("MPC_VELD_LP", 5.0, 0.0, 10.0, "Hz",
                            "PX4 baseline: low-pass on the velocity derivative (D term)")
@@ -113,6 +113,16 @@ class Px4Gains:
                                 "PX4 baseline: low-pass on the angular acceleration, D term (0 = off)")
     thr_mdl_fac: float = param("THR_MDL_FAC", 1.0, 0.0, 1.0, "",
                                "PX4 baseline: thrust curve t = f u^2 + (1 - f) u (1: thrust ~ w^2)")
+    use_hte: int = param("MPC_USE_HTE", 1, 0, 1, "", "PX4 baseline: estimate the hover thrust in "
+                         "flight (0: the nominal model's MPC_THR_HOVER)", integer=True)
+    hte_noise: float = param("HTE_HT_NOISE", 0.0036, 0.0001, 1.0, "1/s",
+                             "PX4 baseline: hover thrust estimate's process noise")
+    hte_err_init: float = param("HTE_HT_ERR_INIT", 0.1, 0.0, 1.0, "",
+                                "PX4 baseline: hover thrust estimate's initial standard deviation")
+    hte_acc_gate: float = param("HTE_ACC_GATE", 3.0, 1.0, 10.0, "",
+                                "PX4 baseline: hover thrust estimator's innovation gate [sigma]")
+    hte_vz_thr: float = param("HTE_VZ_THR", 2.0, 0.0, 10.0, "m/s",
+                              "PX4 baseline: hover thrust estimated only below this climb/sink speed")
     airmode: int = param("MC_AIRMODE", 1, 0, 1, "", "PX4 baseline: 1 = collective shifts to keep "
                          "roll/pitch at saturation, 0 = collective only cut", integer=True)
     thr_max: float = field(default=1.0)  # MPC_THR_MAX (declared by the manual modes' settings)
@@ -165,6 +175,9 @@ class Px4Baseline:
         self.prev_rates: tuple | None = None  # body rates of the last step (unfiltered)
         self.prev_vel: tuple | None = None
         self.sat_pos = self.sat_neg = (False, False, False)  # the allocator's last verdict per axis
+        self.hover = self._nominal_hover()  # the hover thrust estimate (MPC_USE_HTE)
+        self.hover_var = g.hte_err_init ** 2
+        self.thrust_z: float | None = None  # vertical thrust of the last step (normalised)
 
     def reset(self, X: State) -> None:
         self.refs.reset(X)
@@ -178,16 +191,30 @@ class Px4Baseline:
 
     # --- the loops ---------------------------------------------------------------------------
 
-    def _hover(self) -> float:
+    def _nominal_hover(self) -> float:
         af = self.airframe
-        return af.m * af.g / af.thrust_max
+        return af.m * af.g / af.thrust_max  # MPC_THR_HOVER
 
-    def _vel_derivative(self, vel: tuple, dt: float) -> list:
-        prev = self.prev_vel if self.prev_vel is not None else vel
-        self.prev_vel = vel
-        return [self.f_veld[i].apply((vel[i] - prev[i]) / dt, dt) for i in range(3)]
+    def _hover(self) -> float:
+        return self.hover if self.gains.use_hte else self._nominal_hover()
 
-    def _velocity(self, vel_sp: list, vel: tuple, ra: tuple, dt: float) -> tuple:
+    def _measure(self, X: State, dt: float) -> list:
+        """The filtered velocity derivative (the D terms' and the hover thrust estimator's
+        acceleration), and one step of the estimator: in the air (z > 0.1 m: this world's
+        ground is z = 0, the stand-in for PX4's land detector), below HTE_VZ_THR. A new
+        estimate moves the vertical integrator so that the thrust it asks stays the same."""
+        g, af = self.gains, self.airframe
+        prev = self.prev_vel if self.prev_vel is not None else X.vel
+        self.prev_vel = X.vel
+        vdot = [self.f_veld[i].apply((X.vel[i] - prev[i]) / dt, dt) for i in range(3)]
+        if g.use_hte and self.thrust_z is not None and X.z > 0.1 and abs(X.dz) < g.hte_vz_thr:
+            old = self.hover
+            self.hover, self.hover_var = law.hover_thrust_update(
+                old, self.hover_var, self.thrust_z, vdot[2], af.g, dt, g.hte_noise, 1.0, g.hte_acc_gate)
+            self.i_vel[2] = af.g * (old / self.hover * (1.0 + self.i_vel[2] / af.g) - 1.0)
+        return vdot
+
+    def _velocity(self, vel_sp: list, vel: tuple, vdot: list, ra: tuple, dt: float) -> tuple:
         """Velocity PID -> acceleration -> limited thrust vector; updates the integrator with
         PX4's anti-windup (vertical: frozen at the thrust limits; horizontal: tracking, the
         error reduced by 2/P times the acceleration the limits took away)."""
@@ -195,7 +222,6 @@ class Px4Baseline:
         kp = (g.xy_vel_p, g.xy_vel_p, g.z_vel_p)
         ki = (g.xy_vel_i, g.xy_vel_i, g.z_vel_i)
         kd = (g.xy_vel_d, g.xy_vel_d, g.z_vel_d)
-        vdot = self._vel_derivative(vel, dt)
         ev = [vel_sp[i] - vel[i] for i in range(3)]
         acc = [ra[i] + kp[i] * ev[i] + self.i_vel[i] - kd[i] * vdot[i] for i in range(3)]
         hover = self._hover()
@@ -244,6 +270,7 @@ class Px4Baseline:
         miss = [torque[i] - got[i] for i in range(3)]
         self.sat_pos = tuple(m > 1e-6 for m in miss)
         self.sat_neg = tuple(m < -1e-6 for m in miss)
+        self.thrust_z = sum(t) / 4.0 * math.cos(X.phi) * math.cos(X.theta)  # what the estimator sees next
         saturated = any(self.sat_pos) or any(self.sat_neg) or abs(sum(t) / 4.0 - collective) > 1e-6
         w = tuple(min(max(law.thrust_to_output(ti, g.thr_mdl_fac) * af.w_max, af.w_min), af.w_max)
                   for ti in t)
@@ -260,10 +287,11 @@ class Px4Baseline:
                yaw_rate: float | None = None) -> ControlOutput:
         """As the cascade's; ``acc_bias`` and ``w_meas`` are ignored (PX4 has neither a
         disturbance observer nor rotor-speed feedback: its integrators reject disturbances)."""
+        vdot = self._measure(X, dt)
         rp, rv, ra = self.refs.position(target, dt, vel_ff, acc_ff, speed)
         psi_r = self.refs.heading(X, target, yaw, dt, yaw_rate)
         vel_sp = self._position_setpoint(rp, rv, X.pos)
-        thr = self._velocity(vel_sp, X.vel, ra, dt)
+        thr = self._velocity(vel_sp, X.vel, vdot, ra, dt)
         qd = law.attitude_from_thrust(thr, psi_r[0])
         collective = math.sqrt(thr[0] ** 2 + thr[1] ** 2 + thr[2] ** 2)
         w, u, sat = self._inner(X, qd, collective, (0.0, 0.0, psi_r[1]), dt)
@@ -279,17 +307,17 @@ class Px4Baseline:
         cos(tilt) (capped like the cascade's, BS_TILT_FAC)."""
         g, af, lim = self.gains, self.airframe, self.limits
         ff = rates_ff or (0.0, 0.0, 0.0)
+        vdot = self._measure(X, dt)
         psi_r = self.refs.yaw.update(att[2], dt, ff[2])
         self.refs.psi_hold = att[2]
         self.refs.model.reset(X.pos, X.vel)
         qd = law.q_from_euler(att[0], att[1], psi_r[0])
         if thrust is not None:
             collective = min(max(thrust, 0.0), 1.0)
-            self._vel_derivative(X.vel, dt)
         else:
             vz_sp = max(-lim.v_down_max, min(lim.v_up_max, z_ref[1] + g.z_p * (z_ref[0] - X.z)))
             ev = vz_sp - X.dz
-            az = z_ref[2] + g.z_vel_p * ev + self.i_vel[2] - g.z_vel_d * self._vel_derivative(X.vel, dt)[2]
+            az = z_ref[2] + g.z_vel_p * ev + self.i_vel[2] - g.z_vel_d * vdot[2]
             cos_tilt = max(math.cos(att[0]) * math.cos(att[1]), 1.0 / lim.max_tilt_factor)
             collective = self._hover() * (1.0 + az / af.g) / cos_tilt
             if (collective <= g.thr_min and ev <= 0.0) or (collective >= g.thr_max and ev >= 0.0):

@@ -323,3 +323,23 @@ def thrust_to_output(t: float, fac: float) -> float:
 def output_to_thrust(u: float, fac: float) -> float:
     """PX4's thrust curve: the thrust fraction an output ``u`` gives, fac u^2 + (1 - fac) u."""
     return fac * u * u + (1.0 - fac) * u
+
+
+# --- hover thrust estimator (mc_hover_thrust_estimator) ----------------------------------------
+
+
+def hover_thrust_update(h: float, var: float, thrust_z: float, acc_z: float, g: float, dt: float,
+                        noise: float, acc_var: float, gate: float) -> tuple:
+    """One step of a one-state Kalman filter on the hover thrust ``h`` (variance ``var``): the
+    vertical acceleration [m/s^2] measured under the vertical thrust ``thrust_z`` should be
+    g (thrust_z / h - 1). ``noise``: the hover thrust's random walk [1/s] (HTE_HT_NOISE);
+    ``acc_var``: the measurement's variance [(m/s^2)^2]; innovations beyond ``gate`` sigmas
+    are refused. Returns (h, var), h within PX4's [0.1, 0.9]."""
+    var += noise * noise * dt
+    H = -g * thrust_z / (h * h)
+    innovation = acc_z - g * (thrust_z / h - 1.0)
+    S = H * H * var + acc_var
+    if innovation * innovation > gate * gate * S:
+        return h, var
+    K = var * H / S
+    return max(0.1, min(0.9, h + K * innovation)), (1.0 - K * H) * var
