@@ -6,18 +6,19 @@
     -> allocation with airmode desaturation -> thrust curve -> rotor speeds
 
 What users of PX4 would fly instead of the paper's cascade, with PX4's parameter names and
-defaults (``mc_pos_control``, ``mc_att_control``, ``mc_rate_control``, ``control_allocator``;
-the laws are in :mod:`autopilot.control.px4_laws`). No model terms: no drag, friction or
-gyroscopic compensation; the acceleration maps to thrust through the hover thrust only
-(MPC_THR_HOVER, here the nominal model's m g / full thrust), and the integrators take the rest.
+defaults (``mc_pos_control``, ``mc_att_control``, ``mc_rate_control``, ``control_allocator``,
+``mc_hover_thrust_estimator``; the laws are in :mod:`autopilot.control.px4_laws`). No model
+terms: no drag, friction or gyroscopic compensation; the acceleration maps to thrust through
+the hover thrust only (estimated in flight, starting at MPC_THR_HOVER, the nominal model's
+m g / full thrust), and the integrators take the rest. docs/controllers.md explains it all.
 
 **Scaling to this airframe.** PX4's rate loop outputs *normalised* torques: one unit is what
 the allocator's normalised effectiveness delivers, i.e. for roll/pitch the two rotors of the
 axis at +-1 of one rotor's full thrust T (T = b w_max^2 = 3.41 N on os4): 2 l T = 1.57 N m;
 for yaw every rotor at +-1: 4 d w_max^2 = 0.327 N m; collective 1 = full thrust 4 T = 13.6 N.
 The allocator here is built from this airframe's geometry the same way, so PX4's gains keep
-their meaning (a fraction of this vehicle's authority per rad/s) and need no retune. On os4 a
-normalised gain K is the angular-acceleration gain K u_max / I:
+their meaning (a fraction of this vehicle's authority per rad/s). On os4 a normalised gain K
+is the angular-acceleration gain K u_max / I:
 
 | PX4 default | normalised | x u_max / I | physical |
 |---|---|---|---|
@@ -27,14 +28,16 @@ normalised gain K is the angular-acceleration gain K u_max / I:
 | MC_RR_INT_LIM | 0.3 | 209 | 63 rad/s^2 |
 | MC_YAWRATE_P, _I | 0.2, 0.1 | 25.1 | 5.0 /s, 2.5 /s^2 |
 | MC_ROLL_P, MC_YAW_P | 6.5, 2.8 /s | (rad/s per rad) | the same |
-| MPC_XY_P, MPC_XY_VEL_P_ACC, _I, _D | 0.95, 1.8, 0.4, 0.2 | (m/s^2 per m/s) | the same |
 
-The outer gains are airframe-free (PX4 writes them as accelerations). The rate loop's
-crossover is about 31.4/(1 + 0.63) = 19 rad/s, the attitude loop's 6.5 rad/s (docs/controllers.md).
-Where this differs from PX4's shipped defaults, for the reason given there: THR_MDL_FAC = 1
-(this vehicle's ESCs command rotor speed and thrust is b w^2: the thrust curve is exactly
-quadratic) and MC_AIRMODE = 1 (roll/pitch airmode, the saturation policy the other
-controllers' mixer has too).
+The rate loop crosses over near 31.4/(1 + 0.63) = 19 rad/s, the attitude loop near 6.5
+rad/s: the inner loops keep PX4's defaults. The outer gains are accelerations per error, the
+same on any airframe, and were retuned within PX4's ranges because this airframe's drag
+(0.38 /s of its mass, which PX4 does not model) left 0.17 m on the calm helix: MPC_XY_P
+0.95 -> 1.5, MPC_XY_VEL_P_ACC 1.8 -> 4, _I_ACC 0.4 -> 3, MPC_Z_P 1 -> 1.5, MPC_Z_VEL_P_ACC
+4 -> 6, _I_ACC 2 -> 3 (measurements in docs/controllers.md). Two more differences from PX4's
+shipped defaults: THR_MDL_FAC = 1 (this vehicle's ESCs command rotor speed and thrust is
+b w^2: the thrust curve is exactly quadratic) and MC_AIRMODE = 1 (roll/pitch airmode, the
+saturation policy the other controllers' mixer has too).
 
 Frames are the paper's (NWU, FLU); rates are body rates p, q, r from the state's Euler rates.
 Pure: time only through ``dt``.

@@ -31,7 +31,8 @@ def _common(p: argparse.ArgumentParser, out_default: str = "lab-out") -> None:
                    help="disturbance profile: calm (the paper's world), moderate (noise + 5 m/s "
                         "wind + light turbulence) or both (default: both)")
     p.add_argument("--controller", choices=[*registry.NAMES, "both"], default="both",
-                   help="backstepping, pid (the PX4-style baseline) or both (default: both)")
+                   help=f"{', '.join(registry.NAMES)} (pid: a cascaded PID; px4: PX4's controller "
+                        "and gains) or both = every one (default: both)")
     p.add_argument("--seed", type=int, default=1, help="world seed (default: 1)")
     p.add_argument("--jobs", type=_positive_int, default=2,
                    help="flights run in parallel (default: 2, one per core)")
