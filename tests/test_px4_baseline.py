@@ -122,17 +122,19 @@ def test_rate_integrator_fades_with_large_errors_freezes_at_saturation_and_is_cl
 def test_butterworth_low_pass_unit_dc_gain_and_minus_3_db_at_the_cutoff():
     dt, fc = 0.004, 30.0
     f = law.LowPass2(fc)
-    f.reset(0.0, dt)
+    f.reset(0.0)
     for _ in range(200):
         y = f.apply(1.0, dt)
     assert y == pytest.approx(1.0, abs=1e-9)
-    f.reset(0.0, dt)
+    f.reset(0.0)
     peak = 0.0
     for k in range(2000):
         y = f.apply(math.sin(2 * math.pi * fc * k * dt), dt)
         if k > 1000:
             peak = max(peak, abs(y))
     assert peak == pytest.approx(1 / math.sqrt(2), abs=0.01)  # prewarped: exact at fc
+    f.reset(2.5)  # started steady: a constant input comes out unchanged from the first step
+    assert [f.apply(2.5, dt) for _ in range(3)] == pytest.approx([2.5] * 3, abs=1e-12)
     off = law.LowPass2(0.0)
     assert off.apply(3.0, dt) == 3.0 and law.LowPass2(200.0).apply(3.0, dt) == 3.0  # off, above Nyquist
 

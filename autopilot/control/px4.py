@@ -188,9 +188,9 @@ class Px4Baseline:
         self.prev_vel = X.vel
         self.prev_rates = euler_rates_to_body_rates(X.phi, X.theta, X.dphi, X.dtheta, X.dpsi)
         for i in range(3):
-            self.f_gyro[i].reset(self.prev_rates[i], 0.004)
-            self.f_dgyro[i].reset(0.0, 0.004)
-            self.f_veld[i].reset(0.0, 0.004)
+            self.f_gyro[i].reset(self.prev_rates[i])
+            self.f_dgyro[i].reset(0.0)
+            self.f_veld[i].reset(0.0)
 
     # --- the loops ---------------------------------------------------------------------------
 

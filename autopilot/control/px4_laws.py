@@ -203,13 +203,15 @@ def rate_integral(integral: float, error: float, gain_i: float, k: float, limit:
 
 class LowPass2:
     """Second-order Butterworth low-pass at ``cutoff`` [Hz] (bilinear transform, direct form
-    II) for a sample period ``dt``; ``cutoff`` <= 0 or at/above Nyquist passes through."""
+    II), its coefficients for the sample period of the step; ``cutoff`` <= 0 or at/above
+    Nyquist passes through."""
 
     def __init__(self, cutoff: float):
         self.cutoff = cutoff
-        self.dt = 0.0
-        self.c = None  # (b0, b1, b2, a1, a2) for self.dt, None = pass through
+        self.dt = 0.0  # the period the coefficients are for (0: none yet)
+        self.c = None  # (b0, b1, b2, a1, a2), None = pass through
         self.d1 = self.d2 = 0.0
+        self.settle: float | None = None  # start steady at this output at the next step
 
     def _coefficients(self, dt: float) -> None:
         self.dt = dt
@@ -223,19 +225,21 @@ class LowPass2:
         b0 = ohm * ohm / c
         self.c = (b0, 2.0 * b0, b0, 2.0 * (ohm * ohm - 1.0) / c, (1.0 - 2.0 * cq * ohm + ohm * ohm) / c)
 
-    def reset(self, x: float, dt: float) -> float:
-        """Settle at the steady output ``x``."""
-        self._coefficients(dt)
-        if self.c is not None:
-            self.d1 = self.d2 = x / (self.c[0] + self.c[1] + self.c[2])
-        return x
+    def reset(self, x: float) -> None:
+        """Start steady at the output ``x`` (its delays are set at the next step, when the
+        sample period is known)."""
+        self.settle = x
 
     def apply(self, x: float, dt: float) -> float:
         if dt != self.dt:
             self._coefficients(dt)
         if self.c is None:
+            self.settle = None
             return x
         b0, b1, b2, a1, a2 = self.c
+        if self.settle is not None:
+            self.d1 = self.d2 = self.settle / (b0 + b1 + b2)
+            self.settle = None
         d0 = x - self.d1 * a1 - self.d2 * a2
         y = d0 * b0 + self.d1 * b1 + self.d2 * b2
         self.d2, self.d1 = self.d1, d0
