@@ -1,4 +1,4 @@
-"""The one place where frames convert (PAPER.md "Frames").
+"""The one place where frames convert (docs/model.md "Frames").
 
 Inside the stack everything is in the paper's frames: world NWU (x North, y West, z Up),
 body FLU (x forward, y left, z up), ZYX Euler angles (psi, theta, phi) with Euler-angle
@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 
-from sil_contract.jit import hot
+from sil_runtime.jit import hot
 
 Vec3 = tuple[float, float, float]
 

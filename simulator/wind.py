@@ -1,6 +1,7 @@
 """Wind: constant mean vector + Dryden turbulence (MIL-F-8785C low altitude) + optional gust.
 
-The air velocity returned acts through the plant's air-relative drag (PAPER.md correction 3).
+The air velocity returned acts through the plant's air-relative drag (docs/model.md
+"Correction 3 (air-relative drag)").
 All vectors NWU [m/s]. Pure apart from the seeded ``numpy`` generator it owns.
 
 Dryden, MIL-F-8785C low-altitude forms (h in feet, 10 ft <= h <= 1000 ft):
@@ -28,6 +29,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from sil_contract.runconfig import CONTROL_PERIOD_S
 
 FT = 0.3048  # m per foot
 KT = 0.514444  # m/s per knot
@@ -85,7 +88,7 @@ class Wind:
     """Air velocity at sim time t: mean + turbulence + gust, NWU [m/s]."""
 
     def __init__(self, mean: tuple = (0.0, 0.0, 0.0), w20: float = 0.0, altitude: float = 3.0,
-                 gust: Gust | None = None, dt: float = 0.004,
+                 gust: Gust | None = None, dt: float = CONTROL_PERIOD_S,
                  rng: np.random.Generator | None = None):
         self.mean = tuple(float(v) for v in mean)
         self.gust = gust

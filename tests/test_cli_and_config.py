@@ -12,7 +12,8 @@ import pytest
 
 from sil_contract import airframe
 from sil_tools.launcher import child_commands, up_options
-from tests.stack import ROOT, free_port
+from tests import ROOT
+from sil_tools.procs import free_port
 
 PY = sys.executable
 
@@ -92,7 +93,7 @@ def test_launcher_passes_the_ports_to_the_right_process():
                                       "--zenoh-port", "4", "--speed", "0", "--seed", "7"])
     cmds = child_commands(args)
     sim, ap = " ".join(cmds["simulator"]), " ".join(cmds["autopilot"])
-    assert "--truth-port 3" in sim and "--zenoh-port 4" in sim and "--speed 0.0" in sim and "--seed 7" in sim
+    assert "--truth-port 3" in sim and "--zenoh-port 4" in sim and "--speed 0 " in sim and "--seed 7" in sim
     assert "--gcs-port 1" in ap and "--api-port 2" in ap and "--zenoh-port 4" in ap
 
 

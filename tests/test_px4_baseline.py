@@ -287,7 +287,7 @@ def test_flies_a_step_with_little_overshoot_and_turns_to_a_heading():
 
 # --- end to end: the real processes flying --controller px4 ------------------------------------
 
-from tests.stack import ROOT  # noqa: E402
+from tests import ROOT  # noqa: E402
 
 
 @pytest.mark.sil(controller="px4", mission=ROOT / "gcs_scripts" / "examples" / "square.plan")

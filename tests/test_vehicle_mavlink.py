@@ -15,9 +15,10 @@ from autopilot.guidance.commander import Commander
 from autopilot.guidance.modes import Mode
 from autopilot.mavlink.telemetry import FlightView
 from autopilot.mavlink.vehicle import Vehicle
+from autopilot.__main__ import build_vehicle
 from sil_contract.state import State
 from sil_contract.mavudp import MavUdpLink
-from tests.stack import free_port
+from sil_tools.procs import free_port
 
 M = mavutil.mavlink
 GROUND = (0.0,) * 12
@@ -47,13 +48,14 @@ class Rig:
         """A battery sample as the flight loop hands it on."""
         self.battery = battery
         self.vehicle.cmd.on_battery(battery[3])
+        self.vehicle.cmd.update(0.004)  # the step that decides it
 
 
 @pytest.fixture
 def rig():
     port = free_port()
     link = MavUdpLink("api", ("127.0.0.1", port), ("127.0.0.1", 0), sysid=1, compid=1)
-    v = Rig(Vehicle(1, [link], Commander()))
+    v = Rig(build_vehicle(1, [link], Commander()))
     v.cmd.on_state(0.0, GROUND, True)
     client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190)
     v.stream(0.0)  # udpin learns where to answer from the first packet it receives
@@ -192,7 +194,7 @@ def test_setpoint_with_nan_or_bad_mask_is_refused_and_keeps_the_target(rig):
             0, 1, 1, frame, mask, x, 0.0, -1.0, 0, 0, 0, 0, 0, 0, 0, 0), "STATUSTEXT")
         assert "refused" in text.text
         assert v.cmd.setpoint.pos == sp.pos
-        v._status_last.clear()
+        v.statustext._last.clear()
 
 
 def test_set_message_interval_changes_a_rate(rig):
@@ -261,7 +263,7 @@ def test_do_reposition_as_command_int_and_long(rig):
     # param4 is a yaw in radians (PX4, MAVSDK goto_location, QGC's change heading): east = pi/2
     assert command(v, client, M.MAV_CMD_DO_REPOSITION, -1, 1, 0, math.pi / 2, math.nan, math.nan,
                    math.nan).result == 0
-    assert v.cmd._hold_yaw == pytest.approx(-math.pi / 2)  # paper psi: east is -90 deg
+    assert v.cmd.task.yaw == pytest.approx(-math.pi / 2)  # paper psi: east is -90 deg
 
 
 def test_mavlink_ftp_is_nakked_so_clients_fall_back(rig):

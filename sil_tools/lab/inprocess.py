@@ -16,8 +16,9 @@ import numpy as np
 from autopilot.guidance.commander import Commander
 from autopilot.control import registry
 from autopilot.flight import FlightStack
-from sil_contract import bus
+from sil_contract.bus import wire
 from sil_contract.airframe import Airframe
+from sil_contract.runconfig import CONTROL_RATE_HZ, PHYSICS_RATE_HZ
 from autopilot.guidance.scripted import pilot
 from autopilot.guidance.trajectories import T0, Scenario
 from simulator.world import World
@@ -48,7 +49,7 @@ class Flight:
 def fly(scenario: Scenario, config: WorldConfig | None = None, seed: int = 0,
         controller: str = "backstepping", plant: Airframe | None = None,
         nominal: Airframe | None = None, t_end: float | None = None,
-        control_rate: float = 250.0, physics_rate: float = 1000.0, limits=None) -> Flight:
+        control_rate: float = CONTROL_RATE_HZ, physics_rate: float = PHYSICS_RATE_HZ, limits=None) -> Flight:
     """Fly ``scenario`` in ``config``; the plant may differ from the controller's nominal model.
 
     ``limits`` (:class:`autopilot.control.cascade.Limits`) replaces the controller's defaults.
@@ -66,7 +67,7 @@ def fly(scenario: Scenario, config: WorldConfig | None = None, seed: int = 0,
     n = int(round(end * control_rate))
     rows_t, rows_X, rows_w, rows_ref = [], [], [], []  # lists while flying, arrays at the end
     at, sense, advance, control = scenario.at, world.sense, world.advance, stack.control
-    encode, decode, below = bus.encode_state, bus.StateSample.decode, _LIMIT.__gt__
+    encode, decode, below = wire.encode_state, wire.StateSample.decode, _LIMIT.__gt__
     for seq in range(n + 1):
         t = world.t
         rows_t.append(t)
