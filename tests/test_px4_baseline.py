@@ -291,9 +291,10 @@ from tests import ROOT  # noqa: E402
 
 
 @pytest.mark.sil(controller="px4", mission=ROOT / "gcs_scripts" / "examples" / "square.plan")
-def test_px4_baseline_flies_a_waypoint_mission_through_the_processes(sil_vehicle, sil_truth):
+def test_px4_baseline_flies_a_waypoint_mission_through_the_processes(sil_stack, sil_vehicle, sil_truth):
     """``sil-autopilot --controller px4``: its parameters are the vehicle's, and the preloaded
     QGC plan (takeoff, a 5 m square at 3 m, return, land) is flown, judged from truth."""
+    assert sil_stack.config.controller == "px4"
     assert sil_vehicle.param("MC_ROLLRATE_P") == pytest.approx(0.15)
     assert sil_vehicle.param("MC_AIRMODE") == 1
     sil_vehicle.fly_mission(sim_timeout=120.0)
