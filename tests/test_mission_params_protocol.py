@@ -298,7 +298,7 @@ def test_fence_and_rally_upload_download_clear_persist_and_legacy_requests(rig, 
     assert _upload(v, client, rally, mtype=R).type == M.MAV_MISSION_ACCEPTED
     assert _upload(v, client, [_item(0), _item(1)]).type == M.MAV_MISSION_ACCEPTED  # the mission stays apart
     fs = v.cmd.failsafes
-    assert len(fs.fence.polygons) == 1 and len(fs.fence.circles) == 1 and fs.fence_enforced
+    assert len(fs.fence.polygons) == 1 and len(fs.fence.circles) == 1 and fs.fence_active == fs.fence
     assert fs.fence_violation((0.0, 0.0, 1.0), (0, 0, 0)) is None
     assert "outside inclusion polygon" in fs.fence_violation((20.0, 0.0, 1.0), (0, 0, 0))
     assert "inside exclusion circle" in fs.fence_violation((5.0, 0.5, 1.0), (0, 0, 0))
@@ -326,7 +326,8 @@ def test_fence_and_rally_upload_download_clear_persist_and_legacy_requests(rig, 
 @pytest.mark.parametrize("items,mtype,result", [
     (_fence_items(2), 1, M.MAV_MISSION_INVALID_PARAM1),  # a polygon of 2 vertices (PX4 refuses < 3)
     (_fence_items()[:3], 1, M.MAV_MISSION_INVALID_PARAM1),  # a 4-vertex polygon cut short
-    ([_item(0, 5003, p1=0.0, frame=0, mtype=1)], 1, M.MAV_MISSION_INVALID_PARAM1),  # radius 0
+    ([_item(0, 5003, p1=-1.0, frame=0, mtype=1)], 1, M.MAV_MISSION_INVALID_PARAM1),  # radius < 0
+    ([_item(0, 5004, p1=math.nan, frame=0, mtype=1)], 1, M.MAV_MISSION_INVALID_PARAM1),  # radius NaN
     ([_item(0, 5003, p1=3.0, frame=1, mtype=1)], 1, M.MAV_MISSION_UNSUPPORTED_FRAME),
     ([_item(0, 5003, lat=91.0, p1=3.0, frame=0, mtype=1)], 1, M.MAV_MISSION_INVALID_PARAM5_X),
     ([_item(0, M.MAV_CMD_NAV_WAYPOINT, mtype=1)], 1, M.MAV_MISSION_UNSUPPORTED),
@@ -341,17 +342,32 @@ def test_bad_fence_and_rally_lists_get_their_mission_result_and_change_nothing(r
     assert all(not v.missions.lists[t] for t in (0, 1, 2)) and v.cmd.failsafes.fence.empty
 
 
-def test_a_fence_that_does_not_contain_home_is_ignored_as_px4_does(rig):
+def test_a_shape_that_does_not_contain_home_is_discarded_alone_as_px4_does(rig):
+    """PX4's _updateFence checks each shape against home on its own: a polygon far from home
+    and MAVSDK's radius-0 "no circle" are discarded (critical STATUSTEXT each), the square
+    around home stays enforced; the upload is accepted and downloads as sent."""
     v, client = rig
-    far = [_item(i, 5001, lat, lon, 0.0, 0, p1=3, mtype=1) for i, (lat, lon) in
+    far = [_item(i + 5, 5001, lat, lon, 0.0, 0, p1=3, mtype=1) for i, (lat, lon) in
            enumerate([(HOME[0] + 0.001, HOME[1]), (HOME[0] + 0.002, HOME[1]), (HOME[0] + 0.0015, HOME[1] + 0.001)])]
-    assert _upload(v, client, far, mtype=1).type == M.MAV_MISSION_ACCEPTED
-    v.stream(1.0)
-    text = exchange(v, client, lambda: None, "STATUSTEXT")
-    while "Geofence invalid" not in text.text:
-        text = exchange(v, client, lambda: None, "STATUSTEXT")
-    assert not v.cmd.failsafes.fence_enforced
-    assert v.cmd.failsafes.fence_violation((0.0, 0.0, 1.0), (0, 0, 0)) is None
+    square = _fence_items()[:4]
+    nothing = [_item(8, 5003, 0.0, 0.0, 0.0, 0, p1=0.0, mtype=1)]  # Circle(Point(0, 0), 0, INCLUSION)
+    assert _upload(v, client, square + far + nothing, mtype=1).type == M.MAV_MISSION_ACCEPTED
+    fs = v.cmd.failsafes
+    assert (len(fs.fence.polygons), len(fs.fence.circles)) == (2, 1)
+    assert fs.fence_active.polygons == fs.fence.polygons[:1] and fs.fence_active.circles == ()
+    assert fs.fence_violation((0.0, 0.0, 1.0), (0, 0, 0)) is None
+    assert fs.fence_violation((20.0, 0.0, 1.0), (0, 0, 0)) == "outside inclusion polygon 1"
+    chunks, end = {}, time.monotonic() + 10.0  # id -> [severity, text]: long texts come in chunks
+    while sum(t.endswith("discarded)") for _, t in chunks.values()) < 2 and time.monotonic() < end:
+        v.stream(1.0)
+        m = client.recv_match(type="STATUSTEXT", blocking=True, timeout=0.05)
+        if m is not None:
+            chunks.setdefault(m.id, [m.severity, ""])[1] += m.text
+    got = [(sev, t) for sev, t in chunks.values() if t.startswith("Geofence invalid")]
+    assert got == [(M.MAV_SEVERITY_CRITICAL, "Geofence invalid, doesn't contain Home position "
+                    f"(inclusion {kind} discarded)") for kind in ("polygon 2", "circle 1")]
+    cnt = exchange(v, client, lambda: client.mav.mission_request_list_send(1, 1, 1), "MISSION_COUNT")
+    assert cnt.count == 9
 
 
 def test_an_accepted_param_set_is_echoed_on_every_link(tmp_path):

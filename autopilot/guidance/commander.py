@@ -28,7 +28,7 @@ from autopilot.guidance.modes import Mode
 from autopilot.guidance.navigator import Navigator
 from autopilot.guidance.offboard import NONE3, Offboard, Setpoint
 from autopilot.guidance.tasks.rtl import destination
-from autopilot.guidance.types import Events, Guidance, Motors, NotNow, Rejected, Unsupported
+from autopilot.guidance.types import Critical, Events, Guidance, Motors, NotNow, Rejected, Unsupported
 from autopilot.guidance.settings import Settings, hover_thrust as model_hover_thrust
 from sil_contract import airframe
 from sil_contract.state import REST, State
@@ -215,9 +215,8 @@ class Commander:
 
     def set_geofence(self, fence) -> None:
         """A new uploaded fence (:class:`~autopilot.guidance.geofence.Fence`, NWU shapes)."""
-        warning = self.failsafes.set_fence(fence, self.home)
-        if warning:
-            self.event(warning)
+        for text in self.failsafes.set_fence(fence, self.home, None if self.landed else self.pos):
+            self.event(Critical(text))
 
     def set_rally(self, points: tuple) -> None:
         """New rally points ((x, y), ...) NWU; an RTL under way keeps its destination."""
@@ -277,9 +276,8 @@ class Commander:
         self.failsafe_active = self.terminated = False
         if self.mode is Mode.TERMINATION:
             self.mode = Mode.LOITER
-        warning = self.failsafes.check_fence_home(self.home)
-        if warning:
-            self.event(warning)
+        for text in self.failsafes.check_fence_home(self.home):
+            self.event(Critical(text))
         self.switch(self.mode)  # re-capture targets from where the vehicle stands now
         self.event("Armed by external command")
 

@@ -24,7 +24,7 @@ from autopilot.guidance.failsafe_params import (  # noqa: F401 (the failsafe's n
     BATTERY_LEVELS, CBRK_FLIGHTTERM_OFF, COM_ACT_FAIL_ACT, COM_LOW_BAT_ACT, COM_OBL_RC_ACT, GF_ACTION,
     NAV_DLL_ACT, NAV_RCL_ACT, PRECEDENCE, RANK, RCL_EXCEPT_HOLD, RCL_EXCEPT_MISSION, RCL_EXCEPT_OFFBOARD,
     Action, FailsafeSettings)
-from autopilot.guidance.geofence import Fence
+from autopilot.guidance.geofence import Fence, screen
 from autopilot.guidance.modes import Mode
 
 
@@ -66,22 +66,27 @@ class Failsafes:
     manual_seen: tuple | None = None  # (sim t, wall) of the last MANUAL_CONTROL (None: never)
     manual_lost: bool = False  # manual control declared lost (until it returns)
     fence: Fence = field(default_factory=Fence)  # uploaded polygons and circles (mission type FENCE)
-    fence_enforced: bool = True  # False: the uploaded fence does not contain home (PX4 ignores it)
+    fence_active: Fence = field(default_factory=Fence)  # the uploaded shapes that allow home: enforced
     pending: dict = field(default_factory=dict)  # row name -> [Trigger]: arrived by input, not decided yet
 
     # --- geofence (PX4 GF_*: a cylinder around home, and the uploaded shapes) ---------
 
-    def set_fence(self, fence: Fence, home: tuple | None) -> str | None:
-        """A new uploaded fence; returns the critical text when it does not contain ``home``
-        (NWU): PX4 then ignores it ("Geofence invalid, doesn't contain Home position")."""
+    def set_fence(self, fence: Fence, home: tuple | None, pos: tuple | None = None) -> tuple:
+        """A new uploaded fence, screened shape by shape as PX4 does
+        (:func:`~autopilot.guidance.geofence.screen`): against ``home`` (NWU), and against
+        ``pos`` (None when landed) unless ``GF_ACTION`` is none. Returns the critical texts of
+        the shapes discarded ("Geofence invalid, doesn't contain Home position ...")."""
         self.fence = fence
-        return self.check_fence_home(home)
+        if self.settings.fence_action is Action.NONE:
+            pos = None
+        self.fence_active, texts = screen(fence, home, pos)
+        return texts
 
-    def check_fence_home(self, home: tuple | None) -> str | None:
-        """Re-check the uploaded fence against a (new) home; the text when it is ignored."""
-        why = None if home is None or self.fence.empty else self.fence.violation(home[0], home[1])
-        self.fence_enforced = why is None
-        return None if why is None else f"Geofence invalid, doesn't contain Home position ({why}): ignored"
+    def check_fence_home(self, home: tuple | None) -> tuple:
+        """Re-screen the uploaded fence against a new home (at arming); the texts of the
+        shapes discarded."""
+        self.fence_active, texts = screen(self.fence, home)
+        return texts
 
     def fence_violation(self, pos: tuple, home: tuple | None) -> str | None:
         """Why ``pos`` (NWU; None items are not checked) is outside the fence, or None."""
@@ -92,8 +97,8 @@ class Failsafes:
                 return f"{d:.1f} m from home, fence {s.fence_hor:g} m"
         if s.fence_ver > 0 and pos[2] is not None and pos[2] - home[2] > s.fence_ver:
             return f"{pos[2] - home[2]:.1f} m above home, fence {s.fence_ver:g} m"
-        if self.fence_enforced and not self.fence.empty and pos[0] is not None and pos[1] is not None:
-            return self.fence.violation(pos[0], pos[1])
+        if not self.fence_active.empty and pos[0] is not None and pos[1] is not None:
+            return self.fence_active.violation(pos[0], pos[1])
         return None
 
     # --- data link (PX4 NAV_DLL_ACT) ----------------------------------------------------

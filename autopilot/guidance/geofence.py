@@ -6,8 +6,15 @@ radius), plus an optional breach return point. :func:`fence_from_items` turns th
 a :class:`Fence` of NWU shapes once, around the vehicle's geodetic origin; the failsafes then
 test positions with :meth:`Fence.violation`, PX4's rule: **inside every inclusion shape and
 outside every exclusion shape** (``geofence.cpp``: ``checksPass &=`` over all), on top of the
-``GF_MAX_*`` cylinder. Points are tested in the horizontal plane (PNPOLY), as PX4 does; the
-shapes have no altitude.
+``GF_MAX_*`` cylinder. Points are tested in the horizontal plane (PNPOLY; a circle contains
+what is strictly closer than its radius), as PX4 does; the shapes have no altitude.
+
+:func:`screen` is PX4's check of a loaded fence (``Geofence::_updateFence``): **each shape on
+its own** must allow home (and, in flight with a fence action, the vehicle's position); a
+shape that does not is discarded with a critical text, the others stay enforced. So the
+radius-0 inclusion circle MAVSDK's ``geofence.py`` example sends "if you don't want to set
+the circular geofence" (it contains nothing) is accepted and discarded, and its polygon
+enforced. ``docs/failsafes.md`` (geofence) explains the rule.
 
 :func:`rally_from_items` turns RALLY items into NWU points RTL can land at
 (:meth:`autopilot.guidance.commander.Commander` chooses by ``RTL_TYPE``).
@@ -70,7 +77,8 @@ class Circle:
     radius: float  # [m]
 
     def contains(self, x: float, y: float) -> bool:
-        return math.hypot(x - self.centre[0], y - self.centre[1]) <= self.radius
+        """Strictly closer than the radius (PX4's ``d^2 < r^2``): radius 0 contains nothing."""
+        return math.hypot(x - self.centre[0], y - self.centre[1]) < self.radius
 
 
 @dataclass(frozen=True)
@@ -85,17 +93,45 @@ class Fence:
     def empty(self) -> bool:
         return not self.polygons and not self.circles
 
+    def shapes(self):
+        """(name, shape) of every shape, polygons first: "inclusion circle 1" names the first
+        circle (counted among all circles), as :meth:`violation` does."""
+        for kind, shapes in (("polygon", self.polygons), ("circle", self.circles)):
+            for i, s in enumerate(shapes):
+                yield f"{'inclusion' if s.inclusion else 'exclusion'} {kind} {i + 1}", s
+
     def violation(self, x: float, y: float) -> str | None:
         """Why (x, y) NWU is outside the fence, or None (inside every inclusion, outside
         every exclusion)."""
-        for kind, shapes in (("polygon", self.polygons), ("circle", self.circles)):
-            for i, s in enumerate(shapes):
-                inside = s.contains(x, y)
-                if s.inclusion and not inside:
-                    return f"outside inclusion {kind} {i + 1}"
-                if not s.inclusion and inside:
-                    return f"inside exclusion {kind} {i + 1}"
+        for name, s in self.shapes():
+            if not allows(s, x, y):
+                return f"{'outside' if s.inclusion else 'inside'} {name}"
         return None
+
+
+def allows(shape, x: float, y: float) -> bool:
+    """(x, y) NWU passes one shape: inside an inclusion, outside an exclusion."""
+    return shape.contains(x, y) == shape.inclusion
+
+
+HOME_TEXT = "Geofence invalid, doesn't contain Home position"
+POSITION_TEXT = "Geofence invalid, doesn't contain current vehicle position"
+
+
+def screen(fence: Fence, home: tuple | None, pos: tuple | None = None) -> tuple:
+    """The shapes of ``fence`` to enforce, and the critical texts of those discarded:
+    (:class:`Fence`, (text, ...)). PX4's ``_updateFence``: each shape on its own must allow
+    ``home`` (NWU; None: home unknown, not checked) and ``pos`` (the vehicle's position, given
+    only in flight with a fence action; None: not checked); a shape failing either is
+    discarded (both texts when it fails both), the others kept. The return point stays."""
+    kept, texts = {"polygon": [], "circle": []}, []
+    for name, s in fence.shapes():
+        failed = [text for point, text in ((home, HOME_TEXT), (pos, POSITION_TEXT))
+                  if point is not None and not allows(s, point[0], point[1])]
+        texts += [f"{text} ({name} discarded)" for text in failed]
+        if not failed:
+            kept[name.split()[1]].append(s)
+    return Fence(tuple(kept["polygon"]), tuple(kept["circle"]), fence.return_point), tuple(texts)
 
 
 def _xy(item, origin: tuple) -> tuple:
@@ -116,7 +152,9 @@ def check_geo(item, kind: str) -> None:
 
 def fence_from_items(items: list, origin: tuple) -> Fence:
     """The fence for a complete list of FENCE items; :class:`FenceError` if it is malformed
-    (PX4 refuses polygons of fewer than 3 vertices; a polygon must be whole and consistent)."""
+    (PX4 refuses polygons of fewer than 3 vertices; a polygon must be whole and consistent; a
+    radius must be a number >= 0). A radius of 0 is accepted, as PX4 takes ``param1`` as it
+    comes: such a circle contains nothing, and :func:`screen` discards an inclusion one."""
     polygons, circles, ret = [], [], None
     i = 0
     while i < len(items):
@@ -130,8 +168,8 @@ def fence_from_items(items: list, origin: tuple) -> Fence:
             i += 1
         elif c in (FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION):
             r = it.param1
-            if not (math.isfinite(r) and r > 0):
-                raise FenceError(it.seq, 1, f"Fence item {it.seq}: circle radius {r} must be > 0")
+            if not (math.isfinite(r) and r >= 0):
+                raise FenceError(it.seq, 1, f"Fence item {it.seq}: circle radius {r} must be >= 0")
             circles.append(Circle(c == FENCE_CIRCLE_INCLUSION, _xy(it, origin), float(r)))
             i += 1
         else:

@@ -38,11 +38,16 @@ class Guidance:
     z_ref: tuple | None = None
 
 
+class Critical(str):
+    """An event text the ground gets as a critical STATUSTEXT (PX4's ``mavlink_log_critical``),
+    e.g. a geofence shape discarded; a plain ``str`` event is informational."""
+
+
 @dataclass
 class Events:
     """What happened since the last :meth:`Commander.drain <autopilot.guidance.commander.Commander.drain>`, for the ground."""
 
-    texts: list[str] = field(default_factory=list)  # STATUSTEXT
+    texts: list[str] = field(default_factory=list)  # STATUSTEXT (a Critical one: severity CRITICAL)
     reached: list[int] = field(default_factory=list)  # MISSION_ITEM_REACHED seqs
     mission_changed: bool = False  # MISSION_CURRENT is due (current item or state changed)
 

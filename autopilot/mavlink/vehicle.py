@@ -22,7 +22,7 @@ import time
 from autopilot.guidance import offboard
 from autopilot.guidance import manual
 from autopilot.guidance.commander import Commander
-from autopilot.guidance.types import NotNow, Rejected, Unsupported
+from autopilot.guidance.types import Critical, NotNow, Rejected, Unsupported
 from autopilot.guidance.modes import from_custom_mode
 from autopilot.mavlink import commands, telemetry
 from autopilot.mavlink.ftp import FtpServer
@@ -213,7 +213,9 @@ class Vehicle:
         if self.cmd.has_events():
             events = self.cmd.drain()
             for text in events.texts:
-                self.statustext(None, text, mavlink.MAV_SEVERITY_INFO, wall, min_interval=0.0)
+                severity = mavlink.MAV_SEVERITY_CRITICAL if isinstance(text, Critical) else \
+                    mavlink.MAV_SEVERITY_INFO
+                self.statustext(None, text, severity, wall, min_interval=0.0)
             for seq in events.reached:
                 for link in self.links:
                     link.send(link.mav.mission_item_reached_encode(seq))
