@@ -194,6 +194,70 @@ def test_geofence_inclusion_polygon_uploads_and_leaving_it_holds(vehicle):
     v.land_and_disarm()
 
 
+def _example_fence_items(square: list, circle) -> list:
+    """The FENCE items MAVSDK's geofence plugin makes of a GeofenceData (``geofence_impl.cpp``
+    ``assemble_items``): polygon vertices then circles, frame GLOBAL_INT, param1 the vertex
+    count or the radius, ``current`` on the first."""
+    from mavsdk.plugins.mission_raw import MissionItem
+
+    rows = [(5001, len(square), p) for p in square] + [(5003, circle.radius, circle.point)]
+    return [MissionItem(seq, 5, cmd, int(seq == 0), 0, float(p1), 0.0, 0.0, 0.0,
+                        round(pt.latitude_deg * 1e7), round(pt.longitude_deg * 1e7), 0.0, 1)
+            for seq, (cmd, p1, pt) in enumerate(rows)]
+
+
+def test_mavsdk_geofence_example_upload_polygon_and_radius_0_circle_accepted_polygon_enforced(vehicle):
+    """MAVSDK's own ``geofence.py`` example: an inclusion square of +-0.0001 deg around
+    ``telemetry.home()`` and ``Circle(Point(0, 0), 0, FenceType.INCLUSION)`` ("if you don't
+    want to set the circular geofence, send it like this"). As PX4: accepted, the circle
+    (which contains nothing) discarded with a critical STATUSTEXT, the square enforced.
+
+    MAVSDK 4.1's geofence plugin refuses a radius of 0 itself (INVALID_ARGUMENT, no
+    MISSION_COUNT leaves it), so the example fails there against any vehicle; the items it
+    sends with other MAVSDK versions then go through MAVSDK's ``MissionRaw``, the same bytes."""
+    from mavsdk.plugins.telemetry import StatusTextType
+
+    v = vehicle
+    fence = Geofence(v.system)
+    said = []
+    sub = v.tel.subscribe_status_text(lambda s, _: said.append((s.type, s.text)))
+    try:
+        home = v.tel.home()
+        lat, lon = home.latitude_deg, home.longitude_deg
+        square = [Point(lat - 0.0001, lon - 0.0001), Point(lat + 0.0001, lon - 0.0001),
+                  Point(lat + 0.0001, lon + 0.0001), Point(lat - 0.0001, lon + 0.0001)]
+        circle = Circle(Point(0, 0), 0, FenceType.INCLUSION)
+        try:
+            fence.upload_geofence(GeofenceData([Polygon(square, FenceType.INCLUSION)], [circle]))
+        except GeofenceError as e:  # MAVSDK 4.1, before sending anything
+            assert e.result.name == "INVALID_ARGUMENT", e
+            v.raw.upload_geofence(_example_fence_items(square, circle))
+        discarded = (StatusTextType.CRITICAL,
+                     "Geofence invalid, doesn't contain Home position (inclusion circle 1 discarded)")
+        end = time.monotonic() + 10.0
+        while discarded not in said and time.monotonic() < end:
+            time.sleep(0.05)
+        assert discarded in said, said[-5:]
+        down = _download_fence(fence)  # stored as uploaded, as PX4 does
+        assert len(down.polygons) == 1 and [c.radius for c in down.circles] == [0.0]
+        # the square is enforced: fly north out of it, GF_ACTION 2 holds at its edge
+        edge = math.radians(lat + 0.0001 - HOME[0]) * 6378137.0  # truth north of the edge [m]
+        v.take_off()
+        v.offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
+        v.offboard.start()
+        v.offboard.set_velocity_ned(VelocityNedYaw(1.0, 0.0, 0.0, 0.0))
+        v.wait_mode(LOITER, "GF_ACTION 2 (hold) on leaving the example's square")
+        assert any("Geofence breached (outside inclusion polygon 1)" in t for _, t in said), said[-5:]
+        v.truth.sleep(3.0)
+        n = v.truth.pos[0]
+        assert edge - 0.3 < n < edge + 1.5, f"held near the edge {edge:.2f} m (north {n:.2f} m)"
+    finally:
+        v.tel.unsubscribe_status_text(sub)
+    fence.clear_geofence()
+    assert not fence.download_geofence().polygons
+    v.land_and_disarm()
+
+
 def _plan(path) -> None:
     """A QGC .plan: takeoff + 2 waypoints, an inclusion polygon 40 x 40 m containing them and
     the rally point, an exclusion circle away from the route, one rally point 15 m north."""
