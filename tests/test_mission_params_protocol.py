@@ -347,10 +347,10 @@ def test_a_shape_that_does_not_contain_home_is_discarded_alone_as_px4_does(rig):
     and MAVSDK's radius-0 "no circle" are discarded (critical STATUSTEXT each), the square
     around home stays enforced; the upload is accepted and downloads as sent."""
     v, client = rig
-    far = [_item(i + 5, 5001, lat, lon, 0.0, 0, p1=3, mtype=1) for i, (lat, lon) in
+    far = [_item(i + 4, 5001, lat, lon, 0.0, 0, p1=3, mtype=1) for i, (lat, lon) in
            enumerate([(HOME[0] + 0.001, HOME[1]), (HOME[0] + 0.002, HOME[1]), (HOME[0] + 0.0015, HOME[1] + 0.001)])]
     square = _fence_items()[:4]
-    nothing = [_item(8, 5003, 0.0, 0.0, 0.0, 0, p1=0.0, mtype=1)]  # Circle(Point(0, 0), 0, INCLUSION)
+    nothing = [_item(7, 5003, 0.0, 0.0, 0.0, 0, p1=0.0, mtype=1)]  # Circle(Point(0, 0), 0, INCLUSION)
     assert _upload(v, client, square + far + nothing, mtype=1).type == M.MAV_MISSION_ACCEPTED
     fs = v.cmd.failsafes
     assert (len(fs.fence.polygons), len(fs.fence.circles)) == (2, 1)
@@ -367,7 +367,7 @@ def test_a_shape_that_does_not_contain_home_is_discarded_alone_as_px4_does(rig):
     assert got == [(M.MAV_SEVERITY_CRITICAL, "Geofence invalid, doesn't contain Home position "
                     f"(inclusion {kind} discarded)") for kind in ("polygon 2", "circle 1")]
     cnt = exchange(v, client, lambda: client.mav.mission_request_list_send(1, 1, 1), "MISSION_COUNT")
-    assert cnt.count == 9
+    assert cnt.count == 8
 
 
 def test_an_accepted_param_set_is_echoed_on_every_link(tmp_path):
