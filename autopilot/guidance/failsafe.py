@@ -66,7 +66,7 @@ class Failsafes:
     manual_seen: tuple | None = None  # (sim t, wall) of the last MANUAL_CONTROL (None: never)
     manual_lost: bool = False  # manual control declared lost (until it returns)
     fence: Fence = field(default_factory=Fence)  # uploaded polygons and circles (mission type FENCE)
-    fence_active: Fence = field(default_factory=Fence)  # the uploaded shapes that allow home: enforced
+    fence_active: Fence = field(default_factory=Fence)  # the shapes enforced (screen() kept them)
     pending: dict = field(default_factory=dict)  # row name -> [Trigger]: arrived by input, not decided yet
 
     # --- geofence (PX4 GF_*: a cylinder around home, and the uploaded shapes) ---------

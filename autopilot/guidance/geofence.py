@@ -124,14 +124,16 @@ def screen(fence: Fence, home: tuple | None, pos: tuple | None = None) -> tuple:
     ``home`` (NWU; None: home unknown, not checked) and ``pos`` (the vehicle's position, given
     only in flight with a fence action; None: not checked); a shape failing either is
     discarded (both texts when it fails both), the others kept. The return point stays."""
-    kept, texts = {"polygon": [], "circle": []}, []
+    kept, texts = [], []
     for name, s in fence.shapes():
         failed = [text for point, text in ((home, HOME_TEXT), (pos, POSITION_TEXT))
                   if point is not None and not allows(s, point[0], point[1])]
         texts += [f"{text} ({name} discarded)" for text in failed]
         if not failed:
-            kept[name.split()[1]].append(s)
-    return Fence(tuple(kept["polygon"]), tuple(kept["circle"]), fence.return_point), tuple(texts)
+            kept.append(s)
+    polygons = tuple(s for s in kept if isinstance(s, Polygon))
+    circles = tuple(s for s in kept if isinstance(s, Circle))
+    return Fence(polygons, circles, fence.return_point), tuple(texts)
 
 
 def _xy(item, origin: tuple) -> tuple:
