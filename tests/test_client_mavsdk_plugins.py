@@ -255,6 +255,8 @@ def test_mavsdk_geofence_example_upload_polygon_and_radius_0_circle_accepted_pol
         v.tel.unsubscribe_status_text(sub)
     fence.clear_geofence()
     assert not fence.download_geofence().polygons
+    v.action.goto_location(*geo(0.0, 0.0), HOME[2] + ALT, 0.0)  # land where the next test expects
+    v.truth.wait(lambda p: math.dist(p, (0.0, 0.0, -ALT)) < 0.3, 30.0, "back over the origin")
     v.land_and_disarm()
 
 
