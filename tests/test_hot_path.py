@@ -42,7 +42,7 @@ def _compiled_env() -> dict:
 def kernel_results(n: int = 300) -> list:
     """Every entry kernel on seeded random inputs, edge cases included (run both ways)."""
     from autopilot.control import backstepping as bs
-    from autopilot.control.cascade import Limits, attitude_step, cascade_step, limits_vector
+    from autopilot.control.cascade import S_LEN, Limits, attitude_step, cascade_step, limits_vector
     from autopilot.control.decoupling import desired_attitude
     from autopilot.control.estimator import filter_step
     from autopilot.control.mixer import allocate
@@ -96,7 +96,7 @@ def kernel_results(n: int = 300) -> list:
         out.append(("heading", heading_target(f(), f(), (f(), f(), f()), rnd.random() < 0.3, f(), f(), 0.5)))
         E = tuple(f(-3, 3) for _ in range(12))
         out.append(("filter", filter_step(E, X, w, 0.004, P, (10.0, 28.0, 400.0, 3.0))))
-        S = tuple(f(-2, 2) for _ in range(19))
+        S = tuple(f(-2, 2) for _ in range(S_LEN))
         ff = rnd.random() < 0.4
         out.append(("cascade", cascade_step(S, state(0.6), w, (f(-9, 9), f(-9, 9), f(0, 9)), rnd.random() < 0.5,
                                             f(-4, 4), 0.004, ff, (f(), f(), f()), (f(), f(), f()),

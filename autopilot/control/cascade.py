@@ -71,8 +71,14 @@ def limits_vector(lim: Limits) -> tuple:
         lim.yaw_rate_max, lim.yaw_hold_radius))
 
 
+# The cascade's state S (cascade_step), by name: the reference model's x, y, z as (p, v, a) at
+# S[S_REF + 3 i + (0, 1, 2)]; the roll, pitch and yaw command filters as (p, v, a) from S_PHI,
+# S_THETA, S_PSI; the heading held at S_PSI_HOLD.
+S_REF, S_PHI, S_THETA, S_PSI, S_PSI_HOLD = 0, 9, 12, 15, 18
+S_LEN = 19
+
 _T3, _T4 = "UniTuple(float64, 3)", "UniTuple(float64, 4)"
-_S = "UniTuple(float64, 19)"
+_S = f"UniTuple(float64, {S_LEN})"
 
 
 @hot
@@ -101,8 +107,7 @@ def cascade_step(S: tuple, X: tuple, w_meas: tuple, target: tuple, has_yaw: bool
                  yaw_rate: float, P: tuple, K: tuple, Lm: tuple, quadratic: bool) -> tuple:
     """One step of the cascade (Fig. 2): the compiled core of :meth:`BacksteppingCascade.update`.
 
-    ``S``: the cascade's state (reference model x, y, z as (p, v, a) 0..8; roll, pitch and yaw
-    command filters as (p, v, a) 9..11, 12..14, 15..17; the heading held 18); ``X`` the
+    ``S``: the cascade's state (its layout: the ``S_*`` index constants); ``X`` the
     (filtered) state; ``P`` = Airframe.vector, ``K`` = gains_vector, ``Lm`` = limits_vector.
     Returns (new S, rotor speeds, (u1..u4), reference pos, vel, attitude reference, saturated).
     """
@@ -112,7 +117,8 @@ def cascade_step(S: tuple, X: tuple, w_meas: tuple, target: tuple, has_yaw: bool
         rv, ra = vel_ff, acc_ff
         ref = (rp[0], rv[0], 0.0, rp[1], rv[1], 0.0, rp[2], rv[2], 0.0)
     else:  # a step through the reference model
-        ref = ref_model_step((S[0], S[1], S[2], S[3], S[4], S[5], S[6], S[7], S[8]), target, dt,
+        ref = ref_model_step((S[S_REF], S[S_REF + 1], S[S_REF + 2], S[S_REF + 3], S[S_REF + 4],
+                              S[S_REF + 5], S[S_REF + 6], S[S_REF + 7], S[S_REF + 8]), target, dt,
                              Lm[WN_XY], Lm[WN_Z], speed, Lm[V_UP_MAX], Lm[V_DOWN_MAX],
                              Lm[A_XY_MAX], Lm[A_Z_MAX])
         rp, rv, ra = (ref[0], ref[3], ref[6]), (ref[1], ref[4], ref[7]), (ref[2], ref[5], ref[8])
@@ -128,10 +134,10 @@ def cascade_step(S: tuple, X: tuple, w_meas: tuple, target: tuple, has_yaw: bool
 
     # decoupling (eqs. 38-41) and command filters for the inner loop's derivatives
     phi_d, theta_d = desired_attitude(ux, uy, psi, Lm[MAX_TILT])
-    phi_r = cmd_filter_step(S[9], S[10], phi_d, dt, Lm[WN_ATT_FILTER], 1.0, math.inf, False, 0.0)
-    th_r = cmd_filter_step(S[12], S[13], theta_d, dt, Lm[WN_ATT_FILTER], 1.0, math.inf, False, 0.0)
-    psi_hold = heading_target(x, y, target, has_yaw, yaw, S[18], Lm[YAW_HOLD_RADIUS])
-    psi_r = cmd_filter_step(S[15], S[16], psi_hold, dt, Lm[WN_YAW_FILTER], 1.0, Lm[YAW_RATE_MAX], True,
+    phi_r = cmd_filter_step(S[S_PHI], S[S_PHI + 1], phi_d, dt, Lm[WN_ATT_FILTER], 1.0, math.inf, False, 0.0)
+    th_r = cmd_filter_step(S[S_THETA], S[S_THETA + 1], theta_d, dt, Lm[WN_ATT_FILTER], 1.0, math.inf, False, 0.0)
+    psi_hold = heading_target(x, y, target, has_yaw, yaw, S[S_PSI_HOLD], Lm[YAW_HOLD_RADIUS])
+    psi_r = cmd_filter_step(S[S_PSI], S[S_PSI + 1], psi_hold, dt, Lm[WN_YAW_FILTER], 1.0, Lm[YAW_RATE_MAX], True,
                             yaw_rate)
     u, w, sat = _inner_loop(X, w_meas, u1, phi_r, th_r, psi_r, P, K, quadratic)
     S = (ref[0], ref[1], ref[2], ref[3], ref[4], ref[5], ref[6], ref[7], ref[8],
@@ -156,9 +162,9 @@ def attitude_step(S: tuple, X: tuple, w_meas: tuple, att: tuple, dt: float, rate
         vz = bs.virtual_accel(z, dz, z_ref[0], z_ref[1], z_ref[2], K[bs.CZ1], K[bs.CZ2])
         u1 = bs.altitude_thrust(vz, dz, phi, theta, P, Lm[MAX_TILT_FACTOR])
         u1 = min(max(u1, Lm[MIN_THRUST_RATIO] * P[M] * P[G]), P[THRUST_MAX])
-    phi_r = cmd_filter_step(S[9], S[10], att[0], dt, Lm[WN_ATT_FILTER], 1.0, math.inf, False, rates_ff[0])
-    th_r = cmd_filter_step(S[12], S[13], att[1], dt, Lm[WN_ATT_FILTER], 1.0, math.inf, False, rates_ff[1])
-    psi_r = cmd_filter_step(S[15], S[16], att[2], dt, Lm[WN_YAW_FILTER], 1.0, Lm[YAW_RATE_MAX], True,
+    phi_r = cmd_filter_step(S[S_PHI], S[S_PHI + 1], att[0], dt, Lm[WN_ATT_FILTER], 1.0, math.inf, False, rates_ff[0])
+    th_r = cmd_filter_step(S[S_THETA], S[S_THETA + 1], att[1], dt, Lm[WN_ATT_FILTER], 1.0, math.inf, False, rates_ff[1])
+    psi_r = cmd_filter_step(S[S_PSI], S[S_PSI + 1], att[2], dt, Lm[WN_YAW_FILTER], 1.0, Lm[YAW_RATE_MAX], True,
                             rates_ff[2])
     u, w, sat = _inner_loop(X, w_meas, u1, phi_r, th_r, psi_r, P, K, quadratic)
     S = (x, dx, 0.0, y, dy, 0.0, z, dz, 0.0,
@@ -185,7 +191,7 @@ class BacksteppingCascade:
         self.gains = gains or bs.Gains()
         self.limits = limits or Limits()
         self.quadratic_friction = quadratic_friction  # model -Ca w|w| (PAPER.md correction 2) like the plant
-        self.S = (0.0,) * 19  # see cascade_step
+        self.S = (0.0,) * S_LEN  # see cascade_step and the S_* indices
         self._vectors()
 
     def _vectors(self) -> None:
@@ -195,7 +201,8 @@ class BacksteppingCascade:
     def refs(self) -> References:
         """The position and heading references now (a snapshot of :attr:`S`)."""
         r = References(self.limits)
-        r.model.s, r.yaw.s, r.psi_hold = self.S[0:9], self.S[15:18], self.S[18]
+        S = self.S
+        r.model.s, r.yaw.s, r.psi_hold = S[S_REF:S_REF + 9], S[S_PSI:S_PSI + 3], S[S_PSI_HOLD]
         return r
 
     def configure(self, *, gains: bs.Gains | None = None, limits: Limits | None = None,
