@@ -243,5 +243,6 @@ def test_every_controller_tracks_an_attitude_with_a_thrust_or_an_altitude(name):
 
 
 def test_unknown_controller_is_refused_with_the_list():
-    with pytest.raises(ValueError, match="one of backstepping, pid"):
+    assert {"backstepping", "backstepping-paper", "pid"} <= set(registry.NAMES)
+    with pytest.raises(ValueError, match="one of " + ", ".join(registry.NAMES)):
         registry.make("lqr", AF)

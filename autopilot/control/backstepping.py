@@ -1,4 +1,4 @@
-"""The paper's backstepping laws (section 3, eqs. 18-37, with PAPER.md's corrections).
+"""The paper's backstepping laws (section 3, eqs. 18-37, with the corrections docs/model.md lists).
 
 One pattern serves all six loops. For a pair (q1, q2 = q1') tracking q1* with derivatives:
 
@@ -15,9 +15,11 @@ so the airframe comes in as ``Airframe.vector`` and the state as a plain 12-tupl
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
+from autopilot.control import robust
 from autopilot.params.spec import param
 from sil_contract.airframe import CAX, CAY, CAZ, CDX, CDY, CDZ, IX, IY, IZ, JR, M, G
 from sil_contract.jit import hot
@@ -29,13 +31,15 @@ def _gain(name: str, default: float, what: str):
 
 @dataclass(frozen=True)
 class Gains:
-    """C1 (position-level) and C2 (rate-level) gain of every loop [1/s], all > 0.
+    """C1 (position-level) and C2 (rate-level) gain of every loop [1/s], all > 0, and the
+    inner loop's augmentations.
 
     Closed loop of one pair: e1'' + (C1 + C2) e1' + (1 + C1 C2) e1 = 0, so
-    wn = sqrt(1 + C1 C2) and zeta = (C1 + C2) / (2 wn). Cascade separation: the attitude
-    loops (wn ~ 15.5 rad/s) are ~6.6x faster than x/y (wn ~ 2.3 rad/s) and ~4x faster than
-    z (wn = 4 rad/s).
-    C1 < C2 keeps zeta >= 0.95 in every loop (no overshoot on the tracking error).
+    wn = sqrt(1 + C1 C2) and zeta = (C1 + C2) / (2 wn). Cascade separation: the paper's
+    attitude loops (wn ~ 15.5 rad/s) are ~6.6x faster than x/y (wn ~ 2.3 rad/s) and ~4x
+    faster than z (wn = 4 rad/s). C1 < C2 keeps zeta >= 0.95 in every loop (no overshoot on
+    the tracking error). By default roll and pitch fly scaled to the delay margin
+    ``att_dm`` (80 ms: k = 0.511, wn 8.0 rad/s, zeta 1.02; the paper's gains have 41 ms).
     """
 
     Cz1: float = _gain("BS_CZ1", 3.0, "altitude C1: position-error gain (eqs. 18, 23, 31)")
@@ -50,16 +54,39 @@ class Gains:
     Cth2: float = _gain("BS_CTH2", 20.0, "pitch C2: rate-error gain (eqs. 34-37)")
     Cpsi1: float = _gain("BS_CPSI1", 4.0, "yaw C1: angle-error gain (eqs. 34-37)")
     Cpsi2: float = _gain("BS_CPSI2", 6.0, "yaw C2: rate-error gain (eqs. 34-37)")
+    # the inner loop's augmentations (autopilot.control.robust; docs/model.md "The robust
+    # inner loop"); each 0 = off, all 0 = the paper's laws (Gains.pure)
+    dob_wn: float = param("BS_DOB_WN", 20.0, 0.0, 100.0, "rad/s",
+                          "attitude disturbance observer bandwidth: integral action (0 = off)")
+    dob_max: float = param("BS_DOB_MAX", 60.0, 0.0, 1000.0, "rad/s^2",
+                           "bound of the observer's angular-acceleration disturbance")
+    lat_nom: float = param("BS_LAT_NOM", 0.0, 0.0, 0.2, "s",
+                           "nominal sensing + actuation latency the attitude predictor spans (0 = off)")
+    tau_m: float = param("BS_TAU_M", 0.0, 0.0, 0.5, "s",
+                         "nominal motor time constant, added to the predictor's span")
+    att_dm: float = param("BS_ATT_DM", 0.08, 0.0, 0.5, "s",
+                          "delay margin roll/pitch gains are scaled down to (0 = the C gains as set)")
+
+    def pure(self) -> "Gains":
+        """These gains with every augmentation off: the paper's laws."""
+        return dataclasses.replace(self, dob_wn=0.0, lat_nom=0.0, tau_m=0.0, att_dm=0.0)
 
 
 # Gains.vector order (the compiled cascade reads G[CZ1], ...)
-CZ1, CZ2, CX1, CX2, CY1, CY2, CPHI1, CPHI2, CTH1, CTH2, CPSI1, CPSI2 = range(12)
+(CZ1, CZ2, CX1, CX2, CY1, CY2, CPHI1, CPHI2, CTH1, CTH2, CPSI1, CPSI2,
+ DOB_WN, DOB_MAX, PRED_T) = range(15)
+N_GAINS = 15
 
 
 def gains_vector(g: Gains) -> tuple:
-    """The gains as floats in the order of the index constants above."""
-    return tuple(float(v) for v in (g.Cz1, g.Cz2, g.Cx1, g.Cx2, g.Cy1, g.Cy2, g.Cphi1, g.Cphi2,
-                                    g.Cth1, g.Cth2, g.Cpsi1, g.Cpsi2))
+    """The gains as the laws read them, in the order of the index constants above: roll and
+    pitch (C1, C2) scaled to the delay margin ``att_dm`` (:func:`robust.schedule`), the
+    predictor's span ``lat_nom + tau_m``."""
+    k_phi = robust.schedule(g.Cphi1, g.Cphi2, g.att_dm)
+    k_th = robust.schedule(g.Cth1, g.Cth2, g.att_dm)
+    return tuple(float(v) for v in (g.Cz1, g.Cz2, g.Cx1, g.Cx2, g.Cy1, g.Cy2, k_phi * g.Cphi1,
+                                    k_phi * g.Cphi2, k_th * g.Cth1, k_th * g.Cth2, g.Cpsi1, g.Cpsi2,
+                                    g.dob_wn, g.dob_max, g.lat_nom + g.tau_m))
 
 
 @hot

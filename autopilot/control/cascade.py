@@ -17,12 +17,13 @@ import math
 from dataclasses import dataclass
 
 from autopilot.control import backstepping as bs
+from autopilot.control import robust
 from autopilot.control.decoupling import desired_attitude
 from autopilot.control.interface import ControlOutput
 from autopilot.control.mixer import allocate
 from autopilot.control.reference import References, cmd_filter_step, heading_target, ref_model_step
 from autopilot.params.spec import param
-from sil_contract.airframe import VECTOR_TYPE, G, M, THRUST_MAX, Airframe
+from sil_contract.airframe import VECTOR_TYPE, B, G, M, THRUST_MAX, Airframe
 from sil_contract.frames import wrap_pi
 from sil_contract.jit import hot
 from sil_contract.state import State
@@ -73,9 +74,15 @@ def limits_vector(lim: Limits) -> tuple:
 
 # The cascade's state S (cascade_step), by name: the reference model's x, y, z as (p, v, a) at
 # S[S_REF + 3 i + (0, 1, 2)]; the roll, pitch and yaw command filters as (p, v, a) from S_PHI,
-# S_THETA, S_PSI; the heading held at S_PSI_HOLD.
-S_REF, S_PHI, S_THETA, S_PSI, S_PSI_HOLD = 0, 9, 12, 15, 18
-S_LEN = 19
+# S_THETA, S_PSI; the heading held at S_PSI_HOLD; the inner loop's disturbance observer per
+# axis (roll, pitch, yaw) as (rate estimate, disturbance, last model acceleration) from S_DOB.
+S_REF, S_PHI, S_THETA, S_PSI, S_PSI_HOLD, S_DOB = 0, 9, 12, 15, 18, 19
+S_LEN = 28
+
+# Below this fraction of the nominal weight (rotor thrust from w_meas) the observer is reset:
+# on the ground the contact holds the attitude, and what the observer would learn there (the
+# whole commanded acceleration as "disturbance") would be released as a kick at lift-off.
+DOB_MIN_THRUST = 0.5
 
 _T3, _T4 = "UniTuple(float64, 3)", "UniTuple(float64, 4)"
 _S = f"UniTuple(float64, {S_LEN})"
@@ -83,25 +90,48 @@ _S = f"UniTuple(float64, {S_LEN})"
 
 @hot
 def _inner_loop(X: tuple, w_meas: tuple, u1: float, phi_r: tuple, th_r: tuple, psi_r: tuple,
-                P: tuple, K: tuple, quadratic: bool) -> tuple:
-    """Attitude (eqs. 34-37) and mixer for the filtered attitude references -> (u, w, saturated)."""
-    x, dx, y, dy, z, dz, phi, dphi, theta, dtheta, psi, dpsi = X
-    # attitude (eqs. 34-37); yaw error wrapped (PAPER.md correction 4)
+                S: tuple, dt: float, P: tuple, K: tuple, quadratic: bool) -> tuple:
+    """Attitude (eqs. 34-37) with the robust augmentations, and the mixer, for the filtered
+    attitude references -> (u, w, saturated, the observer's new states (S_DOB layout)).
+
+    The observer (:func:`robust.dob_step`) estimates per axis the angular acceleration the
+    model does not explain from the measured rates and rotor speeds; the predictor
+    (:func:`robust.predict`) carries attitude and rates over ``K[PRED_T]``; the laws act on
+    the predicted state and ask for ``v - d``. With both off this is the paper's loop, bit
+    for bit."""
+    a = robust.model_accel(X, w_meas, P, quadratic)
+    wn, dmax, T = K[bs.DOB_WN], K[bs.DOB_MAX], K[bs.PRED_T]
+    thrust = P[B] * (w_meas[0] * w_meas[0] + w_meas[1] * w_meas[1] + w_meas[2] * w_meas[2]
+                     + w_meas[3] * w_meas[3])
+    if thrust < DOB_MIN_THRUST * P[M] * P[G]:  # on the ground (it holds the attitude) or falling
+        wn = 0.0  # the observer restarts from zero
+    o = S_DOB
+    r0, d0 = robust.dob_step(S[o], S[o + 1], S[o + 2], a[0], X[7], dt, wn, dmax)
+    r1, d1 = robust.dob_step(S[o + 3], S[o + 4], S[o + 5], a[1], X[9], dt, wn, dmax)
+    r2, d2 = robust.dob_step(S[o + 6], S[o + 7], S[o + 8], a[2], X[11], dt, wn, dmax)
+    if T > 0.0:
+        phi, dphi = robust.predict(X[6], X[7], a[0] + d0, T)
+        theta, dtheta = robust.predict(X[8], X[9], a[1] + d1, T)
+        psi, dpsi = robust.predict(X[10], X[11], a[2] + d2, T)
+        X = (X[0], X[1], X[2], X[3], X[4], X[5], phi, dphi, theta, dtheta, psi, dpsi)
+    else:
+        phi, dphi, theta, dtheta, psi, dpsi = X[6], X[7], X[8], X[9], X[10], X[11]
+    # attitude (eqs. 34-37); yaw error wrapped (docs/model.md, plant correction 4)
     v_att = (
-        bs.virtual_accel(phi, dphi, phi_r[0], phi_r[1], phi_r[2], K[bs.CPHI1], K[bs.CPHI2]),
-        bs.virtual_accel(theta, dtheta, th_r[0], th_r[1], th_r[2], K[bs.CTH1], K[bs.CTH2]),
+        bs.virtual_accel(phi, dphi, phi_r[0], phi_r[1], phi_r[2], K[bs.CPHI1], K[bs.CPHI2]) - d0,
+        bs.virtual_accel(theta, dtheta, th_r[0], th_r[1], th_r[2], K[bs.CTH1], K[bs.CTH2]) - d1,
         bs.virtual_accel(psi, dpsi, psi_r[0], psi_r[1], psi_r[2], K[bs.CPSI1], K[bs.CPSI2],
-                         wrap_pi(psi - psi_r[0])),
+                         wrap_pi(psi - psi_r[0])) - d2,
     )
     omega_r = w_meas[0] - w_meas[1] + w_meas[2] - w_meas[3]
     u2, u3, u4 = bs.attitude_torques(v_att, X, omega_r, P, quadratic)
     mix = allocate(u1, u2, u3, u4, P)
-    return (u1, u2, u3, u4), mix.w, mix.saturated
+    return (u1, u2, u3, u4), mix.w, mix.saturated, (r0, d0, a[0], r1, d1, a[1], r2, d2, a[2])
 
 
 @hot(f"Tuple(({_S}, {_T4}, {_T4}, {_T3}, {_T3}, {_T3}, boolean))"
      f"({_S}, UniTuple(float64, 12), {_T4}, {_T3}, boolean, float64, float64, boolean, {_T3}, {_T3},"
-     f" {_T3}, float64, float64, {VECTOR_TYPE}, UniTuple(float64, 12), UniTuple(float64, 13), boolean)")
+     f" {_T3}, float64, float64, {VECTOR_TYPE}, UniTuple(float64, {bs.N_GAINS}), UniTuple(float64, 13), boolean)")
 def cascade_step(S: tuple, X: tuple, w_meas: tuple, target: tuple, has_yaw: bool, yaw: float,
                  dt: float, ff: bool, vel_ff: tuple, acc_ff: tuple, bias: tuple, speed: float,
                  yaw_rate: float, P: tuple, K: tuple, Lm: tuple, quadratic: bool) -> tuple:
@@ -139,15 +169,16 @@ def cascade_step(S: tuple, X: tuple, w_meas: tuple, target: tuple, has_yaw: bool
     psi_hold = heading_target(x, y, target, has_yaw, yaw, S[S_PSI_HOLD], Lm[YAW_HOLD_RADIUS])
     psi_r = cmd_filter_step(S[S_PSI], S[S_PSI + 1], psi_hold, dt, Lm[WN_YAW_FILTER], 1.0, Lm[YAW_RATE_MAX], True,
                             yaw_rate)
-    u, w, sat = _inner_loop(X, w_meas, u1, phi_r, th_r, psi_r, P, K, quadratic)
+    u, w, sat, ob = _inner_loop(X, w_meas, u1, phi_r, th_r, psi_r, S, dt, P, K, quadratic)
     S = (ref[0], ref[1], ref[2], ref[3], ref[4], ref[5], ref[6], ref[7], ref[8],
-         phi_r[0], phi_r[1], phi_r[2], th_r[0], th_r[1], th_r[2], psi_r[0], psi_r[1], psi_r[2], psi_hold)
+         phi_r[0], phi_r[1], phi_r[2], th_r[0], th_r[1], th_r[2], psi_r[0], psi_r[1], psi_r[2], psi_hold,
+         ob[0], ob[1], ob[2], ob[3], ob[4], ob[5], ob[6], ob[7], ob[8])
     return S, w, u, rp, rv, (phi_r[0], th_r[0], psi_r[0]), sat
 
 
 @hot(f"Tuple(({_S}, {_T4}, {_T4}, {_T3}, boolean))"
      f"({_S}, UniTuple(float64, 12), {_T4}, {_T3}, float64, {_T3}, boolean, float64, {_T3},"
-     f" {VECTOR_TYPE}, UniTuple(float64, 12), UniTuple(float64, 13), boolean)")
+     f" {VECTOR_TYPE}, UniTuple(float64, {bs.N_GAINS}), UniTuple(float64, 13), boolean)")
 def attitude_step(S: tuple, X: tuple, w_meas: tuple, att: tuple, dt: float, rates_ff: tuple,
                   has_thrust: bool, thrust: float, z_ref: tuple, P: tuple, K: tuple, Lm: tuple,
                   quadratic: bool) -> tuple:
@@ -166,9 +197,10 @@ def attitude_step(S: tuple, X: tuple, w_meas: tuple, att: tuple, dt: float, rate
     th_r = cmd_filter_step(S[S_THETA], S[S_THETA + 1], att[1], dt, Lm[WN_ATT_FILTER], 1.0, math.inf, False, rates_ff[1])
     psi_r = cmd_filter_step(S[S_PSI], S[S_PSI + 1], att[2], dt, Lm[WN_YAW_FILTER], 1.0, Lm[YAW_RATE_MAX], True,
                             rates_ff[2])
-    u, w, sat = _inner_loop(X, w_meas, u1, phi_r, th_r, psi_r, P, K, quadratic)
+    u, w, sat, ob = _inner_loop(X, w_meas, u1, phi_r, th_r, psi_r, S, dt, P, K, quadratic)
     S = (x, dx, 0.0, y, dy, 0.0, z, dz, 0.0,
-         phi_r[0], phi_r[1], phi_r[2], th_r[0], th_r[1], th_r[2], psi_r[0], psi_r[1], psi_r[2], att[2])
+         phi_r[0], phi_r[1], phi_r[2], th_r[0], th_r[1], th_r[2], psi_r[0], psi_r[1], psi_r[2], att[2],
+         ob[0], ob[1], ob[2], ob[3], ob[4], ob[5], ob[6], ob[7], ob[8])
     return S, w, u, (phi_r[0], th_r[0], psi_r[0]), sat
 
 
@@ -190,7 +222,7 @@ class BacksteppingCascade:
         self.airframe = airframe  # the nominal model the laws invert
         self.gains = gains or bs.Gains()
         self.limits = limits or Limits()
-        self.quadratic_friction = quadratic_friction  # model -Ca w|w| (PAPER.md correction 2) like the plant
+        self.quadratic_friction = quadratic_friction  # model -Ca w|w| (docs/model.md, correction 2) like the plant
         self.S = (0.0,) * S_LEN  # see cascade_step and the S_* indices
         self._vectors()
 
@@ -221,7 +253,7 @@ class BacksteppingCascade:
         """Start every reference and filter at the vehicle's current state."""
         x, dx, y, dy, z, dz, phi, dphi, theta, dtheta, psi, dpsi = X
         self.S = (x, dx, 0.0, y, dy, 0.0, z, dz, 0.0, phi, dphi, 0.0, theta, dtheta, 0.0,
-                  psi, 0.0, 0.0, psi)
+                  psi, 0.0, 0.0, psi, dphi, 0.0, 0.0, dtheta, 0.0, 0.0, dpsi, 0.0, 0.0)
 
     def update(self, X: State, w_meas: tuple, target: tuple, yaw: float | None,
                dt: float, vel_ff: tuple | None = None, acc_ff: tuple | None = None,
@@ -262,3 +294,14 @@ class BacksteppingCascade:
             0.0 if thrust is None else thrust, _ZERO3 if z_ref is None else tuple(z_ref), self.airframe.vector,
             self._K, self._L, self.quadratic_friction)
         return _new(ControlOutput, (w, u, X.pos, X.vel, att_ref, sat))
+
+
+class PaperCascade(BacksteppingCascade):
+    """The paper's laws, pure: :class:`BacksteppingCascade` with every inner-loop augmentation
+    off whatever the parameters say (``Gains.pure``): the reproduction tables fly it beside
+    the robust default (``--controller backstepping-paper``)."""
+
+    name = "backstepping-paper"
+
+    def _vectors(self) -> None:
+        self._K, self._L = bs.gains_vector(self.gains.pure()), limits_vector(self.limits)

@@ -17,6 +17,7 @@ from sil_contract.airframe import Airframe
 
 CONTROLLERS: dict[str, tuple[str, str]] = {  # name (the class's ``name``) -> (module, class)
     "backstepping": ("autopilot.control.cascade", "BacksteppingCascade"),
+    "backstepping-paper": ("autopilot.control.cascade", "PaperCascade"),
     "pid": ("autopilot.control.pid", "PidCascade"),
 }
 NAMES: tuple[str, ...] = tuple(CONTROLLERS)

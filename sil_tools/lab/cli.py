@@ -30,8 +30,9 @@ def _common(p: argparse.ArgumentParser, out_default: str = "lab-out") -> None:
     p.add_argument("--world", choices=[*WORLDS, "both"], default="both",
                    help="disturbance profile: calm (the paper's world), moderate (noise + 5 m/s "
                         "wind + light turbulence) or both (default: both)")
-    p.add_argument("--controller", choices=[*registry.NAMES, "both"], default="both",
-                   help="backstepping, pid (the PX4-style baseline) or both (default: both)")
+    p.add_argument("--controller", choices=[*registry.NAMES, "both", "all"], default="both",
+                   help=f"one of {', '.join(registry.NAMES)} (backstepping-paper: the paper's laws, "
+                        "pure), or both / all: every one of them (default: both)")
     p.add_argument("--seed", type=int, default=1, help="world seed (default: 1)")
     p.add_argument("--jobs", type=_positive_int, default=2,
                    help="flights run in parallel (default: 2, one per core)")

@@ -38,7 +38,7 @@ class LabFailure(RuntimeError):
 
 
 def _sel(value: str, all_: tuple) -> tuple:
-    return all_ if value == "both" else (value,)
+    return all_ if value in ("both", "all") else (value,)
 
 
 def flights(names: list[str], worlds: tuple, controllers: tuple, seed: int, in_process: bool,
