@@ -1,6 +1,7 @@
 """The robust default's smoke campaign (issue 17): 25 Monte Carlo draws of every dispersion
 axis at once (campaigns/robust-smoke.toml), flown in-process on one worker: no crash, no
-error. The study itself (campaigns/robustness.toml, 10,000 runs) runs outside the suite."""
+error (the paper's laws, pure, crash in 8 of the same 25 draws). The study itself
+(campaigns/robustness.toml, 10,000 runs) runs outside the suite."""
 
 from __future__ import annotations
 
