@@ -167,3 +167,16 @@ def test_the_delay_budget_the_pure_gains_lack_the_robust_default_flies(config):
     assert max(abs(p) for p in pure[-100:]) > 0.03 or len(pure) < 3 * 250  # or diverged
     rob = _hold(_world(config, tilt=0.17), BacksteppingCascade(AF), 3.0)
     assert len(rob) == 3 * 250 and max(abs(p) for p in rob[-100:]) < 0.005
+
+
+def test_the_predictor_over_the_motor_lag_damps_a_slow_motor():
+    """tau_m = 0.2 s (past every sweep): the default (no predictor) is stable but lightly
+    damped, still swinging by > 0.3 deg after 3 s; with BS_TAU_M = 0.03 s in the predictor's
+    span the swing is gone (< 0.06 deg) by then."""
+    config = WorldConfig(tau_m=0.2)
+    plain = _hold(_world(config, tilt=0.17), BacksteppingCascade(AF), 3.0)
+    assert len(plain) == 750 and 0.005 < max(abs(p) for p in plain[-250:]) < 0.05
+    ctl = BacksteppingCascade(AF, gains=dataclasses.replace(bs.Gains(), tau_m=0.03))
+    assert ctl._K[bs.PRED_T] == 0.03
+    pred = _hold(_world(config, tilt=0.17), ctl, 3.0)
+    assert max(abs(p) for p in pred[-250:]) < 0.001
