@@ -30,16 +30,15 @@ from hypothesis import strategies as st  # noqa: E402
 from autopilot.mavlink import mission as mission_mod  # noqa: E402
 from autopilot.control import registry  # noqa: E402
 from autopilot.guidance.commander import Commander  # noqa: E402
-from autopilot.mavlink.params import ParamService  # noqa: E402
 from autopilot.mavlink.telemetry import FlightView  # noqa: E402
 from autopilot.params import store as params_mod  # noqa: E402
 from autopilot.params import table  # noqa: E402
-from autopilot.mavlink.mission import MissionService  # noqa: E402
 from autopilot.guidance.modes import Mode  # noqa: E402
-from autopilot.mavlink.vehicle import Vehicle  # noqa: E402
+from autopilot.__main__ import build_vehicle  # noqa: E402
 from sil_contract import airframe as airframe_mod  # noqa: E402
 from sil_contract.mavudp import MavUdpLink, mavlink  # noqa: E402
-from tests.stack import Gcs, free_port  # noqa: E402
+from sil_tools.procs import free_port  # noqa: E402
+from sil_tools.testing import Gcs  # noqa: E402
 
 HOME = (47.397742, 8.545594, 488.0)
 GROUND = (0.0,) * 12
@@ -142,9 +141,9 @@ class Rig:
         self.cmd = Commander()
         self.ctl = registry.make("backstepping", af)
         store = params_mod.ParamStore(d / "params.json", table.defaults(af, 1))
-        svc = ParamService(store, af, self.cmd, self.ctl)
-        self.missions = MissionService(self.cmd, HOME, d / "mission.json", 1)
-        self.v = Vehicle(1, [self.link], self.cmd, home=HOME, params=svc, missions=self.missions, airframe=af)
+        self.v = build_vehicle(1, [self.link], self.cmd, af, store, controller=self.ctl, home=HOME,
+                               mission_file=d / "mission.json")
+        self.missions = self.v.missions
         self.t = 0.0
         self.cmd.on_state(0.0, GROUND, True)
         self.X = GROUND
@@ -360,15 +359,15 @@ def _gcs_link_address(stack) -> tuple:
     return addr
 
 
-def test_flood_of_garbage_and_hostile_frames_while_hovering_in_offboard(tmp_path):
+def test_flood_of_garbage_and_hostile_frames_while_hovering_in_offboard(sil_stack_factory):
     import subprocess
     import sys
 
-    from tests.stack import ROOT, Stack
+    from tests import ROOT
 
     M = mavlink
-    stack = Stack(speed=float(os.environ.get("SIL_FLOOD_SPEED", "0")), log_dir=tmp_path,
-                  extra_sim=["--truth-rate", "250"]).start()
+    stack = sil_stack_factory(link=None, truth=False, speed=float(os.environ.get("SIL_FLOOD_SPEED", "0")),
+                              sim_args=["--truth-rate", "250"])
     gcs = RecordingGcs(stack)
     flood = None
     try:

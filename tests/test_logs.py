@@ -14,12 +14,13 @@ from autopilot.flight import FlightStack
 from autopilot.guidance.commander import Commander
 from autopilot.mavlink import logs
 from autopilot.mavlink.logs import LogSettings
-from autopilot.mavlink.vehicle import Vehicle
+from autopilot.__main__ import build_vehicle
 from autopilot.params.table import PARAMS
-from sil_contract import airframe, bus
+from sil_contract import airframe
+from sil_contract.bus import wire
 from sil_contract.mavudp import MavUdpLink
 from simulator.world import World
-from tests.stack import free_port
+from sil_tools.procs import free_port
 
 pyulog = pytest.importorskip("pyulog", reason="pip install pyulog (the test extra)")
 M = mavutil.mavlink
@@ -32,7 +33,7 @@ def fly(log_dir, port=None):
     if port is not None:
         links = [MavUdpLink("api", ("127.0.0.1", port), ("127.0.0.1", 0), sysid=1, compid=1)]
     world, cmd = World(AF), Commander()
-    v = Vehicle(1, links, cmd, airframe=AF, log_dir=log_dir)
+    v = build_vehicle(1, links, cmd, AF, log_dir=log_dir)
     stack = FlightStack(cmd, BacksteppingCascade(AF), v)
     seq = 0
 
@@ -40,7 +41,7 @@ def fly(log_dir, port=None):
         nonlocal seq
         end = world.t + seconds
         while world.t < end - 1e-9 and not (until and until()):
-            out = stack.control(bus.StateSample(seq, world.t, world.X, world.w, world.landed), wall=world.t)
+            out = stack.control(wire.StateSample(seq, world.t, world.X, world.w, world.landed), wall=world.t)
             stack.service(wall=world.t)
             world.advance(out.w)
             seq += 1

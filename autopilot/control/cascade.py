@@ -6,7 +6,7 @@
 
 Everything is in the paper's frames (NWU world, ZYX Euler). Pure: state in, rotor speeds
 out, time only through ``dt``; the autopilot process wires it to Zenoh and MAVLink. One
-step is one call of the compiled :func:`cascade_step` (sil_contract.jit), which calls the
+step is one call of the compiled :func:`cascade_step` (sil_runtime.jit), which calls the
 same laws the unit tests check (backstepping, decoupling, mixer, reference).
 :class:`Limits` (shared with the PID baseline) are MAVLink parameters, declared here.
 """
@@ -25,7 +25,7 @@ from autopilot.control.reference import References, cmd_filter_step, heading_tar
 from autopilot.params.spec import param
 from sil_contract.airframe import VECTOR_TYPE, B, G, M, THRUST_MAX, Airframe
 from sil_contract.frames import wrap_pi
-from sil_contract.jit import hot
+from sil_runtime.jit import hot
 from sil_contract.state import State
 
 
@@ -116,7 +116,7 @@ def _inner_loop(X: tuple, w_meas: tuple, u1: float, phi_r: tuple, th_r: tuple, p
         X = (X[0], X[1], X[2], X[3], X[4], X[5], phi, dphi, theta, dtheta, psi, dpsi)
     else:
         phi, dphi, theta, dtheta, psi, dpsi = X[6], X[7], X[8], X[9], X[10], X[11]
-    # attitude (eqs. 34-37); yaw error wrapped (docs/model.md, plant correction 4)
+    # attitude (eqs. 34-37); yaw error wrapped (docs/model.md "Correction 4 (yaw range)")
     v_att = (
         bs.virtual_accel(phi, dphi, phi_r[0], phi_r[1], phi_r[2], K[bs.CPHI1], K[bs.CPHI2]) - d0,
         bs.virtual_accel(theta, dtheta, th_r[0], th_r[1], th_r[2], K[bs.CTH1], K[bs.CTH2]) - d1,
@@ -222,7 +222,8 @@ class BacksteppingCascade:
         self.airframe = airframe  # the nominal model the laws invert
         self.gains = gains or bs.Gains()
         self.limits = limits or Limits()
-        self.quadratic_friction = quadratic_friction  # model -Ca w|w| (docs/model.md, correction 2) like the plant
+        # model -Ca w|w| like the plant (docs/model.md "Correction 2 (friction torque)")
+        self.quadratic_friction = quadratic_friction
         self.S = (0.0,) * S_LEN  # see cascade_step and the S_* indices
         self._vectors()
 

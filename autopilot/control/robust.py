@@ -16,7 +16,7 @@ motor lag and constant torque disturbances (docs/model.md "The robust inner loop
 - :func:`delay_margin` / :func:`schedule`: the phase budget of one backstepping pair and
   the gain scale that gives a wanted delay margin.
 
-Pure; the ``@hot`` functions are on the compiled path (sil_contract.jit).
+Pure; the ``@hot`` functions are on the compiled path (sil_runtime.jit).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 
 from sil_contract.airframe import B, CAX, CAY, CAZ, D, IX, IY, IZ, JR, L
-from sil_contract.jit import hot
+from sil_runtime.jit import hot
 
 
 @hot
