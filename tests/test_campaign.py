@@ -158,6 +158,25 @@ def test_plan_pairs_controllers_and_alternates_monte_carlo_and_sweeps():
     assert sum(v != (axes.AXES[k].nominal, axes.AXES[k].nominal_aux()) for k, v in sweep.items()) <= 1
 
 
+def test_every_controller_of_the_robustness_campaign_flies_the_same_draws():
+    """The shipped study lists the robust default, the paper's laws pure and the PID baseline
+    (and the PX4-style baseline once registered); run i flies draw i // N with controller
+    i % N, so the N runs of a draw get the same dispersion values and world seed."""
+    c = spec.load("robustness")
+    assert {"backstepping", "backstepping-paper", "pid"} <= set(c.controllers)
+    n = len(c.controllers)
+    for draw in (0, 1, 7):  # Monte Carlo, sweep, Monte Carlo
+        ps = [runs.plan(c, draw * n + k) for k in range(n)]
+        assert [p.controller for p in ps] == list(c.controllers) and {p.draw for p in ps} == {draw}
+        built = [runs.build(c, p.index) for p in ps]
+        assert all(b.values == built[0].values and b.seed == built[0].seed for b in built)
+
+        def plant(b):  # the world and airframe mappings without the run's name
+            world = {**b.world, "world": {k: v for k, v in b.world["world"].items() if k != "name"}}
+            return world, {k: v for k, v in b.airframe.items() if k != "name"}
+        assert all(plant(b) == plant(built[0]) for b in built)
+
+
 def test_wilson_and_margin():
     lo, hi = wilson(198, 200)
     assert (round(lo, 3), round(hi, 3)) == (0.964, 0.997)
