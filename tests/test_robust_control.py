@@ -152,7 +152,7 @@ def test_integral_action_removes_the_attitude_offset_of_a_centre_of_mass_offset(
     pure = _hold(_world(airframe=plant), PaperCascade(AF), 4.0)
     assert pure[-1] == pytest.approx(d / 241.0, rel=0.05)
     robust_ = _hold(_world(airframe=plant), BacksteppingCascade(AF), 4.0)
-    assert abs(robust_[-1]) < 0.002
+    assert abs(robust_[-1]) < 1e-4
 
 
 @pytest.mark.parametrize("config", [
