@@ -1,8 +1,8 @@
 """Nonlinear decoupling (eqs. 38-41): the x/y loops' (ux, uy) -> desired roll and pitch.
 
 From eq. 17, ``ux s(psi) - uy c(psi) = s(phi)`` and ``ux c(psi) + uy s(psi) = s(theta) c(phi)``.
-The asin arguments are clamped to [-1, 1] and both angles to the tilt limit (PAPER.md
-"What the paper leaves open": saturations).
+The asin arguments are clamped to [-1, 1] and both angles to the tilt limit (docs/model.md
+"Choices the paper leaves open": saturations).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Mixer: (u1, u2, u3, u4) -> rotor speeds, the exact inverse of eq. 17, with saturation.
 
-Inside the motor limits the result is exact (PAPER.md "Mixer"):
+Inside the motor limits the result is exact (docs/model.md "Mixer"):
 
     w1^2 = u1/(4b) - u3/(2lb) + u4/(4d)      w2^2 = u1/(4b) - u2/(2lb) - u4/(4d)
     w3^2 = u1/(4b) + u3/(2lb) + u4/(4d)      w4^2 = u1/(4b) + u2/(2lb) - u4/(4d)

@@ -9,7 +9,7 @@
 - :class:`CommandFilter` gives the inner loop phi_d', phi_d'' (and theta's, psi's): the
   decoupling outputs angles only, and differentiating them analytically explodes, so each
   passes through a second-order filter whose states are the derivatives
-  (command-filtered backstepping, PAPER.md "What the paper leaves open").
+  (command-filtered backstepping, docs/model.md "Choices the paper leaves open").
 
 Both are integrated exactly enough with a semi-implicit Euler step at the control period
 (w dt <= 0.2 at the defaults). Pure, no I/O; time only through ``dt``.
