@@ -127,7 +127,7 @@ class FlightStack:
         trigger = failed.observe(sample.x, sample.w, dt, g.motors is Motors.FLY and not sample.landed)
         if trigger is not None:  # decided with the other failsafes at the next step
             log.warning("%s (sim t=%.3f s)", trigger.reason, t)
-            failed.report(cmd.failsafes, trigger)
+            failed.report(cmd.failsafes, trigger, failed.lost)
         if g.motors is Motors.FLY and failed.lost:  # three rotors: the relaxed hover, not the controller
             self.flying = False  # the controller restarts from the state if it flies again
             w = failed.fly(X, sample.w)

@@ -13,6 +13,7 @@ from autopilot.guidance.failsafe_params import COM_OBL_RC_ACT, GF_ACTION, NAV_DL
 from autopilot.params.table import BY_NAME
 from autopilot.guidance.manual import Sticks
 from autopilot.guidance.modes import Mode, from_custom_mode, from_main_sub
+from autopilot.guidance.tasks.rtl import destination
 
 GROUND = (0.0,) * 12
 PARAM_DEFAULTS = {name: p.default for name, p in BY_NAME.items() if p.default is not None}
@@ -347,11 +348,11 @@ def test_rtl_destination_follows_px4s_rally_rules():
     c = flying_commander()
     c.on_state(2.0, at(2.0, x=14.0), False)
     c.set_rally(((5.0, 0.0), (15.0, 0.0)))  # the first is within 10 m of home: ignored
-    assert c.rtl_destination() == (15.0, 0.0)
+    assert destination(c) == (15.0, 0.0)
     c.on_state(2.1, at(2.0, x=6.0), False)  # rally 9 m away, home 6 m: home
-    assert c.rtl_destination() == (0.0, 0.0)
+    assert destination(c) == (0.0, 0.0)
     c.configure(replace(c.settings, rtl_type=1))  # RTL_TYPE 1: a rally point if there is one
-    assert c.rtl_destination() == (15.0, 0.0)
+    assert destination(c) == (15.0, 0.0)
     c.set_mode(Mode.RTL)
     assert any("rally point 15.0, 0.0" in e for e in c.events)
 
@@ -364,8 +365,8 @@ def test_every_mode_has_its_task_and_a_task_keeps_its_state_between_entries():
     c.on_state(0.0, GROUND, True)
     c.arm()
     c.takeoff(3.0)
-    assert c.task is c.tasks[Mode.TAKEOFF] and c.takeoff_target == (0.0, 0.0, 3.0)
+    assert c.task is c.tasks[Mode.TAKEOFF] and c.tasks[Mode.TAKEOFF].target == (0.0, 0.0, 3.0)
     c.on_state(1.0, at(2.0), False)
     c.set_mode(Mode.LOITER)
     c.set_mode(Mode.TAKEOFF)  # back in the air: the target it had
-    assert c.takeoff_target == (0.0, 0.0, 3.0) and c.tasks[Mode.TAKEOFF].rel is None
+    assert c.tasks[Mode.TAKEOFF].target == (0.0, 0.0, 3.0) and c.tasks[Mode.TAKEOFF].rel is None

@@ -39,7 +39,7 @@ def _motor(fs, ctx):
 
 
 def _rotor(fs, ctx):
-    RotorFailure.report(fs, Trigger(Action.LAND, "Motor 3 failure: landing"))
+    RotorFailure.report(fs, Trigger(Action.LAND, "Motor 3 failure: landing"), 3)
 
 
 def _geofence(fs, ctx):
@@ -167,3 +167,39 @@ def test_the_commander_acts_on_the_winner_and_reports_the_other():
     assert c.mode is Mode.LAND
     assert c.events == ["Critical battery: 6% remaining, Mode AUTO.LAND",
                         "Geofence breached (8.0 m from home, fence 5 m)"]
+
+
+def test_a_lost_rotor_lands_whatever_comes_later_and_disarming_clears_it():
+    """A rotor loss decided in one step is not undone by a later, lower-ranked trigger or a
+    mode request (the descent drifts with the wind, so a fence breach is likely); what
+    outranks LAND still acts; disarming forgets the loss and what was still pending."""
+    from autopilot.guidance.types import NotNow
+    from autopilot.params.spec import values_to
+    from autopilot.params.table import BY_NAME
+
+    values = {name: p.default for name, p in BY_NAME.items() if p.default is not None}
+    c = Commander(failsafe=values_to(FailsafeSettings(), {**values, "GF_MAX_HOR_DIST": 5.0}))
+    c.on_state(0.0, (0.0,) * 12, True)
+    c.arm()
+    c.on_state(1.0, (0.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), False)
+    c.update(0.004)
+    RotorFailure.report(c.failsafes, Trigger(Action.LAND, "Motor 2 failure: landing"), 2)
+    c.update(0.004)
+    assert c.mode is Mode.LAND
+    c.drain()
+    c.on_state(1.004, (8.0, 0.0, 0.0, 0.0, 1.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), False)  # drifted out: hold
+    c.update(0.004)
+    assert c.mode is Mode.LAND
+    assert c.events == ["Geofence breached (8.0 m from home, fence 5 m): ignored, motor 2 failed, landing"]
+    for request in (lambda: c.set_mode(Mode.LOITER), lambda: c.set_mode(Mode.RTL), lambda: c.takeoff(None),
+                    lambda: c.reposition((0.0, 0.0, 2.0), None), lambda: c.start_mission(None),
+                    lambda: c.orbit(None, None, 3.0, None, None)):
+        with pytest.raises(NotNow, match="motor 2 failed, landing"):
+            request()
+    assert c.mode is Mode.LAND
+    c.set_mode(Mode.LAND)  # landing itself is never refused
+    c.failsafes.pending["motor failure"] = [Trigger(Action.HOLD, "Motor failure")]  # queued, not decided
+    c.disarm(force=True)
+    assert c.failsafes.rotor_lost == 0 and c.failsafes.pending == {}
+    c.update(0.004)
+    assert not c.armed and c.mode is Mode.LOITER  # nothing left to act on a disarmed vehicle

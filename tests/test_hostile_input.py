@@ -208,7 +208,7 @@ def check_consistent(r: Rig, g) -> None:
 
 def _snapshot(r: Rig):
     c = r.cmd
-    return (c.mode, c.armed, c.setpoint, c.hold_position, c.takeoff_target, c.settings, c.failsafes.settings,
+    return (c.mode, c.armed, c.setpoint, c.hold_position, c.tasks[Mode.TAKEOFF].target, c.settings, c.failsafes.settings,
             dict(r.v.params.store.values),
             list(r.missions.items), r.missions.upload, c.nav.current,
             {k: s.period for k, s in r.v.streams.schedules.items()})

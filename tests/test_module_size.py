@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = ("autopilot", "simulator", "sil_contract")
+PACKAGES = ("autopilot", "simulator", "sil_contract", "sil_runtime")
 LIMIT = 450
 
 

@@ -135,7 +135,9 @@ def test_failsafe_names_the_rotor_and_lands_and_can_be_switched_off():
     assert trigger is not None and trigger.action is Action.LAND
     assert trigger.reason == "Motor 2 failure: landing" and rf.lost == 2
     assert rf.fly(world.sense()[0], world.sense()[1])[1] == 0.0  # the lost rotor is stopped
-    rf.configure(RotorFailureSettings(enabled=0))
+    rf.configure(RotorFailureSettings(enabled=0))  # detection off: a law flying stays (three rotors)
+    assert rf.lost == 2 and rf.detector.update(X, w, 0.004, True).lost == 0
+    rf.reset()  # the motors stopped
     assert rf.lost == 0 and rf.observe(X, w, 0.004, True) is None
 
 

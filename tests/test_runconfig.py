@@ -182,7 +182,7 @@ def test_stack_config_fields_are_sil_up_options():
         assert rc.UP in rc.BY_DEST[dest].takes, dest
     for dest in ("seed", "vehicles", "log_level", "world", "airframe"):
         assert getattr(cfg, dest) == rc.BY_DEST[dest].default_for(rc.UP), dest
-    assert cfg.controller == launcher.SUPPLIED["controller"][1]
+    assert cfg.controller is None  # the autopilot's own default (registry.DEFAULT) flies
     assert cfg.speed == 0.0  # the one deliberate difference: tests fly as fast as possible
     words = StackConfig(speed=2.5, seed=4, world="moderate", api_port=15000).up_argv()
     args = _up_parser().parse_args(words)

@@ -9,7 +9,7 @@ The mode a failsafe action flies is the task of that mode, entered as a mode req
 from __future__ import annotations
 
 from autopilot.guidance.failsafe import Decision, Trigger
-from autopilot.guidance.failsafe_params import Action
+from autopilot.guidance.failsafe_params import RANK, Action
 from autopilot.guidance.modes import Mode
 
 _MANUAL_ACTION = {Action.POSCTL: Mode.POSCTL, Action.ALTCTL: Mode.ALTCTL, Action.STABILIZED: Mode.STABILIZED}
@@ -33,6 +33,10 @@ def act(cmd, trigger: Trigger) -> None:
         return
     if action is Action.WARN:
         cmd.event(why)
+        return
+    lost = cmd.failsafes.rotor_lost
+    if lost and RANK[action] < RANK[Action.LAND]:  # three rotors: nothing but landing, or less
+        cmd.event(f"{why}: ignored, motor {lost} failed, landing")
         return
     cmd.failsafe_active = True
     if action in (Action.TERMINATE, Action.DISARM):  # motors off, the vehicle falls

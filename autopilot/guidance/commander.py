@@ -28,7 +28,6 @@ from autopilot.guidance.manual import ManualSettings, Sticks
 from autopilot.guidance.modes import Mode
 from autopilot.guidance.navigator import Navigator
 from autopilot.guidance.offboard import NONE3, Offboard, Setpoint
-from autopilot.guidance.tasks.rtl import destination
 from autopilot.guidance.types import Critical, Events, Guidance, Motors, NotNow, Rejected, Unsupported
 from autopilot.guidance.settings import Settings, hover_thrust as model_hover_thrust
 from sil_contract import airframe
@@ -105,11 +104,6 @@ class Commander:
         return self.tasks[Mode.LOITER].pos
 
     @property
-    def takeoff_target(self) -> tuple | None:
-        """Where AUTO.TAKEOFF climbs to (NWU [m]); None until armed."""
-        return self.tasks[Mode.TAKEOFF].target
-
-    @property
     def orbit_state(self):
         """The orbit flown in (or last flown before leaving) Mode.ORBIT."""
         return self.tasks[Mode.ORBIT].orbit
@@ -125,10 +119,6 @@ class Commander:
     def offboard_alive(self, wall: float | None) -> bool:
         """Setpoints arrive (COM_OF_LOSS_T, of sim time or of wall time)."""
         return self.offboard.alive(self.t, wall, self.failsafes.settings.offboard_loss_timeout)
-
-    def rtl_destination(self) -> tuple:
-        """Where RTL would land now (:func:`autopilot.guidance.tasks.rtl.destination`)."""
-        return destination(self)
 
     def check_target(self, pos: tuple) -> None:
         """Refuse a target outside the fence (setpoints, reposition, orbit)."""
@@ -294,6 +284,7 @@ class Commander:
     def after_disarm(self) -> None:
         """Disarmed in a mode PX4 cannot arm in (RTL, LAND, ORBIT): back to Hold, so the next
         arm does not climb back out (PX4's user mode intention falls back the same way)."""
+        self.failsafes.disarmed()
         if self.mode in NOT_ARMABLE:
             self.task.leave(self)
             self.mode = Mode.LOITER
@@ -316,6 +307,8 @@ class Commander:
         """A mode requested from the ground (the pilot takes over a deferred failsafe)."""
         self.wall = wall
         task = self.tasks[mode]
+        if mode is not Mode.LAND:
+            self.failsafes.landing_lock(f"Switching to {mode.px4_name}")
         task.can_enter(self)
         self.failsafes.pilot_took_over()
         self.failsafe_active = False
@@ -325,6 +318,7 @@ class Commander:
 
     def takeoff(self, alt_rel: float | None) -> None:
         """NAV_TAKEOFF: climb to ``alt_rel`` metres above home (None: MIS_TAKEOFF_ALT)."""
+        self.failsafes.landing_lock("Takeoff")
         self.tasks[Mode.TAKEOFF].command(self, alt_rel)
 
     def land(self) -> None:
@@ -341,27 +335,33 @@ class Commander:
 
     def reposition(self, pos: tuple, yaw: float | None, speed: float | None = None) -> None:
         """DO_REPOSITION (:meth:`autopilot.guidance.tasks.hold.Hold.reposition`)."""
+        self.failsafes.landing_lock("Reposition")
         self.tasks[Mode.LOITER].reposition(self, pos, yaw, speed)
 
     def change_altitude(self, z: float) -> None:
         """DO_CHANGE_ALTITUDE: hold at altitude ``z`` (NWU), x/y kept."""
+        self.failsafes.landing_lock("Altitude change")
         self.tasks[Mode.LOITER].change_altitude(self, z)
 
     def pause(self) -> None:
         """DO_PAUSE_CONTINUE 0: hold here; continue resumes the mode paused."""
+        self.failsafes.landing_lock("Pause")
         self.tasks[Mode.LOITER].pause(self)
 
     def resume(self) -> None:
         """DO_PAUSE_CONTINUE 1: back to the mode the pause interrupted."""
+        self.failsafes.landing_lock("Continue")
         self.tasks[Mode.LOITER].resume(self)
 
     def orbit(self, centre: tuple | None, z: float | None, radius: float | None,
               speed: float | None, yaw_mode: int | None) -> None:
         """MAV_CMD_DO_ORBIT (:meth:`autopilot.guidance.tasks.orbit.OrbitTask.command`)."""
+        self.failsafes.landing_lock("Orbit")
         self.tasks[Mode.ORBIT].command(self, centre, z, radius, speed, yaw_mode)
 
     def start_mission(self, first: int | None, wall: float | None = None, state_live: bool = True) -> None:
         """MISSION_START from item ``first`` (None: the current one) = AUTO.MISSION + arm, as PX4."""
+        self.failsafes.landing_lock("Mission start")
         self.tasks[Mode.MISSION].check_start(self, first)
         if self.mode is Mode.MISSION and self.armed and first in (None, self.nav.current):
             return

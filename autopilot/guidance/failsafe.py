@@ -25,6 +25,7 @@ from autopilot.guidance.failsafe_params import (
     FailsafeSettings)
 from autopilot.guidance.geofence import Fence, screen
 from autopilot.guidance.modes import Mode
+from autopilot.guidance.types import NotNow
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,7 @@ class Failsafes:
     fence: Fence = field(default_factory=Fence)  # uploaded polygons and circles (mission type FENCE)
     fence_active: Fence = field(default_factory=Fence)  # the shapes enforced (screen() kept them)
     pending: dict = field(default_factory=dict)  # row name -> [Trigger]: arrived by input, not decided yet
+    rotor_lost: int = 0  # the rotor (1..4) found lost in this flight, 0 = none (until disarmed)
 
     # --- geofence (PX4 GF_*: a cylinder around home, and the uploaded shapes) ---------
 
@@ -264,7 +266,19 @@ class Failsafes:
         self.fence_breached = self.link_lost = False
         self.deferred = None
         self.manual_lost = False
+        self.disarmed()
+
+    def disarmed(self) -> None:
+        """Motors stopped: what was recorded in flight and not decided yet no longer applies
+        (a mode action on a disarmed vehicle would make it unarmable), nor a lost rotor."""
         self.pending = {}
+        self.rotor_lost = 0
+
+    def landing_lock(self, what: str) -> None:
+        """Refuse a request that would leave the landing a lost rotor forced (PX4 refuses
+        the user's takeover of such a failsafe): on three rotors the vehicle can only land."""
+        if self.rotor_lost:
+            raise NotNow(f"{what} denied: motor {self.rotor_lost} failed, landing")
 
     # --- the one decision per step ----------------------------------------------------
 

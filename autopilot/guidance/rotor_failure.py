@@ -47,7 +47,6 @@ class RotorFailure:
         self.airframe = airframe
         self.detector = RotorLossDetector(airframe)
         self.law: RelaxedHover | None = None  # set while engaged
-        self.t_detect = 0.0  # how long the detector ran before it fired [s]
 
     @property
     def lost(self) -> int:
@@ -59,8 +58,8 @@ class RotorFailure:
         while it is engaged)."""
         if settings is not None:
             self.settings = settings
-            if not settings.enabled:
-                self.reset()
+            if not settings.enabled:  # detection off; a law flying stays until the motors stop
+                self.detector.reset()
         if model is not None and model != self.airframe:
             self.airframe = model
             self.detector = RotorLossDetector(model)
@@ -70,9 +69,11 @@ class RotorFailure:
         self.configure(tuning.rotor_failure, tuning.model)
 
     @staticmethod
-    def report(failsafes, trigger: Trigger) -> None:
-        """Hand ``trigger`` to the failsafe table (decided at the commander's next step)."""
+    def report(failsafes, trigger: Trigger, rotor: int) -> None:
+        """Hand ``trigger`` to the failsafe table (decided at the commander's next step) and
+        latch the loss of ``rotor``: until disarmed only landing, or what outranks it, flies."""
         failsafes.pending.setdefault(NAME, []).append(trigger)
+        failsafes.rotor_lost = rotor
 
     def reset(self) -> None:
         self.detector.reset()
@@ -93,7 +94,6 @@ class RotorFailure:
         if not verdict.lost:
             return None
         self.law = RelaxedHover(self.airframe, verdict.lost)
-        self.t_detect = verdict.t_fired
         return Trigger(Action.LAND, f"Motor {verdict.lost} failure: landing")
 
     def fly(self, X: tuple, w_meas: tuple) -> tuple:

@@ -2,7 +2,8 @@
 
 Installed as :attr:`autopilot.flight.FlightStack.script`: arms at the first sample (a
 force-arm, as PX4's, when the world starts the vehicle in the air), then every sample
-streams the scenario's reference as an offboard setpoint and holds OFFBOARD.
+streams the scenario's reference as an offboard setpoint and holds OFFBOARD (a refused
+request, e.g. after a rotor loss, is asked again at the next sample).
 :class:`MissionPilot` does the same until the scenario's ``t0``, then gives the commander
 the scenario's mission and switches to AUTO.MISSION (the navigator flies it).
 Because it acts on sim time only, the same scenario in-process and in the autopilot process
@@ -15,6 +16,7 @@ from autopilot.guidance.commander import Commander
 from autopilot.guidance.modes import Mode
 from autopilot.guidance.navigator import NAV_WAYPOINT, NavItem
 from autopilot.guidance.trajectories import Scenario
+from autopilot.guidance.types import Rejected
 
 
 class ScriptedPilot:
@@ -27,7 +29,7 @@ class ScriptedPilot:
         if not cmd.armed and t < 1.0:
             cmd.arm(force=not cmd.landed)  # started airborne: force-arm
         if cmd.armed and cmd.mode is not Mode.OFFBOARD:
-            cmd.set_mode(Mode.OFFBOARD, wall)
+            _request(cmd, Mode.OFFBOARD, wall)
 
 
 class MissionPilot(ScriptedPilot):
@@ -44,7 +46,16 @@ class MissionPilot(ScriptedPilot):
             self.started = True
             cmd.mission_changed([NavItem(i, NAV_WAYPOINT, x, y, z, False, p4=0.0)
                                  for i, (x, y, z) in enumerate(self.scenario.corners)])
-            cmd.set_mode(Mode.MISSION, wall)
+            _request(cmd, Mode.MISSION, wall)
+
+
+def _request(cmd: Commander, mode: Mode, wall: float) -> None:
+    """Ask for ``mode`` as a ground station would: a refusal (e.g. after a rotor loss, only
+    landing is flown) is an answer, not an error; the next sample asks again."""
+    try:
+        cmd.set_mode(mode, wall)
+    except Rejected:
+        pass
 
 
 def pilot(scenario: Scenario) -> ScriptedPilot:

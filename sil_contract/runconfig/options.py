@@ -229,8 +229,9 @@ OPTIONS: tuple[Option, ...] = (
     _o("state-timeout", v.POSITIVE, 0.5,
        "wall seconds without a state sample before the stream is declared lost (default: 0.5)", {AUTOPILOT}),
     _o("controller", v.TEXT, None,
-       "flight controller: backstepping (the paper's cascade) or pid (a PX4-style cascaded PID "
-       "baseline, autopilot/control/pid.py) (default: %(default)s)", {AUTOPILOT, UP}, choices=(),
+       "flight controller, one of the registered ones (autopilot/control/registry.py; what each "
+       "is: docs/controllers.md) (default: %(default)s, the paper's laws with the robust inner "
+       "loop)", {AUTOPILOT, UP}, choices=(),
        forward=True),
     _o("lab-scenario", v.TEXT, None,
        "fly a lab scenario on sim time without a ground station (arm at t=0, OFFBOARD; square: "

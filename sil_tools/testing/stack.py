@@ -82,7 +82,7 @@ class StackConfig:
     world: Optional[str] = None  # shipped name (calm, moderate) or a world TOML file
     seed: int = 0  # seed of the world's random sources (vehicle k gets seed + k - 1)
     airframe: Optional[str] = None  # airframe TOML (default: the shipped os4)
-    controller: str = "backstepping"  # or "pid"
+    controller: Optional[str] = None  # a registered controller (autopilot/control/registry.py); None: the default
     vehicles: int = 1
     speed: float = 0.0  # sim s per wall s; 0 = as fast as possible
     params: dict = field(default_factory=dict)  # preloaded over MAVLink before the test
@@ -488,7 +488,7 @@ class Stack:
         """Seed, command lines, each process's state and last output lines, tlogs, truth."""
         cfg = self.config
         lines = [f"{self.label}: seed {cfg.seed}, world {cfg.world or 'calm'}, speed {cfg.speed:g}, "
-                 f"{cfg.vehicles} vehicle(s), controller {cfg.controller}; logs in {self.log_dir}",
+                 f"{cfg.vehicles} vehicle(s), controller {cfg.controller or ap_main.SUPPLIED['controller'][1]}; logs in {self.log_dir}",
                  f"same stack by hand: {self.by_hand()}"]
         for name, cmd in self.commands.items():
             p = self.procs.get(name)
