@@ -121,8 +121,10 @@ def register(sub) -> None:
                                     "for a rotor-loss alarm.")
     p.add_argument("--draws", type=_positive_int, default=40, help="seeded draws (default: %(default)s)")
     p.add_argument("--seed", type=int, default=1, help="seed of the draws (default: 1)")
-    p.add_argument("--controller", default="backstepping", choices=registry.NAMES,
-                   help="the controller flying until the loss (default: %(default)s)")
+    p.add_argument("--controller", default="backstepping", choices=(*registry.NAMES, "all"),
+                   help="the controller flying until the loss, or all of them in turn (default: %(default)s)")
+    p.add_argument("--docs", default=None, metavar="DIR",
+                   help="also write the rotor-loss section of DIR/results.md (between its markers)")
     p.add_argument("--false-alarms", type=runconfig.whole_number(0, 10_000_000, "runs"), default=0, metavar="N",
                    help="instead: fly N Monte Carlo runs of robustness.toml and count alarms")
     p = lsub.add_parser("replay", help="fly one campaign run again from its index (in-process, or the stack)",

@@ -13,6 +13,7 @@ within ``DETECT_MAX`` and the vehicle touched down with tilt <= ``TILT_MAX`` and
 speed <= ``VZ_MAX``.
 
     sil lab rotor-loss --draws 40 --seed 1      (or python -m sil_tools.lab.rotorloss ...)
+    sil lab rotor-loss --draws 40 --controller all --docs docs   # the section of docs/results.md
     sil lab rotor-loss --false-alarms 100   # robustness.toml's Monte Carlo runs
 
 False alarms: the Monte Carlo runs of ``campaigns/robustness.toml`` (partial rotor faults up
@@ -26,8 +27,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import platform
 import sys
+import time
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -125,23 +130,77 @@ def _pct(a, q):
     return float(np.percentile(a, q)) if a else math.nan
 
 
-def report(results: list[Landing]) -> str:
-    n = len(results)
-    ok = sum(r.controlled for r in results)
-    lines = [f"rotor loss, {n} draws (hover-hold and line, wind <= 5 m/s): controlled landing "
-             f"{ok}/{n} = {100.0 * ok / n:.1f} %",
-             "| measure | median | 95th pct | max |", "|---|---|---|---|"]
+def _measures(results: list[Landing]) -> list[str]:
+    """The landing dispersion table (median / 95th percentile / max of each measure)."""
+    lines = ["| measure | median | 95th pct | max |", "|---|---|---|---|"]
     for name, vals in (("detection delay [s]", [r.delay for r in results]),
                        ("tilt at touchdown [deg]", [r.tilt for r in results]),
                        ("vertical speed at touchdown [m/s]", [r.vz for r in results]),
                        ("distance from the failure [m]", [r.distance for r in results])):
         lines.append(f"| {name} | {_pct(vals, 50):.3f} | {_pct(vals, 95):.3f} | "
                      f"{max((v for v in vals if math.isfinite(v)), default=math.nan):.3f} |")
-    for r in results:
-        if not r.controlled:
-            lines.append(f"not controlled: {r.draw} -> detected {r.detected} after {r.delay:.3f} s, "
-                         f"tilt {r.tilt:.1f} deg, vz {r.vz:.2f} m/s")
+    return lines
+
+
+def _headline(results: list[Landing]) -> str:
+    n = len(results)
+    ok = sum(r.controlled for r in results)
+    return (f"rotor loss, {n} draws (hover-hold and line, wind <= 5 m/s): controlled landing "
+            f"{ok}/{n} = {100.0 * ok / n:.1f} %")
+
+
+def _failure(r: Landing) -> str:
+    return (f"not controlled: {r.draw} -> detected {r.detected} after {r.delay:.3f} s, "
+            f"tilt {r.tilt:.1f} deg, vz {r.vz:.2f} m/s")
+
+
+def report(results: list[Landing]) -> str:
+    return "\n".join([_headline(results), *_measures(results), *(_failure(r) for r in results if not r.controlled)])
+
+
+def machine() -> str:
+    """The CPU model (/proc/cpuinfo) and the core count."""
+    model = ""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            model = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), "")
+    except OSError:
+        pass
+    return f"{model or platform.processor() or platform.machine()}, {os.cpu_count()} cores"
+
+
+def docs_section(by_controller: dict[str, list[Landing]], command: str, wall_s: float) -> str:
+    """The rotor-loss section of docs/results.md (between its markers)."""
+    from sil_tools.lab.campaign.report import ROTOR_BEGIN, ROTOR_END
+    n = len(next(iter(by_controller.values())))
+    lines = [ROTOR_BEGIN, "## Rotor loss: detection and the landing dispersion", "",
+             f"{n} seeded draws per controller: hover-hold and line from HOVER, one rotor lost "
+             "completely at a drawn time, mean wind up to 5 m/s in any direction, turbulence, motor "
+             "lag, the `moderate` world's sensor noise; the named controller flies until the loss, "
+             "the rotor-loss law after it. Judged from truth: a landing is *controlled* when the "
+             f"right rotor was found within {DETECT_MAX:g} s and the vehicle touched down with tilt "
+             f"<= {TILT_MAX:g} deg and vertical speed <= {VZ_MAX:g} m/s. Command: `{command}`; "
+             f"machine: {machine()}; wall time "
+             + (f"{wall_s / 60:.1f} min" if wall_s >= 120 else f"{wall_s:.0f} s") + " (in-process, one core).", ""]
+    for ctl, results in by_controller.items():
+        ok = sum(r.controlled for r in results)
+        lines += [f"**{ctl}**: controlled landing {ok}/{len(results)} = "
+                  f"{100.0 * ok / len(results):.1f} %.", "", *_measures(results), ""]
+        bad = [r for r in results if not r.controlled]
+        if bad:
+            lines += [f"- {_failure(r)}" for r in bad] + [""]
+    lines.append(ROTOR_END)
     return "\n".join(lines)
+
+
+def write_docs(docs: Path, section: str) -> Path:
+    """Put ``section`` into DOCS/results.md between the rotor-loss markers (the rest untouched)."""
+    from sil_tools.lab.campaign.report import ROTOR_BEGIN, ROTOR_END, replace_section
+    docs.mkdir(parents=True, exist_ok=True)
+    md = docs / "results.md"
+    text = md.read_text(encoding="utf-8") if md.exists() else "# Flight-quality results\n"
+    md.write_text(replace_section(text, section, ROTOR_BEGIN, ROTOR_END), encoding="utf-8")
+    return md
 
 
 def false_alarms(runs: int, campaign: str | None = None) -> tuple[int, int, list[str]]:
@@ -173,12 +232,27 @@ def false_alarms(runs: int, campaign: str | None = None) -> tuple[int, int, list
 
 def run(args) -> int:
     """Fly the draws (or the false-alarm runs) and print the report."""
+    if args.false_alarms and getattr(args, "docs", None):
+        print("sil lab rotor-loss: --docs writes the landing dispersion; it does not go with --false-alarms",
+              file=sys.stderr)
+        return 2
     if args.false_alarms:
         flown, n, which = false_alarms(args.false_alarms)
         print(f"false alarms: {n} of {flown} Monte Carlo runs" + "".join(f"\n  {w}" for w in which))
         return 0
-    results = [fly(d, args.seed + i, args.controller) for i, d in enumerate(draws(args.draws, args.seed))]
-    print(report(results))
+    controllers = registry.NAMES if args.controller == "all" else (args.controller,)
+    t0 = time.monotonic()
+    by_controller = {}
+    for ctl in controllers:
+        results = [fly(d, args.seed + i, ctl) for i, d in enumerate(draws(args.draws, args.seed))]
+        by_controller[ctl] = results
+        print((f"{ctl}: " if len(controllers) > 1 else "") + report(results), flush=True)
+    wall = time.monotonic() - t0
+    if getattr(args, "docs", None):
+        cmd = (f"sil lab rotor-loss --draws {args.draws} --seed {args.seed} --controller {args.controller} "
+               f"--docs {args.docs}")
+        md = write_docs(Path(args.docs), docs_section(by_controller, cmd, wall))
+        print(f"wrote {md}")
     return 0
 
 
