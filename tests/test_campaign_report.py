@@ -128,6 +128,10 @@ def test_crash_analysis_ranks_the_axes_that_drive_the_crashes():
     assert top["axis"] == "tau_m" and top["d"] > 2.0
     crashed = [mc_values(j)["tau_m"] for j in range(100) if mc_values(j)["tau_m"] > 0.04]
     assert math.isclose(top["crashed"], np.mean(crashed)) and top["n_crashed"] == 20
+    x = np.array([mc_values(j)["tau_m"] for j in range(100)])
+    c = x > 0.04
+    sd = math.sqrt((x[c].var() * c.sum() + x[~c].var() * (~c).sum()) / 98)  # pooled, by hand
+    assert math.isclose(top["d"], (x[c].mean() - x[~c].mean()) / sd)
     assert all(abs(a["d"]) <= abs(top["d"]) for a in paper["axes"])
     assert cr["pid"]["axes"][0]["axis"] == "mass" and cr["pid"]["axes"][0]["d"] > 2.0
     md = report.markdown(C, s)

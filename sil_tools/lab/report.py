@@ -188,6 +188,6 @@ def write(args) -> None:
            "next to them.", ""]
     from sil_tools.lab.campaign.report import keep_section
     old = (docs / "results.md").read_text(encoding="utf-8") if (docs / "results.md").exists() else ""
-    # the robustness campaign's section (sil lab campaign --docs) is carried over as it was
+    # the generated sections (sil lab campaign --docs, sil lab rotor-loss --docs) are carried over as they were
     (docs / "results.md").write_text(keep_section(old, "\n".join(md)), encoding="utf-8")
     print(f"wrote {docs / 'results.md'}")

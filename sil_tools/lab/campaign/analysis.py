@@ -5,7 +5,8 @@ the robust default a verdict per target (crashes, success ahead of the baselines
 single-axis margins of the per-axis margin table). :func:`crashes`: which dispersion axes
 drive the crashes, per controller over the Monte Carlo draws: the mean of each axis in the
 crashed runs against the other runs, ranked by the standardised difference
-(mean crashed - mean others) / pooled standard deviation.
+(mean crashed - mean others) / pooled standard deviation (Cohen's d: the two groups'
+squared deviations from their own means over n - 2).
 """
 
 from __future__ import annotations
@@ -73,9 +74,9 @@ def targets(controllers, groups: list[dict], margins: dict) -> dict:
     behind = [b for b in ahead if not me["rate"] > r[b]["rate"]]
     ok = me["rate"] >= SUCCESS_MIN and not behind
     value = _pct(me["rate"]) + "".join(f", {b} {_pct(r[b]['rate'])}" for b in ahead)
-    v.append({"target": f"Monte Carlo success >= {100 * SUCCESS_MIN:g} %, ahead of " + (" and ".join(ahead) or "the baselines"),
-              "met": ok, "value": value,
-              "verdict": "met" if ok else f"not met ({_pct(me['rate'])}" + "".join(f", behind {b}" for b in behind) + ")"})
+    target = f"Monte Carlo success >= {100 * SUCCESS_MIN:g} %, ahead of " + (" and ".join(ahead) or "the baselines")
+    why = _pct(me["rate"]) + "".join(f", behind {b}" for b in behind)
+    v.append({"target": target, "met": ok, "value": value, "verdict": "met" if ok else f"not met ({why})"})
     for axis, t in MARGIN_TARGETS:
         m = margins.get(axis)
         name = f"safe (>= 95 %) alone up to {axis} {t:g} " + (m["unit"] if m else "")
@@ -108,9 +109,8 @@ def crashes(controllers, axes_on, rows: list[dict], top: int = TOP) -> dict:
                 a, b = x[have & crashed], x[have & ~crashed]
                 if len(a) == 0 or len(b) == 0:
                     continue
-                va = a.var(ddof=1) if len(a) > 1 else 0.0
-                vb = b.var(ddof=1) if len(b) > 1 else 0.0
-                sd = math.sqrt((va + vb) / 2.0)
+                dof = len(a) + len(b) - 2
+                sd = math.sqrt((((a - a.mean()) ** 2).sum() + ((b - b.mean()) ** 2).sum()) / dof) if dof > 0 else 0.0
                 if not sd > 0.0:
                     continue
                 entry["axes"].append({"axis": axis, "crashed": float(a.mean()), "others": float(b.mean()),
