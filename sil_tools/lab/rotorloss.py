@@ -50,6 +50,7 @@ from simulator.worldconfig import Start, load
 DETECT_MAX = 0.3  # s: the issue's detection bound
 TILT_MAX = 30.0  # deg: upright at touchdown
 VZ_MAX = 1.5  # m/s: vertical speed at touchdown
+TARGET = 0.95  # issue 17: controlled landings of the hover draws
 T0 = 3.0  # s: settling before the scenario proper (airborne start)
 
 
@@ -184,8 +185,18 @@ def docs_section(by_controller: dict[str, list[Landing]], command: str, wall_s: 
              + (f"{wall_s / 60:.1f} min" if wall_s >= 120 else f"{wall_s:.0f} s") + " (in-process, one core).", ""]
     for ctl, results in by_controller.items():
         ok = sum(r.controlled for r in results)
+        per = []
+        for sc in dict.fromkeys(r.draw.scenario for r in results):
+            sel = [r for r in results if r.draw.scenario == sc]
+            per.append(f"{sc} {sum(r.controlled for r in sel)}/{len(sel)}")
+        hover = [r for r in results if r.draw.scenario == "hover-hold"]
+        verdict = ""
+        if hover:
+            rate = sum(r.controlled for r in hover) / len(hover)
+            verdict = (f" Issue 17's target, a controlled landing in >= {100 * TARGET:g} % of the hover "
+                       "draws: " + ("met." if rate >= TARGET else f"not met ({100 * rate:.1f} %)."))
         lines += [f"**{ctl}**: controlled landing {ok}/{len(results)} = "
-                  f"{100.0 * ok / len(results):.1f} %.", "", *_measures(results), ""]
+                  f"{100.0 * ok / len(results):.1f} % ({', '.join(per)}).{verdict}", "", *_measures(results), ""]
         bad = [r for r in results if not r.controlled]
         if bad:
             lines += [f"- {_failure(r)}" for r in bad] + [""]
