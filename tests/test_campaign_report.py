@@ -182,4 +182,13 @@ def test_rotor_loss_docs_from_the_command_line(tmp_path, capsys):
     assert f"**backstepping**: controlled landing {ok} = " in text
     assert re.search(r"\(hover-hold [01]/1, line [01]/1\)\. Issue 17's target", text)
     assert "--draws 2 --seed 3 --controller backstepping --docs" in text and " cores; wall time " in text
+    assert (tmp_path / rotorloss.FIGURE).stat().st_size > 1000 and f"]({rotorloss.FIGURE})" in text
     assert rotorloss.main(["--false-alarms", "1", "--docs", str(tmp_path)]) == 2
+
+
+def test_touchdown_is_judged_at_the_contact_not_at_rest():
+    """Draw 0 of seed 7: the vehicle rests within a control period and leaves the ground by a
+    hair before it ends; judged at z = 0 it read level and still (0.002 deg, 0.001 m/s)."""
+    d = rotorloss.Draw("hover-hold", 3, 4.676, (2.496, -1.881, 0.0), 2.311, 0.0437)
+    r = rotorloss.fly(d, seed=7)
+    assert r.controlled and r.vz > 0.3 and r.tilt > 1.0, r

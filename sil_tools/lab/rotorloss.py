@@ -7,8 +7,8 @@ rotor completely (efficiency 0, as ``MAV_CMD_INJECT_FAILURE`` motor OFF or the c
 time, the mean wind (speed up to ``wind_max``, any direction), light-to-moderate
 turbulence, the motor time constant and the sensor noise of the ``moderate`` world. Judged
 from truth: detection delay (the failure to the autopilot's verdict), then at touchdown
-(the last truth sample above the ground) the tilt and the vertical speed, and the distance
-from where the rotor failed. A landing is *controlled* when the right rotor was found
+(the last truth sample before it comes within ``CONTACT`` of the ground) the tilt and the
+vertical speed, and the distance from where the rotor failed. A landing is *controlled* when the right rotor was found
 within ``DETECT_MAX`` and the vehicle touched down with tilt <= ``TILT_MAX`` and vertical
 speed <= ``VZ_MAX``.
 
@@ -51,6 +51,10 @@ DETECT_MAX = 0.3  # s: the issue's detection bound
 TILT_MAX = 30.0  # deg: upright at touchdown
 VZ_MAX = 1.5  # m/s: vertical speed at touchdown
 TARGET = 0.95  # issue 17: controlled landings of the hover draws
+FIGURE = "results/rotorloss/rotor_loss.png"  # under the --docs directory
+CONTACT = 1e-3  # m: touched down. Not z = 0: a vehicle that still lifts on its two side rotors
+# rests on the ground within a control period and leaves it by a hair before the period ends
+# (simulator.plant.ground), and would be judged at rest, level and still, a moment later
 T0 = 3.0  # s: settling before the scenario proper (airborne start)
 
 
@@ -113,7 +117,7 @@ def fly(d: Draw, seed: int = 0, controller: str = "backstepping", t_after: float
         world.advance(answer.w)
         if fail_xy is None and world.t >= d.t_fail:
             fail_xy = (prev[0], prev[2])
-        if fail_xy is not None and (world.X[4] <= 0.0 or world.landed) and prev[4] > 0.0:
+        if fail_xy is not None and (world.X[4] < CONTACT or world.landed) and prev[4] > 0.0:
             touch = prev  # the last truth sample above the ground
             break
         if not all(abs(v) < 1e4 for v in world.X):
@@ -170,7 +174,8 @@ def machine() -> str:
     return f"{model or platform.processor() or platform.machine()}, {os.cpu_count()} cores"
 
 
-def docs_section(by_controller: dict[str, list[Landing]], command: str, wall_s: float) -> str:
+def docs_section(by_controller: dict[str, list[Landing]], command: str, wall_s: float,
+                 fig: str | None = None) -> str:
     """The rotor-loss section of docs/results.md (between its markers)."""
     from sil_tools.lab.campaign.report import ROTOR_BEGIN, ROTOR_END
     n = len(next(iter(by_controller.values())))
@@ -200,8 +205,47 @@ def docs_section(by_controller: dict[str, list[Landing]], command: str, wall_s: 
         bad = [r for r in results if not r.controlled]
         if bad:
             lines += [f"- {_failure(r)}" for r in bad] + [""]
+    if fig:
+        lines += [f"![rotor loss: touchdown, drift, detection]({fig})", ""]
     lines.append(ROTOR_END)
     return "\n".join(lines)
+
+
+def figure(by_controller: dict[str, list[Landing]], out: Path) -> Path:
+    """Touchdown tilt against vertical speed (the bounds dashed), the distance from the failure
+    and the detection delay (cumulative), per controller."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sil_tools.lab.figures import COLORS
+    fig, (a, b, c) = plt.subplots(1, 3, figsize=(11.5, 3.3))
+    for i, (ctl, results) in enumerate(by_controller.items()):
+        col = COLORS.get(ctl) or f"C{i + 2}"  # C0, C1: backstepping's and pid's
+        for ok, mk in ((True, "o"), (False, "x")):
+            sel = [r for r in results if r.controlled == ok and math.isfinite(r.tilt)]
+            a.scatter([r.vz for r in sel], [r.tilt for r in sel], marker=mk, s=14, color=col,
+                      label=ctl if ok else None)
+        for ax, vals in ((b, [r.distance for r in results]), (c, [r.delay for r in results])):
+            v = np.sort([x for x in vals if math.isfinite(x)])
+            if len(v):
+                ax.step(v, np.arange(1, len(v) + 1) / len(results), where="post", color=col, label=ctl)
+    a.axhline(TILT_MAX, color="r", lw=0.8, ls="--")
+    a.axvline(VZ_MAX, color="r", lw=0.8, ls="--")
+    c.axvline(DETECT_MAX, color="r", lw=0.8, ls="--")
+    a.set(xlabel="vertical speed at touchdown [m/s]", ylabel="tilt at touchdown [deg]",
+          title="touchdown (x: not controlled)")
+    b.set(xlabel="distance from the failure [m]", ylabel="fraction of draws", title="drift")
+    c.set(xlabel="detection delay [s]", title="detection")
+    for ax in (a, b, c):
+        ax.grid(alpha=0.3)
+    a.legend(fontsize=7)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=80)
+    plt.close(fig)
+    return out
 
 
 def write_docs(docs: Path, section: str) -> Path:
@@ -262,7 +306,8 @@ def run(args) -> int:
     if getattr(args, "docs", None):
         cmd = (f"sil lab rotor-loss --draws {args.draws} --seed {args.seed} --controller {args.controller} "
                f"--docs {args.docs}")
-        md = write_docs(Path(args.docs), docs_section(by_controller, cmd, wall))
+        figure(by_controller, Path(args.docs) / FIGURE)
+        md = write_docs(Path(args.docs), docs_section(by_controller, cmd, wall, FIGURE))
         print(f"wrote {md}")
     return 0
 
