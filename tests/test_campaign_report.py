@@ -156,9 +156,10 @@ def test_rotor_loss_section_replaces_itself_and_keeps_the_rest(tmp_path):
     md = rotorloss.write_docs(tmp_path, sec)
     text = md.read_text(encoding="utf-8")
     assert text.startswith("# Results\n\nhand-written text\n")
-    assert "**backstepping**: controlled landing 2/2 = 100.0 % (hover-hold 2/2). Issue 17's target, " \
+    assert "**backstepping**: controlled landing 2/2 = 100.0 % (Wilson 95 % 34.2-100.0 %; hover-hold 2/2). " \
+        "Issue 17's target, " \
         "a controlled landing in >= 95 % of the hover draws: met." in text
-    assert "**pid**: controlled landing 1/2 = 50.0 % (hover-hold 1/2). Issue 17's target, a controlled " \
+    assert "**pid**: controlled landing 1/2 = 50.0 % (Wilson 95 % 9.5-90.5 %; hover-hold 1/2). Issue 17's target, a controlled " \
         "landing in >= 95 % of the hover draws: not met (50.0 %)." in text and "- not controlled: " in text
     assert "| tilt at touchdown [deg] | 10.000 | 11.800 | 12.000 |" in text
     assert "Command: `sil lab rotor-loss --draws 2`" in text and "wall time 30 s" in text
@@ -180,7 +181,7 @@ def test_rotor_loss_docs_from_the_command_line(tmp_path, capsys):
     head = capsys.readouterr().out.splitlines()[0]
     ok = head.split("controlled landing ")[1].split(" ")[0]  # as printed, e.g. 2/2
     assert f"**backstepping**: controlled landing {ok} = " in text
-    assert re.search(r"\(hover-hold [01]/1, line [01]/1\)\. Issue 17's target", text)
+    assert re.search(r"\(Wilson 95 % [0-9.]+-[0-9.]+ %; hover-hold [01]/1, line [01]/1\)\. Issue 17's target", text)
     assert "--draws 2 --seed 3 --controller backstepping --docs" in text and " cores; wall time " in text
     assert (tmp_path / rotorloss.FIGURE).stat().st_size > 1000 and f"]({rotorloss.FIGURE})" in text
     assert rotorloss.main(["--false-alarms", "1", "--docs", str(tmp_path)]) == 2

@@ -178,6 +178,7 @@ def docs_section(by_controller: dict[str, list[Landing]], command: str, wall_s: 
                  fig: str | None = None) -> str:
     """The rotor-loss section of docs/results.md (between its markers)."""
     from sil_tools.lab.campaign.report import ROTOR_BEGIN, ROTOR_END
+    from sil_tools.lab.campaign.stats import wilson
     n = len(next(iter(by_controller.values())))
     lines = [ROTOR_BEGIN, "## Rotor loss: detection and the landing dispersion", "",
              f"{n} seeded draws per controller: hover-hold and line from HOVER, one rotor lost "
@@ -200,8 +201,10 @@ def docs_section(by_controller: dict[str, list[Landing]], command: str, wall_s: 
             rate = sum(r.controlled for r in hover) / len(hover)
             verdict = (f" Issue 17's target, a controlled landing in >= {100 * TARGET:g} % of the hover "
                        "draws: " + ("met." if rate >= TARGET else f"not met ({100 * rate:.1f} %)."))
-        lines += [f"**{ctl}**: controlled landing {ok}/{len(results)} = "
-                  f"{100.0 * ok / len(results):.1f} % ({', '.join(per)}).{verdict}", "", *_measures(results), ""]
+        lo, hi = wilson(ok, len(results))
+        lines += [f"**{ctl}**: controlled landing {ok}/{len(results)} = {100.0 * ok / len(results):.1f} % "
+                  f"(Wilson 95 % {100 * lo:.1f}-{100 * hi:.1f} %; {', '.join(per)}).{verdict}", "",
+                  *_measures(results), ""]
         bad = [r for r in results if not r.controlled]
         if bad:
             lines += [f"- {_failure(r)}" for r in bad] + [""]
