@@ -159,8 +159,10 @@ def test_rotor_loss_section_replaces_itself_and_keeps_the_rest(tmp_path):
     assert "**backstepping**: controlled landing 2/2 = 100.0 % (Wilson 95 % 34.2-100.0 %; hover-hold 2/2). " \
         "Issue 17's target, " \
         "a controlled landing in >= 95 % of the hover draws: met." in text
-    assert "**pid**: controlled landing 1/2 = 50.0 % (Wilson 95 % 9.5-90.5 %; hover-hold 1/2). Issue 17's target, a controlled " \
-        "landing in >= 95 % of the hover draws: not met (50.0 %)." in text and "- not controlled: " in text
+    assert "**pid**: controlled landing 1/2 = 50.0 % (Wilson 95 % 9.5-90.5 %; hover-hold 1/2). " \
+        "Issue 17's target, a controlled landing in >= 95 % of the hover draws: not met (50.0 %)." in text
+    assert "- not controlled: draw 1 (hover-hold, rotor 2 lost at 4 s, wind 1.00 m/s, W20 3.00 m/s, " \
+        "tau_m 0.020 s): detected rotor 0 after nan s, tilt 8.0 deg, vz 0.70 m/s" in text
     assert "| tilt at touchdown [deg] | 10.000 | 11.800 | 12.000 |" in text
     assert "Command: `sil lab rotor-loss --draws 2`" in text and "wall time 30 s" in text
     rotorloss.write_docs(tmp_path, rotorloss.docs_section({"px4": good}, "again", 1.0))

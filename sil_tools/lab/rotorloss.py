@@ -159,6 +159,13 @@ def _failure(r: Landing) -> str:
             f"tilt {r.tilt:.1f} deg, vz {r.vz:.2f} m/s")
 
 
+def _draw_text(i: int, r: Landing) -> str:
+    d = r.draw
+    return (f"draw {i} ({d.scenario}, rotor {d.rotor} lost at {d.t_fail:g} s, wind "
+            f"{math.hypot(d.wind[0], d.wind[1]):.2f} m/s, W20 {d.w20:.2f} m/s, tau_m {d.tau_m:.3f} s): "
+            f"detected rotor {r.detected} after {r.delay:.3f} s, tilt {r.tilt:.1f} deg, vz {r.vz:.2f} m/s")
+
+
 def report(results: list[Landing]) -> str:
     return "\n".join([_headline(results), *_measures(results), *(_failure(r) for r in results if not r.controlled)])
 
@@ -205,9 +212,9 @@ def docs_section(by_controller: dict[str, list[Landing]], command: str, wall_s: 
         lines += [f"**{ctl}**: controlled landing {ok}/{len(results)} = {100.0 * ok / len(results):.1f} % "
                   f"(Wilson 95 % {100 * lo:.1f}-{100 * hi:.1f} %; {', '.join(per)}).{verdict}", "",
                   *_measures(results), ""]
-        bad = [r for r in results if not r.controlled]
+        bad = [(i, r) for i, r in enumerate(results) if not r.controlled]
         if bad:
-            lines += [f"- {_failure(r)}" for r in bad] + [""]
+            lines += [f"- not controlled: {_draw_text(i, r)}" for i, r in bad] + [""]
     if fig:
         lines += [f"![rotor loss: touchdown, drift, detection]({fig})", ""]
     lines.append(ROTOR_END)
