@@ -246,14 +246,14 @@ def test_mavsdk_geofence_example_upload_polygon_and_radius_0_circle_accepted_pol
         v.wait_mode(LOITER, "GF_ACTION 2 (hold) on leaving the example's square")
         assert any("Geofence breached (outside inclusion polygon 1)" in t for _, t in said), said[-5:]
         v.truth.sleep(3.0)
-        n = v.truth.pos[0]
+        n = v.truth.latest.pos[0]
         assert edge - 0.3 < n < edge + 1.5, f"held near the edge {edge:.2f} m (north {n:.2f} m)"
     finally:
         v.tel.unsubscribe_status_text(sub)
     fence.clear_geofence()
     assert not fence.download_geofence().polygons
     v.action.goto_location(*geo(0.0, 0.0), HOME[2] + ALT, 0.0)  # land where the next test expects
-    v.truth.wait(lambda p: math.dist(p, (0.0, 0.0, -ALT)) < 0.3, 30.0, "back over the origin")
+    v.truth.wait_until(lambda s: math.dist(s.pos, (0.0, 0.0, -ALT)) < 0.3, 30.0, "back over the origin")
     v.land_and_disarm()
 
 
