@@ -195,3 +195,9 @@ def test_touchdown_is_judged_at_the_contact_not_at_rest():
     d = rotorloss.Draw("hover-hold", 3, 4.676, (2.496, -1.881, 0.0), 2.311, 0.0437)
     r = rotorloss.fly(d, seed=7)
     assert r.controlled and r.vz > 0.3 and r.tilt > 1.0, r
+
+
+def test_a_resumed_campaign_says_its_timing_is_the_last_invocations():
+    from sil_tools.lab.campaign.report import _flown
+    assert _flown({"flown": 10}, 10) == "Flown" and _flown({}, 10) == "Flown"
+    assert _flown({"flown": 6}, 10) == "Resumed: the last invocation flew 6 of them"

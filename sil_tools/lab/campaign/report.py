@@ -214,6 +214,12 @@ def _margin_text(m: dict, unit: str) -> str:
     return "; ".join(parts)
 
 
+def _flown(t: dict, rows: int) -> str:
+    """Who flew the rows: all in one invocation, or the last of several (a resumed campaign)."""
+    flown = t.get("flown")
+    return "Flown" if not flown or flown >= rows else f"Resumed: the last invocation flew {flown} of them"
+
+
 def markdown(c: Campaign, s: dict, fig_prefix: str = "", command: str | None = None) -> str:
     t = s.get("timing") or {}
     lines = [
@@ -221,9 +227,9 @@ def markdown(c: Campaign, s: dict, fig_prefix: str = "", command: str | None = N
         f"({s['monte_carlo_rows']} Monte Carlo, {s['sweep_rows']} single-axis sweep), seed {c.seed}, "
         f"world `{c.world}` perturbed, airframe `{c.airframe}` (the controllers keep it as their model), "
         f"start `{c.start}` (scenario from t0 = {c.t0:g} s), code {s['code']}."
-        + (f" Flown {t.get('engine', '?')} on {t.get('cpus', '?')} CPUs in {t.get('wall_s', 0) / 60:.1f} min "
-           f"({t.get('runs_per_s', 0):.2f} runs/s; {s['mean_run_s']:.2f} s per run on one core)."
-           if t.get("wall_s") else "")
+        + (f" {_flown(t, s['rows'])} {t.get('engine', '?')} on {t.get('cpus', '?')} CPUs in "
+           f"{t.get('wall_s', 0) / 60:.1f} min ({t.get('runs_per_s', 0):.2f} runs/s; {s['mean_run_s']:.2f} s "
+           "per run on one core)." if t.get("wall_s") else "")
         + (f" Command: `{command}`." if command else ""),
         "",
         *analysis.markdown_targets(s["targets"]),
