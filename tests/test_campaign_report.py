@@ -8,6 +8,7 @@ import re
 
 import numpy as np
 
+from sil_tools import command
 from sil_tools.lab import rotorloss
 from sil_tools.lab.campaign import analysis, report, spec
 
@@ -177,7 +178,7 @@ def test_rotor_loss_section_replaces_itself_and_keeps_the_rest(tmp_path):
 
 def test_rotor_loss_docs_from_the_command_line(tmp_path, capsys):
     (tmp_path / "results.md").write_text("# Results\n\nkeep\n", encoding="utf-8")
-    assert rotorloss.main(["--draws", "2", "--seed", "3", "--docs", str(tmp_path)]) == 0
+    assert command.main(["lab", "rotor-loss", "--draws", "2", "--seed", "3", "--docs", str(tmp_path)]) == 0
     text = (tmp_path / "results.md").read_text(encoding="utf-8")
     assert text.startswith("# Results\n\nkeep\n") and text.count(report.ROTOR_BEGIN) == 1
     head = capsys.readouterr().out.splitlines()[0]
@@ -186,7 +187,7 @@ def test_rotor_loss_docs_from_the_command_line(tmp_path, capsys):
     assert re.search(r"\(Wilson 95 % [0-9.]+-[0-9.]+ %; hover-hold [01]/1, line [01]/1\)\. Issue 17's target", text)
     assert "--draws 2 --seed 3 --controller backstepping --docs" in text and " cores; wall time " in text
     assert (tmp_path / rotorloss.FIGURE).stat().st_size > 1000 and f"]({rotorloss.FIGURE})" in text
-    assert rotorloss.main(["--false-alarms", "1", "--docs", str(tmp_path)]) == 2
+    assert command.main(["lab", "rotor-loss", "--false-alarms", "1", "--docs", str(tmp_path)]) == 2
 
 
 def test_touchdown_is_judged_at_the_contact_not_at_rest():

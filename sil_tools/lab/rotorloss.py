@@ -12,7 +12,7 @@ vertical speed, and the distance from where the rotor failed. A landing is *cont
 within ``DETECT_MAX`` and the vehicle touched down with tilt <= ``TILT_MAX`` and vertical
 speed <= ``VZ_MAX``.
 
-    sil lab rotor-loss --draws 40 --seed 1      (or python -m sil_tools.lab.rotorloss ...)
+    sil lab rotor-loss --draws 40 --seed 1
     sil lab rotor-loss --draws 40 --controller all --docs docs   # the section of docs/results.md
     sil lab rotor-loss --false-alarms 100   # robustness.toml's Monte Carlo runs
 
@@ -25,7 +25,6 @@ it found lost).
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import platform
@@ -320,16 +319,3 @@ def run(args) -> int:
         md = write_docs(Path(args.docs), docs_section(by_controller, cmd, wall, FIGURE))
         print(f"wrote {md}")
     return 0
-
-
-def main(argv=None) -> int:
-    """``python -m sil_tools.lab.rotorloss``: the options of ``sil lab rotor-loss``."""
-    from sil_tools.lab.cli import register
-
-    ap = argparse.ArgumentParser(prog="sil")
-    register(ap.add_subparsers(dest="command"))
-    return run(ap.parse_args(["lab", "rotor-loss", *(argv if argv is not None else sys.argv[1:])]))
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -83,10 +83,9 @@ def targets(controllers, groups: list[dict], margins: dict) -> dict:
         if m is None:
             v.append({"target": name.strip(), "met": None, "verdict": "not shown (axis off)", "value": "—"})
             continue
-        from sil_tools.lab.campaign.report import _margin_text
         met, why = margin_verdict(m, ROBUST, t)
         mm = m["controllers"].get(ROBUST)
-        measured = (_margin_text({**mm, "two_sided": m["two_sided"]}, m["unit"]) + f" (n {mm['n']})"
+        measured = (margin_text({**mm, "two_sided": m["two_sided"]}, m["unit"]) + f" (n {mm['n']})"
                     if mm and mm["n"] else "—")
         if m["source"] != "sweep":
             measured += "; Monte Carlo bins, not alone"
@@ -163,3 +162,22 @@ def markdown_crashes(cr: dict, units: dict) -> list[str]:
             u = f" {units[a['axis']]}" if units.get(a["axis"]) else ""
             lines.append(f"| {a['axis']} | {a['crashed']:.4g}{u} | {a['others']:.4g}{u} | {a['d']:+.2f} |")
     return lines
+
+
+def margin_text(m: dict, unit: str) -> str:
+    """One controller's margin along an axis, as the tables print it."""
+    def side(v, c, op):
+        if v is None:
+            return None
+        return f"{op} {v:g} {unit}".strip() + (f" (CI {c:g})" if c is not None and c != v else "")
+    parts = []
+    if m.get("two_sided"):
+        lo = side(m["low"], m["low_cautious"], "<=")
+        parts.append(f"unsafe at {lo}" if lo else "low side safe")
+    hi = side(m["high"], m["high_cautious"], ">=")
+    if hi:
+        parts.append(f"unsafe at {hi}")
+    else:
+        parts.append("safe over the range" + (f" (CI lower bound < 95 % from {m['high_cautious']:g})"
+                                              if m.get("high_cautious") is not None else ""))
+    return "; ".join(parts)

@@ -196,24 +196,6 @@ def figures(c: Campaign, rows: list[dict], s: dict, out: Path) -> list[Path]:
     return made
 
 
-def _margin_text(m: dict, unit: str) -> str:
-    def side(v, c, op):
-        if v is None:
-            return None
-        return f"{op} {v:g} {unit}".strip() + (f" (CI {c:g})" if c is not None and c != v else "")
-    parts = []
-    if m.get("two_sided"):
-        lo = side(m["low"], m["low_cautious"], "<=")
-        parts.append(f"unsafe at {lo}" if lo else "low side safe")
-    hi = side(m["high"], m["high_cautious"], ">=")
-    if hi:
-        parts.append(f"unsafe at {hi}")
-    else:
-        parts.append("safe over the range" + (f" (CI lower bound < 95 % from {m['high_cautious']:g})"
-                                              if m.get("high_cautious") is not None else ""))
-    return "; ".join(parts)
-
-
 def _flown(t: dict, rows: int) -> str:
     """Who flew the rows: all in one invocation, or the last of several (a resumed campaign)."""
     flown = t.get("flown")
@@ -256,7 +238,7 @@ def markdown(c: Campaign, s: dict, fig_prefix: str = "", command: str | None = N
         for ctl in c.controllers:
             mm = {**m["controllers"][ctl], "two_sided": m["two_sided"]}
             n = mm["n"]
-            cells.append(f"{_margin_text(mm, m['unit'])} (n {n})")
+            cells.append(f"{analysis.margin_text(mm, m['unit'])} (n {n})")
         lines.append(f"| {name} | {m['range'][0]:g}-{m['range'][1]:g} {m['unit']} | {m['source']} | "
                      + " | ".join(cells) + " |")
     lines += ["", *analysis.markdown_crashes(s["crash_analysis"], {k: a.unit for k, a in axes_mod.AXES.items()})]
