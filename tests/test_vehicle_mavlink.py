@@ -22,6 +22,8 @@ from sil_tools.procs import free_port
 
 M = mavutil.mavlink
 GROUND = (0.0,) * 12
+SENSOR_MESSAGES = (M.MAVLINK_MSG_ID_HIGHRES_IMU, M.MAVLINK_MSG_ID_SCALED_PRESSURE,
+                   M.MAVLINK_MSG_ID_ESTIMATOR_STATUS, M.MAVLINK_MSG_ID_VIBRATION)
 
 
 class Rig:
@@ -213,7 +215,8 @@ def test_every_streamed_message_can_be_requested_and_rate_changed(rig):
     for mid in DEFAULT_RATES:
         ack = command(v, client, M.MAV_CMD_REQUEST_MESSAGE, mid)
         if mid in (M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED,  # no target on the ground
-                   M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS):  # nor an orbit
+                   M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS,  # nor an orbit
+                   *SENSOR_MESSAGES):  # the truth path has no sensors (tests/test_sensor_telemetry.py)
             assert ack.result == M.MAV_RESULT_TEMPORARILY_REJECTED
         else:
             assert ack.result == M.MAV_RESULT_ACCEPTED, mid

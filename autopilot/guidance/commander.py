@@ -69,6 +69,7 @@ class Commander:
         self.state: State = REST  # latest vehicle state (the estimate the controllers see)
         self.landed = True
         self.pos_valid = True  # the sample's horizontal position is measured (not a GPS loss)
+        self.arm_refusal: str | None = None  # why the estimator forbids arming now (None: it allows)
         self.t = 0.0  # latest sim time
         self.wall: float | None = None  # wall time of the request or step being handled
         self.commanded_speed: float | None = None  # DO_CHANGE_SPEED / DO_REPOSITION, until the next mode
@@ -257,6 +258,8 @@ class Commander:
             return
         if not self.landed and not force:
             raise Rejected("Arming denied: not landed")
+        if self.arm_refusal is not None and not force:  # autopilot/guidance/estimator_checks.py
+            raise Rejected(f"Arming denied: {self.arm_refusal}")
         if self.mode in NOT_ARMABLE and self.landed:
             raise Rejected(f"Arming denied: {self.mode.px4_name} is not armable")
         self.armed = True
@@ -365,8 +368,8 @@ class Commander:
         self.tasks[Mode.MISSION].check_start(self, first)
         if self.mode is Mode.MISSION and self.armed and first in (None, self.nav.current):
             return
-        if not state_live:
-            raise Rejected("Arming denied: no state from the simulator")
+        if not state_live or (self.arm_refusal is not None and not self.armed):  # nothing half-applied
+            raise Rejected(f"Arming denied: {self.arm_refusal if state_live else 'no state from the simulator'}")
         if first is not None:
             self.set_mission_current(first)
         self.set_mode(Mode.MISSION, wall)

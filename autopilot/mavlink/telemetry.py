@@ -15,12 +15,14 @@ from dataclasses import dataclass
 from autopilot.guidance.types import Guidance, Motors
 from autopilot.guidance.modes import Mode
 from autopilot.guidance.navigator import MissionState
+from autopilot.mavlink import sensor_telemetry as sensing
 from sil_contract import frames
 from sil_contract.mavudp import mavlink as M
 from sil_contract.schedule import Periodic, Schedules
 from sil_contract.state import State
 
-# message id -> default rate [Hz of sim time]
+# message id -> default rate [Hz of sim time]; the sensor and estimator messages at PX4's
+# "onboard" link rates (mavlink_main.cpp: the API link MAVSDK uses in PX4 SITL)
 DEFAULT_RATES = {
     M.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
     M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
@@ -35,7 +37,15 @@ DEFAULT_RATES = {
     M.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED: 10.0,
     M.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
     M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: 2.0,  # only while orbiting
+    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 50.0,
+    M.MAVLINK_MSG_ID_HIGHRES_IMU: 50.0,  # the sensor messages: --estimator ekf only
+    M.MAVLINK_MSG_ID_SCALED_PRESSURE: 1.0,
+    M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 1.0,
+    M.MAVLINK_MSG_ID_VIBRATION: 0.5,
 }
+_SENSED = {M.MAVLINK_MSG_ID_HIGHRES_IMU: sensing.highres_imu, M.MAVLINK_MSG_ID_SCALED_PRESSURE:
+           sensing.scaled_pressure, M.MAVLINK_MSG_ID_ESTIMATOR_STATUS: sensing.estimator_status,
+           M.MAVLINK_MSG_ID_VIBRATION: sensing.vibration}
 
 PX4_VERSION = (1, 15, 0)  # advertised flight_sw_version; QGC warns below 1.4.1
 CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT  # MAVSDK refuses missions without
@@ -64,6 +74,8 @@ class FlightView:
     rotors: tuple | None  # rotor speeds acting [rad/s]
     battery: tuple | None  # (V, A, mAh consumed, remaining 0..1), NaN = no battery model
     guidance: Guidance | None  # what the commander asked for this step
+    est: object = None  # the EKF's Estimate (autopilot.estimation) of this step; None: truth path
+    sensors: object = None  # the sensors (autopilot.sensor_status.SensorView); None: truth path
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,6 +107,10 @@ class Snapshot:
     failsafe: bool = False  # a failsafe action is in effect (HEARTBEAT CRITICAL, as PX4)
     terminated: bool = False  # flight termination (HEARTBEAT FLIGHT_TERMINATION)
     pos_valid: bool = True  # the horizontal position is measured (GPS_RAW_INT fix, SYS_STATUS GPS)
+    estimator: str = "truth"  # what the controller flies on (--estimator): ekf or truth
+    est: object = None  # the EKF's Estimate (ESTIMATOR_STATUS), None on the truth path
+    sensors: object = None  # the sensors' SensorView (HIGHRES_IMU, ...), None on the truth path
+    arm_refusal: str | None = None  # why arming is refused now (SYS_STATUS PREARM_CHECK), None: armable
 
     @property
     def battery_ok(self) -> bool:
@@ -149,6 +165,8 @@ def available(s: Snapshot, mid: int) -> bool:
         return s.target is not None and s.target.motors is Motors.FLY and s.state is not None
     if mid == M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS:
         return s.mode is Mode.ORBIT and s.orbit is not None
+    if mid in _SENSED or (mid == M.MAVLINK_MSG_ID_GPS_RAW_INT and s.estimator == "ekf"):
+        return sensing.available(s, mid)
     if mid in (M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
                M.MAVLINK_MSG_ID_MISSION_CURRENT, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION):
         return True
@@ -173,6 +191,10 @@ def encode(s: Snapshot, mid: int, mav):
         return autopilot_version(s, mav)
     if mid == M.MAVLINK_MSG_ID_BATTERY_STATUS:
         return battery_status(s, mav)
+    if mid in _SENSED:
+        return _SENSED[mid](s, mav)
+    if mid == M.MAVLINK_MSG_ID_GPS_RAW_INT and s.estimator == "ekf":
+        return sensing.gps_raw_int(s, mav)  # the receiver's fix (below: the truth path's stand-in)
     if mid == M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS:
         if not available(s, mid):
             return None
@@ -194,6 +216,8 @@ def encode(s: Snapshot, mid: int, mav):
     pos, vel, att, rates = frames.state_to_mavlink(X)
     if mid == M.MAVLINK_MSG_ID_ATTITUDE:
         return mav.attitude_encode(ms, att[0], att[1], att[2], rates[0], rates[1], rates[2])
+    if mid == M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION:
+        return mav.attitude_quaternion_encode(ms, *frames.euler_ned_to_quat(*att), *rates)
     if mid == M.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
         return mav.local_position_ned_encode(ms, *pos, *vel)
     lat, lon, alt = frames.ned_to_geodetic(s.home_geo, pos)
@@ -266,14 +290,15 @@ def landed_state(s: Snapshot) -> int:
 
 def sys_status(s: Snapshot, mav):
     S = M
-    sensors = (S.MAV_SYS_STATUS_SENSOR_3D_GYRO | S.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-               | S.MAV_SYS_STATUS_SENSOR_3D_MAG | S.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
-               | S.MAV_SYS_STATUS_SENSOR_GPS | S.MAV_SYS_STATUS_AHRS
-               | S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | S.MAV_SYS_STATUS_PREARM_CHECK
-               | S.MAV_SYS_STATUS_SENSOR_BATTERY)
-    health = sensors
+    sensors = sensing.SENSORS
+    if s.estimator == "ekf":  # each sensor and the estimator as measured (sensor_telemetry)
+        health = sensing.sensor_health(s) | S.MAV_SYS_STATUS_SENSOR_BATTERY
+    else:  # the truth path: healthy at once
+        health = sensors
     if not s.state_live:  # no state: no position, cannot arm
         health &= ~(S.MAV_SYS_STATUS_PREARM_CHECK | S.MAV_SYS_STATUS_SENSOR_GPS | S.MAV_SYS_STATUS_AHRS)
+    if s.arm_refusal is not None:  # arming would be denied (e.g. the estimator has not converged)
+        health &= ~S.MAV_SYS_STATUS_PREARM_CHECK
     if not s.battery_ok or s.battery_level >= 2:  # unknown, critical or emergency
         health &= ~S.MAV_SYS_STATUS_SENSOR_BATTERY
     if not s.pos_valid:

@@ -48,7 +48,7 @@ class Vehicle:
     def __init__(self, sysid: int, links: list[MavUdpLink], commander: Commander, *,
                  statustext: StatusText, params: ParamService, missions: MissionService,
                  flightlog: FlightLog, logs: LogService, ftp: FtpServer, airframe: Airframe,
-                 home: tuple = DEFAULT_HOME):
+                 home: tuple = DEFAULT_HOME, estimator: str = "truth"):
         """Every collaborator comes built and wired (``autopilot.__main__.build_vehicle``):
         the services speak through the same ``statustext``, which writes to ``flightlog``."""
         self.sysid = sysid
@@ -57,6 +57,7 @@ class Vehicle:
         self.cmd = commander
         self.home_geo = home  # (lat deg, lon deg, alt m AMSL) of the local origin
         self.airframe = airframe  # the nominal model (VFR_HUD throttle)
+        self.estimator = estimator  # what the controller flies on (--estimator): what telemetry reports
         self.streams = telemetry.Streams()
         self.retransmissions = commands.Retransmissions()
         self.statustext = statustext
@@ -78,7 +79,8 @@ class Vehicle:
             rx_drops=sum(lk.rx_bad for lk in self.links), orbit=c.orbit_state,
             manual_seen=c.failsafes.manual_seen is not None,
             manual_ok=c.failsafes.manual_seen is not None and not c.failsafes.manual_lost,
-            failsafe=c.failsafe_active, terminated=c.terminated, pos_valid=c.pos_valid)
+            failsafe=c.failsafe_active, terminated=c.terminated, pos_valid=c.pos_valid,
+            estimator=self.estimator, est=view.est, sensors=view.sensors, arm_refusal=c.arm_refusal)
 
     # --- input --------------------------------------------------------------------------
 

@@ -26,6 +26,7 @@ from autopilot.control.backstepping import Gains
 from autopilot.control.cascade import Limits
 from autopilot.control.px4 import Px4Gains, with_thr_max
 from autopilot.guidance.settings import Settings, hover_thrust
+from autopilot.guidance.estimator_checks import EstimatorCheckSettings
 from autopilot.guidance.failsafe_params import FailsafeSettings
 from autopilot.guidance.injection import InjectionSettings
 from autopilot.guidance.manual import ManualSettings
@@ -91,7 +92,7 @@ DERIVED = (
 PARAMS: tuple[ParamDef, ...] = (
     *declared(Gains), *declared(Limits), *declared(Px4Gains), *MODEL, *DERIVED, *declared(Settings),
     *declared(FailsafeSettings), *declared(ManualSettings), *declared(InjectionSettings),
-    *declared(RotorFailureSettings),
+    *declared(RotorFailureSettings), *declared(EstimatorCheckSettings),
     *declared(LogSettings),
     *declared(Reported),
 )
@@ -126,6 +127,7 @@ class Tuning:
     injection: InjectionSettings
     rotor_failure: RotorFailureSettings  # the rotor-loss failsafe's (a ParamService listener)
     px4: Px4Gains  # the PX4-style baseline's gains (MPC_THR_MAX shared with the manual modes)
+    estimator_checks: EstimatorCheckSettings  # the commander's checks of the estimate (Navigation)
 
 
 def build(values: dict, airframe: Airframe) -> Tuning:
@@ -139,7 +141,8 @@ def build(values: dict, airframe: Airframe) -> Tuning:
                   values_to(Settings(), values), values_to(FailsafeSettings(), values),
                   values_to(ManualSettings(), values), values_to(LogSettings(), values),
                   values_to(InjectionSettings(), values), values_to(RotorFailureSettings(), values),
-                  with_thr_max(values_to(Px4Gains(), values), values["MPC_THR_MAX"]))
+                  with_thr_max(values_to(Px4Gains(), values), values["MPC_THR_MAX"]),
+                  values_to(EstimatorCheckSettings(), values))
 
 
 def apply(tuning: Tuning, commander, controller=None) -> None:
