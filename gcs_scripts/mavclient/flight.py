@@ -25,6 +25,7 @@ OFFBOARD_CONFIRM_S = 3.0  # MAVSDK gives up when HEARTBEAT does not show OFFBOAR
 MISSION_STATE_COMPLETE = 5  # MISSION_CURRENT.mission_state
 NAV_LAND, NAV_RTL = 21, 20  # missions that end on the ground
 FORCE_DISARM = 21196  # COMPONENT_ARM_DISARM param2: disarm even in the air (PX4, ArduPilot)
+ARMABLE_WAIT_S = 60.0  # an estimator converges within this (PX4's EKF2: ~10-20 s after GPS lock)
 
 
 def set_mode(v: Vehicle, main: int, sub: int, what: str) -> None:
@@ -62,8 +63,27 @@ def wait_ready(v: Vehicle, need_home: bool, timeout: float = 10.0) -> None:
         v.progress.line("no HOME_POSITION; using local z = 0 as ground level")
 
 
+def wait_armable(v: Vehicle, timeout: float = ARMABLE_WAIT_S) -> None:
+    """Until SYS_STATUS says the pre-arm checks pass (PREARM_CHECK healthy), as QGC's "Ready
+    To Fly" and MAVSDK's ``is_armable`` read it: PX4 and this vehicle refuse to arm while
+    the estimator has not converged. A vehicle that does not report the bit is not waited for."""
+    bit = mavlink.MAV_SYS_STATUS_PREARM_CHECK
+
+    def armable(m) -> bool:
+        return not m.onboard_control_sensors_present & bit or bool(m.onboard_control_sensors_health & bit)
+
+    last = v.last.get("SYS_STATUS")
+    if last is not None and armable(last):
+        return
+    v.wait_for("the pre-arm checks to pass (SYS_STATUS PREARM_CHECK; last STATUSTEXT: "
+               f"{v.last_statustext or 'none'})", lambda m: m.get_type() == "SYS_STATUS" and armable(m), timeout)
+    v.progress.line("pre-arm checks pass")
+
+
 def arm(v: Vehicle) -> None:
-    """COMPONENT_ARM_DISARM p1=1, then wait for the armed bit in HEARTBEAT."""
+    """Wait until armable (:func:`wait_armable`), COMPONENT_ARM_DISARM p1=1, then wait for
+    the armed bit in HEARTBEAT."""
+    wait_armable(v)
     v.command_long(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [1.0, 0, 0, 0, 0, 0, 0], "arming")
     v.wait_for("armed HEARTBEAT",
                lambda m: m.get_type() == "HEARTBEAT" and m.base_mode & SAFETY_ARMED, 3.0)

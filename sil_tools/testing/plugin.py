@@ -56,7 +56,7 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 
 def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line(
-        "markers", "sil(world=None, seed=0, speed=None, airframe=None, controller='backstepping', "
+        "markers", "sil(world=None, seed=0, speed=None, airframe=None, controller='backstepping', estimator=None, "
                    "vehicles=1, params={}, mission=None, sim_args=[], autopilot_args=[], up_args=[]): "
                    "the options of the test's SIL stack (those of `sil up`; docs/testing.md)")
     url = config.getoption("--sil-connect")

@@ -83,6 +83,7 @@ class StackConfig:
     seed: int = 0  # seed of the world's random sources (vehicle k gets seed + k - 1)
     airframe: Optional[str] = None  # airframe TOML (default: the shipped os4)
     controller: Optional[str] = None  # a registered controller (autopilot/control/registry.py); None: the default
+    estimator: Optional[str] = None  # what the controller flies on: "ekf" or "truth"; None: sil up's default
     vehicles: int = 1
     speed: float = 0.0  # sim s per wall s; 0 = as fast as possible
     params: dict = field(default_factory=dict)  # preloaded over MAVLink before the test
@@ -117,7 +118,7 @@ class StackConfig:
 
     def up_values(self, with_ports: bool = True) -> dict:
         """The ``sil up`` options this configuration sets, by dest (ports as set, if ``with_ports``)."""
-        values = {"speed": self.speed, "seed": self.seed, "controller": self.controller,
+        values = {"speed": self.speed, "seed": self.seed, "controller": self.controller, "estimator": self.estimator,
                   "vehicles": self.vehicles, "log_level": self.log_level, "world": self.world,
                   "airframe": self.airframe}
         if with_ports:
