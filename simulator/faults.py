@@ -106,7 +106,12 @@ _SENSOR_ENTRIES = {"gyro": (7, 9, 11), "mag": (10,), "baro": (4, 5)}  # paper eq
 
 
 class SensorFaults:
-    """Injected sensor and battery faults on the autopilot's sample (the truth stays exact)."""
+    """Injected sensor and battery faults on the autopilot's sample (the truth stays exact).
+
+    The ``--estimator truth`` path: the sample is a state, so a sensor fault corrupts the
+    entries that sensor would give an estimator (GPS: horizontal position; gyro: Euler rates;
+    mag: heading; baro: altitude). Only OFF, STUCK, GARBAGE and WRONG (GPS) act here; the
+    sensor models of ``--estimator ekf`` act on every FAILURE_TYPE (:mod:`simulator.sensorfault`)."""
 
     def __init__(self, rng: np.random.Generator | None = None):
         self.command = wire.FaultCommand(0)
@@ -116,17 +121,15 @@ class SensorFaults:
     def apply(self, command: wire.FaultCommand) -> None:
         """A newer fault table: what changed starts from the next sample (held values too)."""
         old, self.command = self.command, command
-        for name, mode in (("gps", command.gps[0]), ("gyro", command.gyro), ("mag", command.mag),
-                           ("baro", command.baro)):
-            before = old.gps[0] if name == "gps" else getattr(old, name)
-            if mode != before:
+        for name in ("gps", "gyro", "mag", "baro"):
+            if getattr(command, name)[0] != getattr(old, name)[0]:
                 self._held.pop(name, None)
 
     @property
     def active(self) -> bool:
         c = self.command
-        return c.gps[0] != wire.FAULT_OK or c.gyro != wire.FAULT_OK or c.mag != wire.FAULT_OK \
-            or c.baro != wire.FAULT_OK
+        return c.gps[0] != wire.FAULT_OK or c.gyro[0] != wire.FAULT_OK or c.mag[0] != wire.FAULT_OK \
+            or c.baro[0] != wire.FAULT_OK
 
     def measure(self, X: tuple) -> tuple[tuple, bool]:
         """(the sample's state, horizontal position valid) for the measured state ``X``."""
@@ -142,7 +145,7 @@ class SensorFaults:
         elif gps_mode == wire.FAULT_WRONG:
             out[0] += offset
         for name in ("gyro", "mag", "baro"):
-            mode = getattr(c, name)
+            mode = getattr(c, name)[0]
             idx = _SENSOR_ENTRIES[name]
             if mode in (wire.FAULT_STUCK, wire.FAULT_OFF):
                 held = self._held.setdefault(name, tuple(X[i] for i in idx))

@@ -20,7 +20,7 @@ def test_state_sample_round_trips_bit_exact():
                          battery=(11.9, 5.2, 130.5, 0.94))
     data = s.encode()
     assert wire.StateSample.decode(data) == s
-    assert data[0] == 0x53 and data[1] == wire.StateSample.VERSION == 2
+    assert data[0] == 0x53 and data[1] == wire.StateSample.VERSION == 3
 
 
 def test_actuator_command_round_trips_bit_exact():
@@ -72,7 +72,7 @@ def test_every_message_follows_the_one_wire_rule():
     of its message: the same shape, the same refusal, for all seven."""
     messages = _one_of_each()
     assert {type(m).__name__: (chr(type(m).MAGIC), type(m).VERSION) for m in messages} == {
-        "StateSample": ("S", 2), "ActuatorCommand": ("A", 2), "ClockMessage": ("C", 2), "FaultCommand": ("F", 1),
+        "StateSample": ("S", 3), "ActuatorCommand": ("A", 2), "ClockMessage": ("C", 2), "FaultCommand": ("F", 2),
         "TruthSample": ("T", 1), "PilotStatus": ("P", 1), "MissionPath": ("M", 1)}
     for m in messages:
         cls, data = type(m), m.encode()
@@ -218,11 +218,18 @@ def test_sil_router_listens_where_its_config_file_says_unless_told_otherwise(tmp
 
 def test_fault_command_round_trips_and_refuses_foreign_payloads():
     f = wire.FaultCommand(7, ((wire.FAULT_OFF, 0.0), (wire.FAULT_OK, 1.0), (wire.FAULT_WRONG, 0.5),
-                              (wire.FAULT_STUCK, 1.0)), (wire.FAULT_WRONG, 5.0), wire.FAULT_STUCK,
-                          wire.FAULT_GARBAGE, wire.FAULT_OFF, 1.0, wire.FAULT_OFF)
+                              (wire.FAULT_STUCK, 1.0)), (wire.FAULT_WRONG, 5.0), (wire.FAULT_STUCK, 0.0),
+                          (wire.FAULT_GARBAGE, 0.3), (wire.FAULT_OFF, 0.0), 1.0, wire.FAULT_OFF,
+                          (wire.FAULT_INTERMITTENT, 0.25))
     data = f.encode()
-    assert wire.FaultCommand.decode(data) == f and data[0] == 0x46 and data[1] == wire.FaultCommand.VERSION == 1
-    assert f.same_table(wire.FaultCommand(99, f.motors, f.gps, f.gyro, f.mag, f.baro, f.garbage, f.battery))
+    assert wire.FaultCommand.decode(data) == f and data[0] == 0x46 and data[1] == wire.FaultCommand.VERSION == 2
+    assert f.same_table(wire.FaultCommand(99, f.motors, f.gps, f.gyro, f.mag, f.baro, f.garbage, f.battery,
+                                          f.accel))
+    assert not f.same_table(f._replace(accel=(wire.FAULT_OK, 0.0)))
+    unknown = bytearray(data)
+    unknown[wire._FAULTS.size - 9] = 8  # the accelerometer's mode: no FAILURE_TYPE 8
+    with pytest.raises(wire.CodecError, match="unknown sensor failure type"):
+        wire.FaultCommand.decode(bytes(unknown))
     assert wire.FaultCommand(0).healthy and not f.healthy
     for bad, match in ((data[:-1], "bytes"), (data[:1] + b"\x09" + data[2:], "version"),
                        (b"\x00" + data[1:], "magic")):

@@ -36,7 +36,7 @@ def test_injection_is_gated_validated_and_acked_with_the_right_result():
         c.inject_failure(fi.MOTOR, fi.OFF, 1, True)
     assert type(e.value) is Rejected  # DENIED, as PX4
     c = flying_commander(SYS_FAILURE_EN=1)
-    for unit, kind, inst in ((99, 1, 0), (fi.ACCEL, fi.OFF, 0), (fi.MOTOR, fi.INTERMITTENT, 1),
+    for unit, kind, inst in ((99, 1, 0), (fi.ACCEL, 8, 0), (fi.MOTOR, fi.INTERMITTENT, 1),
                              (fi.MOTOR, fi.OFF, 5), (fi.BATTERY, fi.OFF, 2)):
         with pytest.raises(Unsupported):
             c.inject_failure(unit, kind, inst, True)
@@ -107,7 +107,7 @@ def test_the_simulator_applies_injected_rotor_sensor_and_battery_faults():
     assert w.rotors.at(0) == (0.0, 0.5, 1.0, 1.0) and w.rotors.stuck == (False, False, True, False)
     w.advance(hover)
     assert w.w[2] == 0.0 and w.w[0] == pytest.approx(AF.w_hover)  # rotor 3 stuck at rest
-    w.inject(wire.FaultCommand(2, gps=(wire.FAULT_OFF, 0.0), gyro=wire.FAULT_STUCK, battery=wire.FAULT_OFF))
+    w.inject(wire.FaultCommand(2, gps=(wire.FAULT_OFF, 0.0), gyro=(wire.FAULT_STUCK, 0.0), battery=wire.FAULT_OFF))
     X, _, _ = w.sense()
     assert not w.pos_valid
     assert w.injected.battery((12.0, 5.0, 100.0, 0.9)) == (9.0, 5.0, 100.0, 0.0)

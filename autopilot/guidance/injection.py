@@ -5,16 +5,15 @@ What is injected where (PX4 splits the units over its modules; here one table):
 | unit (FAILURE_UNIT) | types | effect |
 |---|---|---|
 | SYSTEM_MOTOR (101) | OK, OFF, STUCK, WRONG | the simulator's rotor: no thrust / speed frozen / thrust and torque times ``SIL_FI_MOT_EFF``; instance 0 = all, 1..4 = the paper's rotor 1..4 |
-| SENSOR_GPS (4) | OK, OFF, STUCK, WRONG | the sample's horizontal position: not measured (held, flagged invalid) / held / ``SIL_FI_GPS_OFS`` m north |
-| SENSOR_GYRO (0) | OK, STUCK, GARBAGE | the sample's Euler rates held / noisy |
-| SENSOR_MAG (2) | OK, STUCK, GARBAGE | the sample's heading held / noisy |
-| SENSOR_BARO (3) | OK, OFF, STUCK, GARBAGE | the sample's altitude held / noisy |
+| SENSOR_GYRO (0), SENSOR_ACCEL (1), SENSOR_MAG (2), SENSOR_BARO (3), SENSOR_GPS (4) | OK, OFF, STUCK, GARBAGE, WRONG, SLOW, DELAYED, INTERMITTENT | the simulator's sensor model (``--estimator ekf``): no samples (GPS: no fix) / frozen / noise / an offset (GPS: ``SIL_FI_GPS_OFS`` m north) / a fifth of the rate / 0.5 s more latency / half the samples dropped (docs/sensors.md "Failure injection") |
 | SYSTEM_BATTERY (100) | OK, OFF | empty (remaining 0); instance 0 only, as PX4 |
 | SYSTEM_RC_SIGNAL (104) | OK, OFF | the autopilot drops MANUAL_CONTROL (an extension) |
 | SYSTEM_MAVLINK_SIGNAL (105) | OK, OFF | the autopilot ignores GCS HEARTBEATs (an extension) |
 
-The sample stands for an estimator's output, so "sensor" faults corrupt the matching sample
-entries. Plant and sensor faults travel to the simulator as one table
+With ``--estimator truth`` the sample is a state standing for an estimator's output, and the
+GPS, gyro, mag and baro faults OFF / STUCK / GARBAGE / WRONG corrupt the matching entries of
+it instead (horizontal position, Euler rates, heading, altitude: :class:`simulator.faults.SensorFaults`);
+the other types and the accelerometer have nothing to act on there. Plant and sensor faults travel to the simulator as one table
 (:class:`sil_contract.bus.wire.FaultCommand`, Zenoh ``sil/<id>/faults``); the autopilot knows what
 it injected (as PX4 knows a motor failure from ESC telemetry) and its failsafes react
 (:mod:`autopilot.guidance.failsafe`). Pure.
@@ -37,10 +36,11 @@ UNIT_NAMES = {GYRO: "gyro", ACCEL: "accel", MAG: "mag", BARO: "baro", GPS: "GPS"
               MAVLINK_SIGNAL: "MAVLink signal"}
 TYPE_NAMES = {OK: "ok", OFF: "off", STUCK: "stuck", GARBAGE: "garbage", WRONG: "wrong", SLOW: "slow",
               DELAYED: "delayed", INTERMITTENT: "intermittent"}
-SUPPORTED = {MOTOR: {OK, OFF, STUCK, WRONG}, GPS: {OK, OFF, STUCK, WRONG}, GYRO: {OK, STUCK, GARBAGE},
-             MAG: {OK, STUCK, GARBAGE}, BARO: {OK, OFF, STUCK, GARBAGE}, BATTERY: {OK, OFF},
+SENSOR_TYPES = frozenset(TYPE_NAMES)  # every FAILURE_TYPE, as PX4's simulated sensors take them
+SENSORS = (GYRO, ACCEL, MAG, BARO, GPS)
+SUPPORTED = {MOTOR: {OK, OFF, STUCK, WRONG}, **{u: SENSOR_TYPES for u in SENSORS}, BATTERY: {OK, OFF},
              RC_SIGNAL: {OK, OFF}, MAVLINK_SIGNAL: {OK, OFF}}
-PLANT_UNITS = {MOTOR, GPS, GYRO, MAG, BARO, BATTERY}  # need the simulator
+PLANT_UNITS = {MOTOR, *SENSORS, BATTERY}  # need the simulator
 RESEND = 1.0  # wall seconds between repeats of the table
 
 
@@ -67,8 +67,8 @@ class Injection:
 
     def __init__(self) -> None:
         self.motors = [(OK, 1.0)] * 4
-        self.gps = (OK, 0.0)
-        self.gyro = self.mag = self.baro = self.battery = OK
+        self.sensors = {u: (OK, 0.0) for u in SENSORS}  # per sensor unit: (FAILURE_TYPE, value)
+        self.battery = OK
         self.rc_off = False  # MANUAL_CONTROL dropped
         self.mavlink_off = False  # GCS heartbeats ignored
         self.seq = 0
@@ -87,7 +87,7 @@ class Injection:
                                  f"{TYPE_NAMES.get(kind, kind)} unsupported")
         if unit == MOTOR and not 0 <= instance <= 4:
             raise InjectionError("unsupported", f"Failure injection: no motor {instance}")
-        if unit != MOTOR and instance != 0 and not (unit in (GPS, GYRO, MAG, BARO) and instance == 1):
+        if unit != MOTOR and instance != 0 and not (unit in SENSORS and instance == 1):
             raise InjectionError("unsupported", f"Failure injection: no {name} instance {instance}")
         if unit in PLANT_UNITS and not state_live:
             raise InjectionError("later", "Failure injection: no simulator")
@@ -95,14 +95,8 @@ class Injection:
             value = {OK: 1.0, OFF: 0.0, STUCK: 1.0, WRONG: settings.motor_efficiency}[kind]
             for i in range(4) if instance == 0 else (instance - 1,):
                 self.motors[i] = (kind, value)
-        elif unit == GPS:
-            self.gps = (kind, settings.gps_offset if kind == WRONG else 0.0)
-        elif unit == GYRO:
-            self.gyro = kind
-        elif unit == MAG:
-            self.mag = kind
-        elif unit == BARO:
-            self.baro = kind
+        elif unit in SENSORS:  # value 0: the simulator's default for the type (docs/sensors.md)
+            self.sensors[unit] = (kind, settings.gps_offset if unit == GPS and kind == WRONG else 0.0)
         elif unit == BATTERY:
             self.battery = kind
         elif unit == RC_SIGNAL:
@@ -120,8 +114,9 @@ class Injection:
         return any(m != OK for m, _ in self.motors)
 
     def table(self) -> wire.FaultCommand:
-        return wire.FaultCommand(self.seq, tuple(self.motors), self.gps, self.gyro, self.mag, self.baro,
-                                 1.0, self.battery)
+        s = self.sensors
+        return wire.FaultCommand(self.seq, tuple(self.motors), s[GPS], s[GYRO], s[MAG], s[BARO], 1.0,
+                                 self.battery, s[ACCEL])
 
     def outgoing(self, wall: float) -> bytes | None:
         """The table to publish now: at start and at once after a change, then once every

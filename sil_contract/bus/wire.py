@@ -21,6 +21,7 @@ import math
 import struct
 from typing import NamedTuple
 
+from sil_contract.sensing import BaroSample, GpsSample, ImuSample, MagSample, SensorFrame
 from sil_contract.state import State
 
 _new = tuple.__new__
@@ -46,8 +47,13 @@ NO_BATTERY = (math.nan,) * 4
 
 # ---- sil/<id>/state ------------------------------------------------------------------------
 # magic, version, flags, seq, t_sim, 12 state values, 4 rotor speeds,
-# battery (voltage, current, consumed, remaining)
+# battery (voltage, current, consumed, remaining); then, with STATE_FLAG_SENSORS, the sensor
+# block: the IMU part, then the baro, mag and GPS parts whose flags are set (in that order)
 _STATE = struct.Struct("<BBHQd12d4d4d")
+_IMU = struct.Struct("<d3d3d3d3dd3H")  # dt, dang, dvel, gyro, accel, temperature, clipping
+_BARO = struct.Struct("<3d")  # pressure, temperature, alt
+_MAG = struct.Struct("<3d")  # field FRD [gauss]
+_GPS = struct.Struct("<BB3d3d3d")  # fix, satellites, lat, lon, alt, vel NED, eph, epv, sacc
 
 STATE_FLAG_LANDED = 0x0001  # the vehicle rests on the ground (ground contact active)
 STATE_FLAG_POS_INVALID = 0x0002  # the horizontal position/velocity are not measured (GPS off):
@@ -57,6 +63,14 @@ STATE_FLAG_GATED = 0x0008  # a client gates the sim clock (sil up --gated): the 
 #                            what it would time on the wall clock on sim time instead
 STATE_FLAG_HELD = 0x0010  # the clock is held at this sample's time: answer it (ACT_FLAG_HELD)
 #                           once the previous step's work is done, step nothing
+STATE_FLAG_SENSORS = 0x0020  # a sensor block follows (its IMU part always)
+STATE_FLAG_BARO = 0x0040  # ... with a new barometer reading
+STATE_FLAG_MAG = 0x0080  # ... with a new magnetometer reading
+STATE_FLAG_GPS = 0x0100  # ... with a new GPS reading
+STATE_FLAG_NO_STATE = 0x0200  # the sample carries no state (all NaN: --estimator ekf, the
+#                               autopilot estimates it from the sensors; truth stays on the observer keys)
+_PARTS = STATE_FLAG_BARO | STATE_FLAG_MAG | STATE_FLAG_GPS
+_NAN12 = (math.nan,) * 12
 
 
 class _StateFields(NamedTuple):
@@ -70,6 +84,8 @@ class _StateFields(NamedTuple):
     paced: bool
     gated: bool
     held: bool
+    sensors: SensorFrame | None
+    has_state: bool
 
 
 class StateSample(_StateFields):
@@ -82,42 +98,95 @@ class StateSample(_StateFields):
     remaining [0..1]); NaN = no battery model), ``pos_valid`` (False: the horizontal position
     and velocity are not measured, STATE_FLAG_POS_INVALID), ``paced`` (the simulator paces to
     the wall clock, so the next sample is not imminent: the autopilot does not spin for it),
-    ``gated`` (a client gates the sim clock: sim time stands in for the wall clock) and
-    ``held`` (the clock is held here: acknowledge, step nothing; docs/testing.md "Determinism").
+    ``gated`` (a client gates the sim clock: sim time stands in for the wall clock),
+    ``held`` (the clock is held here: acknowledge, step nothing; docs/testing.md "Determinism"),
+    ``sensors`` (a :class:`~sil_contract.sensing.SensorFrame`: what the sensors measured during
+    the period, ``--estimator ekf``; None with ``--estimator truth``) and ``has_state``
+    (False: ``x`` is all NaN, the autopilot flies on its estimate of the sensors; docs/sensors.md).
     """
 
     __slots__ = ()
     MAGIC = 0x53  # 'S'
-    VERSION = 2  # 2: battery fields appended
+    VERSION = 3  # 2: battery fields appended; 3: the sensor block and STATE_FLAG_NO_STATE
 
     def __new__(cls, seq: int, t: float, x, w, landed: bool = False, battery: tuple = NO_BATTERY,
                 pos_valid: bool = True, paced: bool = False, gated: bool = False,
-                held: bool = False) -> "StateSample":
+                held: bool = False, sensors: SensorFrame | None = None,
+                has_state: bool = True) -> "StateSample":
         return _new(cls, (seq, t, x if type(x) is State else State.of(tuple(x)), tuple(w), landed,
-                          tuple(battery), pos_valid, paced, gated, held))
+                          tuple(battery), pos_valid, paced, gated, held, sensors, has_state))
 
     def encode(self) -> bytes:
         return encode_state(*self)
 
     @staticmethod
     def decode(data: bytes) -> "StateSample":
-        if len(data) != _STATE.size or data[0] != _S_MAGIC or data[1] != _S_VERSION:
+        n = len(data)
+        if n < _STATE.size or data[0] != _S_MAGIC or data[1] != _S_VERSION:
             refuse(data, _STATE.size, _S_MAGIC, _S_VERSION, "state sample")
-        v = _STATE.unpack(data)
+        v = _STATE.unpack_from(data)
         flags = v[2]
+        sensors = None
+        if flags & STATE_FLAG_SENSORS:
+            sensors = _decode_sensors(data, flags)
+        elif n != _STATE.size or flags & _PARTS:
+            raise CodecError(f"state sample: {n} bytes, expected {_STATE.size}")
         return _new(StateSample, (v[3], v[4], _new(State, v[5:17]), v[17:21], bool(flags & STATE_FLAG_LANDED),
                                   v[21:25], not flags & STATE_FLAG_POS_INVALID, bool(flags & STATE_FLAG_PACED),
-                                  bool(flags & STATE_FLAG_GATED), bool(flags & STATE_FLAG_HELD)))
+                                  bool(flags & STATE_FLAG_GATED), bool(flags & STATE_FLAG_HELD), sensors,
+                                  not flags & STATE_FLAG_NO_STATE))
+
+
+def _sensor_size(flags: int) -> int:
+    return (_STATE.size + _IMU.size + (_BARO.size if flags & STATE_FLAG_BARO else 0)
+            + (_MAG.size if flags & STATE_FLAG_MAG else 0) + (_GPS.size if flags & STATE_FLAG_GPS else 0))
+
+
+def _decode_sensors(data: bytes, flags: int) -> SensorFrame:
+    size = _sensor_size(flags)
+    if len(data) != size:
+        raise CodecError(f"state sample: {len(data)} bytes, expected {size} for its sensor flags")
+    off = _STATE.size
+    i = _IMU.unpack_from(data, off)
+    off += _IMU.size
+    imu = _new(ImuSample, (i[0], i[1:4], i[4:7], i[7:10], i[10:13], i[13], i[14:17]))
+    baro = mag = gps = None
+    if flags & STATE_FLAG_BARO:
+        baro = _new(BaroSample, _BARO.unpack_from(data, off))
+        off += _BARO.size
+    if flags & STATE_FLAG_MAG:
+        mag = _new(MagSample, (_MAG.unpack_from(data, off),))
+        off += _MAG.size
+    if flags & STATE_FLAG_GPS:
+        g = _GPS.unpack_from(data, off)
+        gps = _new(GpsSample, (g[0], g[1], g[2], g[3], g[4], g[5:8], g[8], g[9], g[10]))
+    return _new(SensorFrame, (imu, baro, mag, gps))
 
 
 def encode_state(seq: int, t: float, x, w, landed: bool = False, battery: tuple = NO_BATTERY,
                  pos_valid: bool = True, paced: bool = False, gated: bool = False,
-                 held: bool = False) -> bytes:
-    """``StateSample(...).encode()`` without building the sample (the simulator's hot path)."""
+                 held: bool = False, sensors: SensorFrame | None = None, has_state: bool = True) -> bytes:
+    """``StateSample(...).encode()`` without building the sample (the simulator's hot path).
+    Without a state (``has_state`` False) ``x`` is ignored and sent as NaN."""
     flags = ((STATE_FLAG_LANDED if landed else 0) | (0 if pos_valid else STATE_FLAG_POS_INVALID)
              | (STATE_FLAG_PACED if paced else 0) | (STATE_FLAG_GATED if gated else 0)
-             | (STATE_FLAG_HELD if held else 0))
-    return _STATE.pack(_S_MAGIC, _S_VERSION, flags, seq, t, *x, *w, *battery)
+             | (STATE_FLAG_HELD if held else 0) | (0 if has_state else STATE_FLAG_NO_STATE))
+    if not has_state:
+        x = _NAN12
+    if sensors is None:
+        return _STATE.pack(_S_MAGIC, _S_VERSION, flags, seq, t, *x, *w, *battery)
+    imu, baro, mag, gps = sensors
+    flags |= (STATE_FLAG_SENSORS | (STATE_FLAG_BARO if baro is not None else 0)
+              | (STATE_FLAG_MAG if mag is not None else 0) | (STATE_FLAG_GPS if gps is not None else 0))
+    parts = [_STATE.pack(_S_MAGIC, _S_VERSION, flags, seq, t, *x, *w, *battery),
+             _IMU.pack(imu[0], *imu[1], *imu[2], *imu[3], *imu[4], imu[5], *imu[6])]
+    if baro is not None:
+        parts.append(_BARO.pack(*baro))
+    if mag is not None:
+        parts.append(_MAG.pack(*mag[0]))
+    if gps is not None:
+        parts.append(_GPS.pack(gps[0], gps[1], gps[2], gps[3], gps[4], *gps[5], gps[6], gps[7], gps[8]))
+    return b"".join(parts)
 
 
 _S_MAGIC, _S_VERSION = StateSample.MAGIC, StateSample.VERSION  # as globals: the hot path reads them
@@ -204,12 +273,16 @@ class ClockMessage(NamedTuple):
 
 
 # ---- sil/<id>/faults: the injected faults, as a whole table ----------------------------------
-# magic, version, flags, seq; 4 x (motor mode, motor value); gps mode, gps value;
-# gyro, mag, baro modes; garbage sigma scale; battery mode
-_FAULTS = struct.Struct("<BBHQ" + "Bd" * 4 + "Bd" + "BBB" + "d" + "B")
+# magic, version, flags, seq; 4 x (motor mode, motor value); (mode, value) for gps, gyro, mag,
+# baro; garbage sigma scale; battery mode; (mode, value) for accel
+_FAULTS = struct.Struct("<BBHQ" + "Bd" * 4 + "Bd" * 4 + "d" + "B" + "Bd")
 
-# fault modes (MAVLink FAILURE_TYPE numbers where they exist)
+# fault modes: the MAVLink FAILURE_TYPE numbers
 FAULT_OK, FAULT_OFF, FAULT_STUCK, FAULT_GARBAGE, FAULT_WRONG = 0, 1, 2, 3, 4
+FAULT_SLOW, FAULT_DELAYED, FAULT_INTERMITTENT = 5, 6, 7
+SENSOR_FAULT_MODES = (FAULT_OK, FAULT_OFF, FAULT_STUCK, FAULT_GARBAGE, FAULT_WRONG, FAULT_SLOW,
+                      FAULT_DELAYED, FAULT_INTERMITTENT)
+_HEALTHY = (FAULT_OK, 0.0)
 
 
 class FaultCommand(NamedTuple):
@@ -219,24 +292,29 @@ class FaultCommand(NamedTuple):
 
     - ``motors``: per rotor (paper numbering 1..4) ``(mode, value)``: OK; OFF (no thrust);
       STUCK (the rotor keeps its speed); WRONG (thrust and torque times ``value``, 0..1).
-    - ``gps``: ``(mode, value)``: OFF (horizontal position/velocity not measured: held, flagged
-      STATE_FLAG_POS_INVALID), STUCK (held, not flagged), WRONG (``value`` m north offset).
-    - ``gyro``, ``mag``, ``baro``: modes for the Euler rates, the heading, the altitude of the
-      sample: STUCK (held) or GARBAGE (noise), OFF = STUCK.
+    - ``gps``, ``gyro``, ``mag``, ``baro``, ``accel``: per sensor ``(mode, value)``, any
+      FAILURE_TYPE: OFF (no samples; the GPS reports no fix), STUCK (frozen), GARBAGE (noise
+      of ``value`` sigma, the sensor's unit), WRONG (an offset of ``value``: m north for the
+      GPS, rad/s, m/s^2, gauss per axis, m of altitude), SLOW (rate divided by ``value``),
+      DELAYED (``value`` s more latency), INTERMITTENT (each sample dropped with probability
+      ``value``); what each does to each sensor: docs/sensors.md "Failure injection".
+      With ``--estimator truth`` the GPS, gyro, mag and baro modes act on the state sample
+      instead (:class:`simulator.faults.SensorFaults`).
     - ``battery``: OFF = empty (remaining 0).
     """
 
     seq: int  # +1 per change; the simulator applies the newest
     motors: tuple = ((FAULT_OK, 1.0),) * 4
-    gps: tuple = (FAULT_OK, 0.0)
-    gyro: int = FAULT_OK
-    mag: int = FAULT_OK
-    baro: int = FAULT_OK
-    garbage: float = 1.0  # scale of GARBAGE noise (rad/s, rad, m per unit)
+    gps: tuple = _HEALTHY
+    gyro: tuple = _HEALTHY
+    mag: tuple = _HEALTHY
+    baro: tuple = _HEALTHY
+    garbage: float = 1.0  # scale of the truth path's GARBAGE noise (rad/s, rad, m per unit)
     battery: int = FAULT_OK
+    accel: tuple = _HEALTHY
 
     MAGIC = 0x46  # 'F'
-    VERSION = 1  # 1: motors, GPS, gyro, mag, baro, battery
+    VERSION = 2  # 1: motors, GPS, gyro, mag, baro, battery; 2: (mode, value) per sensor, accel
 
     def same_table(self, other: "FaultCommand") -> bool:
         """The same faults (whatever the seq)."""
@@ -244,20 +322,24 @@ class FaultCommand(NamedTuple):
 
     @property
     def healthy(self) -> bool:
-        return (all(m == FAULT_OK for m, _ in self.motors) and self.gps[0] == FAULT_OK
-                and self.gyro == self.mag == self.baro == self.battery == FAULT_OK)
+        return (all(m == FAULT_OK for m, _ in self.motors) and self.battery == FAULT_OK
+                and all(s[0] == FAULT_OK for s in (self.gps, self.gyro, self.mag, self.baro, self.accel)))
 
     def encode(self) -> bytes:
         flat = [v for m in self.motors for v in m]
         return _FAULTS.pack(FaultCommand.MAGIC, FaultCommand.VERSION, 0, self.seq, *flat, *self.gps,
-                            self.gyro, self.mag, self.baro, self.garbage, self.battery)
+                            *self.gyro, *self.mag, *self.baro, self.garbage, self.battery, *self.accel)
 
     @staticmethod
     def decode(data: bytes) -> "FaultCommand":
         refuse(data, _FAULTS.size, FaultCommand.MAGIC, FaultCommand.VERSION, "fault command")
         v = _FAULTS.unpack(data)
         motors = tuple((v[4 + 2 * i], v[5 + 2 * i]) for i in range(4))
-        vals = [x for _, x in motors] + [v[13], v[17]]
+        gps, gyro, mag, baro = ((v[12 + 2 * i], v[13 + 2 * i]) for i in range(4))
+        accel = (v[22], v[23])
+        vals = [x for _, x in motors] + [gps[1], gyro[1], mag[1], baro[1], accel[1], v[20]]
         if not all(math.isfinite(x) for x in vals):
             raise CodecError("fault command: non-finite value")
-        return FaultCommand(v[3], motors, (v[12], v[13]), v[14], v[15], v[16], v[17], v[18])
+        if any(m not in SENSOR_FAULT_MODES for m, _ in (gps, gyro, mag, baro, accel)):
+            raise CodecError("fault command: unknown sensor failure type")
+        return FaultCommand(v[3], motors, gps, gyro, mag, baro, v[20], v[21], accel)
