@@ -103,6 +103,15 @@ def rotation_zyx(phi: float, theta: float, psi: float) -> tuple[Vec3, Vec3, Vec3
     )
 
 
+def ned_to_frd(X: tuple, v: Vec3) -> Vec3:
+    """A world vector NED -> the body frame FRD of a vehicle in paper state ``X`` (eq. 15):
+    ``R^T v`` with ``R`` the body FRD -> NED rotation of its MAVLink attitude."""
+    R = rotation_zyx(*euler_paper_to_ned(X[6], X[8], X[10]))
+    return (R[0][0] * v[0] + R[1][0] * v[1] + R[2][0] * v[2],
+            R[0][1] * v[0] + R[1][1] * v[1] + R[2][1] * v[2],
+            R[0][2] * v[0] + R[1][2] * v[1] + R[2][2] * v[2])
+
+
 def euler_from_rotation(rot: tuple[Vec3, Vec3, Vec3]) -> Vec3:
     """ZYX Euler angles (phi, theta, psi) of a rotation matrix given as rows."""
     theta = -math.asin(max(-1.0, min(1.0, rot[2][0])))

@@ -61,7 +61,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         af = airframe_mod.load(args.airframe)
         world = World(af, physics_rate=args.physics_rate, control_rate=args.control_rate,
-                      friction=Friction(args.friction), config=world_config(args), seed=args.seed)
+                      friction=Friction(args.friction), config=world_config(args), seed=args.seed,
+                      estimator=args.estimator, home=tuple(args.home))
     except (airframe_mod.AirframeError, ValueError) as e:
         runconfig.fail("sil-sim", str(e))
     listen, explicit = zenoh_endpoints(args)
@@ -114,9 +115,9 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop, rec
         token = session.liveliness().declare_token(keys.alive(vid, keys.SIMULATOR))
         pub = link.lockstep_publisher(session, keys.state(vid))
         rx = link.LockstepReceiver(session, keys.actuators(vid), spin=args.spin_us * 1e-6)
-        log.info("simulator up: airframe %s, world %s (seed %d), physics %g Hz, control %g Hz, "
+        log.info("simulator up: airframe %s, world %s (seed %d), estimator %s, physics %g Hz, control %g Hz, "
                  "speed %s; zenoh %s; truth -> udp %s:%d", world.airframe.name, world.config.name,
-                 args.seed, world.physics_rate,
+                 args.seed, world.estimator, world.physics_rate,
                  world.control_rate, args.speed or "max", listen or args.zenoh_connect,
                  args.truth_host, args.truth_port)
         faults = session.declare_subscriber(keys.faults(vid), zenoh.handlers.FifoChannel(64))

@@ -142,10 +142,14 @@ class Lockstep:
             self._poll_faults()
             battery = self.battery.sample() if self.battery else wire.NO_BATTERY
             battery = world.injected.battery(battery)
-            # the autopilot gets the measured (noisy) state; truth and record stay exact
-            X_s, w_s, landed_s = world.sense()
-            sample = wire.encode_state(self.seq, world.t, X_s, w_s, landed_s, battery, world.pos_valid, paced,
-                                       self.gate is not None)
+            if world.suite is None:  # --estimator truth: the measured (noisy) state
+                X_s, w_s, landed_s = world.sense()
+                sample = wire.encode_state(self.seq, world.t, X_s, w_s, landed_s, battery, world.pos_valid,
+                                           paced, self.gate is not None)
+            else:  # --estimator ekf: what the sensors measured, no state (truth and record stay exact)
+                sample = wire.encode_state(self.seq, world.t, _NO_STATE, world.w, world.landed, battery, True,
+                                           paced, self.gate is not None, sensors=world.sensor_frame(),
+                                           has_state=False)
             self.pub.put(sample)
             t_put = time.perf_counter()
             self.truth.update(world.t, world.X, world.w)

@@ -8,10 +8,19 @@ the other's realisation. Per control period the order is fixed: :meth:`World.sen
 sample the autopilot gets), then :meth:`World.advance`.
 
 One place per concern: rotor efficiency and failures (:mod:`simulator.faults`), actuator and
-sensing delays (:mod:`simulator.latency`), sensor noise and bias (:mod:`simulator.sensors`),
-wind (:mod:`simulator.wind`), motor lag (:mod:`simulator.motors`); the world wires them
-around the plant and sets the start (``config.start``: airborne at a position and attitude,
-rotors at the plant's hover speed). Each is a no-op at its default, bit for bit.
+sensing delays (:mod:`simulator.latency`), sensor noise and bias on the state sample
+(:mod:`simulator.sensors`), wind (:mod:`simulator.wind`), motor lag (:mod:`simulator.motors`),
+the sensor models of ``--estimator ekf`` (:mod:`simulator.sensorsuite`: IMU, barometer,
+magnetometer, GPS; docs/sensors.md); the world wires them around the plant and sets the start
+(``config.start``: airborne at a position and attitude, rotors at the plant's hover speed).
+Each is a no-op at its default, bit for bit.
+
+Two estimators, two samples: with ``estimator="truth"`` (the paper's reproduction path) the
+autopilot gets :meth:`World.sense`, the state with noise; with ``"ekf"`` it gets
+:meth:`World.sensor_frame`, what the sensors measured during the period, and no state. The
+plant steps the same either way (the IMU's kernel is the period kernel plus its sums), so the
+truth trajectory does not depend on the choice for the same commands. ``config.sensing_ms``
+delays the truth path's state only: the sensor models have their own latencies.
 """
 
 from __future__ import annotations
@@ -20,14 +29,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sil_contract.airframe import W_MAX, Airframe
-from sil_contract.runconfig import CONTROL_RATE_HZ, PHYSICS_RATE_HZ
+from sil_contract.airframe import G, W_MAX, Airframe
+from sil_contract.runconfig import CONTROL_RATE_HZ, DEFAULT_HOME, PHYSICS_RATE_HZ
+from sil_contract.sensing import SensorFrame
 from simulator.faults import RotorHealth, SensorFaults
 from simulator.latency import ActuatorDelay, SensingDelay, steps
 from simulator.motors import Motors
 from sil_contract.state import REST, State
 from simulator.plant import NEVER, Friction, advance_period, clamp_rotors, ground, rk4
+from simulator.imu import advance_period_imu, imu_step_truth
 from simulator.sensors import Sensors
+from simulator.sensorsuite import SensorSuite
 from simulator.wind import Wind
 from simulator.worldconfig import WorldConfig
 
@@ -46,6 +58,8 @@ class World:
     step_count: int = 0  # physics steps since start
     config: WorldConfig = field(default_factory=WorldConfig)  # disturbances (default: none)
     seed: int = 0  # seed of the world's random sources
+    estimator: str = "truth"  # what the autopilot flies on: "truth" (sense) or "ekf" (sensor_frame)
+    home: tuple = DEFAULT_HOME  # geodetic position of the NED origin (lat deg, lon deg, alt m AMSL)
     substeps: int = field(init=False)  # physics steps per control period
 
     def __post_init__(self) -> None:
@@ -74,6 +88,14 @@ class World:
         n_a, n_s = steps(c.actuator_ms, self.physics_rate), steps(c.sensing_ms, self.physics_rate)
         self.actuator = ActuatorDelay(n_a, self.w) if n_a else None
         self.sensing = SensingDelay(n_s, (self.X, self.w, self.landed)) if n_s else None
+        if self.estimator not in ("truth", "ekf"):
+            raise ValueError(f"estimator must be truth or ekf, got {self.estimator!r}")
+        self.suite = None  # the sensor models (ekf only: the truth path draws nothing new)
+        if self.estimator == "ekf":
+            self.suite = SensorSuite(c.sensors, self.seed, self.dt, self.substeps, self.airframe.w_hover,
+                                     self.home)
+            self.imu = self.suite.imu
+            self.imu_truth = self.imu.rest_truth(tuple(self.X), self.airframe.vector[G])
 
     @property
     def t(self) -> float:
@@ -103,10 +125,18 @@ class World:
             self.pos_valid = True
         return X, w, landed
 
+    def sensor_frame(self) -> SensorFrame:
+        """What the sensors measured during the period that ended now (``estimator="ekf"``):
+        the IMU over the last :meth:`advance` (at the start: a still period), the barometer,
+        magnetometer and GPS when they have a new reading (docs/sensors.md)."""
+        return self.suite.frame(self.t, self.X, self.w, self.imu_truth)
+
     def inject(self, command) -> None:
         """A :class:`~sil_contract.bus.wire.FaultCommand` from the autopilot (MAV_CMD_INJECT_FAILURE)."""
         self.rotors.inject(command.motors)
         self.injected.apply(command)
+        if self.suite is not None:
+            self.suite.inject(command)
 
     def advance(self, w_cmd: tuple, wind: tuple | None = None) -> None:
         """Integrate one control period with ``w_cmd`` held (zero-order hold).
@@ -117,7 +147,15 @@ class World:
             wind = self.wind.sample(self.t)
         self.air = wind
         P, q, rotors = self.airframe.vector, self.friction is Friction.QUADRATIC, self.rotors
-        if self.actuator is None and self.sensing is None:  # one compiled call per period
+        imu = self.suite is not None
+        if imu and self.actuator is None and self.sensing is None:  # the same, with the IMU's sums
+            X, w, self.landed, self.imu.phase, *truth = advance_period_imu(
+                tuple(self.X), tuple(self.w), self.landed, tuple(w_cmd), self.step_count, self.substeps,
+                self.dt, self.motors.k, P, q, tuple(wind), rotors.base, rotors.faulted,
+                NEVER if rotors.onset is None else rotors.onset, rotors.injected, rotors.stuck,
+                self.imu.phase, self.imu.vib)
+            self.imu_truth = tuple(truth)
+        elif self.actuator is None and self.sensing is None:  # one compiled call per period
             X, w, self.landed = advance_period(
                 tuple(self.X), tuple(self.w), self.landed, tuple(w_cmd), self.step_count, self.substeps,
                 self.dt, self.motors.k, P, q, tuple(wind), rotors.base, rotors.faulted,
@@ -129,13 +167,22 @@ class World:
             if act is not None:
                 act.push(n0, cmd)
             stuck = rotors.stuck if any(rotors.stuck) else None
+            sums, clip = [0.0] * 6, [0.0] * 3
+            gyro = accel = (0.0, 0.0, 0.0)
             for n in range(n0, n0 + self.substeps):
                 k = rotors.at(n)
                 w_new = motors.step(w, cmd if act is None else act.at(n))
                 w = w_new if stuck is None else tuple(a if s else b for a, b, s in zip(w, w_new, stuck))
+                X0 = X
                 X, landed = ground(rk4(X, w, dt, P, q, wind, k), w, P, k)
                 if sense is not None:
                     sense.record((X, w, landed))
+                if imu:
+                    self.imu.phase, gyro, accel = imu_step_truth(X0, X, w, self.imu.phase, self.imu.vib, dt, P[G])
+                    sums = [a + b * dt for a, b in zip(sums, gyro + accel)]
+                    clip = [c + (1.0 if abs(a) >= self.imu.vib[3] else 0.0) for c, a in zip(clip, accel)]
             self.landed = landed
+            if imu:
+                self.imu_truth = (tuple(sums[:3]), tuple(sums[3:]), gyro, accel, tuple(clip))
         self.X, self.w = State.of(X), w
         self.step_count += self.substeps

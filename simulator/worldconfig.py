@@ -12,7 +12,9 @@ from pathlib import Path
 
 from sil_contract.airframe import read_toml
 from simulator.faults import HEALTHY, RotorFault, check_efficiency
+from simulator import sensorparams
 from simulator.sensors import NO_BIAS, NoiseSigma, bias_vector
+from simulator.sensorsuite import SensorConfig
 from simulator.wind import W20, Gust
 
 DEFAULT_WORLD = "calm"
@@ -49,6 +51,7 @@ class WorldConfig:
     rotor_efficiency: tuple = HEALTHY  # thrust/torque factor of each rotor (simulator/faults.py)
     fault: RotorFault | None = None  # a rotor failing during the flight
     start: Start | None = None  # None: resting on the ground at the origin
+    sensors: SensorConfig = field(default_factory=SensorConfig)  # the sensor models (--estimator ekf)
 
     def with_overrides(self, noise: bool | None = None, wind_ned: tuple | None = None,
                        turbulence: float | None = None, tau_m: float | None = None) -> "WorldConfig":
@@ -123,10 +126,26 @@ _SECTIONS = {"world": {"name"},
              "latency": {"actuator_ms", "sensing_ms"},
              "rotors": {"efficiency", "fault_rotor", "fault_time", "fault_loss"},
              "initial": {"pos_ned", "attitude_deg"}}
+_SENSOR_SECTIONS = {name: f.type for name, f in SensorConfig.__dataclass_fields__.items()}  # imu, baro, gps, mag
+
+
+def _sensor_config(data: dict, label: str) -> SensorConfig:
+    """The [imu], [baro], [gps] and [mag] sections (docs/sensors.md)."""
+    from dataclasses import fields
+    out = {}
+    for f in fields(SensorConfig):
+        s = data.get(f.name, {})
+        if not isinstance(s, dict):
+            raise WorldError(f"world {label!r}: [{f.name}] must be a table")
+        try:
+            out[f.name] = sensorparams.parse(type(f.default_factory()), s, f"world {label!r}: [{f.name}]")
+        except ValueError as e:
+            raise WorldError(str(e)) from None
+    return SensorConfig(**out)
 
 
 def from_mapping(data: dict, label: str = "custom") -> WorldConfig:
-    unknown = sorted(set(data) - set(_SECTIONS))
+    unknown = sorted(set(data) - set(_SECTIONS) - set(_SENSOR_SECTIONS))
     if unknown:
         raise WorldError(f"world {label!r}: unknown section(s) {', '.join(unknown)}")
     for sec, keys in _SECTIONS.items():
@@ -178,7 +197,7 @@ def from_mapping(data: dict, label: str = "custom") -> WorldConfig:
         turbulence_altitude=_num(w, "altitude", 3.0, label), gust=gust,
         tau_m=_num(m, "tau_m", 0.0, label), sensor_bias=bias,
         actuator_ms=_num(lat, "actuator_ms", 0.0, label), sensing_ms=_num(lat, "sensing_ms", 0.0, label),
-        rotor_efficiency=eff, fault=fault, start=start)
+        rotor_efficiency=eff, fault=fault, start=start, sensors=_sensor_config(data, label))
 
 
 def load_mapping(path: str | Path | None = None) -> tuple[dict, str]:
