@@ -5,8 +5,8 @@ What the plant gives (:func:`advance_period_imu`, compiled, the same RK4 steps a
 true body rate ``w_k`` at the end of the step and the mean specific force over the step,
 ``f_k = R_k^T ((v_k - v_{k-1}) / dt + g e_up)`` (the ground's reaction included: at rest the
 accelerometer reads -g on its z axis, FRD), both FRD, plus the rotors' vibration
-(:func:`_vibration`: each rotor's imbalance, a force and a torque rotating at its speed with
-an amplitude proportional to w_i^2). The kernel sums them over the period and keeps the
+(:func:`_vibration`: each rotor's imbalance, a force and a torque rotating at its speed and
+in its direction, with an amplitude proportional to w_i^2, from a seeded initial angle). The kernel sums them over the period and keeps the
 last step's, and counts the accelerometer samples at the sensor's range (clipping).
 
 What the sensor adds (:class:`Imu`, per control period of T = n dt), per axis, for the gyro
@@ -60,7 +60,7 @@ class ImuParams:
     misalign_deg: tuple = spec((0.0, 0.0, 0.0), -10.0, 10.0, "deg", "IMU axes rotated (roll, pitch, yaw) from the body's")
     vibration_accel: float = spec(0.0, 0.0, 100.0, "m/s^2", "rotor vibration amplitude per rotor at hover speed")
     vibration_gyro: float = spec(0.0, 0.0, 10.0, "rad/s", "rotor vibration rate amplitude per rotor at hover speed")
-    accel_range: float = spec(16.0 * 9.80665, 1.0, 1000.0, "m/s^2", "accelerometer range (clipping), +-")
+    accel_range: float = spec(156.9, 1.0, 1000.0, "m/s^2", "accelerometer range (clipping), +-16 g")
     temperature: float = spec(25.0, -40.0, 85.0, "degC", "sensor temperature")
 
 
@@ -99,6 +99,8 @@ def _vibration(w: tuple, ph: tuple, vib: tuple) -> tuple:
     for i in range(4):
         s = (w[i] * w[i]) * vib[2]
         c, sn = math.cos(ph[i]), math.sin(ph[i])
+        if i % 2 == 1:  # rotors 2 and 4 turn the other way (eq. 12's Omega_r = w1 - w2 + w3 - w4)
+            sn = -sn
         ax += vib[0] * s * c
         ay += vib[0] * s * sn
         az += 0.5 * vib[0] * s * sn
@@ -196,13 +198,14 @@ class Imu:
         self.p, self.rng, self.dt, self.n = p, rng, physics_dt, substeps
         self.T = physics_dt * substeps
         self.vib = (p.vibration_accel, p.vibration_gyro, 1.0 / (w_hover * w_hover), p.accel_range)
-        self.phase = (0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi)  # rotor angles [rad]
         M = misalignment(p.misalign_deg)
         self.Mg = tuple(tuple(M[i][j] * (1.0 + p.gyro_scale[i]) for j in range(3)) for i in range(3))
         self.Ma = tuple(tuple(M[i][j] * (1.0 + p.accel_scale[i]) for j in range(3)) for i in range(3))
         b0 = rng.standard_normal(6)  # turn-on biases: the stream's first draws
         self.bg = tuple(float(x) * p.gyro_turn_on_bias for x in b0[:3])
         self.ba = tuple(float(x) * p.accel_turn_on_bias for x in b0[3:])
+        self.phase = tuple(float(x) for x in rng.uniform(0.0, _TWO_PI, 4))  # rotor angles [rad]: the
+        #            imbalances of rotors at one speed add up to an amplitude set by these phases
         sg, sa = p.gyro_noise_density / math.sqrt(physics_dt), p.accel_noise_density / math.sqrt(physics_dt)
         rest = math.sqrt(max(substeps - 1, 0)) * physics_dt
         rw = math.sqrt(self.T)
