@@ -123,7 +123,8 @@ class StateSample(_StateFields):
     def decode(data: bytes) -> "StateSample":
         n = len(data)
         if n < _STATE.size or data[0] != _S_MAGIC or data[1] != _S_VERSION:
-            refuse(data, _STATE.size, _S_MAGIC, _S_VERSION, "state sample")
+            refuse(data, 0, _S_MAGIC, _S_VERSION, "state sample")  # magic, then version,
+            raise CodecError(f"state sample: {n} bytes, expected {_STATE.size} or more")  # then size
         v = _STATE.unpack_from(data)
         flags = v[2]
         sensors = None
