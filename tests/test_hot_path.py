@@ -50,6 +50,7 @@ def kernel_results(n: int = 300) -> list:
     from sil_contract.airframe import load
     from sil_contract.frames import wrap_pi
     from simulator.battery import battery_period
+    from simulator.imu import advance_period_imu, imu_step_truth
     from simulator.plant import NEVER, advance_period, clamp_rotors, motor_step
 
     rnd = random.Random(7)
@@ -76,12 +77,14 @@ def kernel_results(n: int = 300) -> list:
         k = tuple(rnd.choice((1.0, f(0.5, 1.0))) for _ in range(4))
         n_steps = rnd.choice((1, 4))
         landed = rnd.random() < 0.3
-        out.append(("advance", advance_period(X, w, landed, cmd, rnd.randrange(0, 50), n_steps, 0.001,
-                                              rnd.choice((1.0, 0.0328)), rnd.choice((P, P_com)),
-                                              rnd.random() < 0.8, wind, k, (k[0], 0.0, k[2], k[3]),
-                                              rnd.choice((NEVER, rnd.randrange(0, 60))),
-                                              rnd.choice(((1.0,) * 4, (1.0, 0.0, 0.7, 1.0))),
-                                              rnd.choice(((False,) * 4, (False, True, False, False))))))
+        args = (X, w, landed, cmd, rnd.randrange(0, 50), n_steps, 0.001, rnd.choice((1.0, 0.0328)),
+                rnd.choice((P, P_com)), rnd.random() < 0.8, wind, k, (k[0], 0.0, k[2], k[3]),
+                rnd.choice((NEVER, rnd.randrange(0, 60))), rnd.choice(((1.0,) * 4, (1.0, 0.0, 0.7, 1.0))),
+                rnd.choice(((False,) * 4, (False, True, False, False))))
+        out.append(("advance", advance_period(*args)))
+        phase, vib = tuple(f(0, 6.3) for _ in range(4)), (f(0, 1), f(0, 0.01), 1.0 / 225.0 ** 2, f(5, 160))
+        out.append(("advance_imu", advance_period_imu(*args, phase, vib)))
+        out.append(("imu_step", imu_step_truth(X, state(), w, phase, vib, 0.001, 9.81)))
         out.append(("motor", motor_step(w, cmd, rnd.choice((1.0, 0.2)))))
         out.append(("clamp", clamp_rotors((f(-10, 400), math.nan, f(0, 400), -0.0), 330.0)))
         u = (f(0, 14), f(-0.5, 0.5), f(-0.5, 0.5), f(-0.1, 0.1))
@@ -155,6 +158,33 @@ def test_compiled_and_plain_paths_fly_identical_trajectories():
     """Every plant term on, both controllers: the trajectories are equal to the last bit."""
     plain = _in_subprocess(_plain_env(), FLIGHTS)
     compiled = _in_subprocess(_compiled_env(), FLIGHTS)
+    assert plain.startswith("False ") and compiled.startswith("True ")
+    assert plain.split()[1] == compiled.split()[1]
+
+
+SENSOR_FRAMES = """
+import dataclasses, hashlib, math
+from sil_contract import airframe
+from simulator import worldconfig
+from simulator.world import World
+from sil_runtime import jit
+af, mod = airframe.load(), worldconfig.load("moderate")
+h = hashlib.sha256()
+for cfg in (mod, dataclasses.replace(mod, actuator_ms=3.0, sensing_ms=2.0)):
+    w = World(af, config=cfg, seed=5, estimator="ekf")
+    for k in range(400):
+        h.update(repr(w.sensor_frame()).encode())
+        w.advance((af.w_hover * (1.06 + 0.02 * math.sin(k / 7.0)), af.w_hover * 1.05, af.w_hover * 1.06, af.w_hover))
+print(jit.ENABLED, h.hexdigest())
+"""
+
+
+@needs_numba
+def test_sensor_frames_are_the_same_compiled_and_plain():
+    """The IMU's kernels (the period's and the delay path's per-step one) and every sensor
+    model downstream of them give the same samples both ways."""
+    plain = _in_subprocess(_plain_env(), SENSOR_FRAMES)
+    compiled = _in_subprocess(_compiled_env(), SENSOR_FRAMES)
     assert plain.startswith("False ") and compiled.startswith("True ")
     assert plain.split()[1] == compiled.split()[1]
 
