@@ -180,13 +180,37 @@ def misalignment(deg: tuple) -> tuple:
     return tuple(tuple(R[j][i] for j in range(3)) for i in range(3))  # transpose: body -> sensor
 
 
+@hot
 def _apply(A: tuple, v: tuple) -> tuple:
-    return (A[0][0] * v[0] + A[0][1] * v[1] + A[0][2] * v[2],
-            A[1][0] * v[0] + A[1][1] * v[1] + A[1][2] * v[2],
-            A[2][0] * v[0] + A[2][1] * v[1] + A[2][2] * v[2])
+    """A 3x3 matrix given as 9 floats, row-major, times a vector."""
+    return (A[0] * v[0] + A[1] * v[1] + A[2] * v[2],
+            A[3] * v[0] + A[4] * v[1] + A[5] * v[2],
+            A[6] * v[0] + A[7] * v[1] + A[8] * v[2])
+
+
+_T9, _T18 = "UniTuple(float64, 9)", "UniTuple(float64, 18)"
+
+
+@hot(f"Tuple(({_T3}, {_T3}, {_T3}, {_T3}, {_T3}, {_T3}))({_T3}, {_T3}, {_T3}, {_T3}, {_T9}, {_T9}, {_T3},"
+     f" {_T3}, {_T18}, float64, float64)")
+def imu_measure(sum_g: tuple, sum_a: tuple, last_g: tuple, last_a: tuple, Mg: tuple, Ma: tuple,
+                bg: tuple, ba: tuple, e: tuple, T: float, dt: float) -> tuple:
+    """The period's readings from its truth (module docstring): (gyro, accel, dang, dvel,
+    next gyro bias, next accel bias); ``e``: the period's 18 scaled normal draws."""
+    g, a = _apply(Mg, sum_g), _apply(Ma, sum_a)
+    lg, la = _apply(Mg, last_g), _apply(Ma, last_a)
+    gyro = (lg[0] + bg[0] + e[0], lg[1] + bg[1] + e[1], lg[2] + bg[2] + e[2])
+    accel = (la[0] + ba[0] + e[3], la[1] + ba[1] + e[4], la[2] + ba[2] + e[5])
+    dang = (g[0] + bg[0] * T + e[0] * dt + e[6], g[1] + bg[1] * T + e[1] * dt + e[7],
+            g[2] + bg[2] * T + e[2] * dt + e[8])
+    dvel = (a[0] + ba[0] * T + e[3] * dt + e[9], a[1] + ba[1] * T + e[4] * dt + e[10],
+            a[2] + ba[2] * T + e[5] * dt + e[11])
+    return (gyro, accel, dang, dvel, (bg[0] + e[12], bg[1] + e[13], bg[2] + e[14]),
+            (ba[0] + e[15], ba[1] + e[16], ba[2] + e[17]))
 
 
 _BLOCK = 256
+_ZERO18 = (0.0,) * 18
 
 
 class Imu:
@@ -199,8 +223,8 @@ class Imu:
         self.T = physics_dt * substeps
         self.vib = (p.vibration_accel, p.vibration_gyro, 1.0 / (w_hover * w_hover), p.accel_range)
         M = misalignment(p.misalign_deg)
-        self.Mg = tuple(tuple(M[i][j] * (1.0 + p.gyro_scale[i]) for j in range(3)) for i in range(3))
-        self.Ma = tuple(tuple(M[i][j] * (1.0 + p.accel_scale[i]) for j in range(3)) for i in range(3))
+        self.Mg = tuple(M[i][j] * (1.0 + p.gyro_scale[i]) for i in range(3) for j in range(3))
+        self.Ma = tuple(M[i][j] * (1.0 + p.accel_scale[i]) for i in range(3) for j in range(3))
         b0 = rng.standard_normal(6)  # turn-on biases: the stream's first draws
         self.bg = tuple(float(x) * p.gyro_turn_on_bias for x in b0[:3])
         self.ba = tuple(float(x) * p.accel_turn_on_bias for x in b0[3:])
@@ -227,30 +251,17 @@ class Imu:
 
     def period(self, truth: tuple) -> ImuSample:
         sum_g, sum_a, last_g, last_a, clip = truth
-        Mg, Ma, T, dt = self.Mg, self.Ma, self.T, self.dt
-        g_true, a_true = _apply(Mg, sum_g), _apply(Ma, sum_a)
-        lg, la = _apply(Mg, last_g), _apply(Ma, last_a)
-        bg, ba = self.bg, self.ba
         if self._noisy:
             if not self._rows:
-                self._rows = (self.rng.standard_normal((_BLOCK, 18)) * self._scale).tolist()[::-1]
+                self._rows = [tuple(r) for r in (self.rng.standard_normal((_BLOCK, 18)) * self._scale).tolist()][::-1]
             e = self._rows.pop()
-            gyro = (lg[0] + bg[0] + e[0], lg[1] + bg[1] + e[1], lg[2] + bg[2] + e[2])
-            accel = (la[0] + ba[0] + e[3], la[1] + ba[1] + e[4], la[2] + ba[2] + e[5])
-            dang = (g_true[0] + bg[0] * T + e[0] * dt + e[6], g_true[1] + bg[1] * T + e[1] * dt + e[7],
-                    g_true[2] + bg[2] * T + e[2] * dt + e[8])
-            dvel = (a_true[0] + ba[0] * T + e[3] * dt + e[9], a_true[1] + ba[1] * T + e[4] * dt + e[10],
-                    a_true[2] + ba[2] * T + e[5] * dt + e[11])
-            self.bg = (bg[0] + e[12], bg[1] + e[13], bg[2] + e[14])
-            self.ba = (ba[0] + e[15], ba[1] + e[16], ba[2] + e[17])
         else:
-            gyro = (lg[0] + bg[0], lg[1] + bg[1], lg[2] + bg[2])
-            accel = (la[0] + ba[0], la[1] + ba[1], la[2] + ba[2])
-            dang = (g_true[0] + bg[0] * T, g_true[1] + bg[1] * T, g_true[2] + bg[2] * T)
-            dvel = (a_true[0] + ba[0] * T, a_true[1] + ba[1] * T, a_true[2] + ba[2] * T)
+            e = _ZERO18
+        gyro, accel, dang, dvel, self.bg, self.ba = imu_measure(sum_g, sum_a, last_g, last_a, self.Mg, self.Ma,
+                                                               self.bg, self.ba, e, self.T, self.dt)
         if self.gyro_fault.mode:
             gyro, dang = self.gyro_fault.apply(gyro, dang)
         if self.accel_fault.mode:
             accel, dvel = self.accel_fault.apply(accel, dvel)
-        return ImuSample(T, dang, dvel, gyro, accel, self.p.temperature,
+        return ImuSample(self.T, dang, dvel, gyro, accel, self.p.temperature,
                          (int(clip[0]), int(clip[1]), int(clip[2])))

@@ -50,7 +50,7 @@ def kernel_results(n: int = 300) -> list:
     from sil_contract.airframe import load
     from sil_contract.frames import wrap_pi
     from simulator.battery import battery_period
-    from simulator.imu import advance_period_imu, imu_step_truth
+    from simulator.imu import advance_period_imu, imu_measure, imu_step_truth
     from simulator.plant import NEVER, advance_period, clamp_rotors, motor_step
 
     rnd = random.Random(7)
@@ -85,6 +85,10 @@ def kernel_results(n: int = 300) -> list:
         phase, vib = tuple(f(0, 6.3) for _ in range(4)), (f(0, 1), f(0, 0.01), 1.0 / 225.0 ** 2, f(5, 160))
         out.append(("advance_imu", advance_period_imu(*args, phase, vib)))
         out.append(("imu_step", imu_step_truth(X, state(), w, phase, vib, 0.001, 9.81)))
+        v3 = [tuple(f(-9, 9) for _ in range(3)) for _ in range(6)]
+        out.append(("imu_measure", imu_measure(*v3[:4], tuple(f(0.9, 1.1) for _ in range(9)),
+                                               tuple(f(0.9, 1.1) for _ in range(9)), v3[4], v3[5],
+                                               tuple(f(-1, 1) for _ in range(18)), 0.004, 0.001)))
         out.append(("motor", motor_step(w, cmd, rnd.choice((1.0, 0.2)))))
         out.append(("clamp", clamp_rotors((f(-10, 400), math.nan, f(0, 400), -0.0), 330.0)))
         u = (f(0, 14), f(-0.5, 0.5), f(-0.5, 0.5), f(-0.1, 0.1))
