@@ -11,7 +11,9 @@ Frames and units are the sensors' own, as PX4 and MAVLink have them: the body fr
 convention is named (gauss, degrees of latitude and longitude). The conversion to the
 paper's NWU/FLU happens in one place, :mod:`sil_contract.frames`.
 
-Pure data: no I/O, no clock. Times are sim times [s].
+A part with no sample in the period (a failed or dropped sensor, docs/sensors.md "Failure
+injection") is NaN in the IMU (``dang`` and ``gyro`` for the gyro, ``dvel`` and ``accel`` for
+the accelerometer) and None for the others. Pure data: no I/O, no clock. Times are sim times [s].
 """
 
 from __future__ import annotations

@@ -291,3 +291,15 @@ def test_world_file_sensor_sections_are_checked():
     assert MOD.sensors.imu.gyro_noise_density > 0 and worldconfig.load("calm").sensors.imu == ImuParams()
     with pytest.raises(ValueError, match="estimator"):
         World(AF, estimator="kalman")
+
+
+def test_docs_name_every_sensor_parameter():
+    from pathlib import Path
+
+    from simulator import sensorparams
+    from simulator.sensorsuite import SensorConfig
+    text = (Path(__file__).resolve().parent.parent / "docs" / "sensors.md").read_text()
+    for f in dataclasses.fields(SensorConfig):
+        assert f"`[{f.name}]`" in text
+        for key, default, unit, doc in sensorparams.table(type(f.default_factory())):
+            assert f"| `{key}` | {unit} |" in text, key
