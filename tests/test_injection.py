@@ -114,3 +114,20 @@ def test_the_simulator_applies_injected_rotor_sensor_and_battery_faults():
     w.inject(wire.FaultCommand(3))  # all healthy again
     X, _, _ = w.sense()
     assert w.pos_valid and w.rotors.plain
+
+
+@pytest.mark.parametrize("unit,field", [(fi.GYRO, "gyro"), (fi.ACCEL, "accel"), (fi.MAG, "mag"),
+                                        (fi.BARO, "baro"), (fi.GPS, "gps")])
+def test_every_failure_type_of_every_sensor_reaches_the_table(unit, field):
+    settings = fi.InjectionSettings(enabled=1, gps_offset=7.5)
+    inj = fi.Injection()
+    for kind in (fi.OFF, fi.STUCK, fi.GARBAGE, fi.WRONG, fi.SLOW, fi.DELAYED, fi.INTERMITTENT, fi.OK):
+        assert inj.inject(unit, kind, 1 if kind == fi.SLOW else 0, settings, True).startswith("Injected: ")
+        table = wire.FaultCommand.decode(inj.table().encode())
+        want = 7.5 if unit == fi.GPS and kind == fi.WRONG else 0.0  # 0: the simulator's default
+        assert getattr(table, field) == (kind, want)
+        others = [getattr(table, f) for f in ("gyro", "accel", "mag", "baro", "gps") if f != field]
+        assert all(o == (wire.FAULT_OK, 0.0) for o in others)
+    assert table.healthy
+    with pytest.raises(fi.InjectionError, match="instance 2"):
+        inj.inject(unit, fi.OFF, 2, settings, True)
