@@ -66,3 +66,19 @@ def test_geodetic_round_trip_and_scale():
     assert lat - home[0] == pytest.approx(1e-3, rel=1e-2)  # ~111 m per millidegree
     assert alt == pytest.approx(498.0)
     assert frames.geodetic_to_ned(home, lat, lon, alt) == pytest.approx((111.32, 0.0, -10.0))
+
+
+def test_ned_to_frd_is_the_transpose_of_the_mavlink_attitude():
+    import random
+
+    from sil_contract import frames as fr
+    rnd = random.Random(4)
+    for _ in range(50):
+        X = tuple(rnd.uniform(-1.2, 1.2) for _ in range(12))
+        v = (rnd.uniform(-1, 1), rnd.uniform(-1, 1), rnd.uniform(-1, 1))
+        R = fr.rotation_zyx(*fr.euler_paper_to_ned(X[6], X[8], X[10]))  # body FRD -> NED
+        b = fr.ned_to_frd(X, v)
+        back = tuple(sum(R[i][j] * b[j] for j in range(3)) for i in range(3))
+        assert back == pytest.approx(v, abs=1e-12)
+    level_east = tuple(0.0 if i != 10 else -math.pi / 2 for i in range(12))  # yaw 90 deg: facing east
+    assert fr.ned_to_frd(level_east, (1.0, 0.0, 0.0)) == pytest.approx((0.0, -1.0, 0.0), abs=1e-12)  # north: left
