@@ -85,10 +85,10 @@ class Gps:
         return GpsSample(GPS_FIX_3D, p.satellites, lat, lon, alt, (vel[0], vel[1], vel[2]),
                          self.eph, self.epv, self.sacc)
 
-    def sample(self, t: float, pos_ned: tuple, vel_ned: tuple) -> GpsSample | None:
-        """The fix this control period delivers (None: no new one)."""
+    def sample(self, t: float, X: tuple) -> GpsSample | None:
+        """The fix this control period delivers (None: no new one), for the paper state ``X``."""
         if self.epochs.due(t):
-            self.line.append((t + self.p.latency, self.read(pos_ned, vel_ned)))
+            self.line.append((t + self.p.latency, self.read((X[0], -X[2], -X[4]), (X[1], -X[3], -X[5]))))
         out = None
         line = self.line
         while line and line[0][0] <= t + 1e-9:

@@ -10,7 +10,7 @@ and each reading (``rate``, default 100 Hz), FRD [gauss]:
 
     m = R^T B_ned + offset + motor_interference load + b + sigma n,    b += bias_walk sqrt(1 / rate) n'
 
-with R the body FRD -> NED attitude (:func:`sil_contract.frames.ned_to_frd`), ``offset`` the
+with R the body FRD -> NED attitude (:func:`body_field`, compiled), ``offset`` the
 hard-iron offset and ``load = mean(w_i^2) / w_hover^2`` (1 in hover): the field of the motor
 currents, proportional to the rotor load as ArduPilot SITL's SIM_MAG_MOT is to the battery
 current. Pure, seeded by the generator given.
@@ -23,8 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sil_contract.frames import ned_to_frd
 from sil_contract.sensing import MagSample
+from sil_runtime.jit import hot
 from simulator.sensorfault import EpochFault, Epochs
 from simulator.sensorparams import spec
 
@@ -42,6 +42,19 @@ class MagParams:
     offset: tuple = spec((0.0, 0.0, 0.0), -2.0, 2.0, "gauss", "hard-iron offset, FRD")
     motor_interference: tuple = spec((0.0, 0.0, 0.0), -2.0, 2.0, "gauss",
                                      "field of the motor currents at hover load, FRD")
+
+
+@hot("UniTuple(float64, 3)(float64, float64, float64, UniTuple(float64, 3))")
+def body_field(phi: float, theta: float, psi: float, b: tuple) -> tuple:
+    """``R^T b``: a NED vector in the body frame FRD of a vehicle at the paper's angles (roll
+    phi, pitch -theta, yaw -psi in NED/FRD; :func:`sil_contract.frames.ned_to_frd`, inlined)."""
+    sr, cr = math.sin(phi), math.cos(phi)
+    sp, cp = math.sin(-theta), math.cos(-theta)
+    sy, cy = math.sin(-psi), math.cos(-psi)
+    x = cy * cp * b[0] + sy * cp * b[1] - sp * b[2]
+    y = (cy * sp * sr - sy * cr) * b[0] + (sy * sp * sr + cy * cr) * b[1] + cp * sr * b[2]
+    z = (cy * sp * cr + sy * sr) * b[0] + (sy * sp * cr - cy * sr) * b[1] + cp * cr * b[2]
+    return (x, y, z)
 
 
 def earth_field(p: MagParams) -> tuple:
@@ -64,15 +77,17 @@ class Mag:
 
     def read(self, X: tuple, w: tuple) -> MagSample:
         p = self.p
-        b = ned_to_frd(X, self.B)
+        b = body_field(X[6], X[8], X[10], self.B)
         load = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2] + w[3] * w[3]) * 0.25 * self.inv_wh2
         mi, off, bias = p.motor_interference, p.offset, self.bias
-        m = [b[i] + off[i] + mi[i] * load + bias[i] for i in range(3)]
+        m0, m1, m2 = (b[0] + off[0] + mi[0] * load + bias[0], b[1] + off[1] + mi[1] * load + bias[1],
+                      b[2] + off[2] + mi[2] * load + bias[2])
         if self._noisy:
-            n = self.rng.standard_normal(6)
-            m = [m[i] + p.noise * float(n[i]) for i in range(3)]
-            self.bias = tuple(bias[i] + self._walk * float(n[3 + i]) for i in range(3))
-        return MagSample((m[0], m[1], m[2]))
+            n = self.rng.standard_normal(6).tolist()
+            s, k = p.noise, self._walk
+            m0, m1, m2 = m0 + s * n[0], m1 + s * n[1], m2 + s * n[2]
+            self.bias = (bias[0] + k * n[3], bias[1] + k * n[4], bias[2] + k * n[5])
+        return MagSample((m0, m1, m2))
 
     def sample(self, t: float, X: tuple, w: tuple) -> MagSample | None:
         reading = self.read(X, w) if self.epochs.due(t) else None

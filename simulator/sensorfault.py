@@ -153,10 +153,10 @@ class Epochs:
 
     def __init__(self, rate: float):
         self.rate = float(rate)
-        self.m = 0  # the next epoch's number
+        self.next = 0.0  # the next epoch's time [s] (less a nanosecond: the grid's rounding)
 
     def due(self, t: float) -> bool:
-        if self.m > (t + 1e-9) * self.rate:
+        if t < self.next:
             return False
-        self.m = int(math.floor((t + 1e-9) * self.rate)) + 1
+        self.next = (math.floor((t + 1e-9) * self.rate) + 1) / self.rate - 1e-9
         return True

@@ -14,7 +14,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sil_contract.frames import nwu_to_ned
 from sil_contract.sensing import SensorFrame
 from simulator.baro import Baro, BaroParams
 from simulator.gps import Gps, GpsParams
@@ -52,7 +51,7 @@ class SensorSuite:
         imu = self.imu.period(imu_truth)
         baro = self.baro.sample(t, self.home[2] + X[4], X[4], w)
         mag = self.mag.sample(t, X, w)
-        gps = self.gps.sample(t, nwu_to_ned((X[0], X[2], X[4])), nwu_to_ned((X[1], X[3], X[5])))
+        gps = self.gps.sample(t, X)  # NWU -> NED there (sil_contract.frames.nwu_to_ned's diag(1, -1, -1))
         return SensorFrame(imu, baro, mag, gps)
 
     def inject(self, command) -> None:

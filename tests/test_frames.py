@@ -82,3 +82,15 @@ def test_ned_to_frd_is_the_transpose_of_the_mavlink_attitude():
         assert back == pytest.approx(v, abs=1e-12)
     level_east = tuple(0.0 if i != 10 else -math.pi / 2 for i in range(12))  # yaw 90 deg: facing east
     assert fr.ned_to_frd(level_east, (1.0, 0.0, 0.0)) == pytest.approx((0.0, -1.0, 0.0), abs=1e-12)  # north: left
+
+
+def test_the_magnetometers_compiled_rotation_is_ned_to_frd():
+    import random
+
+    from sil_contract import frames as fr
+    from simulator.mag import body_field
+    rnd = random.Random(5)
+    for _ in range(50):
+        X = tuple(rnd.uniform(-1.2, 1.2) for _ in range(12))
+        v = (rnd.uniform(-1, 1), rnd.uniform(-1, 1), rnd.uniform(-1, 1))
+        assert body_field(X[6], X[8], X[10], v) == pytest.approx(fr.ned_to_frd(X, v), abs=1e-12)

@@ -51,6 +51,7 @@ def kernel_results(n: int = 300) -> list:
     from sil_contract.frames import wrap_pi
     from simulator.battery import battery_period
     from simulator.imu import advance_period_imu, imu_measure, imu_step_truth
+    from simulator.mag import body_field
     from simulator.plant import NEVER, advance_period, clamp_rotors, motor_step
 
     rnd = random.Random(7)
@@ -85,6 +86,7 @@ def kernel_results(n: int = 300) -> list:
         phase, vib = tuple(f(0, 6.3) for _ in range(4)), (f(0, 1), f(0, 0.01), 1.0 / 225.0 ** 2, f(5, 160))
         out.append(("advance_imu", advance_period_imu(*args, phase, vib)))
         out.append(("imu_step", imu_step_truth(X, state(), w, phase, vib, 0.001, 9.81)))
+        out.append(("mag", body_field(X[6], X[8], X[10], (f(-1, 1), f(-1, 1), f(-1, 1)))))
         v3 = [tuple(f(-9, 9) for _ in range(3)) for _ in range(6)]
         out.append(("imu_measure", imu_measure(*v3[:4], tuple(f(0.9, 1.1) for _ in range(9)),
                                                tuple(f(0.9, 1.1) for _ in range(9)), v3[4], v3[5],
