@@ -12,8 +12,7 @@ import numpy as np
 import pytest
 
 from sil_contract import airframe, frames
-from sil_contract.bus import wire
-from sil_contract.sensing import GPS_FIX_3D, GPS_FIX_NONE
+from sil_contract.sensing import GPS_FIX_3D
 from simulator import worldconfig
 from simulator.baro import Baro, BaroParams, isa_altitude, isa_pressure
 from simulator.gps import Gps, GpsParams
