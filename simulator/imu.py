@@ -6,8 +6,9 @@ true body rate ``w_k`` at the end of the step and the mean specific force over t
 ``f_k = R_k^T ((v_k - v_{k-1}) / dt + g e_up)`` (the ground's reaction included: at rest the
 accelerometer reads -g on its z axis, FRD), both FRD, plus the rotors' vibration
 (:func:`_vibration`: each rotor's imbalance, a force and a torque rotating at its speed and
-in its direction, with an amplitude proportional to w_i^2, from a seeded initial angle). The kernel sums them over the period and keeps the
-last step's, and counts the accelerometer samples at the sensor's range (clipping).
+in its direction, with an amplitude proportional to w_i^2, from a seeded initial angle).
+The kernel sums them over the period, keeps the last step's, and counts the accelerometer
+samples at the sensor's range (clipping).
 
 What the sensor adds (:class:`Imu`, per control period of T = n dt), per axis, for the gyro
 (the accelerometer alike with its own parameters):
@@ -57,7 +58,8 @@ class ImuParams:
     accel_bias_walk: float = spec(0.0, 0.0, 10.0, "m/s^3/sqrt(Hz)", "accelerometer bias random walk")
     accel_turn_on_bias: float = spec(0.0, 0.0, 10.0, "m/s^2", "accelerometer bias at power-up, 1 sigma")
     accel_scale: tuple = spec((0.0, 0.0, 0.0), -0.1, 0.1, "", "accelerometer scale factor error per axis")
-    misalign_deg: tuple = spec((0.0, 0.0, 0.0), -10.0, 10.0, "deg", "IMU axes rotated (roll, pitch, yaw) from the body's")
+    misalign_deg: tuple = spec((0.0, 0.0, 0.0), -10.0, 10.0, "deg",
+                               "IMU axes rotated (roll, pitch, yaw) from the body's")
     vibration_accel: float = spec(0.0, 0.0, 100.0, "m/s^2", "rotor vibration amplitude per rotor at hover speed")
     vibration_gyro: float = spec(0.0, 0.0, 10.0, "rad/s", "rotor vibration rate amplitude per rotor at hover speed")
     accel_range: float = spec(156.9, 1.0, 1000.0, "m/s^2", "accelerometer range (clipping), +-16 g")
