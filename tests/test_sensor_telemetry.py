@@ -203,3 +203,27 @@ def test_position_is_lost_after_com_pos_fs_delay_and_regained_after_probation():
     r = PositionValidity()
     assert r.update(0.0, True, 0.3, s) and r.update(0.9, False, 0.3, s) and r.update(0.95, True, 0.3, s)
     assert r.update(1.9, False, 0.3, s)  # a short dropout restarts the count
+
+
+def test_an_estimators_position_is_valid_only_after_probation_and_arming_needs_it_where_the_mode_does():
+    from autopilot.guidance.commander import Commander
+    from autopilot.guidance.types import Rejected
+    s = EstimatorCheckSettings()
+    p = PositionValidity(valid=False)  # the EKF path: nothing valid before the estimate is
+    assert not p.update(0.0, True, 0.3, s) and not p.update(0.99, True, 0.3, s) and p.update(1.0, True, 0.3, s)
+    c = Commander()
+    c.on_state(0.0, REST, True, pos_valid=False)
+    with pytest.raises(Rejected, match="AUTO.LOITER needs a valid position estimate"):
+        c.arm()  # PX4's mode requirement: Hold needs a position
+    c.arm_refusal = "estimator not converged"
+    with pytest.raises(Rejected, match="Arming denied: estimator not converged"):
+        c.arm()
+    assert not c.armed
+    c.arm_refusal = None
+    c.on_state(0.1, REST, True, pos_valid=True)
+    c.arm()
+    assert c.armed
+    texts = [str(e) for e in c.drain().texts]
+    assert not any("Position" in t for t in texts)  # the first valid position is no news
+    c.on_state(0.2, REST, True, pos_valid=False)
+    assert any("Position lost (GPS)" in str(t) for t in c.drain().texts)

@@ -20,7 +20,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 from autopilot.control.cascade import Limits
-from autopilot.guidance import actions, tasks
+from autopilot.guidance import actions, estimator_checks, tasks
 from autopilot.guidance.failsafe import Failsafes, Trigger
 from autopilot.guidance.failsafe_params import Action, FailsafeSettings
 from autopilot.guidance.injection import Injection, InjectionError, InjectionSettings
@@ -70,6 +70,7 @@ class Commander:
         self.landed = True
         self.pos_valid = True  # the sample's horizontal position is measured (not a GPS loss)
         self.arm_refusal: str | None = None  # why the estimator forbids arming now (None: it allows)
+        self.pos_known = False  # the position has been valid once since start
         self.t = 0.0  # latest sim time
         self.wall: float | None = None  # wall time of the request or step being handled
         self.commanded_speed: float | None = None  # DO_CHANGE_SPEED / DO_REPOSITION, until the next mode
@@ -152,9 +153,11 @@ class Commander:
         self.t = t
         if pos_valid != self.pos_valid:
             self.pos_valid = pos_valid
-            self.event("Position regained" if pos_valid else "Position lost (GPS)")
+            if self.pos_known:  # an estimator's first valid position at start is no news
+                self.event("Position regained" if pos_valid else "Position lost (GPS)")
+        self.pos_known = self.pos_known or pos_valid
         self.state = X = X if type(X) is State else State.of(X)
-        if self.home is None:
+        if self.home is None and pos_valid:  # PX4: home needs a valid position (an EKF's, once converged)
             self.home = X.pos
         if landed and not self.landed:
             self._landed_since = t
@@ -258,8 +261,7 @@ class Commander:
             return
         if not self.landed and not force:
             raise Rejected("Arming denied: not landed")
-        if self.arm_refusal is not None and not force:  # autopilot/guidance/estimator_checks.py
-            raise Rejected(f"Arming denied: {self.arm_refusal}")
+        estimator_checks.check_arming(self, force)  # converged, and a position if the mode needs one
         if self.mode in NOT_ARMABLE and self.landed:
             raise Rejected(f"Arming denied: {self.mode.px4_name} is not armable")
         self.armed = True

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from autopilot.guidance.types import Rejected
 from autopilot.params.spec import param
 
 PROBATION = 1.0  # s of a usable estimate before the position counts as regained (PX4: 1 s)
@@ -62,15 +63,38 @@ def preflight(est, settings: EstimatorCheckSettings) -> str | None:
     return None
 
 
+def arming_refusal(cmd) -> str | None:
+    """Why the estimate forbids arming the commander ``cmd`` now (the text after "Arming
+    denied: "), or None: the estimator's refusal (:func:`preflight`, kept in
+    ``cmd.arm_refusal``), or no valid position while the mode needs one (PX4's mode
+    requirements). SYS_STATUS PREARM_CHECK reports the same."""
+    if cmd.arm_refusal is not None:
+        return cmd.arm_refusal
+    if not cmd.pos_valid and cmd.task.uses_position(cmd):
+        return f"{cmd.mode.px4_name} needs a valid position estimate"
+    return None
+
+
+def check_arming(cmd, force: bool) -> None:
+    """Raise :class:`Rejected` with :func:`arming_refusal`'s reason; ``force`` (PX4's
+    force-arm) skips the checks."""
+    why = None if force else arming_refusal(cmd)
+    if why is not None:
+        raise Rejected(f"Arming denied: {why}")
+
+
 class PositionValidity:
     """Whether the horizontal position may be flown on, with PX4's hysteresis in time:
-    lost after failing for ``COM_POS_FS_DELAY``, regained after ``PROBATION`` passing."""
+    lost after failing for ``COM_POS_FS_DELAY``, regained after ``PROBATION`` passing.
+    ``valid``: at start (the truth path's sample is valid; an estimator's position is not
+    until it has passed for ``PROBATION``)."""
 
-    def __init__(self) -> None:
+    def __init__(self, valid: bool = True) -> None:
+        self.initial = valid
         self.reset()
 
     def reset(self) -> None:
-        self.valid = True  # the truth path and a fresh estimator start valid (the EKF says otherwise)
+        self.valid = self.initial
         self._fail_since: float | None = None
         self._pass_since: float | None = None
 

@@ -20,7 +20,7 @@ import select
 import time
 
 from autopilot.guidance import offboard
-from autopilot.guidance import manual
+from autopilot.guidance import estimator_checks, manual
 from autopilot.guidance.commander import Commander
 from autopilot.guidance.types import Critical, NotNow, Rejected, Unsupported
 from autopilot.guidance.modes import from_custom_mode
@@ -80,7 +80,8 @@ class Vehicle:
             manual_seen=c.failsafes.manual_seen is not None,
             manual_ok=c.failsafes.manual_seen is not None and not c.failsafes.manual_lost,
             failsafe=c.failsafe_active, terminated=c.terminated, pos_valid=c.pos_valid,
-            estimator=self.estimator, est=view.est, sensors=view.sensors, arm_refusal=c.arm_refusal)
+            estimator=self.estimator, est=view.est, sensors=view.sensors,
+            arm_refusal=estimator_checks.arming_refusal(c))
 
     # --- input --------------------------------------------------------------------------
 
