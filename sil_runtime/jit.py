@@ -37,7 +37,7 @@ from importlib import metadata
 from pathlib import Path
 
 _ROOT = Path(__file__).resolve().parent.parent
-_HOT_DIRS = ("sil_runtime", "sil_contract", "simulator", "autopilot/control")  # where @hot may appear
+_HOT_DIRS = ("sil_runtime", "sil_contract", "simulator", "autopilot/control", "autopilot/estimation")  # where @hot may appear
 #   (sil_runtime: this module, so a change to how @hot compiles recompiles too)
 _MARK = "@hot"
 

@@ -2,9 +2,9 @@
 
 The declarations live with the code they tune (``param(...)`` field metadata,
 :mod:`autopilot.params.spec`): the backstepping gains (:class:`Gains`), the cascade's
-reference model and limits (:class:`Limits`), the commander (:class:`Settings`) and the
-failsafes (:class:`FailsafeSettings`). This module adds what belongs to no dataclass: the
-controller's nominal model ``MDL_*`` (defaults: the loaded airframe) and the PX4 names that
+reference model and limits (:class:`Limits`), the commander (:class:`Settings`), the
+failsafes (:class:`FailsafeSettings`) and the estimator (:class:`EkfSettings`). This module
+adds what belongs to no dataclass: the controller's nominal model ``MDL_*`` (defaults: the loaded airframe) and the PX4 names that
 clients read but nothing here flies (:class:`Reported`). :func:`build` turns a value set into
 a :class:`Tuning` (all or nothing) and :func:`apply` puts it into effect.
 
@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from autopilot.control.backstepping import Gains
 from autopilot.control.cascade import Limits
 from autopilot.control.px4 import Px4Gains, with_thr_max
+from autopilot.estimation.settings import EkfSettings
 from autopilot.guidance.settings import Settings, hover_thrust
 from autopilot.guidance.failsafe_params import FailsafeSettings
 from autopilot.guidance.injection import InjectionSettings
@@ -93,6 +94,7 @@ PARAMS: tuple[ParamDef, ...] = (
     *declared(FailsafeSettings), *declared(ManualSettings), *declared(InjectionSettings),
     *declared(RotorFailureSettings),
     *declared(LogSettings),
+    *declared(EkfSettings),
     *declared(Reported),
 )
 BY_NAME: dict[str, ParamDef] = {p.name: p for p in PARAMS}
@@ -126,6 +128,7 @@ class Tuning:
     injection: InjectionSettings
     rotor_failure: RotorFailureSettings  # the rotor-loss failsafe's (a ParamService listener)
     px4: Px4Gains  # the PX4-style baseline's gains (MPC_THR_MAX shared with the manual modes)
+    ekf: EkfSettings  # the estimator's (EKF2_*): the vehicle hands them to its Ekf
 
 
 def build(values: dict, airframe: Airframe) -> Tuning:
@@ -139,7 +142,8 @@ def build(values: dict, airframe: Airframe) -> Tuning:
                   values_to(Settings(), values), values_to(FailsafeSettings(), values),
                   values_to(ManualSettings(), values), values_to(LogSettings(), values),
                   values_to(InjectionSettings(), values), values_to(RotorFailureSettings(), values),
-                  with_thr_max(values_to(Px4Gains(), values), values["MPC_THR_MAX"]))
+                  with_thr_max(values_to(Px4Gains(), values), values["MPC_THR_MAX"]),
+                  values_to(EkfSettings(), values))
 
 
 def apply(tuning: Tuning, commander, controller=None) -> None:

@@ -1,0 +1,12 @@
+"""The autopilot's estimator: an error-state EKF on the sensor samples (docs/estimator.md).
+
+    ekf = Ekf(EkfSettings(), home)      # home = (lat deg, lon deg, alt m AMSL): the NED origin
+    est = ekf.step(t, frame)            # one control period (sil_contract.sensing.SensorFrame)
+    X = paper_state(est)                # what the controllers fly on
+"""
+
+from autopilot.estimation.ekf import Ekf
+from autopilot.estimation.estimate import Estimate, paper_state
+from autopilot.estimation.settings import EkfSettings
+
+__all__ = ["Ekf", "EkfSettings", "Estimate", "paper_state"]
