@@ -38,6 +38,7 @@ BARO_OFFSET_NSD = 0.005  # random walk of the barometer offset [m/sqrt(s)] (ours
 GPS_HGT_NOISE = 1.5  # GPS height noise floor, in EKF2_GPS_P_NOISE (PX4: 1.5 x gps_pos_noise)
 MAX_RATE = 35.0  # IMU sample beyond this is garbage [rad/s] (a 2000 deg/s gyro's range)
 MAX_ACCEL = 160.0  # [m/s^2] (a 16 g accelerometer's range)
+FIELD_MEAN_GAIN = 0.01  # per reading (50 Hz: a 2 s mean)
 INF = math.inf
 
 
@@ -81,6 +82,7 @@ class Ekf:
         self._glitch = False
         self._last_known = (0.0, 0.0)
         self._last_baro_h = 0.0
+        self._field = None  # the mean Earth field, navigation frame [gauss]
 
     # --- the step ---------------------------------------------------------------------
 
@@ -164,6 +166,8 @@ class Ekf:
         for i, v in enumerate(var):
             self.P[i, i] = v
         self._aligned = True
+        if self._yaw_aligned:  # the heading read at the estimated tilt shares its error
+            self._align_yaw(t, self._last_mag)
 
     # --- aiding sources ---------------------------------------------------------------
 
@@ -262,19 +266,44 @@ class Ekf:
         if not self._yaw_aligned or t - self._t_mag_fuse > RESET_TIMEOUT:
             self._align_yaw(t, m)
             return
-        K.fuse_heading(self.x, self.P, self.hist, self.ih, m, s.mag_decl, s.head_noise ** 2,
+        cn, ce = self._tilt_coupling()
+        K.fuse_heading(self.x, self.P, self.hist, self.ih, m, s.mag_decl, cn, ce, s.head_noise ** 2,
                        s.hdg_gate, s.abl_lim, self.out)
         self._ratios[4] = self.out[0]
+        self._field_mean()
         if self.out[1] > 0.5:
             self._t_mag_fuse = t
+
+    def _field_mean(self) -> None:
+        """The Earth's field in the navigation frame, averaged over the readings (~2 s)."""
+        o, f = self.out, self._field
+        if o[5] == 0.0 and o[6] == 0.0:
+            return
+        if f is None:
+            self._field = [float(o[5]), float(o[6]), float(o[7])]
+        else:
+            for i in range(3):
+                f[i] += FIELD_MEAN_GAIN * (float(o[5 + i]) - f[i])
+
+    def _tilt_coupling(self) -> tuple[float, float]:
+        f = self._field
+        hh = f[0] * f[0] + f[1] * f[1] if f is not None else 0.0
+        if not hh > 1e-6:
+            return 0.0, 0.0
+        return f[0] * f[2] / hh, f[1] * f[2] / hh
 
     def _align_yaw(self, t: float, m) -> None:
         """Heading (re)set from the magnetometer (PX4 resetMagHeading)."""
         s = self.settings
-        K.fuse_heading(self.x, self.P, self.hist, self.ih, m, s.mag_decl, s.head_noise ** 2, -1.0, s.abl_lim,
-                       self.out)
+        if self._field is None:  # the first reading: its field is the mean so far
+            K.fuse_heading(self.x, self.P, self.hist, self.ih, m, s.mag_decl, 0.0, 0.0,
+                           s.head_noise ** 2, -1.0, s.abl_lim, self.out)
+            self._field_mean()
+        cn, ce = self._tilt_coupling()
+        K.fuse_heading(self.x, self.P, self.hist, self.ih, m, s.mag_decl, cn, ce, s.head_noise ** 2,
+                       -1.0, s.abl_lim, self.out)
         if math.isfinite(self.out[2]):
-            K.reset_yaw(self.x, self.P, float(self.out[2]), s.head_noise ** 2)
+            K.reset_yaw(self.x, self.P, float(self.out[2]), s.head_noise ** 2, cn, ce)
             self._yaw_aligned = True
             self._t_mag_fuse = t
 

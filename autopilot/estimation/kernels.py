@@ -299,27 +299,35 @@ def fuse_nav(x, P, hist, ih, t_meas, z, var, gates, use, baro, abl_lim, out):
 
 
 @hot("void(float64[::1], float64[:, ::1], float64[:, ::1], int64[::1], UniTuple(float64, 3), float64, "
-     "float64, float64, float64, float64[::1])")
-def fuse_heading(x, P, hist, ih, mag, decl, var, gate, abl_lim, out):
+     "float64, float64, float64, float64, float64, float64[::1])")
+def fuse_heading(x, P, hist, ih, mag, decl, cn, ce, var, gate, abl_lim, out):
     """Fuse the magnetometer's heading (tilt-compensated with the estimated tilt, ``decl`` the
-    declination East [rad]). ``out`` <- (test ratio, fused 1.0/0.0, innovation [rad])."""
+    declination East [rad]); ``cn``/``ce``: the heading's sensitivity to the north and east
+    tilt errors, ``F_n F_d / |F_ne|^2`` and ``F_e F_d / |F_ne|^2`` of the Earth's field ``F``
+    (from the field's mean, not this reading: a noisy Jacobian would make information up).
+    ``out`` <- (test ratio, fused 1.0/0.0, innovation [rad], 0, 0, the reading in the
+    navigation frame 5..7)."""
     r = _rot(x)
     mx = r[0] * mag[0] + r[1] * mag[1] + r[2] * mag[2]
     my = r[3] * mag[0] + r[4] * mag[1] + r[5] * mag[2]
     out[0] = 0.0
     out[1] = 0.0
     out[2] = 0.0
+    for i in range(3, 8):
+        out[i] = 0.0
     if not (mx * mx + my * my > 1e-6):  # no horizontal field to read a heading from
         out[0] = math.inf
         return
     y = (decl - math.atan2(my, mx) + math.pi) % (2.0 * math.pi) - math.pi
-    den = r[0] * r[0] + r[3] * r[3]
-    if not (den > 1e-9):
-        out[0] = math.inf
-        return
+    out[5] = mx
+    out[6] = my
+    out[7] = r[6] * mag[0] + r[7] * mag[1] + r[8] * mag[2]
+    # the reading's heading depends on the tilt it is compensated with: with the field F in
+    # the navigation frame and the error dtheta, heading(R m) = decl - dtheta_z + (F_n F_d
+    # dtheta_n + F_e F_d dtheta_e) / |F_ne|^2, so the innovation is H dtheta with this H
     hrow = np.zeros(N)
-    hrow[6] = -r[0] * r[6] / den
-    hrow[7] = -r[3] * r[6] / den
+    hrow[6] = -cn
+    hrow[7] = -ce
     hrow[8] = 1.0
     S = var
     for a in range(6, 9):
@@ -353,10 +361,12 @@ def reset_nav(x, P, hist, ih, t_meas, z, var, which):
         P[a, a] = var[a]
 
 
-@hot("void(float64[::1], float64[:, ::1], float64, float64)")
-def reset_yaw(x, P, dyaw, var):
-    """Turn the attitude by ``dyaw`` about the navigation frame's down axis; the heading's
-    error state loses its correlations and gets ``var``."""
+@hot("void(float64[::1], float64[:, ::1], float64, float64, float64, float64)")
+def reset_yaw(x, P, dyaw, var, cn, ce):
+    """Turn the attitude by ``dyaw`` about the navigation frame's down axis (a heading reset
+    to the magnetometer). The heading error is then the tilt error's image in the reading
+    (``cn dtheta_n + ce dtheta_e``, the magnetic inclination's coupling) plus the reading's
+    noise ``var``: its row of ``P`` says so."""
     c, s = math.cos(0.5 * dyaw), math.sin(0.5 * dyaw)
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
     x[6] = c * qw - s * qz
@@ -365,9 +375,12 @@ def reset_yaw(x, P, dyaw, var):
     x[9] = c * qz + s * qw
     _normalise_q(x)
     for i in range(N):
-        P[8, i] = 0.0
-        P[i, 8] = 0.0
-    P[8, 8] = var
+        if i != 8:
+            v = cn * P[6, i] + ce * P[7, i]
+            P[8, i] = v
+            P[i, 8] = v
+    P[8, 8] = cn * cn * P[6, 6] + 2.0 * cn * ce * P[6, 7] + ce * ce * P[7, 7] + var
+    _condition(P)
 
 
 @hot("boolean(float64[::1], float64[:, ::1])")
