@@ -231,7 +231,7 @@ class Ekf:
                    (s.gps_p_gate, s.gps_p_gate, s.gps_v_gate), (1.0, 1.0, 1.0), 0.0, s.abl_lim, self.out)
         o = self.out
         self._ratios[0:3] = (o[0], o[1], o[2])
-        self._glitch = o[0] > 1.0 or o[2] > 1.0
+        self._glitch = bool(o[0] > 1.0 or o[2] > 1.0)
         if o[3] > 0.5:
             self._t_hpos_fuse = self._t_hor_aid = t
         if o[5] > 0.5:
