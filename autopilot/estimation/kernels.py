@@ -83,11 +83,32 @@ def _condition(P):
 
 
 @hot
+def _half_angle(ang):
+    """(sin(ang/2)/ang, cos(ang/2)) of a rotation by ``ang``: the quaternion's parts. Not a
+    number or beyond any real step (refused upstream): no rotation, never an exception."""
+    if not (ang <= 1e3):
+        return 0.0, 1.0
+    if ang > 1e-12:
+        return math.sin(0.5 * ang) / ang, math.cos(0.5 * ang)
+    return 0.5, 1.0
+
+
+@hot
+def _clamp(v, lim):
+    """``v`` within +-``lim`` by comparisons only (NaN stays NaN the same way on both paths)."""
+    if v > lim:
+        return lim
+    if v < -lim:
+        return -lim
+    return v
+
+
+@hot
 def _limit_biases(x, abl_lim):
     for i in range(10, 13):
-        x[i] = min(max(x[i], -GYR_B_LIM), GYR_B_LIM)
+        x[i] = _clamp(x[i], GYR_B_LIM)
     for i in range(13, 16):
-        x[i] = min(max(x[i], -abl_lim), abl_lim)
+        x[i] = _clamp(x[i], abl_lim)
 
 
 @hot("void(float64[::1], float64[:, ::1], UniTuple(float64, 3), UniTuple(float64, 3), float64, "
@@ -118,12 +139,7 @@ def predict(x, P, dang, dvel, dt, noise, hist, ih, t):
     x[1] = x[1] + 0.5 * (v0y + x[4]) * dt
     x[2] = x[2] + 0.5 * (v0z + x[5]) * dt
     ang = math.sqrt(dax * dax + day * day + daz * daz)
-    if ang > 1e-12:
-        s = math.sin(0.5 * ang) / ang
-        c = math.cos(0.5 * ang)
-    else:
-        s = 0.5
-        c = 1.0
+    s, c = _half_angle(ang)
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
     rw, rx, ry, rz = c, dax * s, day * s, daz * s
     x[6] = qw * rw - qx * rx - qy * ry - qz * rz
@@ -206,12 +222,7 @@ def _inject(x, P, hist, ih, dx, abl_lim):
             hist[k, 1 + i] = hist[k, 1 + i] + dx[i]
     ex, ey, ez = dx[6], dx[7], dx[8]
     ang = math.sqrt(ex * ex + ey * ey + ez * ez)
-    if ang > 1e-12:
-        s = math.sin(0.5 * ang) / ang
-        c = math.cos(0.5 * ang)
-    else:
-        s = 0.5
-        c = 1.0
+    s, c = _half_angle(ang)
     rw, rx, ry, rz = c, ex * s, ey * s, ez * s
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
     x[6] = rw * qw - rx * qx - ry * qy - rz * qz
@@ -278,7 +289,8 @@ def fuse_nav(x, P, hist, ih, t_meas, z, var, gates, use, baro, abl_lim, out):
             pred = (hist[k, 1 + a] if ih[1] > 0 else x[a]) - b * x[16]
             S = P[a, a] - 2.0 * b * P[a, 15] + b * b * P[15, 15] + var[a]
             y = z[a] - pred
-            ratio = y * y / (gates[g] * gates[g] * S) if S > 0.0 else math.inf
+            den = gates[g] * gates[g] * S
+            ratio = y * y / den if den > 0.0 else math.inf
             if not (ratio <= worst):
                 worst = ratio if math.isfinite(ratio) else math.inf
         out[g] = worst
@@ -333,7 +345,8 @@ def fuse_heading(x, P, hist, ih, mag, decl, cn, ce, var, gate, abl_lim, out):
     for a in range(6, 9):
         for b in range(6, 9):
             S += hrow[a] * P[a, b] * hrow[b]
-    ratio = y * y / (gate * gate * S) if S > 0.0 else math.inf
+    den = gate * gate * S
+    ratio = y * y / den if den > 0.0 else math.inf
     out[0] = ratio if math.isfinite(ratio) else math.inf
     out[2] = y
     if gate > 0.0 and out[0] <= 1.0:  # gate <= 0: the innovation only (a heading reset)
@@ -367,6 +380,8 @@ def reset_yaw(x, P, dyaw, var, cn, ce):
     to the magnetometer). The heading error is then the tilt error's image in the reading
     (``cn dtheta_n + ce dtheta_e``, the magnetic inclination's coupling) plus the reading's
     noise ``var``: its row of ``P`` says so."""
+    if not (abs(dyaw) <= 1e3):
+        return
     c, s = math.cos(0.5 * dyaw), math.sin(0.5 * dyaw)
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
     x[6] = c * qw - s * qz
@@ -402,9 +417,10 @@ def report(x, P, dang, dvel, dt, rep):
     """What the estimate reports beyond ``x``: ``rep`` <- (bias-corrected rates FRD 0..2,
     specific force FRD 3..5, roll/pitch/yaw variance 6..8, position variance 9..11, velocity
     variance 12..14, horizontal accuracy 15, vertical accuracy 16)."""
+    k = 1.0 / dt if dt > 0.0 else 0.0
     for i in range(3):
-        rep[i] = dang[i] / dt - x[10 + i]
-        rep[3 + i] = dvel[i] / dt - x[13 + i]
+        rep[i] = dang[i] * k - x[10 + i]
+        rep[3 + i] = dvel[i] * k - x[13 + i]
         rep[9 + i] = P[i, i]
         rep[12 + i] = P[3 + i, 3 + i]
     r = _rot(x)
@@ -416,5 +432,6 @@ def report(x, P, dang, dvel, dt, rep):
                 acc += r[3 * i + c] * P[6 + i, 6 + j] * r[3 * j + c]
         rep[6 + c] = acc
     rep[8] = P[8, 8]
-    rep[15] = math.sqrt(P[0, 0] + P[1, 1])
-    rep[16] = math.sqrt(P[2, 2])
+    h, v = P[0, 0] + P[1, 1], P[2, 2]
+    rep[15] = math.sqrt(h) if h > 0.0 else 0.0
+    rep[16] = math.sqrt(v) if v > 0.0 else 0.0
