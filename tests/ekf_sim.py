@@ -4,7 +4,7 @@ Truth: an analytic trajectory (position, velocity, acceleration NED and a headin
 quadrotor, whose attitude follows from the thrust direction the acceleration needs. Sensors,
 seeded: the IMU integrated over the control period (delta angle exact, delta velocity by
 sub-steps), white noise and random-walk biases with the EKF's own noise model, a barometer at
-50 Hz, a magnetometer at 50 Hz (the field at Zurich: 0.216 G horizontal, 0.43 G down, 3 deg
+50 Hz, a magnetometer at 50 Hz (the field at Zurich: 0.216 G horizontal, 0.43 G down, 3.2 deg
 East), a GPS at 10 Hz delayed by 110 ms. Events switch sensors off, shift the GPS, or send
 garbage.
 """
@@ -21,7 +21,7 @@ from sil_contract.sensing import BaroSample, GpsSample, ImuSample, MagSample, Se
 
 G = 9.80665
 HOME = (47.397742, 8.545594, 488.0)  # the simulator's default home (Zurich)
-DECL = math.radians(3.0)
+DECL = math.radians(3.2)
 FIELD = (0.216 * math.cos(DECL), 0.216 * math.sin(DECL), 0.43)  # NED [gauss]
 DT = 0.004
 

@@ -206,14 +206,14 @@ def test_ekf2_parameters_are_in_the_table_with_px4_defaults():
            "EKF2_ACC_B_NOISE": 0.003, "EKF2_GPS_P_NOISE": 0.5, "EKF2_GPS_V_NOISE": 0.3,
            "EKF2_BARO_NOISE": 3.5, "EKF2_HEAD_NOISE": 0.3, "EKF2_GPS_P_GATE": 5.0,
            "EKF2_GPS_V_GATE": 5.0, "EKF2_BARO_GATE": 5.0, "EKF2_HDG_GATE": 2.6,
-           "EKF2_GPS_DELAY": 110.0, "EKF2_NOAID_TOUT": 5000000, "EKF2_MAG_DECL": 3.0}
+           "EKF2_GPS_DELAY": 110.0, "EKF2_NOAID_TOUT": 5000000, "EKF2_MAG_DECL": 3.2}
     for name, value in px4.items():
         assert by[name].default == value, name
     af = S_airframe()
     tuning = table.build(table.defaults(af), af)
     assert tuning.ekf == EkfSettings()
     assert EkfSettings().gps_delay == pytest.approx(0.11) and EkfSettings().noaid_tout == pytest.approx(5.0)
-    assert EkfSettings().mag_decl == pytest.approx(math.radians(3.0))
+    assert EkfSettings().mag_decl == pytest.approx(math.radians(3.2))
 
 
 def S_airframe():

@@ -5,7 +5,8 @@ once"); the field holds the value in SI units (``to_field`` converts PX4's milli
 microseconds and degrees). Defaults are PX4's (``src/modules/ekf2/module.yaml`` of
 PX4-Autopilot v1.14/1.15) except ``EKF2_MAG_DECL``: PX4 looks the declination up in its
 world magnetic table when ``EKF2_DECL_TYPE`` says so; here it is the parameter's default,
-3 deg East, the World Magnetic Model 2025 value at the simulator's default home (Zurich).
+3.2 deg East, the World Magnetic Model value at the simulator's default home (Zurich),
+which is also the simulator's magnetometer default.
 """
 
 from __future__ import annotations
@@ -70,7 +71,7 @@ class EkfSettings:
                               "magnetometer heading measurement noise")
     hdg_gate: float = param("EKF2_HDG_GATE", 2.6, 1.0, 100.0, "SD",
                             "gate size for magnetometer heading fusion")
-    mag_decl: float = param("EKF2_MAG_DECL", 3.0, -180.0, 180.0, "deg",
+    mag_decl: float = param("EKF2_MAG_DECL", 3.2, -180.0, 180.0, "deg",
                             "magnetic declination (East positive)", to_field=math.radians)
     noaid_noise: float = param("EKF2_NOAID_NOISE", 10.0, 0.5, 50.0, "m",
                                "observation noise of the last known position fused without aiding")
