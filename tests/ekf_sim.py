@@ -12,7 +12,7 @@ garbage.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -131,7 +131,7 @@ class Events:
     mag_off: tuple = ()
     glitch: tuple = ()  # (t0, t1, north offset m)
     garbage: tuple = ()  # (t0, t1): every sensor sends NaN and huge values
-    extra: dict = field(default_factory=dict)
+    gps_alt_offset: float = 0.0  # a constant error of the GPS altitude [m]
 
 
 def _in(t, spans):
@@ -182,6 +182,7 @@ def frames(traj, seconds: float, seed: int, lv: Levels = Levels(), ev: Events = 
             for g0, g1, off in ev.glitch:
                 if g0 <= t < g1:
                     pn[0] += off
+            pn[2] -= ev.gps_alt_offset
             vn = np.array(vd) + rng.normal(0.0, lv.gps_vel, 3)
             lat, lon, alt = ned_to_geodetic(HOME, tuple(pn))
             if bad:

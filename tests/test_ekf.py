@@ -143,6 +143,23 @@ def test_baro_lost_height_comes_from_gps():
     assert max(abs(e.pos[2] - p[0][2]) for e, p in after) < 1.0  # a 20 m climb on GPS height
 
 
+@pytest.mark.parametrize("ref", [0, 1], ids=["baro-reference", "gps-reference"])
+def test_the_height_reference_is_ekf2_hgt_ref(ref):
+    """A GPS whose altitude is 3 m high: with the barometer as the reference (0) the height
+    stays on it and GPS height is fused only without a barometer; with the GPS (1, PX4's
+    default) the GPS sets the height and the barometer's offset follows."""
+    ev = S.Events(gps_alt_offset=3.0, baro_off=((30.0, 45.0),))
+    ts, es, tr = S.fly(S.hover, 45.0, 11, S.MODERATE, ev, EkfSettings(hgt_ref=ref))
+    i = _at(ts, 29.9)
+    err = es[i].pos[2] - tr[i][0][2]  # down: the GPS says 3 m higher, i.e. -3 m down
+    if ref == 0:
+        assert abs(err) < 0.3 and abs(es[i].baro_offset - es[_at(ts, 5.0)].baro_offset) < 0.3
+        assert es[_at(ts, 44.9)].pos[2] - tr[_at(ts, 44.9)][0][2] < -2.0  # baro lost: GPS height
+    else:
+        assert abs(err + 3.0) < 0.3 and abs(es[i].baro_offset - (es[_at(ts, 5.0)].baro_offset - 3.0)) < 0.5
+    assert all(e.z_valid for t, e in zip(ts, es) if t > 1.0)
+
+
 def test_mag_lost_heading_stays_bounded_when_moving_and_is_held_in_a_hover():
     ts, es, tr = S.fly(S.circle, 70.0, 9, S.MODERATE, S.Events(mag_off=((20.0, 70.0),)))
     yaw = [abs(math.degrees(S.att_error(e.q, p[2])[2])) for t, e, p in zip(ts, es, tr) if t >= 20.0]

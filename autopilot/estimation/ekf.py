@@ -216,7 +216,8 @@ class Ekf:
         n, e, d = geodetic_to_ned(self.home, g.lat, g.lon, g.alt)
         if not (abs(n) < 1e6 and abs(e) < 1e6 and abs(d) < 1e5):
             return REJECT_GPS
-        ph, pv, vv = max(g.eph, s.gps_p_noise), max(g.epv, GPS_HGT_NOISE * s.gps_p_noise), max(g.sacc, s.gps_v_noise)
+        ph, vv = max(g.eph, s.gps_p_noise), max(g.sacc, s.gps_v_noise)
+        pv = max(g.epv, GPS_HGT_NOISE * s.gps_p_noise)
         z = (n, e, d, g.vel[0], g.vel[1], g.vel[2])
         var = (ph * ph, ph * ph, pv * pv, vv * vv, vv * vv, vv * vv)
         t_meas = t - s.gps_delay
@@ -228,7 +229,8 @@ class Ekf:
             self._gps_on = False  # the receiver's own accuracy says it is no longer usable
             return 0
         K.fuse_nav(self.x, self.P, self.hist, self.ih, t_meas, z, var,
-                   (s.gps_p_gate, s.gps_p_gate, s.gps_v_gate), (1.0, 1.0, 1.0), 0.0, s.abl_lim, self.out)
+                   (s.gps_p_gate, s.gps_p_gate, s.gps_v_gate),
+                   (1.0, 1.0 if self._gps_height() else 0.0, 1.0), 0.0, s.abl_lim, self.out)
         o = self.out
         self._ratios[0:3] = (o[0], o[1], o[2])
         self._glitch = bool(o[0] > 1.0 or o[2] > 1.0)
@@ -250,10 +252,18 @@ class Ekf:
             self._t_hgt_fuse = t
         return 0
 
+    def _gps_height(self) -> bool:
+        """GPS height is fused: it is the reference (EKF2_HGT_REF 1), or there is no barometer."""
+        baro_on = self._baro_init and self._t_baro_data >= self._t_gps_data - BARO_TIMEOUT
+        return self.settings.hgt_ref == 1 or not baro_on
+
     def _start_gps(self, t: float, t_meas: float, z: tuple, var: tuple) -> None:
-        """GPS aiding starts: position and velocity reset to it (PX4 startGpsFusion)."""
-        K.reset_nav(self.x, self.P, self.hist, self.ih, t_meas, z, var, (1.0,) * 6)
-        if self._baro_init:
+        """GPS aiding starts: position and velocity reset to it (PX4 startGpsFusion); the
+        height too when the GPS is the height reference (and the barometer's offset follows)."""
+        hgt = self._gps_height()
+        K.reset_nav(self.x, self.P, self.hist, self.ih, t_meas, z, var,
+                    (1.0, 1.0, 1.0 if hgt else 0.0, 1.0, 1.0, 1.0))
+        if self._baro_init and hgt:
             self._sync_baro(self._last_baro_h)
         self._gps_on = self._ever_aided = True
         self._t_hpos_fuse = self._t_vel_fuse = self._t_hgt_fuse = self._t_hor_aid = t
@@ -350,7 +360,8 @@ class Ekf:
         xy_valid = t - self._t_hor_aid <= s.noaid_tout
         z_valid = t - self._t_hgt_fuse <= s.noaid_tout
         gps_present = t - self._t_gps_data <= GNSS_TIMEOUT
-        mag_on = self._yaw_aligned and t - self._t_mag_data <= MAG_TIMEOUT and t - self._t_mag_fuse <= RESET_TIMEOUT
+        mag_on = (self._yaw_aligned and t - self._t_mag_data <= MAG_TIMEOUT
+                  and t - self._t_mag_fuse <= RESET_TIMEOUT)
         r = self._ratios
         return Estimate(
             t, (x[0], x[1], x[2]), (x[3], x[4], x[5]), (x[6], x[7], x[8], x[9]), (e[0], e[1], e[2]),
@@ -358,7 +369,7 @@ class Ekf:
             (e[12], e[13], e[14]), (e[6], e[7], e[8]), flags, math.sqrt(r[2]), math.sqrt(r[0]),
             math.sqrt(max(r[1], r[3])), math.sqrt(r[4]), e[15], e[16], gps_on, baro_on, mag_on,
             xy_valid, z_valid, xy_valid, z_valid, True, self._yaw_aligned and (gps_on or not gps_present),
-            glitch, rejected, x[16] + x[2], t - self._t_hor_aid > NO_AID_TIMEOUT)
+            glitch, rejected, x[16], t - self._t_hor_aid > NO_AID_TIMEOUT)
 
 
 def _imu_values(imu):

@@ -63,6 +63,8 @@ class EkfSettings:
                             "required speed accuracy to start GPS aiding")
     req_nsats: int = param("EKF2_REQ_NSATS", 6, 4, 12, "", "required satellites to start GPS aiding",
                            integer=True)
+    hgt_ref: int = param("EKF2_HGT_REF", 1, 0, 1, "", "height reference: 0 barometer (GPS height "
+                         "only without one), 1 GPS (the barometer fused against its offset)", integer=True)
     baro_noise: float = param("EKF2_BARO_NOISE", 3.5, 0.01, 15.0, "m",
                               "barometric height measurement noise")
     baro_gate: float = param("EKF2_BARO_GATE", 5.0, 1.0, 100.0, "SD",
