@@ -17,7 +17,7 @@ from autopilot.estimation import Ekf, EkfSettings, Estimate, paper_state
 from autopilot.estimation import estimate as E
 from autopilot.params import table
 from sil_contract import frames
-from sil_contract.sensing import ImuSample, SensorFrame
+from sil_contract.sensing import BaroSample, GpsSample, ImuSample, MagSample, SensorFrame
 from tests import ekf_sim as S
 
 DT = S.DT
@@ -193,6 +193,14 @@ def test_a_broken_frame_from_the_start_is_refused_not_aligned_on():
         assert e.rejected & E.REJECT_IMU and not e.attitude_valid and e.pos == (0.0, 0.0, 0.0)
     weird = SensorFrame(ImuSample("x", None, (1, 2), (0.0,) * 3, (0.0,) * 3))
     assert ekf.step(1.0, weird).rejected & E.REJECT_IMU
+    ekf = Ekf(EkfSettings(), S.HOME)
+    for t, fr, _ in S.frames(S.hover, 1.0, 2, S.MODERATE):
+        ekf.step(t, fr)
+    imu = fr.imu
+    typed = SensorFrame(imu, BaroSample(1.0, 2.0, "high"), MagSample(("a", 0, 0)),
+                        GpsSample("3D", 12, None, 8.5, 488.0, (0.0, 0.0, 0.0), 0.5, 0.7, 0.3))
+    e = ekf.step(1.004, typed)
+    assert e.rejected == E.REJECT_BARO | E.REJECT_MAG | E.REJECT_GPS and e.attitude_valid
 
 
 def test_reset_returns_to_uninitialised():

@@ -109,9 +109,9 @@ class Ekf:
                       (s.gyr_noise, s.acc_noise, s.gyr_b_noise, s.acc_b_noise, BARO_OFFSET_NSD),
                       self.hist, self.ih, t)
         if frame.baro is not None:
-            rejected |= self._baro(t, frame.baro)
+            rejected |= self._checked(self._baro, t, frame.baro, REJECT_BARO)
         if frame.gps is not None:
-            rejected |= self._gps(t, frame.gps)
+            rejected |= self._checked(self._gps, t, frame.gps, REJECT_GPS)
         if self._gps_on and t - self._t_gps_data > GNSS_TIMEOUT:
             self._gps_on = False  # no data: dead reckoning
         if mag is not None:
@@ -121,6 +121,15 @@ class Ekf:
             self.reset()
             return uninitialised(t)._replace(rejected=rejected | REJECT_IMU)
         return self._estimate(t, imu, rejected, frame.imu)
+
+    def _checked(self, fuse, t: float, sample, flag: int) -> int:
+        """A sample whose fields are not numbers at all (a wrong type) is refused like NaN."""
+        try:
+            return fuse(t, sample)
+        except (TypeError, ValueError, AttributeError):
+            if flag == REJECT_GPS:
+                self._gps_fail_t = t
+            return flag
 
     # --- alignment --------------------------------------------------------------------
 
