@@ -132,6 +132,7 @@ class Events:
     glitch: tuple = ()  # (t0, t1, north offset m)
     garbage: tuple = ()  # (t0, t1): every sensor sends NaN and huge values
     gps_alt_offset: float = 0.0  # a constant error of the GPS altitude [m]
+    gps_poor: tuple = ()  # (t0, t1): the receiver reports eph 5 m (above EKF2_REQ_EPH), 5 satellites
 
 
 def _in(t, spans):
@@ -188,7 +189,9 @@ def frames(traj, seconds: float, seed: int, lv: Levels = Levels(), ev: Events = 
             if bad:
                 gps = GpsSample(3, 12, math.nan, 1e300, math.inf, (math.nan, 0.0, 0.0), 0.5, 0.7, 0.3)
             else:
-                gps = GpsSample(3, 12, lat, lon, alt, tuple(vn), lv.gps_h, lv.gps_v, lv.gps_vel)
+                poor = _in(t, ev.gps_poor)
+                gps = GpsSample(3, 5 if poor else 12, lat, lon, alt, tuple(vn), 5.0 if poor else lv.gps_h,
+                                lv.gps_v, lv.gps_vel)
         yield t, SensorFrame(imu, baro, mag, gps), (np.array(p), np.array(v), quat_of(R1), bg.copy(), ba.copy())
 
 

@@ -113,6 +113,14 @@ def test_gps_lost_10s_dead_reckons_then_recovers():
     assert es[-1].z_valid and all(e.z_valid for t, e in zip(ts, es) if t > 12.0)  # baro kept height
 
 
+def test_gps_failing_its_checks_stops_aiding_after_5s_and_restarts_after_10s_of_passing():
+    ts, es, tr = S.fly(S.hover, 50.0, 12, S.MODERATE, S.Events(gps_poor=((20.0, 30.0),)))
+    assert es[_at(ts, 24.5)].gps_fused  # failing, not yet 5 s
+    assert not es[_at(ts, 25.5)].gps_fused and not es[_at(ts, 29.9)].gps_fused
+    assert not es[_at(ts, 39.5)].gps_fused and es[_at(ts, 40.5)].gps_fused  # 10 s of passing checks
+    assert es[-1].xy_valid and _herr(es[-1], tr[-1]) < 0.5
+
+
 def test_a_20m_gps_glitch_is_rejected_by_the_gate_and_flagged():
     ts, es, tr = S.fly(S.hover, 40.0, 7, S.MODERATE, S.Events(glitch=((25.0, 30.0, 20.0),)))
     ref = es[_at(ts, 24.9)]
