@@ -35,6 +35,7 @@ from autopilot.mavlink.params import ParamService
 from autopilot.mavlink.statustext import StatusText
 from autopilot.mavlink.tlog import Tlog, default_name
 from autopilot.mavlink.vehicle import COMPID, Vehicle
+from autopilot.navigation import Navigation
 from autopilot.observe import Observers
 from autopilot.params import table
 from autopilot.params.spec import values_to
@@ -58,13 +59,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 def build_vehicle(sysid: int, links: list, commander: Commander, af=None, store: ParamStore | None = None,
                   *, controller=None, home: tuple = runconfig.DEFAULT_HOME, mission_file=None, ftp_root=None,
-                  log_dir=None, keep_open: tuple = (), listeners: tuple = ()) -> Vehicle:
+                  log_dir=None, keep_open: tuple = (), listeners: tuple = (),
+                  estimator: str = "truth") -> Vehicle:
     """The MAVLink vehicle and its collaborators, built and wired to each other here only:
     one STATUSTEXT sender (into the flight log) for the vehicle and every service, the
     flight log configured by the parameters. Nothing is put into effect: the caller
     configures ``vehicle.params`` (``controller`` None: only the commander's part applies).
     ``af`` None: the default airframe; ``store`` None: its default values, kept nowhere;
-    ``listeners``: more parts configured by each Tuning (the flight stack's rotor-loss failsafe)."""
+    ``listeners``: more parts configured by each Tuning (the flight stack's rotor-loss failsafe,
+    its estimator chain); ``estimator``: what the controller flies on (what telemetry reports)."""
     af = airframe_mod.load() if af is None else af
     store = ParamStore(defaults=table.defaults(af, sysid)) if store is None else store
     flightlog = FlightLog(log_dir, sysid, store, values_to(LogSettings(), store.values), keep_open)
@@ -76,7 +79,7 @@ def build_vehicle(sysid: int, links: list, commander: Commander, af=None, store:
     return Vehicle(sysid, links, commander, statustext=say, params=params,
                    missions=MissionService(commander, home, mission_file, sysid, say),
                    flightlog=flightlog, logs=LogService(flightlog, say), ftp=FtpServer(ftp_root),
-                   airframe=af, home=home)
+                   airframe=af, home=home, estimator=estimator)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -115,6 +118,7 @@ def main(argv: list[str] | None = None) -> int:
         runconfig.check_file_arg("sil-autopilot", path, what)
     commander, controller = Commander(), registry.make(args.controller, af)
     rotor_failure = RotorFailure(controller.airframe)
+    navigation = Navigation(controller.airframe, args.estimator, args.home)  # --estimator ekf: the EKF
     store = ParamStore(args.param_file or data_dir / "params.json", table.defaults(af, args.vehicle_id))
     for warning in store.load_warnings:
         log.warning("%s", warning)
@@ -123,7 +127,8 @@ def main(argv: list[str] | None = None) -> int:
     vehicle = build_vehicle(args.vehicle_id, links, commander, af, store, controller=controller,
                             home=args.home, mission_file=args.mission_file or data_dir / "mission.json",
                             ftp_root=data_dir, log_dir=data_dir / "logs",
-                            keep_open=(tlog_path,) if tlog_path else (), listeners=(rotor_failure.tuned,))
+                            keep_open=(tlog_path,) if tlog_path else (),
+                            listeners=(rotor_failure.tuned, navigation.tuned), estimator=args.estimator)
     missions = vehicle.missions
     try:
         vehicle.params.configure(store.values)
@@ -158,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     stop = runconfig.StopFlag()
     try:
         return run(args, FlightStack(commander, controller, vehicle, args.state_timeout, script,
-                                     rotor_failure), stop)
+                                     rotor_failure, navigation), stop)
     finally:
         vehicle.flightlog.stop()
         for lk in links:
@@ -194,8 +199,9 @@ def run(args, stack: FlightStack, stop) -> int:
         rx = link.LockstepReceiver(session, keys.state(vid), spin=args.spin_us * 1e-6)
         observers = Observers(session, vid, args.observe_rate) if args.observe_rate > 0 else None
         gcs, api = stack.vehicle.links
-        log.info("autopilot up: sysid %d; GCS link %s:%d -> %s:%d, API link %s:%d -> %s:%d; zenoh %s",
-                 vid, *gcs.local_address, *gcs.target, *api.local_address, *api.target, connect)
+        log.info("autopilot up: sysid %d; GCS link %s:%d -> %s:%d, API link %s:%d -> %s:%d; zenoh %s; "
+                 "estimator %s", vid, *gcs.local_address, *gcs.target, *api.local_address, *api.target,
+                 connect, args.estimator)
         try:
             _loop(stack, pub, rx, stop, faults, observers)
         finally:

@@ -4,8 +4,9 @@
 in-process loop (tests, the lab, benchmarks) runs without Zenoh, so both fly the same code:
 
 - :meth:`FlightStack.control`: one control step for one :class:`~sil_contract.bus.wire.StateSample`
-  (state filter, commander, controller); deterministic given the sample and what the
-  commander was told;
+  (the estimator chain :class:`~autopilot.navigation.Navigation`: the EKF on the sample's
+  sensors or the sample's state, then the state filter; commander, controller); deterministic
+  given the sample and what the commander was told;
 - :meth:`FlightStack.service`: MAVLink input and telemetry after that step (while the
   simulator integrates);
 - :meth:`FlightStack.idle`: called when no sample came: state-stream watchdog, and MAVLink
@@ -20,13 +21,13 @@ from __future__ import annotations
 import logging
 from typing import Callable
 
-from autopilot.control.estimator import StateFilter
 from autopilot.control.interface import ControlOutput, Controller
 from autopilot.guidance.commander import Commander
 from autopilot.guidance.rotor_failure import RotorFailure
 from autopilot.guidance.types import Guidance, Motors
 from autopilot.mavlink.telemetry import FlightView
 from autopilot.mavlink.vehicle import Vehicle
+from autopilot.navigation import Navigation
 from sil_contract.bus import wire
 from sil_contract.runconfig import CONTROL_PERIOD_S
 from sil_contract.mavudp import mavlink
@@ -38,17 +39,19 @@ _OFF = (0.0,) * 4
 
 
 class FlightStack:
-    """The state filter, the commander and a controller, stepped on sim time; optionally the
-    MAVLink vehicle that reports them (``vehicle`` None: an in-process loop without links)."""
+    """The estimator chain, the commander and a controller, stepped on sim time; optionally the
+    MAVLink vehicle that reports them (``vehicle`` None: an in-process loop without links).
+    ``navigation`` None: the truth path (the sample's state, ``--estimator truth``)."""
 
     def __init__(self, commander: Commander, controller: Controller, vehicle: Vehicle | None = None,
                  state_timeout: float = 0.5,
                  script: Callable[[Commander, float, float], None] | None = None,
-                 rotor_failure: RotorFailure | None = None):
+                 rotor_failure: RotorFailure | None = None, navigation: Navigation | None = None):
         self.commander = commander
         self.controller = controller
         self.vehicle = vehicle
-        self.estimator = StateFilter(controller.airframe)  # what the controllers see (noise)
+        # what the controllers see: the EKF or the sample's state, then the state filter
+        self.navigation = navigation if navigation is not None else Navigation(controller.airframe)
         # sim-time-driven input to the commander (the lab's scripted flights), called per
         # sample with (commander, t, wall) after the state reached it, before it decides
         self.script = script
@@ -66,6 +69,7 @@ class FlightStack:
         self.last_output: ControlOutput | None = None  # the controller's last flying step
         self._last_answer: wire.ActuatorCommand | None = None
         self.held = False  # the last sample was a gated clock's hold: frozen in sim time
+        self._mismatch: str | None = None  # the samples do not fit --estimator: why (logged once)
         self._rejected_reported = 0  # signing rejections already reported
         self._rejected_wall = 0.0  # wall time of that report
         # the rotor-loss failsafe (its parameters reach it as a ParamService listener,
@@ -74,7 +78,9 @@ class FlightStack:
 
     def view(self, t: float) -> FlightView:
         """What telemetry reports at sim time ``t``."""
-        return FlightView(t, self.state_live, self.estimate, self.rotors, self.battery, self.guidance)
+        nav = self.navigation
+        return FlightView(t, self.state_live, self.estimate, self.rotors, self.battery, self.guidance,
+                          nav.est, nav.sensors.view() if nav.ekf is not None else None)
 
     def hold(self, sample: wire.StateSample, watch: float) -> wire.ActuatorCommand:
         """The answer to a held sample (a gated clock): nothing steps, the state watchdog is
@@ -110,21 +116,29 @@ class FlightStack:
             if last_t is not None and t <= last_t:
                 log.warning("sim time went back (%.3f -> %.3f s): simulator restarted", last_t, t)
                 cmd.new_world()
+                self.navigation.reset()
             self.flying = False  # resynchronise: references restart from the state
             dt = self.dt_nominal
         else:
             dt = t - last_t
             self.dt_nominal = dt
         self.last_t, self.last_wall = t, wall if watch is None else watch
-        X = self.estimator.update(sample.x, sample.w, dt, sample.landed)
-        cmd.on_state(t, X, sample.landed, sample.pos_valid)
+        nav = self.navigation
+        X = nav.step(sample, dt)
+        if nav.mismatch != self._mismatch:  # the two processes run different --estimator: say it once
+            self._mismatch = nav.mismatch
+            if nav.mismatch:
+                log.warning("cannot fly: %s; start both with the same --estimator", nav.mismatch)
+        cmd.arm_refusal = nav.arm_refusal
+        cmd.on_state(t, X, sample.landed, nav.pos_valid)
         if self.script is not None:
             self.script(cmd, t, wall)
         cmd.on_battery(sample.battery[3])
         g = cmd.update(dt, wall)
         self.estimate, self.rotors, self.battery, self.guidance = X, sample.w, sample.battery, g
         failed = self.rotor_failure
-        trigger = failed.observe(sample.x, sample.w, dt, g.motors is Motors.FLY and not sample.landed)
+        seen = sample.x if nav.ekf is None else X  # the EKF path: no truth in the sample
+        trigger = failed.observe(seen, sample.w, dt, g.motors is Motors.FLY and not sample.landed)
         if trigger is not None:  # decided with the other failsafes at the next step
             log.warning("%s (sim t=%.3f s)", trigger.reason, t)
             failed.report(cmd.failsafes, trigger, failed.lost)
@@ -139,7 +153,7 @@ class FlightStack:
                 out = controller.update_attitude(X, sample.w, g.att, dt, g.rates, g.thrust, g.z_ref)
             else:
                 out = controller.update(X, sample.w, g.pos, g.yaw, dt, g.vel, g.acc,
-                                        self.estimator.disturbance, g.speed, g.yaw_rate)
+                                        nav.disturbance, g.speed, g.yaw_rate)
             self.last_output = out
             w = out.w
         else:

@@ -50,7 +50,7 @@ def main(argv=None) -> int:
 
     def upload_and_fly(v, args):
         v.discover(args.timeout)
-        flight.wait_ready(v, need_home=False)
+        flight.wait_ready(v, need_home=False, armable=not args.upload_only)
         missions.upload_mission(v, args.items)
         v.progress.line(f"uploaded {len(args.items)} items")
         if not args.upload_only:

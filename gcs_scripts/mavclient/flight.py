@@ -37,12 +37,16 @@ def set_mode(v: Vehicle, main: int, sub: int, what: str) -> None:
                lambda m: m.get_type() == "HEARTBEAT" and m.custom_mode == want, 3.0)
 
 
-def wait_ready(v: Vehicle, need_home: bool, timeout: float = 10.0) -> None:
-    """Wait for LOCAL_POSITION_NED and HOME_POSITION (requested when not streaming).
+def wait_ready(v: Vehicle, need_home: bool, timeout: float = 10.0, armable: bool = True) -> None:
+    """Wait for the pre-arm checks (``armable``, :func:`wait_armable`: an estimator converges
+    first, and sets home then), LOCAL_POSITION_NED and HOME_POSITION (requested when not
+    streaming).
 
     HOME_POSITION is mandatory only when an AMSL takeoff altitude must be computed;
     otherwise its local z is merely used as the altitude reference when it comes.
     """
+    if armable:
+        wait_armable(v)
     v.wait_for("LOCAL_POSITION_NED", lambda m: m.get_type() == "LOCAL_POSITION_NED", timeout)
     lp = v.lpos
     v.progress.line(f"local position N {lp.x:.2f} E {lp.y:.2f} D {lp.z:.2f} m")
