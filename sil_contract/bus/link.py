@@ -14,6 +14,24 @@ import threading
 import time
 
 
+# Every Zenoh runtime of the process handed over to one ("net": its single worker thread also
+# drives the sockets' I/O). Zenoh's default spreads the work of one received message over
+# three threads (the socket's reactor on "net", the link's reader on one of two "rx" workers,
+# the accepted link on "acc"), each woken in turn: ~5 context switches per lockstep exchange
+# and side, ~2.8 with one runtime; measured, a third less CPU per exchange and a shorter
+# round trip (docs/zenoh.md "Session settings").
+RUNTIME = "(rx: (handover: net), tx: (handover: net), acc: (handover: net), app: (handover: net))"
+RUNTIME_ENV = "ZENOH_RUNTIME"
+
+
+def single_runtime() -> bool:
+    """Run this process's Zenoh on one runtime (:data:`RUNTIME`), unless ``ZENOH_RUNTIME``
+    says otherwise. Zenoh reads it when the process opens its first session, once: call
+    before that. True if this process now asks for :data:`RUNTIME`."""
+    os.environ.setdefault(RUNTIME_ENV, RUNTIME)
+    return os.environ[RUNTIME_ENV] == RUNTIME
+
+
 def session_config(listen: list[str] | None = None, connect: list[str] | None = None,
                    lease_ms: int = 1000, mode: str = "peer", base_file: str | None = None,
                    explicit: frozenset[str] = frozenset({"listen", "connect", "mode"}),
@@ -37,6 +55,9 @@ def session_config(listen: list[str] | None = None, connect: list[str] | None = 
     that sets either ``transport/unicast/lowlatency`` or ``transport/unicast/qos`` decides
     both itself.
 
+    A peer or client session also runs the process's Zenoh on one runtime
+    (:func:`single_runtime`; a router keeps Zenoh's threads: it carries many links).
+
     ``base_file`` is a Zenoh JSON5 config to start from (``--zenoh-config``): TLS
     certificates, user/password authentication and any other setting pass through.
     Precedence: a value given on the command line wins over the file, a value in the file
@@ -46,6 +67,8 @@ def session_config(listen: list[str] | None = None, connect: list[str] | None = 
     """
     import zenoh
 
+    if mode != "router":
+        single_runtime()
     cfg = zenoh.Config.from_file(base_file) if base_file else zenoh.Config()
     in_file = config_file_keys(base_file) if base_file else set()
 
