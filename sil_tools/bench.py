@@ -35,8 +35,9 @@ from pathlib import Path
 
 from sil_contract import runconfig
 from sil_runtime import jit, placement
-from sil_tools import perfdoc, procs
-from sil_tools.bench_targets import verdicts
+from sil_tools import bench_floor, bench_runs, perfdoc, procs
+from sil_tools.bench_targets import floor as floor_of
+from sil_tools.bench_targets import show, verdicts
 
 os.environ.setdefault("MAVLINK20", "1")
 PY = sys.executable
@@ -124,30 +125,11 @@ class Probe:
             self.result["busy_pct"] = round(100.0 * (total - idle) / total, 1)
 
 
-def _summary(samples: list[float]) -> dict:
-    s = sorted(samples)
-    n = len(s)
-    return {"n": n, "median_us": s[n // 2] * 1e6, "p99_us": s[min(n - 1, int(n * 0.99))] * 1e6}
+_summary = bench_floor.summary
+_cpus_for, _echo, _ping = bench_floor.cpus_for, bench_floor.echo, bench_floor.ping
 
 
 # --- raw round trips -------------------------------------------------------------------------
-
-def _cpus_for(how: str) -> tuple[str | None, str | None]:
-    pair = placement.plan(1, how)[0]
-    return tuple(placement.format_cpus(c) if c else None for c in pair)
-
-
-def _echo(*argv: str, cpus: str | None, **kw) -> subprocess.Popen:
-    return subprocess.Popen([PY, "-m", "sil_tools.bench_echo", *argv, *(["--cpus", cpus] if cpus else [])], **kw)
-
-
-def _ping(*argv: str, cpus: str | None) -> dict:
-    r = subprocess.run([PY, "-m", "sil_tools.bench_echo", *argv, *(["--cpus", cpus] if cpus else [])],
-                       capture_output=True, text=True, timeout=300)
-    if r.returncode != 0:
-        raise RuntimeError(f"round trip failed: {r.stderr.strip().splitlines()[-1:] or r.returncode}")
-    return json.loads(r.stdout)
-
 
 def round_trip(transport: str, n: int, how: str, lowlatency: bool = True, spin_us: float = 0.0,
                router: bool = False) -> dict:
@@ -185,24 +167,18 @@ def round_trip(transport: str, n: int, how: str, lowlatency: bool = True, spin_u
 
 def paced_floor(seconds: float) -> dict:
     """The bare lockstep exchange at --speed 1 (250 Hz, 20 ms quantum, one CPU, low-latency,
-    blocking): two processes that only ping and echo. CPU of both [% of one core]: the floor
-    under the idle-CPU target, with no physics, control or MAVLink at all."""
-    ping_cpus, echo_cpus = _cpus_for("same")
-    ep = f"tcp/127.0.0.1:{procs.free_port(socket.SOCK_STREAM)}"
-    hz = os.sysconf("SC_CLK_TCK")
+    blocking): two processes that only exchange. CPU of both [% of one core]: the floor
+    under the idle-CPU targets, with no physics, control or MAVLink at all."""
     with Probe() as probe:
-        echo = _echo("zenoh-echo", ep, "--listen", "--spin", "0", "--lowlatency", "1", cpus=echo_cpus)
-        try:
-            time.sleep(0.3)
-            c0 = _cpu_ticks(echo.pid)
-            res = _ping("zenoh-ping", ep, str(int(seconds * runconfig.CONTROL_RATE_HZ)), "--spin", "0",
-                        "--lowlatency", "1", "--pace-hz", f"{runconfig.CONTROL_RATE_HZ:g}", cpus=ping_cpus)
-            echo_s = (_cpu_ticks(echo.pid) - c0) / hz
-        finally:
-            procs.stop_processes([echo], grace=10.0)
-    total = (res["cpu_s"] + echo_s) / res["wall_s"] * 100.0
-    return {"total_pct": total, "ping_pct": res["cpu_s"] / res["wall_s"] * 100.0,
-            "echo_pct": echo_s / res["wall_s"] * 100.0, "machine": probe.result}
+        r = bench_floor.paced(seconds)
+    return {**r, "machine": probe.result}
+
+
+def floor_exchange(n: int, receive: str = "bare", spin_us: float = 0.0) -> dict:
+    """The lockstep exchange with no work (bench_floor.exchange), with the machine's load."""
+    with Probe() as probe:
+        r = bench_floor.exchange(n, receive, spin_us)
+    return {**r, "machine": probe.result}
 
 
 def round_trips(n: int) -> list[dict]:
@@ -327,8 +303,34 @@ def _thread_ticks(pid: int) -> dict[str, int]:
     return out
 
 
+def _tree(pid: int) -> list[int]:
+    """``pid`` and every process descended from it."""
+    parent: dict[int, int] = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                parent[int(d.name)] = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        out.append(p)
+        todo += [c for c, pp in parent.items() if pp == p]
+    return out
+
+
+def _tree_ticks(pids: list[int]) -> dict[int, int]:
+    out = {}
+    for p in pids:
+        with contextlib.suppress(OSError, IndexError, ValueError):
+            out[p] = _cpu_ticks(p)
+    return out
+
+
 def idle_cpu(seconds: float, armed: bool) -> dict:
-    """``sil up --speed 1``: CPU of both processes [% of one core] while a GCS reads along."""
+    """``sil up --speed 1``: CPU of both processes, and of the whole process tree (``sil up``
+    itself and every child), [% of one core] while a GCS reads along."""
     ports = _ports()
     hz = os.sysconf("SC_CLK_TCK")
     with Probe() as probe:
@@ -340,13 +342,16 @@ def idle_cpu(seconds: float, armed: bool) -> dict:
             if not line:
                 raise RuntimeError("idle CPU: the ground station failed")
             time.sleep(1.0)
+            tree = _tree(up.pid)
             c0 = {p: _cpu_ticks(p) for p in kids}
             th0 = {p: _thread_ticks(p) for p in kids}
+            tr0 = _tree_ticks(tree)
             t0 = time.monotonic()
             time.sleep(seconds)
             dt = time.monotonic() - t0
             c1 = {p: _cpu_ticks(p) for p in kids}
             th1 = {p: _thread_ticks(p) for p in kids}
+            tr1 = _tree_ticks(tree)
         finally:
             gcs.kill()
             gcs.wait()
@@ -356,8 +361,10 @@ def idle_cpu(seconds: float, armed: bool) -> dict:
     for role, p in zip(("simulator", "autopilot"), kids):
         threads[role] = {k: round(100.0 * (v - th0[p].get(k, 0)) / hz / dt, 2) for k, v in th1[p].items()
                          if v - th0[p].get(k, 0) > 0}
+    tree_pct = 100.0 * sum(tr1[p] - tr0[p] for p in tr1 if p in tr0) / hz / dt
     return {"armed": armed, "seconds": seconds, "simulator_pct": pct[kids[0]], "autopilot_pct": pct[kids[1]],
-            "total_pct": sum(pct.values()), "threads_pct": threads, "machine": probe.result}
+            "total_pct": sum(pct.values()), "tree_pct": tree_pct, "tree_processes": len(tree),
+            "threads_pct": threads, "machine": probe.result}
 
 
 def startup() -> dict:
@@ -415,13 +422,14 @@ class _NotOnTime(Exception):
     """A capacity run that could not even start every vehicle."""
 
 
-def vehicles_at_real_time(n: int, wall_seconds: float) -> dict:
-    """N hovering vehicles at --speed 1: does every sim clock keep within 1 % of the wall?"""
+def vehicles_at_real_time(n: int, wall_seconds: float, armed: bool = True) -> dict:
+    """N vehicles at --speed 1, hovering (or disarmed on the ground): does every sim clock
+    keep within 1 % of the wall?"""
     from pymavlink import mavutil
 
     from sil_tools.bench_gcs import arm_and_take_off
 
-    _progress(f"vehicles: {n} at --speed 1, hovering {wall_seconds:g} s")
+    _progress(f"vehicles: {n} at --speed 1, {'hovering' if armed else 'disarmed'} {wall_seconds:g} s")
     api, truth = procs.free_port_range(n), procs.free_port_range(n)
     zen = procs.free_port_range(n, socket.SOCK_STREAM)
     failed = None
@@ -436,13 +444,13 @@ def vehicles_at_real_time(n: int, wall_seconds: float) -> dict:
                 if link.wait_heartbeat(timeout=120) is None:
                     raise RuntimeError(f"vehicle {k + 1} sent no heartbeat")
             try:
-                for k, link in enumerate(links):
+                for k, link in enumerate(links if armed else ()):
                     arm_and_take_off(link, k + 1)
             except RuntimeError as e:  # too many for this machine: some never got going
                 _progress(f"  {e}: these vehicles do not keep up")
                 failed = str(e)
                 raise _NotOnTime from None
-            time.sleep(4.0)  # climb
+            time.sleep(4.0 if armed else 1.0)  # climb
 
             def newest(o):
                 """Drain the truth socket; (wall, time_boot_ms) of its newest sample, or None.
@@ -480,29 +488,29 @@ def vehicles_at_real_time(n: int, wall_seconds: float) -> dict:
             for c in links + obs:
                 c.close()
     if failed is not None:
-        return {"vehicles": n, "min_sim_over_wall": 0.0, "max_sim_over_wall": None,
+        return {"vehicles": n, "armed": armed, "min_sim_over_wall": 0.0, "max_sim_over_wall": None,
                 "on_time": False, "failed": failed, "machine": probe.result}
     ratios = [(b[1] - a[1]) / 1000.0 / (b[0] - a[0]) for a, b in zip(first, last)]
     _progress(f"  sim s per wall s: slowest vehicle {min(ratios):.3f}, fastest {max(ratios):.3f}")
-    return {"vehicles": n, "min_sim_over_wall": min(ratios), "max_sim_over_wall": max(ratios),
+    return {"vehicles": n, "armed": armed, "min_sim_over_wall": min(ratios), "max_sim_over_wall": max(ratios),
             "on_time": 0.99 <= min(ratios) and max(ratios) <= 1.01,
             "machine": probe.result}
 
 
-def capacity(target: int, wall_seconds: float, quick: bool) -> dict:
+def capacity(target: int, wall_seconds: float, quick: bool, armed: bool = True) -> dict:
     """The target count; if it falls behind, halve the interval down to the largest that keeps up."""
-    runs = [vehicles_at_real_time(target, wall_seconds)]
+    runs = [vehicles_at_real_time(target, wall_seconds, armed)]
     if not runs[0]["on_time"] and not quick:
         lo, hi = 0, target
         for _ in range(3):
             mid = (lo + hi) // 2
             if mid <= lo:
                 break
-            r = vehicles_at_real_time(mid, wall_seconds)
+            r = vehicles_at_real_time(mid, wall_seconds, armed)
             runs.append(r)
             lo, hi = (mid, hi) if r["on_time"] else (lo, mid)
     ok = [r["vehicles"] for r in runs if r["on_time"]]
-    return {"runs": runs, "largest_on_time": max(ok) if ok else 0, "tried": target}
+    return {"runs": runs, "largest_on_time": max(ok) if ok else 0, "tried": target, "armed": armed}
 
 
 # --- the run ----------------------------------------------------------------------------------
@@ -511,7 +519,11 @@ def run(args) -> dict:
     quick = args.quick
     seconds = 2.0 if quick else args.seconds
     windows = 2 if quick else 5
-    res: dict = {"machine": machine(),
+    m = machine()
+    if getattr(args, "label", None):
+        m["label"] = args.label
+    m["label"] = bench_runs.label(m)
+    res: dict = {"machine": m,
                  "settings": {"quick": quick, "seconds": seconds, "windows": windows,
                               "spin_us": runconfig.DEFAULT_SPIN_US, "pace_quantum_ms": runconfig.PACE_QUANTUM_MS}}
     _progress(f"machine: {res['machine']['cpu_model']}, {res['machine']['cpus']} CPUs, "
@@ -521,8 +533,19 @@ def run(args) -> dict:
         subprocess.run([PY, "-m", "sil_tools", "warm"], check=True, capture_output=True)
     _progress("startup: sil up -> first HEARTBEAT")
     res["startup"] = startup()
+    n_floor = 2000 if quick else 10000
+    _progress(f"floor: the bare lockstep exchange ({n_floor} exchanges), before the full stack")
+    floor = {"exchange_runs": [floor_exchange(n_floor)]}
     _progress(f"full stack at the defaults (--pin same), {windows} windows of {seconds:g} s")
     res["full_stack"] = {"same": full_stack("same", windows, seconds)}
+    _progress("floor: the bare exchange again, after the full stack; the compiled work; UDP; the stack's receiver")
+    floor["exchange_runs"].append(floor_exchange(n_floor))
+    with Probe() as probe:
+        floor["work"] = bench_floor.compiled_work(quick)
+    floor["work"]["machine"] = probe.result
+    floor["udp"] = round_trip("udp", n_floor, "same")
+    floor["link_runs"] = [floor_exchange(n_floor, "link", 0.0), floor_exchange(n_floor, "link", runconfig.DEFAULT_SPIN_US)]
+    res["floor"] = floor
     for how in ("none", "split"):
         _progress(f"full stack, --pin {how}")
         res["full_stack"][how] = full_stack(how, 2 if not quick else 1, seconds)
@@ -532,33 +555,29 @@ def run(args) -> dict:
     res["hot_path"] = hot_path(quick)
     _progress("sil up --speed 1: CPU while hovering, and while disarmed")
     idle_s = 5.0 if quick else 20.0
-    res["idle_cpu"] = {"hovering": idle_cpu(idle_s, True), "disarmed": idle_cpu(idle_s, False),
-                       "bare_exchange": paced_floor(idle_s)}
+    bare = paced_floor(idle_s)  # the floor of the idle targets, just before them
+    res["idle_cpu"] = {"bare_exchange": bare, "hovering": idle_cpu(idle_s, True), "disarmed": idle_cpu(idle_s, False)}
     res["round_trips"] = round_trips(300 if quick else 2000)
     if not quick:
         _progress("cold compile of the hot path (empty cache)")
         res["compile"] = compile_times()
     if args.vehicles:
-        res["capacity"] = capacity(args.vehicles if not quick else min(args.vehicles, 4),
-                                   4.0 if quick else 8.0, quick)
+        n_v, wall_v = (min(args.vehicles, 4), 4.0) if quick else (args.vehicles, 8.0)
+        res["capacity_disarmed"] = capacity(n_v, wall_v, quick, armed=False)
+        res["capacity"] = capacity(n_v, wall_v, quick, armed=True)
     res["verdicts"] = verdicts(res)
     return res
 
 
-def _fmt(v, nd: int = 1) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, int):
-        return str(v)
-    return f"{v:.{nd}f}"
-
-
 def format_summary(res: dict) -> str:
-    lines = ["| target | wanted | measured | reached |", "|---|---|---|---|"]
+    fl = floor_of(res)
+    lines = []
+    if fl:
+        lines += [f"floor ({res['machine']['label']}): exchange {fl['exchange_us']:.0f} us + compiled work "
+                  f"{fl['work_us']:.1f} us per period -> ceiling {fl['ceiling_rtf']:.1f}x real time", ""]
+    lines += ["| target | wanted | measured | reached |", "|---|---|---|---|"]
     for v in res["verdicts"]:
-        lines.append(f"| {v['what']} | {v['wanted']} | {_fmt(v['value'], 2 if 'over' in v['target'] else 1)} | "
+        lines.append(f"| {v['what']} | {v['wanted']} | {show(v['target'], v['value'])} | "
                      f"{'-' if v['reached'] is None else ('**yes**' if v['reached'] else 'no')} |")
     return "\n".join(lines)
 
@@ -566,7 +585,11 @@ def format_summary(res: dict) -> str:
 def register(sub) -> None:
     p = sub.add_parser("bench", help="measure every performance target of the stack side by side",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--json", metavar="FILE", help="also write the results as JSON to FILE")
+    p.add_argument("--json", metavar="FILE",
+                   help="also keep the results in the bench file FILE (e.g. docs/bench.json): this machine's "
+                        "run replaces the run of the same machine label there, other machines' runs stay")
+    p.add_argument("--label", metavar="TEXT", default=None,
+                   help="this machine's label in the bench file (default: CPU model, CPU count, VM or not, kernel)")
     p.add_argument("--quick", action="store_true", help="short runs, few repeats (a smoke test)")
     p.add_argument("--seconds", type=runconfig.positive_float, default=8.0,
                    help="wall seconds per full-stack window (default: 8)")
@@ -576,14 +599,23 @@ def register(sub) -> None:
     p.set_defaults(run=main)
     bsub = p.add_subparsers(dest="bench_command", metavar="COMMAND")
     r = bsub.add_parser("report", help="render docs/performance.md from a `sil bench --json` file",
-                        description="Render the performance page from a bench run's JSON.")
-    r.add_argument("results", metavar="FILE", help="JSON written by `sil bench --json FILE`")
+                        description="Render the performance page from a bench file: every machine's run.")
+    r.add_argument("results", metavar="FILE", help="the bench file `sil bench --json FILE` keeps")
     r.add_argument("-o", "--output", default=None, metavar="FILE",
                    help="write the page here (default: stdout), e.g. docs/performance.md")
     r.set_defaults(run=report_main)
 
 
 def main(args) -> int:
+    if args.json:  # a file that is there but is no bench file: refuse before measuring anything
+        try:
+            bench_runs.load(args.json, missing_ok=True)
+        except bench_runs.BenchFileError as e:
+            runconfig.fail("sil bench", str(e))
+        if not Path(args.json).resolve().parent.is_dir():
+            runconfig.fail("sil bench", f"cannot write {args.json}: no such directory")
+    if args.label is not None and not args.label.strip():
+        runconfig.fail("sil bench", "--label: empty")
     try:
         res = run(args)
     except (RuntimeError, subprocess.CalledProcessError, subprocess.TimeoutExpired) as e:
@@ -591,15 +623,29 @@ def main(args) -> int:
         return 1
     print(format_summary(res))
     if args.json:
-        Path(args.json).write_text(json.dumps(res, indent=1))
+        try:
+            data = bench_runs.merge(bench_runs.load(args.json, missing_ok=True), res)
+        except bench_runs.BenchFileError as e:  # changed under us while measuring: keep the run
+            data = {"runs": [res]}
+            args.json = args.json + ".new"
+            print(f"sil bench: {e}; this run written to {args.json}", file=sys.stderr)
+        try:
+            Path(args.json).write_text(json.dumps(data, indent=1))
+        except OSError as e:  # the measurements are not lost: written beside the temp files
+            fallback = Path(tempfile.mkstemp(prefix="sil-bench-", suffix=".json")[1])
+            fallback.write_text(json.dumps(data, indent=1))
+            print(f"sil bench: error: cannot write {args.json}: {e.strerror or e}; written to {fallback}",
+                  file=sys.stderr)
+            return 1
+        _progress(f"{args.json}: {len(data['runs'])} machine(s), this one labelled {res['machine']['label']!r}")
     return 0
 
 
 def report_main(args) -> int:
     try:
-        res = json.loads(Path(args.results).read_text())
-    except (OSError, ValueError) as e:
-        runconfig.fail("sil bench report", f"cannot read {args.results}: {e}")
+        res = bench_runs.load(args.results)
+    except bench_runs.BenchFileError as e:
+        runconfig.fail("sil bench report", str(e))
     text = perfdoc.render(res, args.results)
     if args.output:
         Path(args.output).write_text(text)

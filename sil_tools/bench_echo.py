@@ -3,20 +3,26 @@ placed on CPUs before its Zenoh threads start, as ``sil up`` places the stack).
 
     python -m sil_tools.bench_echo udp-echo PORT [--cpus LIST]
     python -m sil_tools.bench_echo udp-ping PORT N [--cpus LIST]
-    python -m sil_tools.bench_echo zenoh-echo ENDPOINT [--listen] [--spin S] [--lowlatency 0|1] [--cpus LIST]
+    python -m sil_tools.bench_echo zenoh-echo ENDPOINT [--listen] [--spin S] [--lowlatency 0|1] [--answer actuator]
+                                              [--cpus LIST]
     python -m sil_tools.bench_echo zenoh-ping ENDPOINT N [--listen] [--spin S] [--lowlatency 0|1] [--cpus LIST]
     python -m sil_tools.bench_echo zenoh-router ENDPOINT [--lowlatency 0|1] [--cpus LIST]
 
-An echo answers until it receives ``b"stop"`` (or 60 s pass without traffic). A ping sends
-a state-sample-sized message, waits for the echo, N times after a warm-up, and prints one
-JSON line: the round trips [s] and the CPU time its process used per round trip.
+An echo answers until it receives ``b"stop"`` (or 60 s pass without traffic), with the
+message itself or (``--answer actuator``) an actuator command of the wire's layout, as the
+autopilot answers a state sample; then it prints one JSON line: the CPU time its process
+used (all threads) while it answered. A ping sends a state sample of the wire's layout,
+waits for the answer, N times after a warm-up, and prints one JSON line: the round trips
+[s] and the CPU time its process used per round trip. ``sil bench``'s floor is the pair
+placed as the stack's: the ping listens (the simulator's side), the echo connects and
+answers actuator commands (the autopilot's), the receive is the stack's own
+(:class:`sil_contract.bus.link.LockstepReceiver`), and nothing else runs.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import socket
 import sys
 import time
@@ -25,17 +31,22 @@ from sil_runtime import placement
 from sil_contract.bus import keys, link, wire
 
 STOP = b"stop"
+MARK = b"mark"  # the ping's warm-up is over: an echo counts its CPU and answers from here
 PING, PONG = keys.BENCH_PING, keys.BENCH_PONG
 WARMUP = 300
 
 
 def _payload() -> bytes:
+    """A state sample as the simulator sends it (the wire's current layout and size)."""
     return wire.StateSample(0, 0.0, (0.0,) * 12, (0.0,) * 4).encode()
 
 
-def _cpu() -> float:
-    t = os.times()
-    return t.user + t.system
+def _answer() -> bytes:
+    """An actuator command as the autopilot answers (the wire's current layout and size)."""
+    return wire.ActuatorCommand(0, 0.0, (0.0,) * 4, True).encode()
+
+
+_cpu = time.process_time  # CPU time of the whole process, every thread [s]
 
 
 def udp_echo(port: int) -> None:
@@ -86,42 +97,91 @@ def _session(endpoint: str, listen: bool, lowlatency: bool, mode: str = "peer"):
     return zenoh.open(cfg)
 
 
-def zenoh_echo(endpoint: str, listen: bool, spin: float, lowlatency: bool, mode: str) -> None:
+class BareReceiver:
+    """Zenoh's own blocking receive and nothing else: a FIFO subscriber read with ``recv()``
+    (no timeout, no watchdog, no spin) on the loop's thread. The floor under
+    :class:`link.LockstepReceiver`, whose timeout machinery the stack needs."""
+
+    def __init__(self, session, key: str, capacity: int = 256):
+        import zenoh
+
+        self._sub = session.declare_subscriber(key, zenoh.handlers.FifoChannel(capacity))
+
+    def recv(self, timeout: float) -> bytes:  # no timeout: blocks until a payload comes
+        return self._sub.recv().payload.to_bytes()
+
+    def poll(self) -> bytes | None:
+        sample = self._sub.try_recv()
+        return None if sample is None else sample.payload.to_bytes()
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+
+def _receiver(session, key: str, spin: float, bare: bool):
+    return BareReceiver(session, key) if bare else link.LockstepReceiver(session, key, spin=spin)
+
+
+def _handshake(pub, rx, payload: bytes) -> None:
+    """Until the echo answers (its publisher must match our subscriber too), then drain the
+    answers to earlier tries: every later receive is the answer to its own message."""
+    for _ in range(100):
+        pub.put(payload)
+        end = time.monotonic() + 0.2
+        while time.monotonic() < end:
+            if rx.poll() is not None:
+                time.sleep(0.1)
+                while rx.poll() is not None:
+                    pass
+                return
+            time.sleep(0.001)
+    raise SystemExit("zenoh echo peer does not answer")
+
+
+def zenoh_echo(endpoint: str, listen: bool, spin: float, lowlatency: bool, mode: str,
+               answer: bytes | None = None, bare: bool = False) -> dict:
+    """Answer every message (with ``answer``, or the message itself) until STOP; the CPU
+    used and the answers given since MARK."""
+    c0, answers = _cpu(), 0
     with _session(endpoint, listen, lowlatency, mode) as session:
         pub = link.lockstep_publisher(session, PONG)
-        rx = link.LockstepReceiver(session, PING, spin=spin)
+        rx = _receiver(session, PING, spin, bare)
         try:
             while True:
                 data = rx.recv(60.0)
                 if data is None:
-                    return
-                pub.put(data)
+                    break
                 if data == STOP:
-                    return
+                    pub.put(data)
+                    break
+                if data == MARK:
+                    c0, answers = _cpu(), -1
+                pub.put(data if answer is None else answer)
+                answers += 1
+            cpu = _cpu() - c0
         finally:
             rx.close()
             pub.undeclare()
+    return {"cpu_s": cpu, "answers": answers}
 
 
 def zenoh_ping(endpoint: str, n: int, listen: bool, spin: float, lowlatency: bool, mode: str,
-               pace_hz: float = 0.0, quantum: float = 0.02) -> dict:
+               pace_hz: float = 0.0, quantum: float = 0.02, bare: bool = False) -> dict:
     with _session(endpoint, listen, lowlatency, mode) as session:
         pub = link.lockstep_publisher(session, PING)
-        rx = link.LockstepReceiver(session, PONG, spin=spin)
+        rx = _receiver(session, PONG, spin, bare)
         try:
             if not link.wait_matching(pub, 20.0):
                 raise SystemExit("zenoh echo peer did not come up")
             payload = _payload()
-            for _ in range(100):  # the echo's publisher must match our subscriber too
-                pub.put(payload)
-                if rx.recv(0.2) is not None:
-                    break
-            else:
-                raise SystemExit("zenoh echo peer does not answer")
+            _handshake(pub, rx, payload)
             for _ in range(WARMUP):
                 pub.put(payload)
                 if rx.recv(5.0) is None:
                     raise SystemExit("zenoh echo peer stopped answering")
+            pub.put(MARK)
+            if rx.recv(5.0) is None:
+                raise SystemExit("zenoh echo peer stopped answering")
             out = []
             c0, w0 = _cpu(), time.monotonic()
             for k in range(n):
@@ -160,6 +220,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--lowlatency", type=int, default=1)
     p.add_argument("--cpus", type=placement.parse_cpus, default=None)
     p.add_argument("--pace-hz", type=float, default=0.0, help="pace the pings at this rate (0: back to back)")
+    p.add_argument("--answer", choices=["echo", "actuator"], default="echo",
+                   help="zenoh-echo: answer with the message itself or with an actuator command")
+    p.add_argument("--bare", action="store_true",
+                   help="receive with Zenoh's own blocking recv() (no timeout) instead of the stack's receiver")
     a = p.parse_args(argv)
     if a.cpus is not None:
         placement.apply(a.cpus)  # before any Zenoh thread exists
@@ -170,9 +234,10 @@ def main(argv: list[str] | None = None) -> int:
     elif a.kind == "udp-ping":
         print(json.dumps(udp_ping(int(a.where), a.n)), flush=True)
     elif a.kind == "zenoh-echo":
-        zenoh_echo(a.where, a.listen, a.spin, ll, mode)
+        print(json.dumps(zenoh_echo(a.where, a.listen, a.spin, ll, mode,
+                                    _answer() if a.answer == "actuator" else None, a.bare)), flush=True)
     elif a.kind == "zenoh-ping":
-        print(json.dumps(zenoh_ping(a.where, a.n, a.listen, a.spin, ll, mode, a.pace_hz)), flush=True)
+        print(json.dumps(zenoh_ping(a.where, a.n, a.listen, a.spin, ll, mode, a.pace_hz, bare=a.bare)), flush=True)
     else:
         zenoh_router(a.where, ll)
     return 0

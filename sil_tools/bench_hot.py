@@ -1,12 +1,14 @@
 """``sil bench``'s hot-path measurements, in a process of their own so that ``SIL_JIT``
 chooses the path at import (the bench runs it twice: compiled and plain Python).
 
-    python -m sil_tools.bench_hot [--quick]
+    python -m sil_tools.bench_hot [--quick] [--work]
 
 Prints one JSON line: which path ran, the import time of the hot modules, the cost of one
 control period of the plant, one state-filter step, one controller step, the wire codecs,
 and the in-process loop's real-time factor (``sil lab``'s loop: world, codec round trip,
-flight stack) for a helix in the calm and in the moderate world.
+flight stack) for a helix in the calm and in the moderate world. ``--work``: only the
+compiled work of one period (plant period, state filter, controller step), the part of
+``sil bench``'s floor that is not the exchange.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ def _per_call_us(fn, n: int) -> float:
     return sorted(out)[2]
 
 
-def measure(quick: bool) -> dict:
+def measure(quick: bool, work_only: bool = False) -> dict:
     t0 = time.perf_counter()
     from sil_runtime import jit
     from autopilot.control.cascade import BacksteppingCascade as Cascade  # compiled kernels load here
@@ -62,6 +64,8 @@ def measure(quick: bool) -> dict:
     ctl = Cascade(af)
     ctl.reset(X)
     out["controller_step_us"] = _per_call_us(lambda: ctl.update(X, w, (1.0, 2.0, 3.0), None, CONTROL_PERIOD_S), n)
+    if work_only:
+        return out
     sample = wire.StateSample(7, 1.0, X, w, False)
     data = sample.encode()
     act = wire.ActuatorCommand(7, 1.0, w, True)
@@ -86,8 +90,9 @@ def measure(quick: bool) -> dict:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m sil_tools.bench_hot")
     p.add_argument("--quick", action="store_true")
+    p.add_argument("--work", action="store_true", help="only the compiled work of one period")
     a = p.parse_args(argv)
-    print(json.dumps(measure(a.quick)), flush=True)
+    print(json.dumps(measure(a.quick, a.work)), flush=True)
     return 0
 
 

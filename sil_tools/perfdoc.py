@@ -1,27 +1,17 @@
-"""``sil bench report``: docs/performance.md rendered from a ``sil bench --json`` run.
+"""``sil bench report``: docs/performance.md rendered from a bench file (``sil bench --json``).
 
-Every number on the page comes from the run's JSON (the machine, the date, the load while
-each measurement ran); the text around them says how to read them and what was decided.
+The file keeps one run per machine, labelled (``sil_tools.bench_runs``); the page shows every
+machine, each judged against its own floor measured in the same run (``bench_targets``), then
+each machine's numbers. Every number on the page comes from the file (the machine, the date,
+the load while each measurement ran); the text around them says how to read them and what
+was decided.
 """
 
 from __future__ import annotations
 
-from sil_contract.runconfig import CONTROL_RATE_HZ
-from sil_tools.bench_targets import TARGETS, measured
+from sil_tools import bench_runs
+from sil_tools.bench_targets import PERIOD_US, TARGETS, floor, measured, show
 
-# The numbers that opened issue 10 (2-core x86_64 VM, quiet), next to comparable stacks.
-ISSUE_ANCHORS = [
-    ("full stack, `sil bench --quick`, GCS connected (three runs)", "4.7x, 4.4x, 3.4x", "full_stack_rtf"),
-    ("raw Zenoh round trip (spin 300 us), median", "669, 198, 231 us", "zenoh_spin_none"),
-    ("`sil up --speed 0` flown from outside, hovering, 8 s", "5.8x default; 11.7x `--pin same`; 4.5x "
-     "`--pin split`; 3.2x `--spin-us 0`", "full_stack_placements"),
-    ("two-process ping-pong, plain UDP, blocking", "110 us unpinned, 8 us on one CPU", "udp"),
-    ("Zenoh ping-pong, blocking", "428 us unpinned; 205 us lowlatency; 66 us one CPU; 36 us (p99 113) "
-     "one CPU + lowlatency", "zenoh_blocking"),
-    ("`sil up --speed 1`, disarmed", "45 % of one core (sim 23 %, autopilot 21 %)", "idle_disarmed"),
-    ("`sil up --vehicles N --speed 1`, slowest sim clock / wall", "N = 6: 1.000; N = 8: 0.86-0.94", "vehicles"),
-    ("plant RK4 step, numba `@njit(cache=True)` from Python", "1.4 us (plain floats: 8-9 us)", "plant"),
-]
 EXTERNAL_ANCHORS = [
     ("PX4 SITL with Gazebo (two processes, lockstep)", "6-10x real time"),
     ("PX4 SIH in SITL (the plant inside the autopilot process)", "30-50x real time"),
@@ -50,108 +40,121 @@ def _load(m: dict | None) -> str:
     return ", ".join(parts)
 
 
-def _rt(res: dict, transport: str, how: str, ll: bool | None = None, spin: float | None = None,
-        link: str = "peer") -> dict | None:
-    for r in res.get("round_trips", []):
-        if (r["transport"] == transport and r["placement"] == how and r["link"] == link
-                and (ll is None or r["lowlatency"] == ll) and (spin is None or (r["spin_us"] > 0) == (spin > 0))):
-            return r
-    return None
+def _machine_row(m: dict) -> str:
+    return (f"| {m['label']} | {m['date_utc']} | {m['cpu_model']} | {m['cpus']} ({m['cpus_allowed']}, "
+            f"{m['cpu_quota'] if m.get('cpu_quota') else 'no quota'}) | {m['kernel']} | {m['virtualization']} | "
+            f"{m['python']} | {m['eclipse_zenoh']} | {m['hot_path']['compiler']} |")
 
 
-def _this_run(res: dict, key: str) -> str:
-    fs = res.get("full_stack", {})
-    if key == "full_stack_rtf":
-        s = fs.get("same")
-        secs = res.get("settings", {}).get("seconds", 8.0)
-        return "-" if not s else ", ".join(f"{w:.1f}x" for w in s["windows_rtf"]) + f" (`--pin same`, {secs:g} s windows)"
-    if key == "zenoh_spin_none":
-        r = _rt(res, "zenoh", "none", True, 300.0)
-        return "-" if not r else f"{r['median_us']:.0f} us unpinned (low-latency)"
-    if key == "full_stack_placements":
-        parts = [f"{fs[h]['median_rtf']:.1f}x `--pin {h}`" for h in ("same", "none", "split") if h in fs]
-        if "same-spin0" in fs:
-            parts.append(f"{fs['same-spin0']['median_rtf']:.1f}x `--spin-us 0`")
-        return "; ".join(parts) or "-"
-    if key == "udp":
-        a, b = _rt(res, "udp", "none"), _rt(res, "udp", "same")
-        return "-" if not (a and b) else f"{a['median_us']:.0f} us unpinned, {b['median_us']:.0f} us on one CPU"
-    if key == "zenoh_blocking":
-        d, lw, s, ls = (_rt(res, "zenoh", "none", False, 0.0), _rt(res, "zenoh", "none", True, 0.0),
-                        _rt(res, "zenoh", "same", False, 0.0), _rt(res, "zenoh", "same", True, 0.0))
-        if not all((d, lw, s, ls)):
-            return "-"
-        return (f"{d['median_us']:.0f} us unpinned; {lw['median_us']:.0f} us lowlatency; {s['median_us']:.0f} us "
-                f"one CPU; {ls['median_us']:.0f} us (p99 {ls['p99_us']:.0f}) one CPU + lowlatency")
-    if key == "idle_disarmed":
-        d = res.get("idle_cpu", {}).get("disarmed")
-        return "-" if not d else (f"{d['total_pct']:.1f} % (sim {d['simulator_pct']:.1f} %, "
-                                  f"autopilot {d['autopilot_pct']:.1f} %)")
-    if key == "vehicles":
-        cap = res.get("capacity")
-        if not cap:
-            return "-"
-        return "; ".join(f"N = {r['vehicles']}: {r['min_sim_over_wall']:.3f}" for r in cap["runs"])
-    if key == "plant":
-        hp = res.get("hot_path", {})
-        c, p = hp.get("compiled", {}), hp.get("plain", {})
-        return (f"one control period (4 RK4 steps + motors + ground): {_f(c.get('plant_period_us'))} us compiled, "
-                f"{_f(p.get('plant_period_us'))} us plain")
-    return "-"
+def render(data: dict, source: str = "docs/bench.json") -> str:
+    """The page for a bench file's content (one run, or ``{"runs": [...]}``)."""
+    runs = bench_runs.runs(data)
+    labels = [r["machine"]["label"] for r in runs]
+    out = [
+        "# Performance: what a lockstep step costs, against the floor of the machine it runs on",
+        "",
+        f"<!-- Generated by `sil bench report {source} -o docs/performance.md` from the runs "
+        f"`sil bench --json {source}` keeps (one per machine); do not edit by hand. -->",
+        "",
+        "Absolute figures move 2-3x between machines, so every lockstep target is a ratio to the "
+        "**floor** measured in the same run on the same machine: the bare Zenoh lockstep exchange "
+        "(two processes, the stack's payload sizes, session settings and publishers, a blocking "
+        "wait in Zenoh's own receive, placed as `sil up` places the pair, nothing else running; "
+        "measured before and after the stack), the compiled work of one period (plant period + controller step, in-process), and "
+        "the UDP round trip beside them. The serial lockstep cannot beat `4 ms / (floor exchange + "
+        "compiled work)`, the **ceiling**; the full stack is judged as a fraction of it. The idle "
+        "targets are judged against the bare exchange paced as `--speed 1` paces it. `sil bench "
+        "--json FILE` adds a run to the file, replacing the earlier run of the same machine label; "
+        "`sil bench report FILE` renders this page. The machines are shared: each measurement "
+        "carries the load, steal and busy time of the whole machine while it ran.",
+        "",
+        "## The machines",
+        "",
+        "| label | date (UTC) | CPU | CPUs (allowed, quota) | kernel | virtualization | Python | Zenoh | hot path |",
+        "|---|---|---|---|---|---|---|---|---|",
+        *[_machine_row(r["machine"]) for r in runs],
+        "",
+        "## Against the floor: the targets on each machine",
+        "",
+        "| target | wanted | " + " | ".join(labels) + " |",
+        "|---|---|" + "---|" * len(runs),
+    ]
+    values = [measured(r) for r in runs]
+    for key, (what, wanted, ok, _) in TARGETS.items():
+        cells = []
+        for v in values:
+            x = v[key]
+            cells.append("-" if x is None else f"{show(key, x)} ({'**yes**' if ok(x) else 'no'})")
+        out.append(f"| {what} | {wanted} | " + " | ".join(cells) + " |")
+    out += ["", "A `-` is a target the run did not measure (a run older than the target, `--vehicles 0`, "
+            "`--quick` skipping it).", "", "## The floor on each machine", "",
+            "| machine | floor exchange, median [us] (before, after the stack) | its CPU, both sides [us] | "
+            "compiled work: plant period + controller step [us] | ceiling [x real time] | full stack, "
+            "median / worst [x] | of the ceiling | UDP round trip [us] | Zenoh - UDP [us] |",
+            "|---|---|---|---|---|---|---|---|---|"]
+    for r in runs:
+        out.append(_floor_row(r))
+    out += ["", "| comparable stack | real-time factor |", "|---|---|"]
+    out += [f"| {a} | {b} |" for a, b in EXTERNAL_ANCHORS]
+    for r in runs:
+        out += ["", f"## {r['machine']['label']}", "", *render_run(r)]
+    out += ["", *WHAT_WAS_DONE, ""]
+    return "\n".join(out)
 
 
-def render(res: dict, source: str = "docs/bench.json") -> str:
+def _floor_row(res: dict) -> str:
+    fl, fs = floor(res), res.get("full_stack", {}).get("same")
+    label = res["machine"]["label"]
+    if not fl:
+        return f"| {label} | not measured (the run predates the floor) | - | - | - | " + (
+            f"{fs['median_rtf']:.1f} / {fs['worst_rtf']:.1f}" if fs else "-") + " | - | - | - |"
+    runs = res["floor"]["exchange_runs"]
+    w = res["floor"]["work"]
+    udp = fl["udp_us"]
+    each = ", ".join(f"{x['median_us']:.0f}" for x in runs)
+    return (f"| {label} | {fl['exchange_us']:.0f} ({each}) | "
+            f"{_f(fl['cpu_per_exchange_us'], 0)} | {w['plant_period_us']:.1f} + {w['controller_step_us']:.1f} | "
+            f"{fl['ceiling_rtf']:.1f} | " + (f"{fs['median_rtf']:.1f} / {fs['worst_rtf']:.1f} | "
+                                             f"{100 * fs['median_rtf'] / fl['ceiling_rtf']:.0f} % / "
+                                             f"{100 * fs['worst_rtf'] / fl['ceiling_rtf']:.0f} %" if fs else "- | -")
+            + f" | {_f(udp, 0)} | {_f(fl['exchange_us'] - udp if udp else None, 0)} |")
+
+
+def render_run(res: dict) -> list[str]:
+    """One machine's run: its numbers, and what stands in the way of each target."""
     m = res["machine"]
     hp = res.get("hot_path", {})
     comp, plain = hp.get("compiled", {}), hp.get("plain", {})
-    out = [
-        "# Performance: what a lockstep step costs, and what bounds it",
-        "",
-        f"<!-- Generated by `sil bench report {source} -o docs/performance.md` from a "
-        f"`sil bench --json {source}` run; do not edit by hand. -->",
-        "",
-        "`sil bench` measures every target below side by side in one run on one machine and "
-        "prints a verdict per target; `--json FILE` keeps the numbers, `sil bench report FILE` "
-        "renders this page from them. The machines these run on are shared and noisy: each "
-        "measurement carries the load average, steal and busy time of the whole machine while it "
-        "ran, and a number taken on a busy machine is a lower bound of what a quiet one gives.",
-        "",
-        "## The machine",
-        "",
-        "| date (UTC) | CPU | CPUs (allowed, quota) | kernel | virtualization | Python | Zenoh | hot path |",
-        "|---|---|---|---|---|---|---|---|",
-        f"| {m['date_utc']} | {m['cpu_model']} | {m['cpus']} ({m['cpus_allowed']}, "
-        f"{m['cpu_quota'] if m.get('cpu_quota') else 'no quota'}) | {m['kernel']} | {m['virtualization']} | "
-        f"{m['python']} | {m['eclipse_zenoh']} | {m['hot_path']['compiler']} |",
-        "",
-        f"Load average when the run started: {', '.join(f'{v:.2f}' for v in m['load_avg_at_start'])}.",
-        "",
-        "## Against the targets",
-        "",
-        "| target | wanted | measured | reached |",
-        "|---|---|---|---|",
-    ]
-    for key, value in measured(res).items():
-        what, wanted, ok = TARGETS[key]
-        reached = "-" if value is None else ("**yes**" if ok(value) else "no")
-        out.append(f"| {what} | {wanted} | {_f(value, 2 if 'over' in key else 1)} | {reached} |")
-    out += [
-        "",
-        "## Anchors: where this started, and comparable stacks",
-        "",
-        "| measurement | issue 10 (2-core VM, quiet, before) | this run |",
-        "|---|---|---|",
-    ]
-    for what, before, key in ISSUE_ANCHORS:
-        out.append(f"| {what} | {before} | {_this_run(res, key)} |")
-    out += ["", "| comparable stack | real-time factor |", "|---|---|"]
-    out += [f"| {a} | {b} |" for a, b in EXTERNAL_ANCHORS]
-
+    st = res.get("settings", {})
+    out = [f"Run of {m['date_utc']}{' (`--quick`)' if st.get('quick') else ''}; load average when it started: "
+           f"{', '.join(f'{v:.2f}' for v in m['load_avg_at_start'])}."]
+    fl = res.get("floor")
+    if fl:
+        out += ["", "### The floor, measured beside the stack", "",
+                "| measurement | median [us] | p99 [us] | CPU per exchange, simulator side / autopilot side [us] | machine |",
+                "|---|---|---|---|---|"]
+        rows = [(f"floor: bare Zenoh lockstep exchange, {'before' if k == 0 else 'after'} the stack", x)
+                for k, x in enumerate(fl["exchange_runs"])]
+        rows += [("the same through the stack's receiver (`LockstepReceiver`), "
+                  + (f"spin {x['spin_us']:g} us" if x["spin_us"] else "blocking"), x) for x in fl.get("link_runs", [])]
+        for what, x in rows:
+            out.append(f"| {what} (`--pin {x['placement']}`, {x['n']} exchanges) | {x['median_us']:.0f} | "
+                       f"{x['p99_us']:.0f} | {_f(x.get('cpu_sim_per_exchange_us'), 0)} / "
+                       f"{_f(x.get('cpu_autopilot_per_exchange_us'), 0)} | {_load(x.get('machine'))} |")
+        u = fl.get("udp")
+        if u:
+            out.append(f"| UDP round trip, one CPU, blocking | {u['median_us']:.0f} | {u['p99_us']:.0f} | "
+                       f"{u['cpu_per_round_trip_us']:.0f} / - | {_load(u.get('machine'))} |")
+        w = fl["work"]
+        out.append(f"| compiled work: plant period {w['plant_period_us']:.2f} + controller step "
+                   f"{w['controller_step_us']:.2f} (state filter {w['state_filter_us']:.2f}, not counted; "
+                   f"{w['hot_path']['compiler'] or 'plain Python'}) | {w['plant_period_us'] + w['controller_step_us']:.1f}"
+                   f" | - | - | {_load(w.get('machine'))} |")
     fs = res.get("full_stack", {})
     if fs:
         out += [
             "",
-            "## Full stack: `sil up --speed 0` flown from outside",
+            "### Full stack: `sil up --speed 0` flown from outside",
             "",
             "A ground-station process reads and parses every message on the GCS link, the API "
             "link and the truth stream (what QGroundControl, a MAVSDK script and an observer "
@@ -170,26 +173,18 @@ def render(res: dict, source: str = "docs/bench.json") -> str:
                 out.append(f"| {label} | {', '.join(f'{w:.1f}' for w in r['windows_rtf'])} | {r['median_rtf']:.1f} | "
                            f"{r['worst_rtf']:.1f} | {_f(r['exchange_median_us'])} | {_f(r['exchange_p99_us'])} | "
                            f"{r['messages_per_s']:.0f} | {_load(r['machine'])} |")
-        best = max((h for h in ("same", "none", "split") if h in fs), key=lambda h: fs[h]["median_rtf"])
-        out += [
-            "",
-            "`same` (the default) puts the simulator and the autopilot, and every Zenoh thread of "
-            "both, on one CPU; pairs go round-robin over the CPUs `sil up` may use (its affinity "
-            "mask: `taskset`, `docker --cpuset-cpus`, cgroup cpusets; at most as many as a cgroup "
-            "CPU quota rounds up to). The exchange is serial (the simulator waits while the "
-            "autopilot computes and the other way round), and a wake-up that crosses CPUs costs "
-            "~50 us per hop on a VM; what a second CPU can buy is the overlap of each process's "
-            "MAVLink work (telemetry, truth stream) with the other's step. On the 2-core VM of "
-            "issue 10 (quiet) `same` gave 11.7x against 4.5x `split`; in this run the fastest "
-            f"placement was `{best}`.",
-        ]
+        placed = [h for h in ("same", "none", "split") if h in fs]
+        if len(placed) > 1:
+            best = max(placed, key=lambda h: fs[h]["median_rtf"])
+            out += ["", f"The fastest placement in this run was `{best}` (placements: \"What is on the lockstep "
+                    "path\" below)."]
     if comp or plain:
         rows = [("plant: one control period, calm (4 RK4 steps, motors, ground)", "plant_period_us"),
                 ("plant: one control period, moderate world (wind, turbulence)", "plant_period_moderate_us"),
                 ("state filter step", "state_filter_us"), ("controller step (backstepping cascade)", "controller_step_us")]
         out += [
             "",
-            "## Hot path: compiled (numba) against plain Python, the same source",
+            "### Hot path: compiled (numba) against plain Python, the same source",
             "",
             "| measurement | compiled | plain Python | plain / compiled |",
             "|---|---|---|---|",
@@ -216,14 +211,19 @@ def render(res: dict, source: str = "docs/bench.json") -> str:
     if idle:
         out += [
             "",
-            "## Idle CPU: `sil up --speed 1`",
+            "### Idle CPU: `sil up --speed 1`",
             "",
-            "CPU time of both processes (all their threads, from /proc) while a ground station "
-            "reads along, in % of one core.",
+            "CPU time (all threads, from /proc) while a ground station reads along, in % of one core: "
+            "the simulator, the autopilot, both, and the whole process tree `sil up` started (itself "
+            "included); the bare exchange is the floor's pair paced the same way.",
             "",
-            "| vehicle | simulator | autopilot | both | busiest threads | machine |",
-            "|---|---|---|---|---|---|",
+            "| vehicle | simulator | autopilot | both | whole tree | busiest threads | machine |",
+            "|---|---|---|---|---|---|---|",
         ]
+        bare = idle.get("bare_exchange")
+        if bare:
+            out.append(f"| bare exchange, paced at 250 Hz | {_f(bare.get('ping_pct'))} % | {_f(bare.get('echo_pct'))} % | "
+                       f"**{bare['total_pct']:.1f} %** | - | - | {_load(bare.get('machine'))} |")
         for label in ("hovering", "disarmed"):
             r = idle.get(label)
             if not r:
@@ -233,18 +233,21 @@ def render(res: dict, source: str = "docs/bench.json") -> str:
                 top = sorted(r["threads_pct"].get(role, {}).items(), key=lambda kv: -kv[1])[:3]
                 th.append(f"{role[:3]}: " + ", ".join(f"{k} {v:.1f}" for k, v in top))
             out.append(f"| {label} | {r['simulator_pct']:.1f} % | {r['autopilot_pct']:.1f} % | "
-                       f"**{r['total_pct']:.1f} %** | {'; '.join(th)} | {_load(r['machine'])} |")
-    cap = res.get("capacity")
-    if cap:
-        out += ["", "## Vehicles at `--speed 1`", "",
-                "`sil up --vehicles N --speed 1`, every vehicle armed and hovering; the slowest "
-                "vehicle's sim time against the wall time its truth samples arrived.", "",
-                "| vehicles | slowest sim s / wall s | within 1 % | machine |", "|---|---|---|---|"]
-        for r in cap["runs"]:
-            out.append(f"| {r['vehicles']} | {r['min_sim_over_wall']:.3f} | {_f(r['on_time'])} | {_load(r['machine'])} |")
+                       f"**{r['total_pct']:.1f} %** | {_f(r.get('tree_pct'))} % | {'; '.join(th)} | "
+                       f"{_load(r['machine'])} |")
+    for key, what in (("capacity_disarmed", "disarmed on the ground"), ("capacity", "armed and hovering")):
+        cap = res.get(key)
+        if cap:
+            out += ["", f"### Vehicles at `--speed 1`, {what}", "",
+                    f"`sil up --vehicles N --speed 1`, every vehicle {what}; the slowest vehicle's sim time "
+                    "against the wall time its truth samples arrived.", "",
+                    "| vehicles | slowest sim s / wall s | within 1 % | machine |", "|---|---|---|---|"]
+            for r in cap["runs"]:
+                out.append(f"| {r['vehicles']} | {r['min_sim_over_wall']:.3f} | {_f(r['on_time'])} | "
+                           f"{_load(r['machine'])} |")
     rts = res.get("round_trips", [])
     if rts:
-        out += ["", "## Raw round trips between two processes", "",
+        out += ["", "### Raw round trips between two processes", "",
                 "A state-sample-sized message and its echo, after a warm-up; `cpu` is the CPU time "
                 "the pinging process (all its threads) used per round trip.", "",
                 "| transport | link | low-latency | receive | placement | median [us] | p99 [us] | cpu [us] | machine |",
@@ -259,50 +262,52 @@ def render(res: dict, source: str = "docs/bench.json") -> str:
         out += ["", f"Startup: `sil up` to the autopilot's first HEARTBEAT on a warm cache: "
                 f"**{st['first_heartbeat_s']:.2f} s** ({_load(st['machine'])})."]
     out += bounds(res)
-    out += ["", *WHAT_WAS_DONE, ""]
-    return "\n".join(out)
+    return out
 
 
 def bounds(res: dict) -> list[str]:
     """What stands in the way of each target, computed from this run's numbers."""
     lines = []
-    period_us = 1e6 / CONTROL_RATE_HZ  # one control period [sim us]
     fs = res.get("full_stack", {}).get("same")
-    rt = _rt(res, "zenoh", "same", True, 300.0) or _rt(res, "zenoh", "same", True, 0.0)
-    if fs:
-        per = period_us / fs["median_rtf"]
-        lines.append(f"- **Full stack**: {fs['median_rtf']:.1f}x is {per:.0f} us of wall time per 4 ms "
-                     f"period, for both processes on one CPU; 30x needs {period_us / 30:.0f} us.")
-        if rt:
-            lines.append(f"  The bare Zenoh round trip on one CPU (two processes doing nothing else) took "
-                         f"{rt['median_us']:.0f} us median here, {rt['cpu_per_round_trip_us']:.0f} us of CPU on "
-                         f"the pinging side alone: the exchange by itself allows at most "
-                         f"{period_us / rt['median_us']:.0f}x, before any physics, control or MAVLink.")
-    idle = res.get("idle_cpu", {}).get("hovering")
-    if idle:
-        per = idle["total_pct"] / 100.0 * 1e6 / CONTROL_RATE_HZ  # us per control period
-        lines.append(f"- **Idle CPU**: {idle['total_pct']:.1f} % of a core at --speed 1 is {per:.0f} us of CPU "
-                     f"per period for both processes (run cold, between sleeps); 5 % needs 200 us, i.e. "
-                     f"the same work that runs the full stack at 20x.")
-        bare = res.get("idle_cpu", {}).get("bare_exchange")
-        if bare:
-            lines.append(f"  The bare exchange alone (two processes that only ping and echo at 250 Hz, paced the "
-                         f"same way, on one CPU) costs {bare['total_pct']:.1f} % here: that much of the target is "
-                         f"Zenoh's, before any physics, control or MAVLink.")
-        lines.append(f"- **Vehicles at --speed 1**: one hovering pair costs {idle['total_pct']:.1f} % of a core, so "
+    fl = floor(res)
+    if fs and fl:
+        per = PERIOD_US / fs["median_rtf"]
+        base = fl["exchange_us"] + fl["work_us"]
+        lines.append(f"- **Full stack**: {fs['median_rtf']:.1f}x is {per:.0f} us of wall time per 4 ms period; the "
+                     f"floor is {base:.0f} us ({fl['exchange_us']:.0f} us exchange + {fl['work_us']:.0f} us compiled "
+                     f"work), so {per - base:.0f} us per period is the stack's own (MAVLink telemetry and input, "
+                     f"the truth stream, the codecs, the Python around the laws and the exchange); 80 % of the "
+                     f"ceiling needs <= {base / 0.8:.0f} us, i.e. at most {base / 0.8 - base:.0f} us beyond the floor.")
+        if fl["udp_us"]:
+            lines.append(f"  The floor exchange itself is {fl['exchange_us'] - fl['udp_us']:.0f} us above a UDP round "
+                         f"trip on the same CPU ({fl['udp_us']:.0f} us): Zenoh's share of the floor.")
+    elif fs:
+        lines.append(f"- **Full stack**: {fs['median_rtf']:.1f}x is {PERIOD_US / fs['median_rtf']:.0f} us of wall time "
+                     f"per 4 ms period; this run did not measure the floor.")
+    idle = res.get("idle_cpu", {})
+    hov, bare = idle.get("hovering"), idle.get("bare_exchange")
+    if hov and bare:
+        lines.append(f"- **Hovering CPU**: {hov['total_pct']:.1f} % of a core at --speed 1 against {bare['total_pct']:.1f} % "
+                     f"for the bare paced exchange ({hov['total_pct'] / bare['total_pct']:.1f}x); 1.5x needs "
+                     f"<= {1.5 * bare['total_pct']:.1f} %.")
+    dis = idle.get("disarmed")
+    if dis and dis.get("tree_pct") is not None:
+        lines.append(f"- **Disarmed CPU**: the whole tree costs {dis['tree_pct']:.1f} % of a core; the target is 1 %, "
+                     f"below the bare paced exchange ({_f((bare or {}).get('total_pct'))} %): only a quiescent "
+                     f"lockstep (fewer exchanges while nothing can change) reaches it.")
+    if hov:
+        lines.append(f"- **Vehicles at --speed 1**: one hovering pair costs {hov['total_pct']:.1f} % of a core, so "
                      f"the CPUs of this machine ({res['machine']['cpus']}) hold about "
-                     f"{100.0 * res['machine']['cpus'] / max(idle['total_pct'], 0.1):.0f} pairs at best; 30 on 2 "
-                     f"cores needs <= 6.7 % each.")
-    hp = res.get("hot_path", {})
-    c = hp.get("compiled", {})
+                     f"{100.0 * res['machine']['cpus'] / max(hov['total_pct'], 0.1):.0f} hovering pairs at best.")
+    c = res.get("hot_path", {}).get("compiled", {})
     if c.get("in_process_helix_moderate_rtf"):
-        per = period_us / c["in_process_helix_moderate_rtf"]
+        per = PERIOD_US / c["in_process_helix_moderate_rtf"]
         body = c.get("plant_period_moderate_us", 0) + c.get("state_filter_us", 0) + c.get("controller_step_us", 0)
         lines.append(f"- **In-process**: {c['in_process_helix_moderate_rtf']:.0f}x is {per:.0f} us per period; the "
                      f"compiled arithmetic (plant, filter, cascade) is {body:.0f} us of it, the rest is the Python "
                      f"around it (commander, scripted pilot, wind and noise draws, codecs, recording).")
     if lines:
-        lines = ["", "## What stands in the way (from this run's numbers)", ""] + lines
+        lines = ["", "### What stands in the way (from this run's numbers)", ""] + lines
     return lines
 
 
@@ -321,6 +326,15 @@ WHAT_WAS_DONE = [
     "Through a router it measured no worse, and no clearly better, than without (see the "
     "router rows above): kept for one configuration everywhere. Batching does not apply "
     "(lockstep messages are `express`); FIFO receive on the loop's own thread beat callbacks.",
+    "- **One Zenoh runtime per process** (`link.RUNTIME`, set through `ZENOH_RUNTIME` before "
+    "the first session opens; an explicit `ZENOH_RUNTIME` wins, a router keeps Zenoh's threads). "
+    "By default Zenoh hands one received message from the socket's reactor thread (`net`) to a "
+    "link reader on one of two `rx` workers (and, on the listening side, the `acc` runtime that "
+    "accepted the link) before the subscriber's channel wakes the loop: counted from "
+    "/proc, ~5 context switches per exchange and side. Handed over to `net`'s single worker, "
+    "~2.8, and about a third less CPU per exchange in the floor's A/B (interleaved, "
+    "`process_time` per 10,000 exchanges); the messages, their order and every timeout are "
+    "the same. The floor's pair runs with the same setting (it is part of the session).",
     "- **Spinning only where it pays.** The receive spins up to `--spin-us` only while the "
     "peer answers within the window; a simulator paced to the wall clock never spins and says "
     "so in each sample (`StateSample.paced`), so its autopilot blocks too. At `--speed 1` both "
@@ -346,7 +360,8 @@ WHAT_WAS_DONE = [
     "",
     "```sh",
     "make install                       # venv, numba, sil warm",
-    "sil bench --json docs/bench.json   # ~10 minutes on 2 cores; run it on a quiet machine",
+    "sil bench --json docs/bench.json   # ~15 minutes on 2 cores, on a quiet machine: adds (or",
+    "                                   # replaces) this machine's run; --label NAME names it",
     "sil bench report docs/bench.json -o docs/performance.md",
     "```",
 ]

@@ -23,19 +23,32 @@ def test_raw_round_trips_run_between_placed_processes():
     assert floor["total_pct"] > 0 and floor["ping_pct"] > 0 and floor["echo_pct"] >= 0
 
 
+def test_the_floor_is_measured_between_processes_placed_as_the_stack():
+    bare = bench.floor_exchange(200)  # Zenoh's own blocking receive
+    stack = bench.floor_exchange(200, "link", 300.0)  # the stack's receiver, spinning
+    for r in (bare, stack):
+        assert r["n"] == 200 and 0 < r["median_us"] <= r["p99_us"] and r["placement"] == "same"
+        assert r["cpu_sim_per_exchange_us"] > 0 and r["cpu_autopilot_per_exchange_us"] > 0  # counted from the mark
+        assert r["cpu_per_exchange_us"] == r["cpu_sim_per_exchange_us"] + r["cpu_autopilot_per_exchange_us"]
+    assert (bare["receive"], stack["receive"], stack["spin_us"]) == ("bare", "link", 300.0)
+    work = bench.bench_floor.compiled_work(True)
+    assert work["plant_period_us"] > 0 and work["controller_step_us"] > 0 and "compiler" in work["hot_path"]
+
+
 def test_full_stack_and_idle_measurements_fly_the_real_stack():
     fs = bench.full_stack("same", 1, 1.0, climb=0.5)
     assert fs["windows_rtf"][0] > 0 and fs["exchange_median_us"] > 0 and fs["messages_per_s"] > 0
     idle = bench.idle_cpu(1.0, armed=False)
     assert idle["total_pct"] > 0 and "simulator" in idle["threads_pct"]
+    assert idle["tree_pct"] >= idle["total_pct"] - 3.0 and idle["tree_processes"] >= 3  # sil up + both (1 tick each: 1 %)
     res = {"machine": bench.machine(), "full_stack": {"same": fs}, "idle_cpu": {"disarmed": idle},
            "round_trips": [bench.round_trip("udp", 20, "same")]}
     res["verdicts"] = bench.verdicts(res)
     text = perfdoc.render(res)
-    for must in ("## The machine", res["machine"]["cpu_model"], res["machine"]["kernel"], "## Against the targets",
-                 ">= 30x", "PX4 SIH", "## Full stack", "## Idle CPU", "## Raw round trips", "sil bench report"):
+    for must in ("## The machines", res["machine"]["cpu_model"], res["machine"]["kernel"], "## Against the floor",
+                 ">= 80 %", "PX4 SIH", "### Full stack", "### Idle CPU", "### Raw round trips", "sil bench report"):
         assert must in text
-    assert bench.format_summary(res).count("\n") == len(bench_targets.TARGETS) + 1
+    assert bench.format_summary(res).count("\n") == len(bench_targets.TARGETS) + 1  # no floor line: not measured
 
 
 def test_bench_report_renders_a_json_file(tmp_path):
