@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import struct
 import time
 
@@ -104,6 +105,46 @@ def test_two_real_sessions_exchange_and_receiver_times_out():
         finally:
             rx.close()
             pub.undeclare()
+
+
+def test_wake_from_another_thread_while_the_receiver_closes():
+    """A liveliness callback may wake the receiver while its owner closes it (a simulator
+    whose autopilot stops with it): neither raises, and a wake after close does nothing."""
+    import threading
+
+    port = free_port(socket.SOCK_STREAM)
+    with zenoh.open(link.session_config(listen=[f"tcp/127.0.0.1:{port}"])) as a:
+        for _ in range(20):
+            rx = link.LockstepReceiver(a, "sil/9/wake")
+            errors, go = [], threading.Event()
+
+            def hammer():
+                go.set()
+                try:
+                    for _ in range(200):
+                        rx.wake()
+                except Exception as e:  # noqa: BLE001 - what the test looks for
+                    errors.append(e)
+
+            t = threading.Thread(target=hammer)
+            t.start()
+            go.wait()
+            rx.close()
+            t.join()
+            assert errors == []
+            rx.wake()  # closed: nothing
+
+
+def test_a_process_runs_zenoh_on_one_runtime_unless_told_otherwise(monkeypatch):
+    monkeypatch.setenv(link.RUNTIME_ENV, "")  # restored after the test
+    monkeypatch.delenv(link.RUNTIME_ENV)
+    link.session_config(listen=[], mode="router")
+    assert link.RUNTIME_ENV not in os.environ  # a router keeps Zenoh's threads
+    link.session_config(listen=[], connect=["tcp/127.0.0.1:7447"])
+    assert os.environ[link.RUNTIME_ENV] == link.RUNTIME
+    monkeypatch.setenv(link.RUNTIME_ENV, "(rx: (worker_threads: 2))")
+    assert not link.single_runtime()  # an explicit ZENOH_RUNTIME wins
+    assert os.environ[link.RUNTIME_ENV] == "(rx: (worker_threads: 2))"
 
 
 def test_lockstep_link_is_low_latency_unless_a_config_file_decides(tmp_path):

@@ -170,6 +170,9 @@ class LockstepReceiver:
 
         self._sub = session.declare_subscriber(key, zenoh.handlers.FifoChannel(capacity))
         self._wake = session.declare_publisher(key, allowed_destination=zenoh.Locality.SESSION_LOCAL)
+        # wake() comes from other threads (a Zenoh liveliness callback): the wake publisher is
+        # never used while close() undeclares it (Zenoh refuses that: "Already borrowed")
+        self._wake_lock = threading.Lock()
         self._deadline = math.inf  # wall-clock time.monotonic() after which to wake recv
         self._woken = False  # the watchdog fired for the current wait
         self._stale = 0  # watchdog samples still to come for waits that real data ended
@@ -188,7 +191,7 @@ class LockstepReceiver:
                 self._woken = self._woken or fire
                 waiting = deadline != math.inf and not self._woken
             if fire:
-                self._wake.put(b"")
+                self._put_wake()
             wait = deadline - now if waiting else self._idle
             if self._nudge.wait(max(wait, 0.001)):
                 if self._closing:
@@ -248,15 +251,22 @@ class LockstepReceiver:
                 return data
 
     def wake(self) -> None:
-        """Make a blocked :meth:`recv` return ``None`` now (thread-safe)."""
-        self._wake.put(b"")
+        """Make a blocked :meth:`recv` return ``None`` now (thread-safe; nothing once closed)."""
+        self._put_wake()
+
+    def _put_wake(self) -> None:
+        with self._wake_lock:
+            if self._wake is not None:
+                self._wake.put(b"")
 
     def close(self) -> None:
         self._closing = True
         self._nudge.set()
         self._thread.join(timeout=1.0)
+        with self._wake_lock:
+            wake, self._wake = self._wake, None
+        wake.undeclare()
         self._sub.undeclare()
-        self._wake.undeclare()
 
 
 def wait_matching(publisher, timeout: float) -> bool:
