@@ -256,18 +256,29 @@ def _gcs(ports: dict, *argv: str) -> subprocess.Popen:
 def full_stack(pin: str, windows: int, seconds: float, physics: float = runconfig.PHYSICS_RATE_HZ,
                control: float = runconfig.CONTROL_RATE_HZ, climb: float = 4.0,
                spin_us: float = runconfig.DEFAULT_SPIN_US) -> dict:
-    """``sil up --speed 0`` flown by an external ground station: RTF per window, exchange."""
+    """``sil up --speed 0`` flown by an external ground station: RTF per window, exchange, and
+    the CPU both processes used per control period over the windows (all threads, /proc):
+    what the stack spends beside the floor's exchange and work, whatever else the machine runs."""
     ports = _ports()
     fd, stats_name = tempfile.mkstemp(suffix=".json")
     os.close(fd)
     stats = Path(stats_name)
     ext = {"speed": 0.0, "pin": pin, "physics_rate": physics, "control_rate": control,
            "stats_file": str(stats), "spin_us": spin_us}
+    hz = os.sysconf("SC_CLK_TCK")
+    cpu, out = None, ""
     with Probe() as probe:
         up = _up(ext, ports)
         gcs = _gcs(ports, "--windows", str(windows), "--seconds", repr(seconds), "--climb", repr(climb))
         try:
+            kids = _children(up)
+            gcs.stdout.readline()  # measuring from here: the CPU of both processes over the windows
+            c0, th0, t0 = {p: _cpu_ticks(p) for p in kids}, {p: _thread_ticks(p) for p in kids}, time.monotonic()
             out, _ = gcs.communicate(timeout=120 + windows * seconds * 2)
+            c1, th1, t1 = {p: _cpu_ticks(p) for p in kids}, {p: _thread_ticks(p) for p in kids}, time.monotonic()
+            cpu = (c0, c1, th0, th1, t1 - t0)
+        except (OSError, IndexError, ValueError):  # a process gone (/proc): no CPU figures
+            pass
         finally:
             if gcs.poll() is None:
                 gcs.kill()
@@ -278,7 +289,18 @@ def full_stack(pin: str, windows: int, seconds: float, physics: float = runconfi
     if res is None:
         raise RuntimeError(f"full stack ({pin}): the ground station failed")
     w = res["windows"]
+    per_period = None
+    if cpu is not None and res.get("rtf_all_windows"):
+        c0, c1, th0, th1, dt = cpu
+        periods = res["rtf_all_windows"] * control * dt  # control periods flown while the CPU was counted
+        per_period = {"periods": periods}
+        for role, p in zip(("simulator", "autopilot"), kids):
+            per_period[role + "_us"] = (c1[p] - c0[p]) / hz / periods * 1e6
+            per_period[role + "_threads_us"] = {k: round((v - th0[p].get(k, 0)) / hz / periods * 1e6, 1)
+                                                 for k, v in th1[p].items() if v > th0[p].get(k, 0)}
+        per_period["both_us"] = per_period["simulator_us"] + per_period["autopilot_us"]
     return {"placement": pin, "spin_us": spin_us, "physics_hz": physics, "control_hz": control, "windows_rtf": w,
+            "cpu_per_period": per_period,
             "median_rtf": sorted(w)[len(w) // 2], "worst_rtf": min(w),
             "messages_per_s": res["messages_per_s"],
             "exchange_median_us": st.get("exchange_wait_median_us"),

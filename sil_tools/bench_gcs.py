@@ -8,7 +8,8 @@ arrives on the three, sends a GCS heartbeat every second, arms and takes off (un
 ``--no-takeoff``), waits ``--climb`` sim seconds, and then measures the real-time factor in
 ``--windows`` consecutive windows of ``--seconds`` wall seconds: the slope of the truth
 stream's sim time against the wall time its samples arrived. With ``--hold`` it instead
-keeps reading for that many wall seconds (the idle-CPU measurement). Prints one JSON line.
+keeps reading for that many wall seconds (the idle-CPU measurement). Prints a JSON line when
+it starts measuring (or holding), and one with the results.
 """
 
 from __future__ import annotations
@@ -149,7 +150,11 @@ def main(argv: list[str] | None = None) -> int:
         while time.monotonic() < end:
             g.pump(0.05)
     else:
+        print(json.dumps({**out, "measuring": True}), flush=True)  # the bench starts its CPU clocks now
+        first = g.last_truth
         out["windows"] = [g.window(a.seconds) for _ in range(a.windows)]
+        (w0, ms0), (w1, ms1) = first, g.last_truth
+        out["rtf_all_windows"] = (ms1 - ms0) / 1000.0 / (w1 - w0)
     out["messages_per_s"] = (g.messages - m0) / (time.monotonic() - t0)
     print(json.dumps(out), flush=True)
     for c in g.links:

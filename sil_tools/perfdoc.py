@@ -163,16 +163,18 @@ def render_run(res: dict) -> list[str]:
             "250 Hz control.",
             "",
             "| `sil up` | windows [sim s / wall s] | median | worst | exchange median [us] | p99 [us] | "
-            "telemetry read [msg/s] | machine |",
-            "|---|---|---|---|---|---|---|---|",
+            "CPU per period: simulator + autopilot [us] | telemetry read [msg/s] | machine |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
         for how, label in (("same", "defaults (`--pin same`)"), ("none", "`--pin none`"),
                            ("split", "`--pin split`"), ("same-spin0", "`--spin-us 0`")):
             r = fs.get(how)
             if r:
+                c = r.get("cpu_per_period")
+                cpu = "-" if not c else f"{c['simulator_us']:.0f} + {c['autopilot_us']:.0f} = {c['both_us']:.0f}"
                 out.append(f"| {label} | {', '.join(f'{w:.1f}' for w in r['windows_rtf'])} | {r['median_rtf']:.1f} | "
                            f"{r['worst_rtf']:.1f} | {_f(r['exchange_median_us'])} | {_f(r['exchange_p99_us'])} | "
-                           f"{r['messages_per_s']:.0f} | {_load(r['machine'])} |")
+                           f"{cpu} | {r['messages_per_s']:.0f} | {_load(r['machine'])} |")
         placed = [h for h in ("same", "none", "split") if h in fs]
         if len(placed) > 1:
             best = max(placed, key=lambda h: fs[h]["median_rtf"])
@@ -278,6 +280,13 @@ def bounds(res: dict) -> list[str]:
                      f"work), so {per - base:.0f} us per period is the stack's own (MAVLink telemetry and input, "
                      f"the truth stream, the codecs, the Python around the laws and the exchange); 80 % of the "
                      f"ceiling needs <= {base / 0.8:.0f} us, i.e. at most {base / 0.8 - base:.0f} us beyond the floor.")
+        c = fs.get("cpu_per_period")
+        if c and fl.get("cpu_per_exchange_us"):
+            own = c["both_us"] - fl["cpu_per_exchange_us"] - fl["work_us"]
+            lines.append(f"  Counted in CPU (all threads, whatever else the machine runs): the pair used "
+                         f"{c['both_us']:.0f} us per period (simulator {c['simulator_us']:.0f}, autopilot "
+                         f"{c['autopilot_us']:.0f}) against {fl['cpu_per_exchange_us']:.0f} us for the bare exchange "
+                         f"and {fl['work_us']:.0f} us of compiled work: {own:.0f} us per period is the stack's own.")
         if fl["udp_us"]:
             lines.append(f"  The floor exchange itself is {fl['exchange_us'] - fl['udp_us']:.0f} us above a UDP round "
                          f"trip on the same CPU ({fl['udp_us']:.0f} us): Zenoh's share of the floor.")

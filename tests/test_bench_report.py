@@ -43,6 +43,9 @@ def a_run(machine: dict | None = None, rtf=(30.0, 20.0, 31.0)) -> dict:
         "full_stack": {"same": {"placement": "same", "spin_us": 300.0, "physics_hz": 1000.0, "control_hz": 250.0,
                                 "windows_rtf": rtf, "median_rtf": sorted(rtf)[len(rtf) // 2], "worst_rtf": min(rtf),
                                 "messages_per_s": 5000.0, "exchange_median_us": 100.0, "exchange_p99_us": 250.0,
+                                "cpu_per_period": {"periods": 1000.0, "simulator_us": 50.0, "autopilot_us": 70.0,
+                                                   "both_us": 120.0, "simulator_threads_us": {"python": 45.0},
+                                                   "autopilot_threads_us": {"python": 65.0}},
                                 "machine": LOAD}},
         "idle_cpu": {
             "bare_exchange": {"total_pct": 8.0, "ping_pct": 4.0, "echo_pct": 4.0, "machine": LOAD},
@@ -152,6 +155,8 @@ def test_the_page_shows_every_machine_against_its_own_floor():
     assert "not measured (the run predates the floor)" in text
     assert "| 110 (100, 120) |" in text and "| 33.3 |" in text  # the floor row: exchange, ceiling
     assert "| 20 | 90 |" in text  # UDP beside it, and Zenoh's share above it
+    assert "| 50 + 70 = 120 |" in text  # the pair's CPU per period in the full stack
+    assert "against 42 us for the bare exchange and 10 us of compiled work: 68 us per period" in text
     for must in ("## The machines", "Test CPU 9000", "7.0.0-test", "## Against the floor", "PX4 SIH",
                  "### The floor, measured beside the stack", "### Full stack", "### Idle CPU",
                  "### Vehicles at `--speed 1`, disarmed on the ground", "sil bench report"):
