@@ -1,21 +1,31 @@
-"""``sil bench``: every performance target of the stack measured side by side in one run.
+"""``sil bench``: every performance target of the stack measured side by side in one run,
+each judged against the floor of the same machine, measured in the same run.
 
+- the floor (sil_tools.bench_floor): the bare Zenoh lockstep exchange between two processes
+  placed as the pair (the wire's payload sizes, the stack's session settings, Zenoh's own
+  blocking receive, no work), before and after the full stack; the stack's receiver beside
+  it; the compiled work of one period (plant period + controller step); the UDP round trip;
 - the full stack at the defaults (``sil up --speed 0``, 1 kHz physics, 250 Hz control, the
   pair pinned as ``sil up`` pins it), flown from outside: a ground-station process reads
   every message of the GCS and API links and the truth stream; real-time factor in 5
-  consecutive windows, and the same with the pair unpinned and split over two CPUs;
+  consecutive windows, the CPU both processes used per period, and the same with the pair
+  unpinned and split over two CPUs; judged as a fraction of 4 ms / (floor exchange +
+  compiled work);
 - the lockstep exchange (the simulator's put -> the matching answer): median and p99;
 - the in-process loop (what ``sil lab`` and the Monte Carlo campaigns fly), compiled and
   plain Python, with the per-step costs of the plant, state filter, controller and codecs;
-- ``sil up --speed 1``, one vehicle hovering (and disarmed): CPU of both processes;
-- vehicles at ``--speed 1`` within 1 % of the wall clock;
+- ``sil up --speed 1``, one vehicle hovering (and disarmed): CPU of both processes and of
+  the whole process tree, against the bare exchange paced the same way;
+- vehicles at ``--speed 1`` within 1 % of the wall clock, disarmed and hovering;
 - raw round trips: UDP, and Zenoh default vs low-latency, blocking vs spinning, on one CPU,
   unpinned and split, peer to peer and through a router;
 - startup: ``sil up`` to the first HEARTBEAT (warm cache), and the cold compile.
 
 Each measurement records the machine's load and steal time while it ran (these machines
-are shared: a busy neighbour shows there). A verdict per target is printed; ``--json FILE``
-writes everything; ``sil bench report FILE`` renders docs/performance.md from it.
+are shared: a busy neighbour shows there). A verdict per target is printed (the targets and
+their arithmetic: sil_tools.bench_targets); ``--json FILE`` keeps the run in a bench file,
+one run per machine label (sil_tools.bench_runs); ``sil bench report FILE`` renders
+docs/performance.md from it, every machine against its own floor.
 """
 
 from __future__ import annotations
