@@ -301,9 +301,11 @@ def bounds(res: dict) -> list[str]:
                      f"<= {1.5 * bare['total_pct']:.1f} %.")
     dis = idle.get("disarmed")
     if dis and dis.get("tree_pct") is not None:
-        lines.append(f"- **Disarmed CPU**: the whole tree costs {dis['tree_pct']:.1f} % of a core; the target is 1 %, "
-                     f"below the bare paced exchange ({_f((bare or {}).get('total_pct'))} %): only a quiescent "
-                     f"lockstep (fewer exchanges while nothing can change) reaches it.")
+        line = f"- **Disarmed CPU**: the whole tree costs {dis['tree_pct']:.1f} % of a core; the target is 1 %"
+        if bare and bare["total_pct"] > 1.0:
+            line += (f", below the bare paced exchange ({bare['total_pct']:.1f} %): only a quiescent lockstep "
+                     f"(fewer exchanges while nothing can change) reaches it")
+        lines.append(line + ".")
     if hov:
         lines.append(f"- **Vehicles at --speed 1**: one hovering pair costs {hov['total_pct']:.1f} % of a core, so "
                      f"the CPUs of this machine ({res['machine']['cpus']}) hold about "
