@@ -43,7 +43,7 @@ def _load(m: dict | None) -> str:
 def _machine_row(m: dict) -> str:
     return (f"| {m['label']} | {m['date_utc']} | {m['cpu_model']} | {m['cpus']} ({m['cpus_allowed']}, "
             f"{m['cpu_quota'] if m.get('cpu_quota') else 'no quota'}) | {m['kernel']} | {m['virtualization']} | "
-            f"{m['python']} | {m['eclipse_zenoh']} | {m['hot_path']['compiler']} |")
+            f"{m['python']} | {m['eclipse_zenoh']} | {m.get('numba') or 'not installed'} | {m['hot_path']['compiler']} |")
 
 
 def render(data: dict, source: str = "docs/bench.json") -> str:
@@ -70,8 +70,8 @@ def render(data: dict, source: str = "docs/bench.json") -> str:
         "",
         "## The machines",
         "",
-        "| label | date (UTC) | CPU | CPUs (allowed, quota) | kernel | virtualization | Python | Zenoh | hot path |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| label | date (UTC) | CPU | CPUs (allowed, quota) | kernel | virtualization | Python | Zenoh | numba | hot path |",
+        "|---|---|---|---|---|---|---|---|---|---|",
         *[_machine_row(r["machine"]) for r in runs],
         "",
         "## Against the floor: the targets on each machine",
