@@ -86,8 +86,8 @@ def render(data: dict, source: str = "docs/bench.json") -> str:
             x = v[key]
             cells.append("-" if x is None else f"{show(key, x)} ({'**yes**' if ok(x) else 'no'})")
         out.append(f"| {what} | {wanted} | " + " | ".join(cells) + " |")
-    out += ["", "A `-` is a target the run did not measure (a run older than the target, `--vehicles 0`, "
-            "`--quick` skipping it).", "", "## The floor on each machine", "",
+    out += ["", "A `-` is a target the run did not measure (a run older than the target, or "
+            "`--vehicles 0`).", "", "## The floor on each machine", "",
             "| machine | floor exchange, median [us] (before, after the stack) | its CPU, both sides [us] | "
             "compiled work: plant period + controller step [us] | ceiling [x real time] | full stack, "
             "median / worst [x] | of the ceiling | UDP round trip [us] | Zenoh - UDP [us] |",
