@@ -597,6 +597,7 @@ def run(args) -> dict:
         n_v, wall_v = (min(args.vehicles, 4), 4.0) if quick else (args.vehicles, 8.0)
         res["capacity_disarmed"] = capacity(n_v, wall_v, quick, armed=False)
         res["capacity"] = capacity(n_v, wall_v, quick, armed=True)
+    res["ceiling"] = floor_of(res)  # derived (the report recomputes it from the floor): exchange, work, ceiling
     res["verdicts"] = verdicts(res)
     return res
 
