@@ -157,3 +157,24 @@ def test_mavsdk_health_waits_for_the_estimator_then_it_flies_a_waypoint(sil_stac
     sil_truth.wait_until(lambda s: s.on_ground, 30.0, "landed (truth)")
     sil_stack.wait_until(lambda: not tel.armed(), 20.0, "disarmed after landing")
     sil_truth.assert_not_crashed()
+
+
+def test_a_gcs_script_waits_for_the_estimator_then_takes_off_and_lands(sil_stack_factory):
+    """gcs_scripts/takeoff_land.py as a user runs it (it speaks only MAVLink, as to PX4
+    SITL): it waits for the pre-arm checks, so it flies a vehicle whose EKF converges first."""
+    import subprocess
+    import sys
+
+    from sil_tools.testing.gcs import WALL_CAP
+    from tests import ROOT
+
+    stack = sil_stack_factory(link=None, estimator="ekf")
+    truth = stack.truth(1)
+    cmd = [sys.executable, str(ROOT / "gcs_scripts" / "takeoff_land.py"), "--connect",
+           f"udpin:127.0.0.1:{stack.api_port}", "--alt", "3", "--hover", "2"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=WALL_CAP)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "pre-arm checks pass" in r.stdout and "landed and disarmed" in r.stdout, r.stdout
+    top = min(s.d for s in truth.between())
+    assert top == pytest.approx(-3.0, abs=0.3) and truth.latest.on_ground
+    assert truth.crash() is None
