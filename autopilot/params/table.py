@@ -27,6 +27,7 @@ from autopilot.control.cascade import Limits
 from autopilot.control.px4 import Px4Gains, with_thr_max
 from autopilot.estimation.settings import EkfSettings
 from autopilot.guidance.settings import Settings, hover_thrust
+from autopilot.guidance.estimator_checks import EstimatorCheckSettings
 from autopilot.guidance.failsafe_params import FailsafeSettings
 from autopilot.guidance.injection import InjectionSettings
 from autopilot.guidance.manual import ManualSettings
@@ -92,7 +93,7 @@ DERIVED = (
 PARAMS: tuple[ParamDef, ...] = (
     *declared(Gains), *declared(Limits), *declared(Px4Gains), *MODEL, *DERIVED, *declared(Settings),
     *declared(FailsafeSettings), *declared(ManualSettings), *declared(InjectionSettings),
-    *declared(RotorFailureSettings),
+    *declared(RotorFailureSettings), *declared(EstimatorCheckSettings),
     *declared(LogSettings),
     *declared(EkfSettings),
     *declared(Reported),
@@ -129,6 +130,7 @@ class Tuning:
     rotor_failure: RotorFailureSettings  # the rotor-loss failsafe's (a ParamService listener)
     px4: Px4Gains  # the PX4-style baseline's gains (MPC_THR_MAX shared with the manual modes)
     ekf: EkfSettings  # the estimator's (EKF2_*): the vehicle hands them to its Ekf
+    estimator_checks: EstimatorCheckSettings  # the commander's checks of the estimate (Navigation)
 
 
 def build(values: dict, airframe: Airframe) -> Tuning:
@@ -143,7 +145,7 @@ def build(values: dict, airframe: Airframe) -> Tuning:
                   values_to(ManualSettings(), values), values_to(LogSettings(), values),
                   values_to(InjectionSettings(), values), values_to(RotorFailureSettings(), values),
                   with_thr_max(values_to(Px4Gains(), values), values["MPC_THR_MAX"]),
-                  values_to(EkfSettings(), values))
+                  values_to(EkfSettings(), values), values_to(EstimatorCheckSettings(), values))
 
 
 def apply(tuning: Tuning, commander, controller=None) -> None:
