@@ -12,6 +12,11 @@ t_k + latency), as lat/lon/alt around the home (:func:`sil_contract.frames.ned_t
 with fix 3D, ``satellites`` and the accuracies it would report (eph = max(eph_floor,
 sqrt(sigma_h^2 + drift_h^2)), epv and sacc alike). Injected OFF: fixes keep coming with no
 fix (GPS_FIX_TYPE NONE, no satellites, position 0), as a receiver without signal reports.
+
+A scheduled glitch (ArduPilot SITL's ``SIM_GPS_GLITCH_X/Y/Z``): the fixes measured at an
+epoch in [glitch_time, glitch_time + glitch_duration) (duration 0: to the end) are off by
+(glitch_north, glitch_east, glitch_down) m, velocity untouched, delivered ``latency`` later
+like every fix; off (no offset) by default, and then not a float of the fixes changes.
 Pure, seeded by the generator given; sources of the defaults in docs/sensors.md.
 """
 
@@ -46,6 +51,22 @@ class GpsParams:
     eph_floor: float = spec(0.5, 0.0, 100.0, "m", "lowest horizontal accuracy the receiver reports")
     epv_floor: float = spec(0.8, 0.0, 100.0, "m", "lowest vertical accuracy the receiver reports")
     sacc_floor: float = spec(0.1, 0.0, 10.0, "m/s", "lowest speed accuracy the receiver reports")
+    glitch_north: float = spec(0.0, -1000.0, 1000.0, "m", "scheduled glitch: position offset north")
+    glitch_east: float = spec(0.0, -1000.0, 1000.0, "m", "scheduled glitch: position offset east")
+    glitch_down: float = spec(0.0, -1000.0, 1000.0, "m", "scheduled glitch: position offset down")
+    glitch_time: float = spec(0.0, 0.0, 1e6, "s", "sim time the glitch starts (fixes measured from then on)")
+    glitch_duration: float = spec(0.0, 0.0, 1e6, "s", "how long the glitch lasts; 0 = to the end")
+
+    @property
+    def glitch(self) -> tuple | None:
+        """The glitch's NED offset [m], None when there is none."""
+        g = (self.glitch_north, self.glitch_east, self.glitch_down)
+        return g if any(g) else None
+
+    def glitched(self, t: float) -> bool:
+        """Whether the fix measured at the epoch ``t`` carries the glitch."""
+        start, d = self.glitch_time, self.glitch_duration
+        return self.glitch is not None and t >= start - 1e-9 and (d == 0.0 or t < start + d - 1e-9)
 
 
 NO_FIX = GpsSample(GPS_FIX_NONE, 0, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0), 99.99, 99.99, 99.99)
@@ -68,8 +89,11 @@ class Gps:
         self.sacc = max(p.sacc_floor, p.vel_noise_h)
         self.line: deque = deque()  # (due time, fix): the receiver's latency
         self.fault = EpochFault(fault_rng, garbage=100.0, wrong=5.0)
+        self._glitch = p.glitch is not None
 
-    def read(self, pos_ned: tuple, vel_ned: tuple, offset_n: float = 0.0) -> GpsSample:
+    def read(self, pos_ned: tuple, vel_ned: tuple, offset: tuple | None = None) -> GpsSample:
+        """One fix at ``pos_ned``, ``vel_ned`` (NED) with the receiver's errors; ``offset``: a
+        glitch's NED offset [m] on the position."""
         p = self.p
         pos, vel = list(pos_ned), list(vel_ned)
         if self._noisy:
@@ -81,14 +105,18 @@ class Gps:
                    pos[2] + e[2] + p.noise_v * float(n[5])]
             vel = [vel[0] + p.vel_noise_h * float(n[6]), vel[1] + p.vel_noise_h * float(n[7]),
                    vel[2] + p.vel_noise_v * float(n[8])]
-        lat, lon, alt = ned_to_geodetic(self.home, (pos[0] + offset_n, pos[1], pos[2]))
+        if offset is not None:
+            pos = [pos[0] + offset[0], pos[1] + offset[1], pos[2] + offset[2]]
+        lat, lon, alt = ned_to_geodetic(self.home, (pos[0], pos[1], pos[2]))
         return GpsSample(GPS_FIX_3D, p.satellites, lat, lon, alt, (vel[0], vel[1], vel[2]),
                          self.eph, self.epv, self.sacc)
 
     def sample(self, t: float, X: tuple) -> GpsSample | None:
         """The fix this control period delivers (None: no new one), for the paper state ``X``."""
         if self.epochs.due(t):
-            self.line.append((t + self.p.latency, self.read((X[0], -X[2], -X[4]), (X[1], -X[3], -X[5]))))
+            p = self.p
+            offset = p.glitch if self._glitch and p.glitched(t) else None
+            self.line.append((t + p.latency, self.read((X[0], -X[2], -X[4]), (X[1], -X[3], -X[5]), offset)))
         out = None
         line = self.line
         while line and line[0][0] <= t + 1e-9:
