@@ -40,6 +40,7 @@ class Flight:
     w_max: float
     t0: float = T0  # sim time the scenario proper started [s]
     airborne_start: bool = False  # the world started the vehicle in the air
+    epoch: float = 0.0  # world sim time at which the flight's (the scenario's) clock reads 0 [s]
 
     @property
     def pos(self) -> np.ndarray:

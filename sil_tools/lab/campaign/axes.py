@@ -11,6 +11,13 @@ world and airframe *mappings* (the TOML forms), so the in-process replay and the
 stack (``sil lab replay --stack`` writes those mappings as files) build the same plant.
 Larger values are worse on every axis except the factors (mass, inertia, drag, noise levels),
 whose benign point is their nominal value 1 in the middle of the range.
+
+Two estimators, two sets of axes (``Axis.estimator``). The sample of ``estimator = "truth"``
+is the state with the world's ``[noise]``: the noise, bias and sensing-latency axes act on it.
+With ``"ekf"`` the autopilot flies on its EKF over the sensor models (docs/sensors.md): the
+sensor axes act on their ``[imu]``, ``[baro]``, ``[gps]`` and ``[mag]`` terms, and the truth
+path's ``[noise]`` and ``sensing_ms`` are not read. A campaign that turns on an axis its
+estimator does not read is refused (``spec.py``).
 """
 
 from __future__ import annotations
@@ -21,6 +28,8 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
+
+from simulator.sensorsuite import SensorConfig
 
 HOVER_NED = (0.0, 0.0, -2.0)  # the scenarios' hover point, NED [m] (autopilot HOVER = NWU z 2)
 
@@ -35,6 +44,9 @@ class Context:
     window: float = 20.0  # seconds judged after t0 [s]
     gust_duration: float = 2.0  # set by the gust_duration axis, used by gust_amplitude [s]
     gust: tuple | None = None  # (amplitude, heading, start offset) from gust_amplitude
+    epoch: float = 0.0  # world sim time at which the scenario's clock reads 0 [s]
+    glitch_duration: float = 3.0  # set by the gps_glitch_duration axis, used by gps_glitch [s]
+    glitch: tuple | None = None  # (size, heading, start offset) from gps_glitch
 
 
 @dataclass(frozen=True)
@@ -49,6 +61,8 @@ class Axis:
     aux: tuple = ()  # names of the auxiliary columns
     airborne: bool = False  # needs campaign.start = "hover"
     two_sided: bool = False  # benign at nominal inside the range (factors)
+    estimator: str = ""  # the estimator whose inputs it acts on: "truth", "ekf", "" (either)
+    timed: bool = False  # places a world event in time (when(): the scenario's epoch matters)
     draw_aux: Callable | None = field(default=None, repr=False)  # rng -> aux values (tuple)
     apply_fn: Callable | None = field(default=None, repr=False)  # (value, aux, Context) -> None
 
@@ -113,9 +127,9 @@ def _gust_aux(rng):
 
 
 def when(ctx: Context, phase: float, length: float = 0.0) -> float:
-    """Sim time of an event at ``phase`` (0..1) of the part of the judged window that leaves
-    1 s before it and 3 s (recovery) after it."""
-    return ctx.t0 + 1.0 + phase * max(0.0, ctx.window - length - 4.0)
+    """World sim time of an event at ``phase`` (0..1) of the part of the judged window that
+    leaves 1 s before it and 3 s (recovery) after it."""
+    return ctx.epoch + ctx.t0 + 1.0 + phase * max(0.0, ctx.window - length - 4.0)
 
 
 def _gust(v, aux, ctx):
@@ -123,7 +137,13 @@ def _gust(v, aux, ctx):
 
 
 def finish(ctx: Context) -> None:
-    """Terms that need more than one axis (the gust: amplitude and duration)."""
+    """Terms that need more than one axis (the gust, the GPS glitch: size and duration)."""
+    if ctx.glitch is not None:
+        size, heading, offset = ctx.glitch
+        h = math.radians(heading)
+        _sec(ctx, "gps").update(glitch_north=size * math.cos(h), glitch_east=size * math.sin(h),
+                                glitch_down=0.0, glitch_time=when(ctx, offset, ctx.glitch_duration),
+                                glitch_duration=ctx.glitch_duration)
     if ctx.gust is not None:
         a, heading, offset = ctx.gust
         h = math.radians(heading)
@@ -221,6 +241,31 @@ def _init_yaw(v, aux, ctx):
     att[2] = v * aux[0]
 
 
+def _factor(section: str, keys):
+    """A factor on the base world's ``[section]`` sensor terms (the model's default where the
+    world leaves one out; a vector term: every entry)."""
+    defaults = getattr(SensorConfig(), section)
+
+    def f(v, aux, ctx):
+        sec = _sec(ctx, section)
+        for k in keys:
+            x = sec.get(k, getattr(defaults, k))
+            sec[k] = [a * v for a in x] if isinstance(x, (list, tuple)) else x * v
+    return f
+
+
+def _glitch(v, aux, ctx):
+    ctx.glitch = (v, aux[0], aux[1])
+
+
+def _glitch_duration(v, aux, ctx):
+    ctx.glitch_duration = v
+
+
+def _gps_latency(v, aux, ctx):
+    _sec(ctx, "gps")["latency"] = v / 1000.0
+
+
 _LIST = [
     Axis("mass", "x", "plant mass factor (the controller keeps the nominal mass)", (0.8, 1.2), (0.3, 3.0), 1.0,
          ("uniform", "loguniform"), two_sided=True, apply_fn=_scale(("m",))),
@@ -234,7 +279,7 @@ _LIST = [
          (0.0, 15.4), (0.0, 30.0), 0.0, apply_fn=_turbulence),
     Axis("gust_amplitude", "m/s", "1-cosine gust peak, horizontal, uniform heading, at a uniform "
          "phase of the judged window leaving 1 s before and 3 s after it (aux)", (0.0, 10.0), (0.0, 30.0), 0.0,
-         aux=("gust_heading_deg", "gust_phase"), draw_aux=_gust_aux, apply_fn=_gust),
+         aux=("gust_heading_deg", "gust_phase"), draw_aux=_gust_aux, timed=True, apply_fn=_gust),
     Axis("gust_duration", "s", "1-cosine gust length (with gust_amplitude; 2 s when off)", (0.5, 4.0),
          (0.1, 10.0), 2.0, apply_fn=_gust_duration),
     Axis("tau_m", "s", "motor time constant (first-order lag of each rotor)", (0.0, 0.05), (0.0, 0.2), 0.0,
@@ -244,25 +289,53 @@ _LIST = [
          aux=("rotor_loss_1", "rotor_loss_2", "rotor_loss_3", "rotor_loss_4"), apply_fn=_rotor_loss),
     Axis("rotor_fault", "", "efficiency one rotor loses when it fails (1 = gone); which rotor and "
          "when (uniform phase of the judged window, 1 s in, 3 s before its end) are aux", (0.3, 1.0), (0.0, 1.0), 0.0,
-         aux=("fault_rotor", "fault_phase"), draw_aux=_fault_aux, apply_fn=_fault),
+         aux=("fault_rotor", "fault_phase"), draw_aux=_fault_aux, timed=True, apply_fn=_fault),
     Axis("act_latency", "ms", "actuator delay, sample to rotor command, whole physics steps",
          (0.0, 20.0), (0.0, 100.0), 0.0, ("integer",), apply_fn=_latency("actuator_ms")),
-    Axis("sense_latency", "ms", "age of the state a sample carries, whole physics steps",
-         (0.0, 20.0), (0.0, 100.0), 0.0, ("integer",), apply_fn=_latency("sensing_ms")),
+    Axis("sense_latency", "ms", "age of the state a sample carries, whole physics steps (truth path)",
+         (0.0, 20.0), (0.0, 100.0), 0.0, ("integer",), estimator="truth", apply_fn=_latency("sensing_ms")),
     Axis("com_offset", "m", "centre of mass offset in the body x-y plane, uniform direction (aux)",
          (0.0, 0.02), (0.0, 0.1), 0.0, aux=("com_dir_deg",), draw_aux=_heading, apply_fn=_com),
-    Axis("imu_noise", "x", "factor on the base world's attitude and rate noise sigmas", (0.0, 3.0),
-         (0.0, 20.0), 1.0, two_sided=True, apply_fn=_noise_scale(("sigma_att", "sigma_rate"))),
-    Axis("pos_noise", "x", "factor on the base world's position and velocity noise sigmas", (0.0, 3.0),
-         (0.0, 20.0), 1.0, two_sided=True, apply_fn=_noise_scale(("sigma_pos", "sigma_vel"))),
-    Axis("imu_bias", "deg", "roll/pitch attitude bias (misaligned IMU), uniform direction (aux)",
-         (0.0, 2.0), (0.0, 20.0), 0.0, aux=("imu_bias_dir_deg",), draw_aux=_heading,
+    Axis("imu_noise", "x", "factor on the base world's attitude and rate noise sigmas (truth path)",
+         (0.0, 3.0), (0.0, 20.0), 1.0, two_sided=True, estimator="truth",
+         apply_fn=_noise_scale(("sigma_att", "sigma_rate"))),
+    Axis("pos_noise", "x", "factor on the base world's position and velocity noise sigmas (truth path)",
+         (0.0, 3.0), (0.0, 20.0), 1.0, two_sided=True, estimator="truth",
+         apply_fn=_noise_scale(("sigma_pos", "sigma_vel"))),
+    Axis("imu_bias", "deg", "roll/pitch attitude bias (misaligned IMU), uniform direction (aux; truth path)",
+         (0.0, 2.0), (0.0, 20.0), 0.0, aux=("imu_bias_dir_deg",), draw_aux=_heading, estimator="truth",
          apply_fn=_bias2("bias_att_deg")),
-    Axis("gyro_bias", "deg/s", "roll/pitch rate bias, uniform direction (aux)", (0.0, 1.0), (0.0, 20.0),
-         0.0, aux=("gyro_bias_dir_deg",), draw_aux=_heading, apply_fn=_bias2("bias_rate_deg_s")),
-    Axis("pos_bias", "m", "position bias of the position source, direction uniform on the sphere (aux)",
-         (0.0, 0.1), (0.0, 5.0), 0.0, aux=("pos_bias_az_deg", "pos_bias_el_deg"), draw_aux=_sphere,
-         apply_fn=_pos_bias),
+    Axis("gyro_bias", "deg/s", "roll/pitch rate bias, uniform direction (aux; truth path)", (0.0, 1.0),
+         (0.0, 20.0), 0.0, aux=("gyro_bias_dir_deg",), draw_aux=_heading, estimator="truth",
+         apply_fn=_bias2("bias_rate_deg_s")),
+    Axis("pos_bias", "m", "position bias of the position source, direction uniform on the sphere (aux; "
+         "truth path)", (0.0, 0.1), (0.0, 5.0), 0.0, aux=("pos_bias_az_deg", "pos_bias_el_deg"),
+         draw_aux=_sphere, estimator="truth", apply_fn=_pos_bias),
+    # the sensor models' terms (estimator "ekf"; docs/sensors.md): factors on the base world's
+    Axis("imu_sensor_noise", "x", "factor on the IMU's noise densities and bias random walks, gyro and "
+         "accelerometer alike ([imu])", (0.0, 3.0), (0.0, 20.0), 1.0, two_sided=True, estimator="ekf",
+         apply_fn=_factor("imu", ("gyro_noise_density", "gyro_bias_walk", "accel_noise_density",
+                                  "accel_bias_walk"))),
+    Axis("gps_noise", "x", "factor on the GPS's white and correlated position noise and velocity noise "
+         "([gps]; the accuracies it reports follow)", (0.0, 3.0), (0.0, 20.0), 1.0, two_sided=True,
+         estimator="ekf", apply_fn=_factor("gps", ("noise_h", "noise_v", "drift_h", "drift_v",
+                                                   "vel_noise_h", "vel_noise_v"))),
+    Axis("baro_noise", "x", "factor on the barometer's noise and drift random walk ([baro])", (0.0, 3.0),
+         (0.0, 20.0), 1.0, two_sided=True, estimator="ekf", apply_fn=_factor("baro", ("noise", "drift_walk"))),
+    Axis("mag_noise", "x", "factor on the magnetometer's noise and bias random walk ([mag])", (0.0, 3.0),
+         (0.0, 20.0), 1.0, two_sided=True, estimator="ekf", apply_fn=_factor("mag", ("noise", "bias_walk"))),
+    Axis("mag_interference", "x", "factor on the field of the motor currents at hover load ([mag] "
+         "motor_interference, FRD)", (0.0, 5.0), (0.0, 25.0), 1.0, two_sided=True, estimator="ekf",
+         apply_fn=_factor("mag", ("motor_interference",))),
+    Axis("gps_latency", "ms", "age of a GPS fix when delivered ([gps] latency; the EKF assumes "
+         "EKF2_GPS_DELAY 110 ms)", (60.0, 200.0), (0.0, 1000.0), 110.0, two_sided=True, estimator="ekf",
+         apply_fn=_gps_latency),
+    Axis("gps_glitch", "m", "GPS position jump, horizontal, uniform heading, at a uniform phase of the "
+         "judged window leaving 1 s before and 3 s after it (aux), for gps_glitch_duration", (0.0, 20.0),
+         (0.0, 500.0), 0.0, aux=("gps_glitch_heading_deg", "gps_glitch_phase"), draw_aux=_gust_aux,
+         estimator="ekf", timed=True, apply_fn=_glitch),
+    Axis("gps_glitch_duration", "s", "how long the GPS glitch lasts (with gps_glitch; 3 s when off)",
+         (0.5, 5.0), (0.1, 30.0), 3.0, estimator="ekf", apply_fn=_glitch_duration),
     Axis("init_pos", "m", "initial position error from the hover point, uniform direction on the "
          "sphere (aux); needs start = hover", (0.0, 1.0), (0.0, 1.5), 0.0,
          aux=("init_pos_az_deg", "init_pos_el_deg"), airborne=True, draw_aux=_sphere, apply_fn=_init_pos),
@@ -284,9 +357,11 @@ def sample(axis: Axis, seed: int, draw: int, lo: float, hi: float, dist: str) ->
 
 def table() -> str:
     """The axes as a text table (``sil lab campaign --list-axes``)."""
-    rows = [f"{'axis':15} {'unit':6} {'default range':16} {'bounds':14} {'nominal':8} description"]
+    rows = [f"{'axis':19} {'unit':6} {'default range':16} {'bounds':14} {'nominal':8} {'estimator':9} "
+            "description"]
     for a in _LIST:
-        rows.append(f"{a.name:15} {a.unit or '-':6} {f'{a.default[0]:g} .. {a.default[1]:g}':16} "
-                    f"{f'{a.bounds[0]:g} .. {a.bounds[1]:g}':14} {a.nominal:<8g} {a.doc}"
+        rows.append(f"{a.name:19} {a.unit or '-':6} {f'{a.default[0]:g} .. {a.default[1]:g}':16} "
+                    f"{f'{a.bounds[0]:g} .. {a.bounds[1]:g}':14} {a.nominal:<8g} {a.estimator or 'either':9} "
+                    f"{a.doc}"
                     + (f" [{', '.join(a.dists)}]" if len(a.dists) > 1 else ""))
     return "\n".join(rows)

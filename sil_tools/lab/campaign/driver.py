@@ -203,13 +203,16 @@ def _replay_stack(c: spec.Campaign, i: int, args) -> int:
     zport = procs.free_port(socket.SOCK_STREAM)
     py = sys.executable
     sim = [py, "-m", "simulator", "--world", str(d / "world.toml"), "--airframe", str(d / "airframe.toml"),
-           "--seed", str(run_.seed), "--duration", repr(run_.t_end), "--record", str(rec),
+           "--seed", str(run_.seed), "--duration", repr(f.epoch + run_.t_end), "--record", str(rec),
            "--truth-rate", "0", "--zenoh-port", str(zport), "--truth-port", str(procs.free_port()),
            "--speed", repr(args.speed), "--log-level", "WARNING"]
     ap = [py, "-m", "autopilot", "--lab-scenario", run_.plan.scenario, "--lab-t0", repr(run_.t0),
           "--controller", run_.plan.controller, "--airframe", c.airframe, "--zenoh-port", str(zport),
           "--api-port", str(procs.free_port()), "--gcs-port", str(procs.free_port()), "--gcs-bind-port", "0",
           "--api-bind-port", "0", "--data-dir", str(d / "autopilot"), "--no-tlog", "--log-level", "WARNING"]
+    if c.estimator != "truth":  # both processes on the campaign's estimator
+        sim += ["--estimator", c.estimator]
+        ap += ["--estimator", c.estimator]
     print(f"run {i}: flying the two-process stack (files in {d})")
     with open(d / "simulator.log", "wb") as sl, open(d / "autopilot.log", "wb") as al:
         ps = [subprocess.Popen(sim, stdout=sl, stderr=subprocess.STDOUT),
@@ -222,6 +225,7 @@ def _replay_stack(c: spec.Campaign, i: int, args) -> int:
         finally:
             procs.stop_processes(ps)
     two = np.loadtxt(rec, delimiter=",", ndmin=2)
+    two = two[two[:, 0] >= f.epoch - 1e-9]  # the in-process flight's rows start at the scenario's clock
     n = min(len(two), len(f.t))
     if n == 0:
         print(f"run {i}: the stack recorded nothing; logs in {d}")

@@ -6,6 +6,13 @@ controller flies the same draws (paired). The mode decides what a draw varies:
 success drops), ``both`` alternates (even draws Monte Carlo, odd draws sweep). Scenarios cycle
 over the draws of each kind; sweep axes cycle over the axes that apply to the scenario.
 Raising ``--runs`` extends the same campaign: index i means the same flight for any N.
+
+Every flight goes through :func:`fly_world`, the one call site of the in-process loop, with the
+campaign's estimator. On the EKF path the vehicle waits on the ground until its estimator lets
+it arm, and the scenario's clock starts there (``Flight.epoch``, world sim time): the world's
+own timed events (a gust, a rotor failing, a GPS glitch) are written in world time, so a run
+with one of those axes is first flown up to that moment (the same world with the events moved
+out of reach: nothing differs before them) and then built with its events placed after it.
 """
 
 from __future__ import annotations
@@ -90,13 +97,26 @@ class Run:
     seed: int
     t0: float
     t_end: float
+    epoch: float = 0.0  # world sim time at which the scenario's clock reads 0 [s]
 
     def scenario(self):
         return make_scenario(self.plan.scenario, self.t0)
 
 
-def build(c: Campaign, i: int) -> Run:
+FAR = 1e5  # world time [s] the timed events are moved to while the EKF's alignment is measured
+
+
+def applied(c: Campaign, p: Plan) -> list:
+    """The dispersions this run draws (Monte Carlo: every one that applies; sweep: its axis)."""
+    return [d for d in c.dispersions if d.applies(p.scenario) and (p.mode == "mc" or d.axis == p.axis)]
+
+
+def build(c: Campaign, i: int, epoch: float | None = None) -> Run:
+    """Run ``i``'s world and airframe; ``epoch``: the world time the scenario's clock starts at
+    (None: measured, :func:`alignment`)."""
     p = plan(c, i)
+    if epoch is None:
+        epoch = alignment(c, i)
     world, _ = worldconfig.load_mapping(c.world)
     world = copy.deepcopy(world)
     world.setdefault("world", {})["name"] = f"{c.name}-{i}"
@@ -108,14 +128,36 @@ def build(c: Campaign, i: int) -> Run:
         world["initial"] = {"pos_ned": list(axes_mod.HOVER_NED), "attitude_deg": [0.0, 0.0, 0.0]}
     sc = make_scenario(p.scenario, c.t0)
     t_end = sc.t_end if c.max_duration is None else min(sc.t_end, c.t0 + c.max_duration)
-    ctx = axes_mod.Context(world, af, c.t0, t_end - c.t0)
+    ctx = axes_mod.Context(world, af, c.t0, t_end - c.t0, epoch=epoch)
     vals = values(c, p)
-    for d in c.dispersions:
+    for d in applied(c, p):
         v, aux = vals[d.axis]
-        if d.applies(p.scenario) and (p.mode == "mc" or d.axis == p.axis):
-            axes_mod.AXES[d.axis].apply(v, aux, ctx)
+        axes_mod.AXES[d.axis].apply(v, aux, ctx)
     axes_mod.finish(ctx)
-    return Run(p, vals, world, af, world_seed(c.seed, p.draw), c.t0, t_end)
+    return Run(p, vals, world, af, world_seed(c.seed, p.draw), c.t0, t_end, epoch)
+
+
+def fly_world(c: Campaign, run: Run, t_end: float | None = None) -> Flight:
+    """Fly ``run`` in-process with the campaign's estimator (the one call site of the loop)."""
+    cfg = worldconfig.from_mapping(run.world, run.world["world"]["name"])
+    plant = airframe_mod.from_mapping(run.airframe, run.airframe["name"])
+    kw = {} if c.estimator == "truth" else {"estimator": c.estimator}  # FlightStack's choice (issue 20)
+    f = fly(run.scenario(), cfg, run.seed, run.plan.controller, plant=plant,
+            nominal=airframe_mod.load(c.airframe), t_end=run.t_end if t_end is None else t_end, **kw)
+    if abs(f.epoch - run.epoch) > 1e-9 and run.epoch < FAR:
+        raise RuntimeError(f"the scenario started at {f.epoch:.3f} s of sim time, not at {run.epoch:.3f} s "
+                           "where this run's timed events were placed")
+    return f
+
+
+def alignment(c: Campaign, i: int) -> float:
+    """World time the scenario's clock starts at in run ``i``: 0 on the truth path; on the EKF
+    path, when its estimator let the vehicle arm, measured by flying up to it (only when a
+    timed axis is drawn: otherwise nothing depends on it)."""
+    p = plan(c, i)
+    if c.estimator == "truth" or not any(axes_mod.AXES[d.axis].timed for d in applied(c, p)):
+        return 0.0
+    return fly_world(c, build(c, i, FAR), t_end=0.0).epoch
 
 
 def columns(c: Campaign) -> list[str]:
@@ -137,7 +179,7 @@ def judge(c: Campaign, scenario: str, f: Flight, run: Run, cfg) -> dict:
         m = metrics.step_response(f, "xyz".index(scenario[-1]))
     elif k == "hover-hold":
         g = cfg.gust
-        m = metrics.hold(f, prm.get("recover_band", 0.2), None if g is None else g.start + g.duration)
+        m = metrics.hold(f, prm.get("recover_band", 0.2), None if g is None else g.start + g.duration - run.epoch)
     else:
         m = metrics.mission(f, sc.path, prm.get("accept", 0.35))
     out = {name: float(m.get(name, math.nan)) for name in METRICS}
@@ -168,14 +210,13 @@ def fly_run(c: Campaign, i: int, attempt: int = 1) -> dict:
             row[d.axis] = v
             row.update(zip(axes_mod.AXES[d.axis].aux, aux))
         cfg = worldconfig.from_mapping(run.world, run.world["world"]["name"])
-        nominal = airframe_mod.load(c.airframe)
         try:
-            plant = airframe_mod.from_mapping(run.airframe, run.airframe["name"])
+            airframe_mod.from_mapping(run.airframe, run.airframe["name"])
         except airframe_mod.AirframeError as e:  # e.g. too heavy to hover: a failure, not an error
             row.update({m: math.nan for m in METRICS}, crashed=True, severity=math.inf, success=False,
                        reason=f"plant: {e}", error="")
             return row
-        f = fly(run.scenario(), cfg, run.seed, p.controller, plant=plant, nominal=nominal, t_end=run.t_end)
+        f = fly_world(c, run)
         row.update(judge(c, p.scenario, f, run, cfg), error="")
     except Exception as e:  # a bug or a bad combination: this run's row says so, the campaign goes on
         row.setdefault("success", False)
@@ -188,11 +229,7 @@ def fly_run(c: Campaign, i: int, attempt: int = 1) -> dict:
 def flight(c: Campaign, i: int) -> tuple[Run, Flight]:
     """Fly run ``i`` and return the run and the whole flight (replay, figures)."""
     run = build(c, i)
-    cfg = worldconfig.from_mapping(run.world, run.world["world"]["name"])
-    plant = airframe_mod.from_mapping(run.airframe, run.airframe["name"])
-    f = fly(run.scenario(), cfg, run.seed, run.plan.controller, plant=plant,
-            nominal=airframe_mod.load(c.airframe), t_end=run.t_end)
-    return run, f
+    return run, fly_world(c, run)
 
 
 def encode(row: dict, cols: list[str]) -> dict:

@@ -13,6 +13,9 @@
     scenarios = ["helix", "line", "step-x", "step-z", "hover-hold", "square"]
     controllers = ["backstepping", "pid"]
     max_duration = 4.0        # optional: cap each scenario's judged time [s] (smoke tests)
+    estimator = "truth"       # what the autopilot flies on: "truth" (the state sample: the paper's
+                              #   reproduction path) | "ekf" (its EKF on the sensor models); the
+                              #   sensor axes need "ekf", the [noise] axes "truth"
 
     [dispersions]             # axis = { range = [lo, hi], sweep = [lo, hi], dist = "...", on = true,
                               #          only = [scenarios] }; sweep: the range of sweep draws
@@ -41,6 +44,7 @@ from simulator import worldconfig
 from sil_tools.lab.campaign.axes import AXES
 
 MODES = ("monte-carlo", "sweep", "both")
+ESTIMATORS = ("truth", "ekf")  # the run option --estimator's choices
 STARTS = {"ground": 8.0, "hover": 3.0}  # start -> default t0 [s]
 SHIPPED = "sil_tools.lab.campaigns"
 
@@ -100,6 +104,7 @@ class Campaign:
     success: dict  # scenario -> {criterion: limit} (filled with defaults)
     params: dict  # scenario -> {param: value}
     max_duration: float | None = None
+    estimator: str = "truth"  # what the autopilot flies on (the run option --estimator)
     source: str = ""  # the file's text
     label: str = "campaign"
     sha: str = field(default="")
@@ -138,7 +143,7 @@ def _names(label, where, v, known, noun) -> tuple:
     return tuple(v)
 
 
-def _dispersion(label: str, name: str, v, scenarios: tuple, start: str) -> Dispersion:
+def _dispersion(label: str, name: str, v, scenarios: tuple, start: str, estimator: str) -> Dispersion:
     if name not in AXES:
         raise _err(label, f"unknown dispersion {name!r} (known: {', '.join(AXES)}; see "
                           "sil lab campaign --list-axes)")
@@ -183,6 +188,11 @@ def _dispersion(label: str, name: str, v, scenarios: tuple, start: str) -> Dispe
     if ax.airborne and on and start != "hover":
         raise _err(label, f"dispersions.{name} needs campaign.start = \"hover\" (an initial error on "
                           "the ground is levelled by the ground)")
+    if ax.estimator and on and estimator != ax.estimator:
+        what = ("the sensor models, which only an estimator reads" if ax.estimator == "ekf"
+                else "the state sample, which the EKF does not read")
+        raise _err(label, f"dispersions.{name} acts on {what}: it needs campaign.estimator = "
+                          f"\"{ax.estimator}\" (this campaign's is \"{estimator}\")")
     return Dispersion(name, lo, hi, dist, on, tuple(only), slo, shi)
 
 
@@ -198,7 +208,7 @@ def parse(text: str, label: str = "campaign") -> Campaign:
     if not isinstance(c, dict):
         raise _err(label, "missing [campaign] table")
     keys = {"name", "runs", "seed", "world", "airframe", "start", "t0", "mode", "scenarios",
-            "controllers", "max_duration"}
+            "controllers", "max_duration", "estimator"}
     bad = sorted(set(c) - keys)
     if bad:
         raise _err(label, f"unknown key(s) in [campaign]: {', '.join(bad)} ({', '.join(sorted(keys))})")
@@ -221,6 +231,12 @@ def parse(text: str, label: str = "campaign") -> Campaign:
         raise _err(label, f"campaign.mode must be one of {', '.join(MODES)}, got {mode!r}")
     scenarios = _names(label, "campaign.scenarios", c["scenarios"], SCENARIOS, "scenario")
     controllers = _names(label, "campaign.controllers", c["controllers"], CONTROLLERS, "controller")
+    estimator = c.get("estimator", "truth")
+    if estimator not in ESTIMATORS:
+        raise _err(label, f"campaign.estimator must be one of {', '.join(ESTIMATORS)}, got {estimator!r}")
+    if estimator == "ekf" and start != "ground":
+        raise _err(label, "campaign.estimator = \"ekf\" needs campaign.start = \"ground\" (the EKF aligns "
+                          "on the ground before the vehicle may arm)")
     maxd = c.get("max_duration")
     if maxd is not None:
         maxd = _num(label, "campaign.max_duration", maxd)
@@ -239,7 +255,7 @@ def parse(text: str, label: str = "campaign") -> Campaign:
     disp = data.get("dispersions", {})
     if not isinstance(disp, dict):
         raise _err(label, "[dispersions] must be a table")
-    dispersions = tuple(_dispersion(label, k, v, scenarios, start) for k, v in disp.items())
+    dispersions = tuple(_dispersion(label, k, v, scenarios, start, estimator) for k, v in disp.items())
     success, params = {}, {}
     given = data.get("success", {})
     if not isinstance(given, dict):
@@ -266,7 +282,7 @@ def parse(text: str, label: str = "campaign") -> Campaign:
         success[s] = {**{k: lim for k, (_, lim) in CRITERIA[kind(s)].items()}, **success.get(s, {})}
         params[s] = {**PARAMS.get(kind(s), {}), **params.get(s, {})}
     return Campaign(name, runs, seed, world, af, start, t0, mode, scenarios, controllers, dispersions,
-                    success, params, maxd, text, label, hashlib.sha256(text.encode()).hexdigest())
+                    success, params, maxd, estimator, text, label, hashlib.sha256(text.encode()).hexdigest())
 
 
 def shipped() -> list[str]:
