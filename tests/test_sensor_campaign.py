@@ -1,0 +1,207 @@
+"""Campaigns on the sensor models (issue 20): the sensor axes write the [imu], [gps], [baro] and
+[mag] terms they name, a campaign's estimator decides which axes it may turn on (a mismatch is
+one line), the timed events follow the scenario's clock (the EKF path starts it after the
+alignment), and the sensors smoke campaign flies on the EKF without an error or a crash
+(campaigns/sensors-smoke.toml)."""
+
+from __future__ import annotations
+
+import inspect
+import math
+import subprocess
+import sys
+import time
+
+import pytest
+
+from sil_tools.lab.campaign import axes, engines, runs, spec
+from sil_tools.lab.campaign.spec import CampaignError
+from sil_tools.lab.inprocess import fly
+from simulator import worldconfig
+from tests import ROOT
+
+SENSOR_AXES = ("imu_sensor_noise", "gps_noise", "baro_noise", "mag_noise", "mag_interference", "gps_latency",
+               "gps_glitch", "gps_glitch_duration")
+TRUTH_AXES = ("imu_noise", "pos_noise", "imu_bias", "gyro_bias", "pos_bias", "sense_latency")
+MOD, _ = worldconfig.load_mapping("moderate")
+SMOKE = (ROOT / "campaigns" / "sensors-smoke.toml").read_text()
+
+
+def ctx(world: dict | None = None, epoch: float = 0.0) -> axes.Context:
+    import copy
+    return axes.Context(copy.deepcopy(MOD if world is None else world), {}, 8.0, 20.0, epoch=epoch)
+
+
+def test_every_axis_says_which_estimator_reads_it():
+    assert {n for n, a in axes.AXES.items() if a.estimator == "ekf"} == set(SENSOR_AXES)
+    assert {n for n, a in axes.AXES.items() if a.estimator == "truth"} == set(TRUTH_AXES)
+    assert {n for n, a in axes.AXES.items() if a.timed} == {"gust_amplitude", "rotor_fault", "gps_glitch"}
+    table = axes.table()
+    for name in SENSOR_AXES:
+        assert name in table
+
+
+@pytest.mark.parametrize("name, section, keys", [
+    ("imu_sensor_noise", "imu", ("gyro_noise_density", "gyro_bias_walk", "accel_noise_density", "accel_bias_walk")),
+    ("gps_noise", "gps", ("noise_h", "noise_v", "drift_h", "drift_v", "vel_noise_h", "vel_noise_v")),
+    ("baro_noise", "baro", ("noise", "drift_walk")),
+    ("mag_noise", "mag", ("noise", "bias_walk")),
+    ("mag_interference", "mag", ("motor_interference",)),
+])
+def test_noise_factors_scale_the_base_worlds_sensor_terms_and_nothing_else(name, section, keys):
+    c = ctx()
+    axes.AXES[name].apply(2.5, (), c)
+    for sec, body in MOD.items():
+        for k, v in body.items():
+            got = c.world[sec][k]
+            if sec == section and k in keys:
+                assert got == ([2.5 * a for a in v] if isinstance(v, list) else pytest.approx(2.5 * v)), k
+                assert got != v
+            else:
+                assert got == v, (sec, k)
+    cfg = worldconfig.from_mapping(c.world, "x")  # the world the models read accepts it
+    got = getattr(cfg.sensors, section)
+    base = getattr(worldconfig.from_mapping(MOD, "m").sensors, section)
+    for k in keys:
+        a, b = getattr(got, k), getattr(base, k)
+        assert (tuple(2.5 * x for x in b) == pytest.approx(a)) if isinstance(b, tuple) else a == pytest.approx(2.5 * b)
+
+
+def test_a_factor_on_a_world_without_the_term_scales_the_models_default():
+    c = axes.Context({}, {}, 8.0, 20.0)  # calm: no [imu] and no [mag] section
+    axes.AXES["mag_interference"].apply(3.0, (), c)
+    axes.AXES["imu_sensor_noise"].apply(3.0, (), c)
+    assert c.world["mag"]["motor_interference"] == [0.0, 0.0, 0.0] and c.world["imu"]["gyro_noise_density"] == 0.0
+    worldconfig.from_mapping(c.world, "calm-scaled")
+
+
+def test_gps_latency_is_written_in_seconds():
+    c = ctx()
+    axes.AXES["gps_latency"].apply(180.0, (), c)
+    assert worldconfig.from_mapping(c.world, "x").sensors.gps.latency == pytest.approx(0.18)
+
+
+@pytest.mark.parametrize("epoch", [0.0, 10.36])
+def test_the_gps_glitch_is_its_size_toward_its_heading_inside_the_judged_window(epoch):
+    ax = axes.AXES["gps_glitch"]
+    for draw in range(50):
+        size, aux = axes.sample(ax, 3, draw, 0.0, 20.0, "uniform")
+        c = ctx(epoch=epoch)
+        axes.AXES["gps_glitch_duration"].apply(2.0, (), c)
+        ax.apply(size, aux, c)
+        axes.finish(c)
+        g = worldconfig.from_mapping(c.world, "x").sensors.gps
+        n, e = g.glitch_north, g.glitch_east
+        assert math.hypot(n, e) == pytest.approx(size) and g.glitch_down == 0.0
+        if size > 1e-9:
+            assert math.degrees(math.atan2(e, n)) % 360.0 == pytest.approx(aux[0] % 360.0)
+        # 1 s into the window at the earliest, over 3 s before its end at the latest
+        assert epoch + 8.0 + 1.0 - 1e-9 <= g.glitch_time <= epoch + 8.0 + 20.0 - 3.0 - 2.0 + 1e-9
+        assert g.glitch_time == pytest.approx(epoch + 9.0 + aux[1] * (20.0 - 2.0 - 4.0))
+        assert g.glitch_duration == 2.0
+    c = ctx()
+    axes.finish(c)
+    assert worldconfig.from_mapping(c.world, "x").sensors.gps.glitch is None  # off: no glitch
+
+
+def test_timed_events_move_with_the_scenarios_clock():
+    c = spec.parse(SMOKE.replace('"hover-hold", "helix", "step-z"', '"hover-hold"')
+                   .replace("[dispersions]", "[dispersions]\ngust_amplitude = {}\nrotor_fault = {}"), "t")
+    a, b = runs.build(c, 2, epoch=0.0), runs.build(c, 2, epoch=12.5)
+    assert b.world["gps"]["glitch_time"] - a.world["gps"]["glitch_time"] == pytest.approx(12.5)
+    assert b.world["gust"]["start"] - a.world["gust"]["start"] == pytest.approx(12.5)
+    assert b.world["rotors"]["fault_time"] - a.world["rotors"]["fault_time"] == pytest.approx(12.5)
+    strip = ("glitch_time", "start", "fault_time")
+    assert ({s: {k: v for k, v in body.items() if k not in strip} for s, body in a.world.items()}
+            == {s: {k: v for k, v in body.items() if k not in strip} for s, body in b.world.items()})
+    assert (a.epoch, b.epoch) == (0.0, 12.5)
+
+
+def test_the_truth_path_starts_the_scenario_at_0_without_flying_anything(monkeypatch):
+    c = spec.load("robust-smoke")
+    monkeypatch.setattr(runs, "fly_world", lambda *a, **k: pytest.fail("nothing to measure on the truth path"))
+    assert runs.alignment(c, 3) == 0.0 and runs.build(c, 3).epoch == 0.0
+    e = spec.parse(SMOKE.replace("gps_glitch = {", "gps_glitch = { on = false,"), "no-timed")
+    assert runs.alignment(e, 0) == 0.0  # the EKF path without a timed axis: nothing depends on it
+
+
+@pytest.mark.parametrize("edit, message", [
+    (('estimator = "ekf"', 'estimator = "truth"'),
+     'dispersions.imu_sensor_noise acts on the sensor models, which only an estimator reads: it needs '
+     'campaign.estimator = "ekf" (this campaign\'s is "truth")'),
+    (("[dispersions]", "[dispersions]\npos_noise = {}"),
+     'dispersions.pos_noise acts on the state sample, which the EKF does not read: it needs '
+     'campaign.estimator = "truth"'),
+    (("[dispersions]", "[dispersions]\nsense_latency = {}"), "dispersions.sense_latency acts on the state sample"),
+    (('estimator = "ekf"', 'estimator = "kalman"'), "campaign.estimator must be one of truth, ekf, got 'kalman'"),
+    (('start = "ground"', 'start = "hover"\nt0 = 3.0'), 'campaign.estimator = "ekf" needs campaign.start = "ground"'),
+    (("gps_glitch = { range = [0.0, 20.0] }", "gps_glitch = { range = [0.0, 600.0] }"), "outside 0..500 m"),
+])
+def test_an_axis_its_estimator_does_not_read_is_refused_in_one_line(edit, message):
+    text = SMOKE.replace(*edit)
+    assert text != SMOKE
+    with pytest.raises(CampaignError) as e:
+        spec.parse(text, "bad.toml")
+    assert message in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_sensor_axis_turned_off_is_allowed_on_the_truth_path_and_the_cli_refuses_a_mismatch(tmp_path):
+    off = SMOKE.replace('estimator = "ekf"', 'estimator = "truth"').replace('start = "ground"', 'start = "hover"')
+    for name in SENSOR_AXES:
+        off = off.replace(f"{name} = {{", f"{name} = {{ on = false,")
+    assert spec.parse(off, "off").estimator == "truth"
+    (tmp_path / "bad.toml").write_text(SMOKE.replace('estimator = "ekf"', 'estimator = "truth"'))
+    p = subprocess.run([sys.executable, "-m", "sil_tools", "lab", "campaign", str(tmp_path / "bad.toml")],
+                       cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and "Traceback" not in p.stderr
+    assert 'needs campaign.estimator = "ekf"' in p.stderr
+
+
+def test_shipped_sensor_campaigns_fly_on_the_ekf_with_the_three_controllers():
+    c = spec.load("sensors")
+    assert c.estimator == "ekf" and c.controllers == ("backstepping", "pid", "px4") and c.mode == "both"
+    names = {d.axis for d in c.dispersions}
+    assert set(SENSOR_AXES) <= names and not names & set(TRUTH_AXES)
+    s = spec.load("sensors-smoke")
+    assert s.estimator == "ekf" and s.runs <= 10 and s.max_duration is not None
+
+
+# --- flown: needs the EKF and the flight stack's estimator choice -----------------------------
+
+def _ekf_loop() -> str | None:
+    """Why the in-process loop cannot fly on the EKF yet (None: it can)."""
+    try:
+        import autopilot.estimation  # noqa: F401
+    except ImportError:
+        return "no autopilot/estimation on this branch yet (issue 20's EKF)"
+    if "estimator" not in inspect.signature(fly).parameters:
+        return "the in-process loop has no estimator choice yet (FlightStack's, issue 20's vehicle part)"
+    return None
+
+
+BOUND_S = 600.0  # wall seconds the 6 runs may take on a loaded machine
+
+
+@pytest.mark.skipif(_ekf_loop() is not None, reason=str(_ekf_loop()))
+def test_the_sensors_smoke_campaign_flies_on_the_ekf_without_an_error_or_a_crash():
+    c = spec.load("sensors-smoke")
+    rows = {}
+    start = time.monotonic()
+    engines.run_local(c, list(range(c.runs)), 1, lambda r: rows.__setitem__(r["index"], r))
+    assert time.monotonic() - start < BOUND_S
+    assert sorted(rows) == list(range(c.runs))
+    assert not [r["error"] for r in rows.values() if r["error"]]
+    crashed = sorted(i for i, r in rows.items() if r["crashed"])
+    assert not crashed, f"crashed runs: {crashed} (sil lab replay sensors-smoke --run N)"
+    assert all(r["gps_glitch"] > 0.0 for r in rows.values())  # every draw glitched the GPS
+
+
+@pytest.mark.skipif(_ekf_loop() is not None, reason=str(_ekf_loop()))
+def test_an_ekf_run_places_its_glitch_after_the_alignment_and_replays_bit_for_bit():
+    c = spec.load("sensors-smoke")
+    run, f = runs.flight(c, 0)
+    assert run.epoch > 1.0 and f.epoch == run.epoch  # the EKF aligned on the ground first
+    assert run.world["gps"]["glitch_time"] > run.epoch + c.t0
+    a, b = runs.fly_run(c, 0), runs.fly_run(c, 0)
+    assert {k: v for k, v in a.items() if k not in runs.VOLATILE} == {k: v for k, v in b.items()
+                                                                     if k not in runs.VOLATILE}
