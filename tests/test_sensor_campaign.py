@@ -122,7 +122,8 @@ def test_the_truth_path_starts_the_scenario_at_0_without_flying_anything(monkeyp
     monkeypatch.setattr(runs, "fly_world", lambda *a, **k: pytest.fail("nothing to measure on the truth path"))
     assert runs.alignment(c, 3) == 0.0 and runs.build(c, 3).epoch == 0.0
     e = spec.parse(SMOKE.replace("gps_glitch = {", "gps_glitch = { on = false,"), "no-timed")
-    assert runs.alignment(e, 0) == 0.0  # the EKF path without a timed axis: nothing depends on it
+    assert runs.alignment(e, 0) is None  # the EKF path without a timed axis: nothing depends on it
+    assert runs.build(e, 0).epoch is None
 
 
 @pytest.mark.parametrize("edit, message", [
@@ -205,3 +206,31 @@ def test_an_ekf_run_places_its_glitch_after_the_alignment_and_replays_bit_for_bi
     a, b = runs.fly_run(c, 0), runs.fly_run(c, 0)
     assert {k: v for k, v in a.items() if k not in runs.VOLATILE} == {k: v for k, v in b.items()
                                                                      if k not in runs.VOLATILE}
+
+
+def test_the_ekf_paths_alignment_is_measured_with_the_events_out_of_reach(monkeypatch):
+    """The plumbing around the loop (the loop itself is flown above): the first flight of a
+    timed run sees its events beyond reach and flies one period of the scenario; its epoch
+    places the events of the run; a loop that does not report its epoch is an error."""
+    c = spec.load("sensors-smoke")
+    seen = []
+
+    class Flown:
+        def __init__(self, epoch):
+            self.epoch = epoch
+
+    def fake(scenario, cfg, seed, controller, plant, nominal, t_end, estimator):
+        seen.append((cfg.sensors.gps.glitch_time, t_end, estimator))
+        return Flown(10.412)
+
+    monkeypatch.setattr(runs, "fly", fake)
+    assert runs.alignment(c, 1) == 10.412
+    assert seen[0][0] > runs.FAR and seen[0][1:] == (0.004, "ekf")
+    run = runs.build(c, 1)
+    assert run.epoch == 10.412 and run.world["gps"]["glitch_time"] > 10.412 + c.t0 + 1.0 - 1e-9
+    monkeypatch.setattr(runs, "fly", lambda *a, **k: Flown(0.0))
+    with pytest.raises(RuntimeError, match=r"did not report when the scenario's clock started"):
+        runs.alignment(c, 1)
+    monkeypatch.setattr(runs, "fly", lambda *a, **k: Flown(11.0))  # a loop that starts elsewhere
+    with pytest.raises(RuntimeError, match=r"the scenario started at 11.000 s of sim time, not at 10.412 s"):
+        runs.fly_world(c, run)

@@ -29,6 +29,7 @@ import numpy as np
 
 from autopilot.guidance.trajectories import scenario as make_scenario
 from sil_contract import airframe as airframe_mod
+from sil_contract.runconfig import CONTROL_PERIOD_S
 from sil_tools.lab import metrics
 from sil_tools.lab.campaign import axes as axes_mod
 from sil_tools.lab.campaign.spec import CRITERIA, Campaign, kind
@@ -97,7 +98,8 @@ class Run:
     seed: int
     t0: float
     t_end: float
-    epoch: float = 0.0  # world sim time at which the scenario's clock reads 0 [s]
+    epoch: float | None = 0.0  # world sim time at which the scenario's clock reads 0 [s]; None:
+    #                            not measured (the EKF path without a timed event: nothing depends on it)
 
     def scenario(self):
         return make_scenario(self.plan.scenario, self.t0)
@@ -113,7 +115,7 @@ def applied(c: Campaign, p: Plan) -> list:
 
 def build(c: Campaign, i: int, epoch: float | None = None) -> Run:
     """Run ``i``'s world and airframe; ``epoch``: the world time the scenario's clock starts at
-    (None: measured, :func:`alignment`)."""
+    (None: :func:`alignment`'s)."""
     p = plan(c, i)
     if epoch is None:
         epoch = alignment(c, i)
@@ -128,7 +130,7 @@ def build(c: Campaign, i: int, epoch: float | None = None) -> Run:
         world["initial"] = {"pos_ned": list(axes_mod.HOVER_NED), "attitude_deg": [0.0, 0.0, 0.0]}
     sc = make_scenario(p.scenario, c.t0)
     t_end = sc.t_end if c.max_duration is None else min(sc.t_end, c.t0 + c.max_duration)
-    ctx = axes_mod.Context(world, af, c.t0, t_end - c.t0, epoch=epoch)
+    ctx = axes_mod.Context(world, af, c.t0, t_end - c.t0, epoch=epoch or 0.0)
     vals = values(c, p)
     for d in applied(c, p):
         v, aux = vals[d.axis]
@@ -144,20 +146,26 @@ def fly_world(c: Campaign, run: Run, t_end: float | None = None) -> Flight:
     kw = {} if c.estimator == "truth" else {"estimator": c.estimator}  # FlightStack's choice (issue 20)
     f = fly(run.scenario(), cfg, run.seed, run.plan.controller, plant=plant,
             nominal=airframe_mod.load(c.airframe), t_end=run.t_end if t_end is None else t_end, **kw)
-    if abs(f.epoch - run.epoch) > 1e-9 and run.epoch < FAR:
+    if run.epoch is not None and run.epoch < FAR and abs(f.epoch - run.epoch) > 1e-9:
         raise RuntimeError(f"the scenario started at {f.epoch:.3f} s of sim time, not at {run.epoch:.3f} s "
                            "where this run's timed events were placed")
     return f
 
 
-def alignment(c: Campaign, i: int) -> float:
+def alignment(c: Campaign, i: int) -> float | None:
     """World time the scenario's clock starts at in run ``i``: 0 on the truth path; on the EKF
-    path, when its estimator let the vehicle arm, measured by flying up to it (only when a
-    timed axis is drawn: otherwise nothing depends on it)."""
+    path, when its estimator let the vehicle arm, measured by flying up to it; None when no
+    timed axis is drawn (nothing depends on it)."""
     p = plan(c, i)
-    if c.estimator == "truth" or not any(axes_mod.AXES[d.axis].timed for d in applied(c, p)):
+    if c.estimator == "truth":
         return 0.0
-    return fly_world(c, build(c, i, FAR), t_end=0.0).epoch
+    if not any(axes_mod.AXES[d.axis].timed for d in applied(c, p)):
+        return None
+    epoch = fly_world(c, build(c, i, FAR), t_end=CONTROL_PERIOD_S).epoch  # one period of the scenario
+    if not epoch > 0.0:  # no estimator aligns in no time: the loop did not say when it started
+        raise RuntimeError("the in-process loop did not report when the scenario's clock started "
+                           "(Flight.epoch): the timed events cannot be placed")
+    return epoch
 
 
 def columns(c: Campaign) -> list[str]:
@@ -179,7 +187,7 @@ def judge(c: Campaign, scenario: str, f: Flight, run: Run, cfg) -> dict:
         m = metrics.step_response(f, "xyz".index(scenario[-1]))
     elif k == "hover-hold":
         g = cfg.gust
-        m = metrics.hold(f, prm.get("recover_band", 0.2), None if g is None else g.start + g.duration - run.epoch)
+        m = metrics.hold(f, prm.get("recover_band", 0.2), None if g is None else g.start + g.duration - f.epoch)
     else:
         m = metrics.mission(f, sc.path, prm.get("accept", 0.35))
     out = {name: float(m.get(name, math.nan)) for name in METRICS}
