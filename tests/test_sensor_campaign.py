@@ -12,6 +12,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from sil_tools.lab.campaign import axes, engines, runs, spec
@@ -234,3 +235,63 @@ def test_the_ekf_paths_alignment_is_measured_with_the_events_out_of_reach(monkey
     monkeypatch.setattr(runs, "fly", lambda *a, **k: Flown(11.0))  # a loop that starts elsewhere
     with pytest.raises(RuntimeError, match=r"the scenario started at 11.000 s of sim time, not at 10.412 s"):
         runs.fly_world(c, run)
+
+
+def test_estimator_errors_against_truth_by_hand():
+    from types import SimpleNamespace
+
+    from sil_contract import frames
+    from sil_tools.lab.campaign import estimates
+    t = np.arange(0.0, 10.0, 0.004)
+    X = np.zeros((len(t), 12))
+    X[:, 0], X[:, 2], X[:, 4], X[:, 10] = 1.0, 2.0, 3.0, 0.3  # NWU (1, 2, 3), psi 0.3 rad
+    log = estimates.Log()
+    for k, tk in enumerate(t):
+        glitched = 6.0 <= tk < 7.0
+        pos = (1.0 + 0.3 + (5.0 if glitched else 0.0), -2.0 - 0.4, -3.0 + 0.1)  # NED: (0.3, -0.4, 0.1) off
+        q = frames.euler_ned_to_quat(math.radians(1.0), math.radians(-2.0), -0.3 + math.radians(0.5))
+        log(tk, SimpleNamespace(navigation=SimpleNamespace(est=SimpleNamespace(pos=pos, q=q))))
+    log(1.0, SimpleNamespace(navigation=SimpleNamespace(est=None)))  # not yet estimating: nothing kept
+    m = estimates.errors(t, X, 4.0, log, (6.0, 7.0))
+    n = np.sum(t >= 4.0 - 1e-9)
+    n_g = np.sum((t >= 6.0 - 1e-9) & (t < 7.0 - 1e-9))
+    h2 = ((n - n_g) * 0.25 + n_g * (5.3 ** 2 + 0.16)) / n
+    assert m["est_h_rms"] == pytest.approx(math.sqrt(h2)) and m["est_v_rms"] == pytest.approx(0.1)
+    assert m["est_tilt_rms_deg"] == pytest.approx(math.sqrt(2.5)) and m["est_yaw_rms_deg"] == pytest.approx(0.5)
+    assert m["glitch_moved"] == pytest.approx(math.hypot(5.3, 0.4))
+    assert math.isnan(estimates.errors(t, X, 4.0, log)["glitch_moved"])
+    assert estimates.glitch_window({"gps": {"glitch_east": 3.0, "glitch_time": 20.0, "glitch_duration": 2.0}},
+                                   11.5) == (8.5, 10.5)
+    assert estimates.glitch_window({"gps": {"glitch_time": 20.0}}, 0.0) is None
+    assert set(estimates.METRICS) <= set(runs.columns(spec.load("sensors-smoke")))
+    assert not set(estimates.METRICS) & set(runs.columns(spec.load("robust-smoke")))
+
+
+def test_the_report_of_an_ekf_campaign_has_the_estimator_table_and_its_own_docs_section(tmp_path):
+    from sil_tools.lab.campaign import report
+    c = spec.load("ekf-targets")
+    rows = []
+    for i in range(c.runs):
+        run = runs.build(c, i, epoch=10.0)
+        hover = run.plan.scenario == "hover-hold"
+        rows.append({"index": i, "draw": i, "mode": "mc", "sweep_axis": "", "scenario": run.plan.scenario,
+                     "controller": "backstepping", "gps_glitch": run.values["gps_glitch"][0],
+                     "gps_glitch_heading_deg": 0.0, "gps_glitch_phase": 0.5,
+                     "rms": math.nan if hover else 0.05 + 0.001 * i, "est_h_rms": 0.1 + 0.001 * i, "est_v_rms": 0.05,
+                     "est_tilt_rms_deg": 0.4, "est_yaw_rms_deg": 0.6, "glitch_moved": 0.2 if hover else math.nan,
+                     "crashed": False, "severity": 0.5, "success": True, "reason": "", "error": "", "wall_s": 1.0})
+    s = report.summarize(c, rows)
+    md = report.markdown(c, s)
+    assert "estimator `ekf`" in md and "The estimator against truth" in md
+    helix = next(e for e in s["estimator_errors"] if e["scenario"] == "helix")
+    assert helix["n"] == 10 and helix["rms"]["p50"] == pytest.approx(np.median([0.05 + 0.001 * i for i in range(1, 20, 2)]))
+    assert "| backstepping | hover-hold | 10 | — | " in md and "0.200 / 0.200 |" in md
+    docs = tmp_path / "docs"
+    docs.mkdir()
+    (docs / "results.md").write_text("# Flight-quality results\n\n" + report.MARK_BEGIN + "\ntruth-fed\n"
+                                     + report.MARK_END + "\n")
+    report.write_docs(c, rows, s, docs, "sil lab campaign ekf-targets")
+    text = (docs / "results.md").read_text()
+    assert "truth-fed" in text and "## With the estimator in the loop" in text  # side by side
+    assert (docs / "results" / "campaign-ekf" / "summary.json").exists()
+    assert report.keep_section(text, "# new\n").count("With the estimator in the loop") == 1

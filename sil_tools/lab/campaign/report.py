@@ -20,6 +20,7 @@ import numpy as np
 
 from sil_tools.lab.campaign import analysis
 from sil_tools.lab.campaign import axes as axes_mod
+from sil_tools.lab.campaign import estimates
 from sil_tools.lab.campaign.spec import Campaign
 from sil_tools.lab.campaign.stats import LEVEL, margin, percentiles, wilson
 
@@ -113,10 +114,26 @@ def summarize(c: Campaign, rows: list[dict], timing: dict | None = None) -> dict
         "mean_run_s": float(np.mean([r["wall_s"] for r in rows if r["wall_s"]])) if rows else math.nan,
         "groups": groups, "margins": margins,
         "targets": analysis.targets(c.controllers, groups, margins),
+        "estimator_errors": estimator_errors(c, rated) if c.estimator != "truth" else [],
         "crash_analysis": analysis.crashes(c.controllers, [d.axis for d in c.dispersions if d.on], rows),
         "worst": [{**{k: r[k] for k in keep},
                    **{d.axis: r[d.axis] for d in c.dispersions}} for r in worst],
     }
+
+
+EST_COLS = ("rms", *estimates.METRICS)  # the path RMS against truth beside the estimator's errors
+
+
+def estimator_errors(c: Campaign, rows: list[dict]) -> list[dict]:
+    """Per controller and scenario: the median and p95 of the estimator's errors against truth
+    (issue 20's targets) and of the path RMS, over the rows given (Monte Carlo when there are)."""
+    out = []
+    for ctl in c.controllers:
+        for sc in c.scenarios:
+            sel = [r for r in rows if r["controller"] == ctl and r["scenario"] == sc and not r["error"]]
+            out.append({"controller": ctl, "scenario": sc, "n": len(sel),
+                        **{k: percentiles([r.get(k) for r in sel], (50, 95)) for k in EST_COLS}})
+    return out
 
 
 def _json_safe(o):
@@ -250,6 +267,17 @@ def markdown(c: Campaign, s: dict, fig_prefix: str = "", command: str | None = N
             cells.append(f"{analysis.margin_text(mm, m['unit'])} (n {n})")
         lines.append(f"| {name} | {m['range'][0]:g}-{m['range'][1]:g} {m['unit']} | {m['source']} | "
                      + " | ".join(cells) + " |")
+    if s.get("estimator_errors"):
+        lines += ["", "The estimator against truth (median / p95 over the runs; path RMS against truth too): "
+                  "horizontal and vertical position RMS [m], roll/pitch and yaw RMS [deg] over the judged "
+                  "window, and with a GPS glitch the largest horizontal error from its start to 3 s after "
+                  "its end [m]:", "",
+                  "| controller | scenario | runs | path RMS | horizontal | vertical | roll/pitch | yaw | glitch |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for e in s["estimator_errors"]:
+            cells = [f"{_f(e[k]['p50'], 3)} / {_f(e[k]['p95'], 3)}" if isinstance(e[k]["p50"], float) and math.isfinite(e[k]["p50"]) else "—"
+                     for k in EST_COLS]
+            lines.append(f"| {e['controller']} | {e['scenario']} | {e['n']} | " + " | ".join(cells) + " |")
     lines += ["", *analysis.markdown_crashes(s["crash_analysis"], {k: a.unit for k, a in axes_mod.AXES.items()})]
     lines += ["", f"Worst runs (replay one: `sil lab replay {c.label} --run INDEX`):", "",
               "| run | scenario | controller | draw | severity | reason |", "|---|---|---|---|---|---|"]

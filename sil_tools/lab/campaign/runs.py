@@ -32,6 +32,7 @@ from sil_contract import airframe as airframe_mod
 from sil_contract.runconfig import CONTROL_PERIOD_S
 from sil_tools.lab import metrics
 from sil_tools.lab.campaign import axes as axes_mod
+from sil_tools.lab.campaign import estimates
 from sil_tools.lab.campaign.spec import CRITERIA, Campaign, kind
 from sil_tools.lab.inprocess import Flight, fly
 from simulator import worldconfig
@@ -139,11 +140,14 @@ def build(c: Campaign, i: int, epoch: float | None = None) -> Run:
     return Run(p, vals, world, af, world_seed(c.seed, p.draw), c.t0, t_end, epoch)
 
 
-def fly_world(c: Campaign, run: Run, t_end: float | None = None) -> Flight:
-    """Fly ``run`` in-process with the campaign's estimator (the one call site of the loop)."""
+def fly_world(c: Campaign, run: Run, t_end: float | None = None, observe=None) -> Flight:
+    """Fly ``run`` in-process with the campaign's estimator (the one call site of the loop);
+    ``observe(t, stack)`` after each step of the scenario (EKF path only)."""
     cfg = worldconfig.from_mapping(run.world, run.world["world"]["name"])
     plant = airframe_mod.from_mapping(run.airframe, run.airframe["name"])
     kw = {} if c.estimator == "truth" else {"estimator": c.estimator}  # FlightStack's choice (issue 20)
+    if observe is not None:
+        kw["observe"] = observe
     f = fly(run.scenario(), cfg, run.seed, run.plan.controller, plant=plant,
             nominal=airframe_mod.load(c.airframe), t_end=run.t_end if t_end is None else t_end, **kw)
     if run.epoch is not None and run.epoch < FAR and abs(f.epoch - run.epoch) > 1e-9:
@@ -171,7 +175,8 @@ def alignment(c: Campaign, i: int) -> float | None:
 def columns(c: Campaign) -> list[str]:
     names = [d.axis for d in c.dispersions]
     aux = [a for d in c.dispersions for a in axes_mod.AXES[d.axis].aux]
-    return ["index", "draw", "mode", "sweep_axis", "scenario", "controller", *names, *aux, *METRICS,
+    est = estimates.METRICS if c.estimator != "truth" else ()
+    return ["index", "draw", "mode", "sweep_axis", "scenario", "controller", *names, *aux, *METRICS, *est,
             "crashed", "severity", "success", "reason", "error", "attempt", "wall_s", "worker"]
 
 
@@ -224,7 +229,12 @@ def fly_run(c: Campaign, i: int, attempt: int = 1) -> dict:
             row.update({m: math.nan for m in METRICS}, crashed=True, severity=math.inf, success=False,
                        reason=f"plant: {e}", error="")
             return row
-        f = fly_world(c, run)
+        if c.estimator == "truth":
+            f = fly_world(c, run)
+        else:  # the estimate against truth too (issue 20's estimator targets)
+            log = estimates.Log()
+            f = fly_world(c, run, observe=log)
+            row.update(estimates.errors(f.t, f.X, run.t0, log, estimates.glitch_window(run.world, f.epoch)))
         row.update(judge(c, p.scenario, f, run, cfg), error="")
     except Exception as e:  # a bug or a bad combination: this run's row says so, the campaign goes on
         row.setdefault("success", False)
