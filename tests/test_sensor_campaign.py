@@ -295,3 +295,15 @@ def test_the_report_of_an_ekf_campaign_has_the_estimator_table_and_its_own_docs_
     assert "truth-fed" in text and "## With the estimator in the loop" in text  # side by side
     assert (docs / "results" / "campaign-ekf" / "summary.json").exists()
     assert report.keep_section(text, "# new\n").count("With the estimator in the loop") == 1
+
+
+@pytest.mark.skipif(_ekf_loop() is not None, reason=str(_ekf_loop()))
+def test_an_ekf_run_through_the_two_processes_is_the_in_process_flight(tmp_path):
+    """Both processes on --estimator ekf, the world file with its glitch placed after the
+    alignment: the recorded truth from the scenario's start is the in-process flight's."""
+    p = subprocess.run([sys.executable, "-m", "sil_tools", "lab", "replay", "sensors-smoke", "--run", "1", "--stack",
+                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "max state difference 0" in p.stdout, p.stdout
+    world = (tmp_path / "replay-1" / "world.toml").read_text()
+    assert "glitch_time" in world
