@@ -307,3 +307,10 @@ def test_an_ekf_run_through_the_two_processes_is_the_in_process_flight(tmp_path)
     assert "max state difference 0" in p.stdout, p.stdout
     world = (tmp_path / "replay-1" / "world.toml").read_text()
     assert "glitch_time" in world
+
+
+def test_a_plant_that_cannot_hover_is_a_failed_row_on_the_ekf_path_too(monkeypatch):
+    c = spec.parse(SMOKE.replace("mass = { range = [0.9, 1.1] }", "mass = { range = [2.9, 3.0] }"), "heavy")
+    monkeypatch.setattr(runs, "fly", lambda *a, **k: pytest.fail("a plant that cannot hover is not flown"))
+    row = runs.fly_run(c, 0)
+    assert row["error"] == "" and row["crashed"] and not row["success"] and row["reason"].startswith("plant: ")

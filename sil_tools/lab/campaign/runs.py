@@ -165,7 +165,12 @@ def alignment(c: Campaign, i: int) -> float | None:
         return 0.0
     if not any(axes_mod.AXES[d.axis].timed for d in applied(c, p)):
         return None
-    epoch = fly_world(c, build(c, i, FAR), t_end=CONTROL_PERIOD_S).epoch  # one period of the scenario
+    far = build(c, i, FAR)
+    try:
+        airframe_mod.from_mapping(far.airframe, far.airframe["name"])
+    except airframe_mod.AirframeError:
+        return None  # a plant that cannot fly (too heavy to hover): fly_run's row says so
+    epoch = fly_world(c, far, t_end=CONTROL_PERIOD_S).epoch  # one period of the scenario
     if not epoch > 0.0:  # no estimator aligns in no time: the loop did not say when it started
         raise RuntimeError("the in-process loop did not report when the scenario's clock started "
                            "(Flight.epoch): the timed events cannot be placed")
