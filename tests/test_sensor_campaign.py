@@ -267,6 +267,7 @@ def test_estimator_errors_against_truth_by_hand():
     assert not set(estimates.METRICS) & set(runs.columns(spec.load("robust-smoke")))
 
 
+@pytest.mark.filterwarnings("ignore:No artists with labels")  # the second campaign's figures have no rows
 def test_the_report_of_an_ekf_campaign_has_the_estimator_table_and_its_own_docs_section(tmp_path):
     from sil_tools.lab.campaign import report
     c = spec.load("ekf-targets")
@@ -292,9 +293,14 @@ def test_the_report_of_an_ekf_campaign_has_the_estimator_table_and_its_own_docs_
                                      + report.MARK_END + "\n")
     report.write_docs(c, rows, s, docs, "sil lab campaign ekf-targets")
     text = (docs / "results.md").read_text()
-    assert "truth-fed" in text and "## With the estimator in the loop" in text  # side by side
-    assert (docs / "results" / "campaign-ekf" / "summary.json").exists()
-    assert report.keep_section(text, "# new\n").count("With the estimator in the loop") == 1
+    assert "truth-fed" in text and "## With the estimator in the loop: campaign ekf-targets" in text  # side by side
+    assert (docs / "results" / "campaign-ekf-targets" / "summary.json").exists()
+    other = spec.parse(SMOKE, "sensors-smoke.toml")  # a second EKF campaign: its own section
+    report.write_docs(other, [], report.summarize(other, []), docs)
+    text = (docs / "results.md").read_text()
+    assert "campaign ekf-targets" in text and "campaign sensors-smoke" in text and "truth-fed" in text
+    kept = report.keep_section(text, "# new\n")
+    assert kept.count("## With the estimator in the loop") == 2 and "truth-fed" in kept
 
 
 @pytest.mark.skipif(_ekf_loop() is not None, reason=str(_ekf_loop()))
