@@ -129,4 +129,4 @@ def fly(scenario: Scenario, config: WorldConfig | None = None, seed: int = 0,
         np.array(rows_ref, dtype=float)
     start = world.config.start
     return Flight(t, X, w, ref, nominal.w_min, nominal.w_max, scenario.t0,
-                  start is not None and start.airborne)
+                  start is not None and start.airborne, t0 or 0.0)
