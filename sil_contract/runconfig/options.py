@@ -203,10 +203,11 @@ OPTIONS: tuple[Option, ...] = (
     _o("home", v.HOME, DEFAULT_HOME,
        "geodetic position of the local origin (default: %s,%s,%s, PX4 SITL's home in Zurich)"
        % DEFAULT_HOME, {SIM, AUTOPILOT, UP}, metavar="LAT,LON,ALT", forward=True),
-    _o("estimator", v.TEXT, "truth",
+    _o("estimator", v.TEXT, "ekf",
        "what the controller flies on: ekf = the autopilot's error-state EKF fusing the simulated "
        "IMU, barometer, magnetometer and GPS; truth = the simulator's state "
-       "plus the world's noise, the path of the paper's reproduction tables (default: %(default)s)",
+       "plus the world's noise, the path of the paper's reproduction tables, the lab's and the pytest "
+       "plugin's default (default: %(default)s)",
        {SIM, AUTOPILOT, UP}, choices=("ekf", "truth"), forward=True),
     _o("signing-key", v.TEXT, None,
        "MAVLink 2 signing key file (32 raw bytes or 64 hex digits; `sil keygen FILE` makes one); "

@@ -83,7 +83,9 @@ class StackConfig:
     seed: int = 0  # seed of the world's random sources (vehicle k gets seed + k - 1)
     airframe: Optional[str] = None  # airframe TOML (default: the shipped os4)
     controller: Optional[str] = None  # a registered controller (autopilot/control/registry.py); None: the default
-    estimator: Optional[str] = None  # what the controller flies on: "ekf" or "truth"; None: sil up's default
+    estimator: Optional[str] = "truth"  # what the controller flies on: "truth" (the plugin's default: armable
+    #   at once, like its speed 0, for fast tests of missions and scripts) or "ekf" (sil up's default:
+    #   the EKF on the simulated sensors, armable once converged, ~11 s of sim time); None: sil up's
     vehicles: int = 1
     speed: float = 0.0  # sim s per wall s; 0 = as fast as possible
     params: dict = field(default_factory=dict)  # preloaded over MAVLink before the test
