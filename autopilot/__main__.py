@@ -36,6 +36,7 @@ from autopilot.mavlink.statustext import StatusText
 from autopilot.mavlink.tlog import Tlog, default_name
 from autopilot.mavlink.vehicle import COMPID, Vehicle
 from autopilot.observe import Observers
+from autopilot.quiet import InputWatch
 from autopilot.params import table
 from autopilot.params.spec import values_to
 from autopilot.params.store import ParamStore
@@ -45,6 +46,7 @@ from sil_contract.bus import keys, link, wire
 from sil_contract.mavudp import MavUdpLink
 
 log = logging.getLogger("autopilot")
+QUIET_WAIT_S = 0.25  # a wait under a quiescence offer: the simulator sends a sample every <= 0.2 s
 SUPPLIED = {"controller": (registry.NAMES, registry.DEFAULT)}  # the controllers: autopilot.control.registry
 
 
@@ -158,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     stop = runconfig.StopFlag()
     try:
         return run(args, FlightStack(commander, controller, vehicle, args.state_timeout, script,
-                                     rotor_failure), stop)
+                                     rotor_failure, quiescence=args.quiescence == "on"), stop)
     finally:
         vehicle.flightlog.stop()
         for lk in links:
@@ -211,9 +213,26 @@ def run(args, stack: FlightStack, stop) -> int:
 def _loop(stack: FlightStack, pub, rx, stop, faults=None, observers: Observers | None = None) -> None:
     injection = stack.commander.injection
     spin = rx.spin
+    # quiescent (autopilot/quiet.py): the main thread waits for samples; this sees the sockets
+    watch = InputWatch([lk.sock for lk in stack.vehicle.links], rx.wake) if stack.quiescence else None
+    try:
+        _steps(stack, pub, rx, stop, faults, observers, injection, spin, watch)
+    finally:
+        if watch is not None:
+            watch.close()
+
+
+def _steps(stack, pub, rx, stop, faults, observers, injection, spin, watch) -> None:
     while not stop:
-        payload = rx.recv(0.05)
+        quiet = stack.offered and not stack.wake_pending
+        if watch is not None and quiet:
+            watch.arm()
+        elif watch is not None:
+            watch.disarm()
+        payload = rx.recv(QUIET_WAIT_S if quiet else 0.05)  # quiescent: samples come anyway
         wall = time.monotonic()
+        if payload is None and quiet and watch.fired:  # input: end the offer, the next step reads it
+            pub.put(stack.wake().encode())
         sample = None
         if payload is not None:
             try:
@@ -238,6 +257,8 @@ def _loop(stack: FlightStack, pub, rx, stop, faults=None, observers: Observers |
         if observers is not None:  # sil view: decimated, dropped under load, never waits
             observers.update(stack, answer)
         stack.service(now)  # MAVLink while the simulator integrates
+        if stack.must_wake:  # input under a standing quiescence offer
+            pub.put(stack.wake().encode())
 
 
 if __name__ == "__main__":

@@ -11,6 +11,11 @@ in-process loop (tests, the lab, benchmarks) runs without Zenoh, so both fly the
 - :meth:`FlightStack.idle`: called when no sample came: state-stream watchdog, and MAVLink
   on the wall clock so ground stations still see the vehicle.
 
+At rest (disarmed on the ground, motors stopped) an answer may offer quiescence: the
+simulator then skips the samples before its ``quiet_until``, and :meth:`FlightStack.service`
+sends the telemetry of the periods skipped, stamped with their times (:mod:`autopilot.quiet`,
+docs/lockstep.md "Quiescence").
+
 New parameter values go into effect through the vehicle's ``ParamService`` (the typed
 configure step ``table.apply``), not through the stack.
 """
@@ -18,6 +23,7 @@ configure step ``table.apply``), not through the stack.
 from __future__ import annotations
 
 import logging
+import math
 from typing import Callable
 
 from autopilot.control.estimator import StateFilter
@@ -27,6 +33,7 @@ from autopilot.guidance.rotor_failure import RotorFailure
 from autopilot.guidance.types import Guidance, Motors
 from autopilot.mavlink.telemetry import FlightView
 from autopilot.mavlink.vehicle import Vehicle
+from autopilot.quiet import QUIET_SPAN_S, at_rest
 from sil_contract.bus import wire
 from sil_contract.runconfig import CONTROL_PERIOD_S
 from sil_contract.mavudp import mavlink
@@ -44,7 +51,7 @@ class FlightStack:
     def __init__(self, commander: Commander, controller: Controller, vehicle: Vehicle | None = None,
                  state_timeout: float = 0.5,
                  script: Callable[[Commander, float, float], None] | None = None,
-                 rotor_failure: RotorFailure | None = None):
+                 rotor_failure: RotorFailure | None = None, quiescence: bool = False):
         self.commander = commander
         self.controller = controller
         self.vehicle = vehicle
@@ -71,6 +78,12 @@ class FlightStack:
         # the rotor-loss failsafe (its parameters reach it as a ParamService listener,
         # autopilot/__main__.py): flies instead of the controller once a rotor is found lost
         self.rotor_failure = rotor_failure if rotor_failure is not None else RotorFailure(controller.airframe)
+        # the quiescent lockstep (autopilot/quiet.py): offers only to a paced or gated simulator
+        self.quiescence = quiescence
+        self.offered = False  # the last answer offered quiescence: periods may go by unseen
+        self.wake_pending = False  # input waits unread (a hold, a wake-up): the next answer offers none
+        self.must_wake = False  # service read input while an offer stands: end it (wake())
+        self._told: float | None = None  # telemetry sent for every period up to this sim time
 
     def view(self, t: float) -> FlightView:
         """What telemetry reports at sim time ``t``."""
@@ -80,6 +93,8 @@ class FlightStack:
         """The answer to a held sample (a gated clock): nothing steps, the state watchdog is
         fed (``watch``: wall time), and the answer says every earlier output is sent."""
         self.last_wall = watch
+        if self._told is not None:  # quiescent up to the hold: what those periods would have sent
+            self._catch_up(sample.t, watch)
         if not self.held and self.last_t is None and self.vehicle is not None:
             # a gated clock's first hold: what streamed so far was timed on the wall clock
             # (how long this process waited for it); the streams start over on sim time
@@ -104,14 +119,18 @@ class FlightStack:
         last = self._last_answer
         if last is not None and last.seq == sample.seq and last.t == t:
             return last
-        self.held = False
+        was_held, self.held = self.held, False
+        offered, self.offered = self.offered, False
         last_t = self.last_t
         if last_t is None or not (0.0 < t - last_t <= 0.1):
             if last_t is not None and t <= last_t:
                 log.warning("sim time went back (%.3f -> %.3f s): simulator restarted", last_t, t)
                 cmd.new_world()
+                self._told = None
             self.flying = False  # resynchronise: references restart from the state
             dt = self.dt_nominal
+        elif offered and t - last_t > 1.5 * self.dt_nominal:
+            dt = self.dt_nominal  # quiescent periods went by unseen: one period, as each of them
         else:
             dt = t - last_t
             self.dt_nominal = dt
@@ -146,8 +165,41 @@ class FlightStack:
             self.flying = False
             failed.reset()
             w = (controller.airframe.w_min,) * 4 if g.motors is Motors.IDLE else _OFF
-        self._last_answer = wire.ActuatorCommand(sample.seq, t, w, cmd.armed)
+        quiet = 0.0
+        if (self.quiescence and (sample.paced or sample.gated) and not was_held and not self.wake_pending
+                and at_rest(self, sample, g)):
+            quiet = t + QUIET_SPAN_S  # the samples before it may go unsent (autopilot/quiet.py)
+        self.wake_pending = False
+        self.offered = quiet > 0.0
+        self._last_answer = wire.ActuatorCommand(sample.seq, t, w, cmd.armed, quiet_until=quiet)
         return self._last_answer
+
+    def wake(self) -> wire.ActuatorCommand:
+        """The end of the standing quiescence offer: input came (the next step reads it)."""
+        self.must_wake = False
+        self.wake_pending = True
+        last = self._last_answer
+        seq, t = (last.seq, last.t) if last is not None else (0, 0.0)
+        return wire.ActuatorCommand(seq, t, _OFF, self.commander.armed, wake=True)
+
+    def _catch_up(self, t_end: float, wall: float) -> None:
+        """Send the telemetry due in the periods skipped after ``_told`` and before
+        ``t_end``, each stamped with its period's time, from the state as it is (at rest)."""
+        base, dt = self._told, self.dt_nominal
+        n = int(round((t_end - base) / dt)) - 1 if dt > 0.0 else 0  # periods skipped before t_end
+        if n < 1:
+            return
+        sched = self.vehicle.streams.schedules
+        i = 1
+        while i <= n:
+            tv = base + i * dt
+            nxt = sched.next_due()
+            if nxt > tv + 1e-9:  # nothing due before nxt: on to its period
+                i = max(i + 1, math.ceil((nxt - 1e-9 - base) / dt)) if nxt < math.inf else n + 1
+                continue
+            self.vehicle.stream(self.view(tv), wall)
+            i += 1
+        self._told = base + n * dt
 
     def service(self, wall: float) -> None:
         """MAVLink input and telemetry after a control step (sim-time rates)."""
@@ -161,9 +213,18 @@ class FlightStack:
         self.clock = self.last_t
         if vehicle is None:
             return
+        if self._told is not None:  # periods went by unseen: their telemetry first
+            self._catch_up(self.last_t, wall)
         view = self.view(self.clock)
-        vehicle.poll(view, wall)
+        if self.offered:
+            heard = sum(lk.rx_count for lk in vehicle.links)
+            vehicle.poll(view, wall)
+            # input under a standing offer: end it, so the next step reads it (wake())
+            self.must_wake = heard != sum(lk.rx_count for lk in vehicle.links) or self.commander.injection.pending
+        else:
+            vehicle.poll(view, wall)
         vehicle.stream(view, wall)
+        self._told = self.last_t if self.offered else None
         self._report_rejections(wall)
 
     def _report_rejections(self, wall: float) -> None:

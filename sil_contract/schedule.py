@@ -72,6 +72,11 @@ class Schedules:
             sched.restart()
         self._lo, self._hi = math.inf, -math.inf
 
+    def next_due(self) -> float:
+        """The earliest time any schedule is due next (``-inf``: at the next ``due``; ``inf``:
+        never), without changing any of them."""
+        return min((s._next for s in self._items.values() if s.period != math.inf), default=math.inf)
+
     def due(self, t: float) -> list:
         tt = t + 1e-9
         if self._lo <= tt < self._hi:

@@ -131,7 +131,8 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop, rec
                          battery=Battery(args.battery_mah) if args.battery_mah > 0 else None,
                          record=record, faults=poll_faults, pace_quantum=args.pace_quantum * 1e-3,
                          observer=ZenohTruth(observe, args.observe_rate) if observe is not None else None,
-                         gate=Gate(session, vid) if args.gated else None)
+                         gate=Gate(session, vid) if args.gated else None,
+                         quiescence=args.quiescence == "on")
         alive = session.liveliness().declare_subscriber(keys.alive(vid, keys.AUTOPILOT), clock.on_liveliness)
         wall0 = time.monotonic()
         try:

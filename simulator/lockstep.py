@@ -22,6 +22,19 @@ States (docs/lockstep.md "The clock's states"):
   the machine's scheduling: the same seed flies the same trajectory (docs/testing.md,
   "Determinism"). While held, the held sample is re-sent every ``HOLD_KEEPALIVE_S`` (the
   autopilot's state watchdog stays fed).
+- quiescent (a sub-state of ``LOCKSTEP``, docs/lockstep.md "Quiescence"): the autopilot's
+  answer offered quiescence (``ActuatorCommand.quiet_until``: the vehicle is disarmed on
+  the ground, motors stopped, and its answers to the samples before that sim time would be
+  the same stopped rotors). The world still integrates every period exactly as in lockstep
+  (noise draws, wind, battery, truth, record), with those rotors, but the samples are not
+  sent and no answer is awaited; the first period at or after ``quiet_until`` is exchanged
+  again (the autopilot streams its telemetry from those, and renews the offer). It ends at
+  once on the autopilot's wake-up (``ActuatorCommand.wake``: something reached it), a new
+  fault table, a grant after a hold, the vehicle off the ground, the autopilot's
+  liveliness token gone, and after ``HOLD_KEEPALIVE_S`` wall seconds without a sample (the
+  autopilot's state watchdog). Paced, it sleeps until the next period due, woken early by a
+  wake-up. Only paced or gated clocks go quiescent: at ``--speed 0`` without a gate the
+  clock would run away from every client on a wall clock.
 - ``FREE_RUN``: the autopilot stopped answering (no matching answer within
   ``peer_timeout`` wall seconds, or its liveliness token vanished: killed, frozen, network
   gone). The world keeps integrating, paced at ``--speed`` (real time when that is 0),
@@ -45,7 +58,10 @@ log = logging.getLogger("simulator")
 
 STOPPED = (0.0, 0.0, 0.0, 0.0)
 _NO_STATE = (0.0,) * 12  # a held sample carries no state (the autopilot must not use it)
-HOLD_KEEPALIVE_S = 0.2  # wall seconds between re-sent held samples and held messages
+HOLD_KEEPALIVE_S = 0.2  # wall seconds between re-sent held samples and held messages; and the
+#                        longest a quiescent lockstep goes without sending the autopilot a sample
+QUIET_QUANTUM_S = 0.05  # quiescent and paced: run up to this far ahead of the wall clock, then
+#                         sleep (a wake-up interrupts the sleep); fewer wake-ups than pace_quantum
 
 
 class Gate:
@@ -90,7 +106,8 @@ class Lockstep:
     def __init__(self, world: World, truth: TruthStream, pub, rx: link.LockstepReceiver, *,
                  vehicle_id: int, speed: float, peer_timeout: float, esc_timeout: float = 0.25,
                  keep_waits: bool = False, battery=None, record=None, faults=None,
-                 pace_quantum: float = 0.02, observer=None, gate: Gate | None = None):
+                 pace_quantum: float = 0.02, observer=None, gate: Gate | None = None,
+                 quiescence: bool = True):
         self.world, self.truth, self.pub, self.rx = world, truth, pub, rx
         self.observer = observer  # a simulator.truth.ZenohTruth (or anything with its update()), or None
         self.gate = gate  # --gated: the clock runs only as far as a client granted
@@ -112,6 +129,11 @@ class Lockstep:
         self.peer_gone = False  # the autopilot's liveliness token vanished
         self.bad_payloads = 0
         self.waits = collections.deque(maxlen=200_000) if keep_waits else None  # exchange waits [s]
+        # the quiescent lockstep (docs/lockstep.md "Quiescence"): paced or gated clocks only
+        self.quiescence = quiescence and (speed > 0 or gate is not None)
+        self.quiet_until = 0.0  # the autopilot's offer in effect: skip periods before this sim time
+        self.quiet_periods = 0  # periods integrated without an exchange
+        self._put_wall = 0.0  # wall time of the last sample sent to the autopilot
         self._report_wall = -1e9
         self._anchor()
 
@@ -139,21 +161,28 @@ class Lockstep:
                 if not self._hold(stop):
                     break
                 continue
-            self._poll_faults()
+            if self._poll_faults():
+                self.quiet_until = 0.0  # a new fault table: the autopilot sees its effect now
             battery = self.battery.sample() if self.battery else wire.NO_BATTERY
             battery = world.injected.battery(battery)
             # the autopilot gets the measured (noisy) state; truth and record stay exact
             X_s, w_s, landed_s = world.sense()
-            sample = wire.encode_state(self.seq, world.t, X_s, w_s, landed_s, battery, world.pos_valid, paced,
-                                       self.gate is not None)
-            self.pub.put(sample)
-            t_put = time.perf_counter()
+            quiet = self.quiet_until > 0.0 and self._quiet()
+            if not quiet:
+                sample = wire.encode_state(self.seq, world.t, X_s, w_s, landed_s, battery, world.pos_valid,
+                                           paced, self.gate is not None)
+                self.pub.put(sample)
+                t_put = time.perf_counter()
+                self._put_wall = time.monotonic()
             self.truth.update(world.t, world.X, world.w)
             if self.observer is not None:  # observers on Zenoh (sil view): decimated, never blocks
                 self.observer.update(self.seq, world.t, world.X, world.w, world.landed, battery)
             if self.record is not None:
                 self.record.write(",".join(map(repr, (world.t, *world.X, *world.w))) + "\n")
-            if self.state is State.FREE_RUN:
+            if quiet:  # the autopilot's offer: these stopped rotors are its answer
+                w = STOPPED
+                self.quiet_periods += 1
+            elif self.state is State.FREE_RUN:
                 w = self._free_run_command()
             else:
                 w = self._wait_answer(sample, t_put, stop)
@@ -163,7 +192,7 @@ class Lockstep:
             if self.battery:
                 self.battery.step(world.w, 1.0 / world.control_rate, world.airframe)
             self.seq += 1
-            self._pace()
+            self._pace(quiet)
 
     def _hold(self, stop) -> bool:
         """Hold the clock at the current sim time until a later grant (False: stopping)."""
@@ -179,6 +208,7 @@ class Lockstep:
             if gate.until > t + 1e-9:
                 self._drain_answers()
                 self._anchor()  # pace from here: the hold is not time to catch up
+                self.quiet_until = 0.0  # a grant wakes: the autopilot reads what came meanwhile
                 return True
             if not acked:
                 payload = self.rx.recv(HOLD_KEEPALIVE_S)
@@ -219,11 +249,12 @@ class Lockstep:
         while self.rx.poll() is not None:
             pass
 
-    def _poll_faults(self) -> None:
+    def _poll_faults(self) -> bool:
         """Apply the newest fault table the autopilot sent, when it differs from the one in
-        effect (a table, not events: a restarted autopilot or simulator converges)."""
+        effect (a table, not events: a restarted autopilot or simulator converges); True
+        when one took effect."""
         if self.faults is None:
-            return
+            return False
         newest = None
         while (payload := self.faults()) is not None:
             try:
@@ -232,11 +263,13 @@ class Lockstep:
                 self.bad_payloads += 1
                 log.warning("ignoring bad fault payload: %s", e)
         if newest is None:
-            return
+            return False
         self.fault_seq = newest.seq
         if not newest.same_table(self.world.injected.command):
             log.info("faults injected at sim t=%.3f s: %s", self.world.t, newest)
             self.world.inject(newest)
+            return True
+        return False
 
     def _decode(self, payload: bytes) -> wire.ActuatorCommand | None:
         try:
@@ -254,15 +287,32 @@ class Lockstep:
             self.peer_gone = False
             self._anchor()
         self.last_cmd, self.last_answer_t = cmd.w, self.world.t
+        if self.quiescence:
+            self.quiet_until = cmd.quiet_until
         return cmd.w
+
+    def _quiet(self) -> bool:
+        """Whether this period goes without an exchange (an offer is in effect): the
+        offer still covers it and nothing has ended it (see the module's states)."""
+        world = self.world
+        while (payload := self.rx.poll()) is not None:  # a wake-up (nothing else comes now)
+            cmd = self._decode(payload)
+            if cmd is not None and cmd.wake:
+                self.quiet_until = 0.0
+        if (self.state is not State.LOCKSTEP or self.peer_gone or not world.landed
+                or world.t >= self.quiet_until - 1e-9
+                or time.monotonic() - self._put_wall > HOLD_KEEPALIVE_S):
+            self.quiet_until = 0.0
+            return False
+        return True
 
     def _wait_answer(self, sample: bytes, t_put: float, stop) -> tuple | None:
         while not stop:
             payload = self.rx.recv(self.peer_timeout)
             if payload is not None:
                 cmd = self._decode(payload)
-                if cmd is None or cmd.seq != self.seq or cmd.held:
-                    continue  # garbage, an answer to an older (re-sent) sample, or to a held one
+                if cmd is None or cmd.seq != self.seq or cmd.held or cmd.wake:
+                    continue  # garbage, an answer to an older (re-sent) or held sample, a wake-up
                 if self.waits is not None and self.state is State.LOCKSTEP:
                     self.waits.append(time.perf_counter() - t_put)
                 return self._answer(cmd)
@@ -270,6 +320,7 @@ class Lockstep:
                 break
             if self.state is State.LOCKSTEP:  # timed out, or woken by the liveliness callback
                 self.state = State.FREE_RUN
+                self.quiet_until = 0.0
                 log.warning("autopilot lost at sim t=%.3f s (%s): free-running at %gx real time, "
                             "last command held %.2f s then rotors stopped", self.world.t,
                             "liveliness token gone" if self.peer_gone else
@@ -284,6 +335,7 @@ class Lockstep:
                 self._report_wall = now
             self.truth.heartbeat()
             self.pub.put(sample)  # an autopilot that starts now answers this one
+            self._put_wall = now
         return None
 
     def _free_run_command(self, poll: bool = True) -> tuple:
@@ -294,27 +346,43 @@ class Lockstep:
                 if payload is None:
                     break
                 cmd = self._decode(payload)
-                if cmd is not None and cmd.seq == self.seq and not cmd.held:
+                if cmd is not None and cmd.seq == self.seq and not cmd.held and not cmd.wake:
                     return self._answer(cmd)
         if self.world.t - self.last_answer_t < self.esc_timeout:
             return self.last_cmd
         return STOPPED
 
-    def _pace(self) -> None:
+    def _pace(self, quiet: bool = False) -> None:
         speed = self.speed if self.speed > 0 else (1.0 if self.state is State.FREE_RUN else 0.0)
         if speed <= 0:
             return
         delay = self._wall0 + (self.world.t - self._sim0) / speed - time.monotonic()
-        if delay > self.pace_quantum:  # ahead by a quantum: sleep until on time
+        if quiet:  # quiescent: sleep until on time, unless the autopilot wakes us first
+            if delay > QUIET_QUANTUM_S:
+                self._sleep_quiet(delay)
+        elif delay > self.pace_quantum:  # ahead by a quantum: sleep until on time
             time.sleep(delay)
         elif delay < -0.5:  # fell behind (slow machine): re-anchor instead of sprinting
             self._anchor()
+
+    def _sleep_quiet(self, delay: float) -> None:
+        """Sleep ``delay`` wall seconds, or until a wake-up (or the liveliness callback)."""
+        payload = self.rx.recv(delay)
+        while payload is not None:
+            cmd = self._decode(payload)
+            if cmd is not None and cmd.wake:
+                self.quiet_until = 0.0
+                return
+            payload = self.rx.poll()
+        if self.peer_gone:
+            self.quiet_until = 0.0
 
     def stats(self, wall_s: float) -> dict:
         waits = sorted(self.waits or [])
         n = len(waits)
         return {
             "exchanges": n,
+            "quiet_periods": self.quiet_periods,
             "exchange_wait_median_us": waits[n // 2] * 1e6 if n else None,
             "exchange_wait_p99_us": waits[min(n - 1, int(n * 0.99))] * 1e6 if n else None,
             "sim_s": self.world.t,

@@ -26,6 +26,18 @@ def test_state_sample_round_trips_bit_exact():
 def test_actuator_command_round_trips_bit_exact():
     c = wire.ActuatorCommand(seq=99, t=0.396, w=(60.0, 300.5, 0.0, 330.0), armed=True)
     assert wire.ActuatorCommand.decode(c.encode()) == c
+    offer = wire.ActuatorCommand(7, 0.028, (0.0,) * 4, quiet_until=0.128)  # a quiescence offer
+    wake = wire.ActuatorCommand(7, 0.028, (0.0,) * 4, wake=True)
+    assert wire.ActuatorCommand.decode(offer.encode()) == offer and offer.quiet_until == 0.128 and not offer.wake
+    assert wire.ActuatorCommand.decode(wake.encode()).wake and c.quiet_until == 0.0 and not c.wake
+
+
+@pytest.mark.parametrize("quiet", [math.nan, math.inf, -0.004])
+def test_actuator_decoder_refuses_a_quiescence_offer_that_is_no_sim_time(quiet):
+    raw = bytearray(wire.ActuatorCommand(1, 0.0, (0.0,) * 4).encode())
+    struct.pack_into("<d", raw, wire._ACT.size - 8, quiet)
+    with pytest.raises(wire.CodecError, match="quiet_until"):
+        wire.ActuatorCommand.decode(bytes(raw))
 
 
 @pytest.mark.parametrize("mutate,match", [
@@ -72,7 +84,7 @@ def test_every_message_follows_the_one_wire_rule():
     of its message: the same shape, the same refusal, for all seven."""
     messages = _one_of_each()
     assert {type(m).__name__: (chr(type(m).MAGIC), type(m).VERSION) for m in messages} == {
-        "StateSample": ("S", 2), "ActuatorCommand": ("A", 2), "ClockMessage": ("C", 2), "FaultCommand": ("F", 1),
+        "StateSample": ("S", 2), "ActuatorCommand": ("A", 3), "ClockMessage": ("C", 2), "FaultCommand": ("F", 1),
         "TruthSample": ("T", 1), "PilotStatus": ("P", 1), "MissionPath": ("M", 1)}
     for m in messages:
         cls, data = type(m), m.encode()

@@ -123,6 +123,11 @@ class Injection:
         return wire.FaultCommand(self.seq, tuple(self.motors), self.gps, self.gyro, self.mag, self.baro,
                                  1.0, self.battery)
 
+    @property
+    def pending(self) -> bool:
+        """A changed table waits to be published (at the next sample)."""
+        return self._dirty
+
     def outgoing(self, wall: float) -> bytes | None:
         """The table to publish now: at start and at once after a change, then once every
         RESEND s (wall), so a restarted simulator or autopilot converges."""

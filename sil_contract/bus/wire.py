@@ -124,11 +124,12 @@ _S_MAGIC, _S_VERSION = StateSample.MAGIC, StateSample.VERSION  # as globals: the
 
 
 # ---- sil/<id>/actuators --------------------------------------------------------------------
-# magic, version, flags, seq, t_sim, 4 rotor speed commands
-_ACT = struct.Struct("<BBHQd4d")
+# magic, version, flags, seq, t_sim, 4 rotor speed commands, quiet_until
+_ACT = struct.Struct("<BBHQd4dd")
 
 ACT_FLAG_ARMED = 0x0001  # the autopilot is armed (informational; speeds are authoritative)
 ACT_FLAG_HELD = 0x0002  # the answer to a held sample: every earlier step's output is sent
+ACT_FLAG_WAKE = 0x0004  # no answer: end the quiescent lockstep now (docs/lockstep.md "Quiescence")
 
 
 class _ActFields(NamedTuple):
@@ -137,25 +138,34 @@ class _ActFields(NamedTuple):
     w: tuple
     armed: bool
     held: bool
+    quiet_until: float
+    wake: bool
 
 
 class ActuatorCommand(_ActFields):
     """The autopilot's answer to one :class:`StateSample`: the same ``seq`` and ``t``, the
     commanded rotor speeds ``w`` [rad/s] held for one control period, and ``armed``
     (informational; the speeds are authoritative); ``held``: the acknowledgement of a held
-    sample (no control step; ``w`` is the last command)."""
+    sample (no control step; ``w`` is the last command).
+
+    ``quiet_until`` > 0 is a quiescence offer (docs/lockstep.md "Quiescence"): the vehicle
+    is at rest, and the autopilot's answer to every later sample whose sim time is below
+    ``quiet_until`` would be these same stopped rotors without a step that matters, so the
+    simulator may integrate those periods without sending them; 0 = no offer. ``wake``: not
+    an answer but the end of such an offer, now (something reached the autopilot)."""
 
     __slots__ = ()
     MAGIC = 0x41  # 'A'
-    VERSION = 2  # 2: bumped with the state sample's battery fields (layout unchanged)
+    VERSION = 3  # 3: quiet_until appended, ACT_FLAG_WAKE (the quiescent lockstep)
 
-    def __new__(cls, seq: int, t: float, w, armed: bool = False, held: bool = False) -> "ActuatorCommand":
-        return _new(cls, (seq, t, tuple(w), armed, held))
+    def __new__(cls, seq: int, t: float, w, armed: bool = False, held: bool = False,
+                quiet_until: float = 0.0, wake: bool = False) -> "ActuatorCommand":
+        return _new(cls, (seq, t, tuple(w), armed, held, quiet_until, wake))
 
     def encode(self) -> bytes:
-        seq, t, w, armed, held = self
-        return _ACT.pack(_A_MAGIC, _A_VERSION, (ACT_FLAG_ARMED if armed else 0) | (ACT_FLAG_HELD if held else 0),
-                         seq, t, *w)
+        seq, t, w, armed, held, quiet_until, wake = self
+        return _ACT.pack(_A_MAGIC, _A_VERSION, (ACT_FLAG_ARMED if armed else 0) | (ACT_FLAG_HELD if held else 0)
+                         | (ACT_FLAG_WAKE if wake else 0), seq, t, *w, quiet_until)
 
     @staticmethod
     def decode(data: bytes) -> "ActuatorCommand":
@@ -166,7 +176,12 @@ class ActuatorCommand(_ActFields):
         w1, w2, w3, w4 = w
         if not (_finite(w1) and _finite(w2) and _finite(w3) and _finite(w4)):
             raise CodecError("actuator command: non-finite rotor speed")
-        return _new(ActuatorCommand, (v[3], v[4], w, bool(v[2] & ACT_FLAG_ARMED), bool(v[2] & ACT_FLAG_HELD)))
+        quiet = v[9]
+        if not (_finite(quiet) and quiet >= 0.0):
+            raise CodecError("actuator command: quiet_until not a finite sim time >= 0")
+        flags = v[2]
+        return _new(ActuatorCommand, (v[3], v[4], w, bool(flags & ACT_FLAG_ARMED), bool(flags & ACT_FLAG_HELD),
+                                      quiet, bool(flags & ACT_FLAG_WAKE)))
 
 
 _A_MAGIC, _A_VERSION = ActuatorCommand.MAGIC, ActuatorCommand.VERSION

@@ -180,6 +180,13 @@ OPTIONS: tuple[Option, ...] = (
        "with --speed > 0: let the sim clock run up to this many wall milliseconds ahead, then sleep "
        "until on time (a few periods per wake-up: less idle CPU); 0 = sleep every period "
        "(default: %(default)g)", {SIM, UP}, metavar="MS", forward=True),
+    _o("quiescence", v.TEXT, "on",
+       "quiescent lockstep: while the vehicle is disarmed on the ground with its motors stopped, the "
+       "simulator integrates without sending each period, the autopilot streams its telemetry from the "
+       "samples it still gets (a few per second), and anything that can change the vehicle wakes the "
+       "pair at once; the truth is the same bit for bit either way (docs/lockstep.md \"Quiescence\"); "
+       "off = exchange every period (A/B, comparisons) (default: %(default)s)",
+       {SIM, AUTOPILOT, UP}, choices=("on", "off"), forward=True),
     _o("cpus", v.CPUS, None,
        "run this process, Zenoh's threads included, on these CPUs only (a Linux CPU list: 0, 0-3, "
        "0,2); `sil up --pin` sets it (default: wherever the kernel schedules it)", BOTH, metavar="LIST"),
