@@ -197,8 +197,10 @@ class FlightStack:
             if nxt > tv + 1e-9:  # nothing due before nxt: on to its period
                 i = max(i + 1, math.ceil((nxt - 1e-9 - base) / dt)) if nxt < math.inf else n + 1
                 continue
-            self.vehicle.stream(self.view(tv), wall)
+            self.vehicle.stream(self.view(tv), wall, flush=False)  # the datagrams fill up
             i += 1
+        for link in self.vehicle.links:
+            link.flush()
         self._told = base + n * dt
 
     def service(self, wall: float) -> None:

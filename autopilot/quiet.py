@@ -6,7 +6,7 @@ the samples before (the state filter follows a landed sample, the controller and
 rotor-loss detector restart when the motors next spin, the commander's timers count only
 while armed). The autopilot then offers quiescence with its answer
 (``ActuatorCommand.quiet_until``): the simulator integrates the periods before that sim time
-without sending them. The few samples that still come (about ``QUIET_SPAN_S`` apart) are
+without sending them. The few samples that still come (``QUIET_SPAN_S`` apart, or the simulator's keepalive) are
 stepped as always; the telemetry due in the periods skipped before each is sent from it,
 stamped with those periods' times, so the streams keep their rates and a gated clock's hold
 still follows every output of the steps before it.
@@ -25,7 +25,7 @@ import threading
 
 from autopilot.guidance.types import Motors
 
-QUIET_SPAN_S = 0.1  # sim seconds an offer covers: a sample at least this often while quiescent
+QUIET_SPAN_S = 0.2  # sim seconds an offer covers: a sample at least this often while quiescent
 
 
 def at_rest(stack, sample, guidance) -> bool:

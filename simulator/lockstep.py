@@ -31,7 +31,7 @@ States (docs/lockstep.md "The clock's states"):
   again (the autopilot streams its telemetry from those, and renews the offer). It ends at
   once on the autopilot's wake-up (``ActuatorCommand.wake``: something reached it), a new
   fault table, a grant after a hold, the vehicle off the ground, the autopilot's
-  liveliness token gone, and after ``HOLD_KEEPALIVE_S`` wall seconds without a sample (the
+  liveliness token gone, and after ``QUIET_KEEPALIVE_S`` wall seconds without a sample (the
   autopilot's state watchdog). Paced, it sleeps until the next period due, woken early by a
   wake-up. Only paced or gated clocks go quiescent: at ``--speed 0`` without a gate the
   clock would run away from every client on a wall clock.
@@ -58,8 +58,9 @@ log = logging.getLogger("simulator")
 
 STOPPED = (0.0, 0.0, 0.0, 0.0)
 _NO_STATE = (0.0,) * 12  # a held sample carries no state (the autopilot must not use it)
-HOLD_KEEPALIVE_S = 0.2  # wall seconds between re-sent held samples and held messages; and the
-#                        longest a quiescent lockstep goes without sending the autopilot a sample
+HOLD_KEEPALIVE_S = 0.2  # wall seconds between re-sent held samples and held messages
+QUIET_KEEPALIVE_S = 0.3  # the longest a quiescent lockstep goes without sending the autopilot a
+#                          sample [wall s]: its state watchdog (--state-timeout, 0.5 s) stays fed
 QUIET_QUANTUM_S = 0.05  # quiescent and paced: run up to this far ahead of the wall clock, then
 #                         sleep (a wake-up interrupts the sleep); fewer wake-ups than pace_quantum
 
@@ -301,7 +302,7 @@ class Lockstep:
                 self.quiet_until = 0.0
         if (self.state is not State.LOCKSTEP or self.peer_gone or not world.landed
                 or world.t >= self.quiet_until - 1e-9
-                or time.monotonic() - self._put_wall > HOLD_KEEPALIVE_S):
+                or time.monotonic() - self._put_wall > QUIET_KEEPALIVE_S):
             self.quiet_until = 0.0
             return False
         return True

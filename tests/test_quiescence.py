@@ -16,6 +16,7 @@ import threading
 import pytest
 from pymavlink import mavutil
 
+from autopilot.quiet import QUIET_SPAN_S
 from sil_contract.airframe import load
 from sil_contract.bus import wire
 
@@ -223,7 +224,7 @@ def test_the_autopilot_offers_only_at_rest_and_only_after_reading_what_came():
             answers.append(stack.control(_sample(k), k * 0.004))
             stack.service(k * 0.004)
         assert answers[0].quiet_until == 0.0  # the first sample: the stream was not live yet
-        assert answers[2].quiet_until == pytest.approx(0.008 + 0.1)
+        assert answers[2].quiet_until == pytest.approx(0.008 + QUIET_SPAN_S)
         stack.hold(_sample(30, held=True), 1.0)  # a gated clock's hold: input may come now
         assert stack.control(_sample(30), 0.12).quiet_until == 0.0
         stack.service(0.12)
@@ -321,9 +322,13 @@ CAUSES = {
 
 
 def _mission():
+    """Take off to 1.5 m, 1 m north, land (global frames at the default home)."""
     from mavclient.missions import MissionItem
-    return [MissionItem(M.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, -1.5), MissionItem(M.MAV_CMD_NAV_WAYPOINT, 1.0, 0.0, -1.5),
-            MissionItem(M.MAV_CMD_NAV_LAND, 1.0, 0.0, 0.0)]
+    lat, lon = 47.397742, 8.545594
+    rel = M.MAV_FRAME_GLOBAL_RELATIVE_ALT
+    return [MissionItem(M.MAV_CMD_NAV_TAKEOFF, rel, [0.0, 0.0, 0.0, math.nan], lat, lon, 1.5),
+            MissionItem(M.MAV_CMD_NAV_WAYPOINT, rel, [0.0, 0.0, 0.0, math.nan], lat + 1.0 / 111_195.0, lon, 1.5),
+            MissionItem(M.MAV_CMD_NAV_LAND, rel, [0.0, 0.0, 0.0, math.nan], lat + 1.0 / 111_195.0, lon, 0.0)]
 
 
 @pytest.mark.parametrize("speed", [0, 1])

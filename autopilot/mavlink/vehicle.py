@@ -206,8 +206,10 @@ class Vehicle:
 
     # --- output -------------------------------------------------------------------------
 
-    def stream(self, view: FlightView, wall: float | None = None) -> None:
-        """Send what is due at the view's sim time on every link, and the commander's events."""
+    def stream(self, view: FlightView, wall: float | None = None, flush: bool = True) -> None:
+        """Send what is due at the view's sim time on every link, and the commander's events;
+        ``flush`` False leaves the telemetry queued (periods sent at once: the quiescent
+        lockstep's catch-up, autopilot/quiet.py)."""
         t = view.t
         snap = self.snapshot(view)
         self.flightlog.step(snap)  # first: a log that starts now gets the events
@@ -235,8 +237,9 @@ class Vehicle:
                 if m is not None:
                     for link in links:
                         link.queue(m)  # packed per link (its own sequence and signing)
-            for link in links:
-                link.flush()
+            if flush:
+                for link in links:
+                    link.flush()
 
     def _send_all(self, snap: Snapshot, mid: int) -> None:
         for link in self.links:
