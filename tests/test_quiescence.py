@@ -360,3 +360,53 @@ def test_wind_on_an_airborne_start_and_the_fall_are_the_same(sil_stack_factory, 
     record, stats = _same(sil_stack_factory, tmp_path, body, world=str(world), speed=speed)
     down = next(i for i, line in enumerate(record) if float(line.split(",")[5]) == 0.0)
     assert down > 100 and math.isclose(float(record[0].split(",")[5]), 4.0)
+
+
+# --- restarts: either process dies while the pair is quiescent --------------------------------------
+
+@pytest.fixture
+def resting(sil_stack_factory, tmp_path):
+    """A stack at --speed 1 (paced, not gated: the test's client runs on its own clock),
+    the vehicle disarmed on the ground for 1.5 s: quiescent."""
+    from sil_tools.testing import Gcs
+
+    stats = tmp_path / "stats.json"
+    stack = sil_stack_factory(link=None, truth=False, speed=1, up_args=["--stats-file", str(stats)])
+    gcs = Gcs(stack)
+    gcs.wait(lambda: gcs.hb is not None and gcs.pos is not None and gcs.hb.system_status != M.MAV_STATE_CRITICAL,
+             what="stack up")
+    t0 = gcs.truth_ms
+    gcs.wait(lambda: gcs.truth_ms - t0 > 1500, sim_budget=5.0, what="1.5 s at rest")
+    yield stack, gcs, stats
+    gcs.close()
+
+
+def _take_off(gcs):
+    gcs.wait(lambda: gcs.hb.system_status != M.MAV_STATE_CRITICAL and not gcs.armed, what="a fresh, live vehicle")
+    assert gcs.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
+    assert gcs.command(M.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7)).result == M.MAV_RESULT_ACCEPTED
+    gcs.wait(lambda: abs(gcs.pos.z + 2.5) < 0.15, sim_budget=10.0, what="takeoff (truth)")
+
+
+def test_an_autopilot_killed_while_quiescent_is_lost_and_its_successor_flies(resting):
+    stack, gcs, stats = resting
+    stack.kill("autopilot")
+    gcs.wait(lambda: "autopilot lost" in stack.log("simulator"), sim_budget=5.0, what="the simulator's verdict")
+    stack.restart("autopilot")
+    gcs.hb = None
+    gcs.wait(lambda: gcs.hb is not None, what="the new autopilot's heartbeat")
+    _take_off(gcs)
+    assert stack.log("simulator").count("lockstep running") >= 2
+    stack.stop()
+    assert json.loads(stats.read_text())["quiet_periods"] > 250  # it was quiescent, 1 s at least
+
+
+def test_a_simulator_killed_while_quiescent_is_reported_and_its_successor_flies(resting):
+    stack, gcs, _ = resting
+    stack.kill("simulator")
+    gcs.wait(lambda: gcs.hb.system_status == M.MAV_STATE_CRITICAL, what="HEARTBEAT CRITICAL")
+    gcs.wait(lambda: any("State stream lost" in t for t in gcs.texts), what="STATUSTEXT state lost")
+    gcs.pos = None
+    stack.restart("simulator")  # a new world at t = 0
+    gcs.wait(lambda: gcs.pos is not None, what="truth from the new simulator")
+    _take_off(gcs)
