@@ -32,8 +32,10 @@ States (docs/lockstep.md "The clock's states"):
   once on the autopilot's wake-up (``ActuatorCommand.wake``: something reached it), a new
   fault table, a grant after a hold, the vehicle off the ground, the autopilot's
   liveliness token gone, and after ``QUIET_KEEPALIVE_S`` wall seconds without a sample (the
-  autopilot's state watchdog). Paced, it sleeps until the next period due, woken early by a
-  wake-up. Only paced or gated clocks go quiescent: at ``--speed 0`` without a gate the
+  autopilot's state watchdog). Paced, it sleeps through the offer and then integrates its
+  periods in one burst (their truth a little late rather than early), until the exchange
+  at its end, which is on time; a wake-up ends the sleep at once, the periods up to the
+  wall clock's sim time go by quiet and the next is exchanged. Only paced or gated clocks go quiescent: at ``--speed 0`` without a gate the
   clock would run away from every client on a wall clock.
 - ``FREE_RUN``: the autopilot stopped answering (no matching answer within
   ``peer_timeout`` wall seconds, or its liveliness token vanished: killed, frozen, network
@@ -61,8 +63,6 @@ _NO_STATE = (0.0,) * 12  # a held sample carries no state (the autopilot must no
 HOLD_KEEPALIVE_S = 0.2  # wall seconds between re-sent held samples and held messages
 QUIET_KEEPALIVE_S = 0.3  # the longest a quiescent lockstep goes without sending the autopilot a
 #                          sample [wall s]: its state watchdog (--state-timeout, 0.5 s) stays fed
-QUIET_QUANTUM_S = 0.05  # quiescent and paced: run up to this far ahead of the wall clock, then
-#                         sleep (a wake-up interrupts the sleep); fewer wake-ups than pace_quantum
 
 
 class Gate:
@@ -299,7 +299,7 @@ class Lockstep:
         while (payload := self.rx.poll()) is not None:  # a wake-up (nothing else comes now)
             cmd = self._decode(payload)
             if cmd is not None and cmd.wake:
-                self.quiet_until = 0.0
+                self._woken()
         if (self.state is not State.LOCKSTEP or self.peer_gone or not world.landed
                 or world.t >= self.quiet_until - 1e-9
                 or time.monotonic() - self._put_wall > QUIET_KEEPALIVE_S):
@@ -357,14 +357,26 @@ class Lockstep:
         speed = self.speed if self.speed > 0 else (1.0 if self.state is State.FREE_RUN else 0.0)
         if speed <= 0:
             return
-        delay = self._wall0 + (self.world.t - self._sim0) / speed - time.monotonic()
-        if quiet:  # quiescent: sleep until on time, unless the autopilot wakes us first
-            if delay > QUIET_QUANTUM_S:
-                self._sleep_quiet(delay)
+        now = time.monotonic()
+        delay = self._wall0 + (self.world.t - self._sim0) / speed - now
+        if quiet and delay > 0.0:
+            # quiescent: sleep through the offer (or to the keepalive), then integrate its
+            # periods in one burst, late rather than early; a wake-up ends the sleep at once
+            end = min(self._wall0 + (self.quiet_until - self._sim0) / speed, self._put_wall + QUIET_KEEPALIVE_S)
+            if end > now:
+                self._sleep_quiet(end - now)
         elif delay > self.pace_quantum:  # ahead by a quantum: sleep until on time
             time.sleep(delay)
         elif delay < -0.5:  # fell behind (slow machine): re-anchor instead of sprinting
             self._anchor()
+
+    def _woken(self) -> None:
+        """A wake-up: the periods up to now still go quiet (paced: the sim time of the wall
+        clock now), the one after is exchanged."""
+        if self.speed > 0:
+            self.quiet_until = min(self.quiet_until, self._sim0 + (time.monotonic() - self._wall0) * self.speed)
+        else:
+            self.quiet_until = 0.0
 
     def _sleep_quiet(self, delay: float) -> None:
         """Sleep ``delay`` wall seconds, or until a wake-up (or the liveliness callback)."""
@@ -372,7 +384,7 @@ class Lockstep:
         while payload is not None:
             cmd = self._decode(payload)
             if cmd is not None and cmd.wake:
-                self.quiet_until = 0.0
+                self._woken()
                 return
             payload = self.rx.poll()
         if self.peer_gone:
