@@ -42,6 +42,7 @@ from sil_contract.state import State
 log = logging.getLogger("autopilot")
 
 _OFF = (0.0,) * 4
+CATCH_UP_MAX_S = 1.0  # a gap longer than a quiescent stretch can be: no catch-up telemetry
 
 
 class FlightStack:
@@ -187,7 +188,8 @@ class FlightStack:
         ``t_end``, each stamped with its period's time, from the state as it is (at rest)."""
         base, dt = self._told, self.dt_nominal
         n = int(round((t_end - base) / dt)) - 1 if dt > 0.0 else 0  # periods skipped before t_end
-        if n < 1:
+        if n < 1 or t_end - base > CATCH_UP_MAX_S:  # not a quiescent stretch: the autopilot was
+            self._told = None if n >= 1 else base  # stalled, the stream lost; nothing to repeat
             return
         sched = self.vehicle.streams.schedules
         i = 1
@@ -253,6 +255,7 @@ class FlightStack:
             return  # a gated clock holds: the vehicle is frozen in sim time, nothing is due
         if self.state_live and lost:
             self.state_live = False
+            self._told = None  # streamed on the wall clock from now on
             if vehicle is not None:
                 vehicle.statustext(None, "State stream lost: simulator not answering",
                                    mavlink.MAV_SEVERITY_CRITICAL, wall)

@@ -367,8 +367,8 @@ class Lockstep:
                 self._sleep_quiet(end - now)
         elif delay > self.pace_quantum:  # ahead by a quantum: sleep until on time
             time.sleep(delay)
-        elif delay < -0.5:  # fell behind (slow machine): re-anchor instead of sprinting
-            self._anchor()
+        elif delay < -0.5 and self.quiet_until <= 0.0:  # fell behind (slow machine): re-anchor
+            self._anchor()  # instead of sprinting (quiescent, catching up costs next to nothing)
 
     def _woken(self) -> None:
         """A wake-up: the periods up to now still go quiet (paced: the sim time of the wall
