@@ -362,8 +362,9 @@ class Lockstep:
         if quiet and delay > 0.0:
             # quiescent: sleep through the offer (or to the keepalive), then integrate its
             # periods in one burst, late rather than early; a wake-up ends the sleep at once
-            end = min(self._wall0 + (self.quiet_until - self._sim0) / speed, self._put_wall + QUIET_KEEPALIVE_S)
-            if end > now:
+            until = self.quiet_until if self.gate is None else min(self.quiet_until, self.gate.until)  # or the hold
+            end = min(self._wall0 + (until - self._sim0) / speed, self._put_wall + QUIET_KEEPALIVE_S)
+            if end - now > 0.002:  # a shorter one would only cost a wake-up
                 self._sleep_quiet(end - now)
         elif delay > self.pace_quantum:  # ahead by a quantum: sleep until on time
             time.sleep(delay)

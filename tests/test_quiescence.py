@@ -175,6 +175,31 @@ def test_a_new_fault_table_and_an_airborne_vehicle_end_the_offer():
     assert clock.quiet_periods > 0
 
 
+def test_a_short_wait_after_a_long_one_ends_on_time():
+    """The quiescent sleep is a short receive after the lockstep's long ones: the receiver's
+    watchdog, asleep toward the long wait's deadline, must wake for the short one's."""
+    import time
+
+    import zenoh
+
+    from sil_contract.bus import link
+
+    session = zenoh.open(link.session_config(listen=[], connect=[]))
+    try:
+        rx = link.LockstepReceiver(session, "sil/97/actuators")
+        pub = session.declare_publisher("sil/97/actuators")
+        assert rx.recv(0.05) is None  # the shortest timeout so far: no nudge for the next ones
+        threading.Timer(0.1, lambda: pub.put(b"answer")).start()
+        assert rx.recv(3.0) == b"answer"  # a long wait, ended by data: the watchdog sleeps toward 3 s
+        t0 = time.monotonic()
+        assert rx.recv(0.05) is None
+        assert time.monotonic() - t0 < 1.0  # not at the long wait's deadline, 2.9 s away
+        rx.close()
+        pub.undeclare()
+    finally:
+        session.close()
+
+
 # --- the autopilot's side ----------------------------------------------------------------------
 
 def _stack(quiescence=True):

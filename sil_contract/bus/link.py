@@ -127,8 +127,9 @@ class LockstepReceiver:
     an empty session-local sample when a wait has lasted longer than its timeout;
     :meth:`recv` then returns ``None``. The watchdog sleeps until the current wait's
     deadline, or for the shortest timeout any wait has used while nothing waits (a wait
-    armed meanwhile ends after that wake-up), so it costs a few wake-ups per second, not
-    one per exchange, and fires on time.
+    armed meanwhile ends after that wake-up, unless its deadline comes first: then the
+    watchdog is woken to sleep until it), so it costs a few wake-ups per second, not one per
+    exchange, and fires on time.
 
     Waking a blocked Python thread costs ~40 us per hop on these machines, so for ``spin``
     seconds the receiver first polls ``try_recv()``, yielding the CPU between polls so that
@@ -153,6 +154,7 @@ class LockstepReceiver:
         self._lock = threading.Lock()
         self._idle = tick  # the watchdog's sleep while nothing waits: min(tick, every timeout used)
         self._nudge = threading.Event()  # wakes the watchdog early: closing, or a shorter timeout
+        self._wake_at = math.inf  # when the watchdog wakes next (a deadline before it nudges it)
         self._closing = False
         self._thread = threading.Thread(target=self._watch, name=f"wake:{key}", daemon=True)
         self._thread.start()
@@ -164,10 +166,11 @@ class LockstepReceiver:
                 fire = now >= deadline and not self._woken
                 self._woken = self._woken or fire
                 waiting = deadline != math.inf and not self._woken
+                wait = max(deadline - now if waiting else self._idle, 0.001)
+                self._wake_at = now + wait
             if fire:
                 self._wake.put(b"")
-            wait = deadline - now if waiting else self._idle
-            if self._nudge.wait(max(wait, 0.001)):
+            if self._nudge.wait(wait):
                 if self._closing:
                     return
                 self._nudge.clear()
@@ -192,6 +195,9 @@ class LockstepReceiver:
                     with self._lock:
                         self._woken = False
                         self._deadline = time.monotonic() + timeout
+                        early = self._deadline < self._wake_at  # the watchdog would sleep past it
+                    if early:
+                        self._nudge.set()
                     sample = self._sub.recv()
                     data = sample.payload.to_bytes()
                     with self._lock:
