@@ -126,10 +126,9 @@ class LockstepReceiver:
     (measured), so the loop's own thread blocks in ``recv()`` and a watchdog thread injects
     an empty session-local sample when a wait has lasted longer than its timeout;
     :meth:`recv` then returns ``None``. The watchdog sleeps until the current wait's
-    deadline, or for the shortest timeout any wait has used while nothing waits (a wait
-    armed meanwhile ends after that wake-up, unless its deadline comes first: then the
-    watchdog is woken to sleep until it), so it costs a few wake-ups per second, not one per
-    exchange, and fires on time.
+    deadline, or ``tick`` while nothing waits; a wait whose deadline comes before the
+    watchdog's next wake-up wakes it to sleep until that deadline. So it costs a few wake-ups
+    per second, not one per exchange, and fires on time whatever the mix of timeouts.
 
     Waking a blocked Python thread costs ~40 us per hop on these machines, so for ``spin``
     seconds the receiver first polls ``try_recv()``, yielding the CPU between polls so that
@@ -152,7 +151,7 @@ class LockstepReceiver:
         self._woken = False  # the watchdog fired for the current wait
         self._stale = 0  # watchdog samples still to come for waits that real data ended
         self._lock = threading.Lock()
-        self._idle = tick  # the watchdog's sleep while nothing waits: min(tick, every timeout used)
+        self._idle = tick  # the watchdog's sleep while nothing waits (an earlier deadline nudges it)
         self._nudge = threading.Event()  # wakes the watchdog early: closing, or a shorter timeout
         self._wake_at = math.inf  # when the watchdog wakes next (a deadline before it nudges it)
         self._closing = False
@@ -189,9 +188,6 @@ class LockstepReceiver:
                         yield_cpu()
                         sample = try_recv()
                 if sample is None:
-                    if timeout < self._idle:  # once per new shortest timeout
-                        self._idle = timeout
-                        self._nudge.set()
                     with self._lock:
                         self._woken = False
                         self._deadline = time.monotonic() + timeout
