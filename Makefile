@@ -19,8 +19,13 @@ install: $(STAMP)
 run: $(STAMP)
 	$(BIN)/sil up $(ARGS)
 
+# pytest-xdist: TEST_WORKERS workers (the plugin's port leases keep their stacks apart), the
+# tests that share a module-scoped fixture on one worker (tests/conftest.py); TEST_WORKERS=0
+# runs the suite in this one process (docs/testing.md, "The project's own suite")
+TEST_WORKERS ?= 2
+
 test: $(STAMP)
-	$(BIN)/python -m pytest $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup $(PYTEST_ARGS)
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache

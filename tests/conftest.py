@@ -3,6 +3,8 @@
 import os
 import tempfile
 
+import pytest
+
 os.environ["MAVLINK20"] = "1"  # pymavlink picks its MAVLink version at import (signing needs 2)
 # Processes started without --data-dir (e.g. through `sil up`) keep parameters, missions and
 # tlogs under $XDG_STATE_HOME: a throwaway directory here, never the user's ~/.local/state.
@@ -16,3 +18,26 @@ if jit.ENABLED and not jit.is_warm():
     from sil_tools.warm import warm  # noqa: E402
 
     warm()
+
+
+# Parallel runs (`make test` runs pytest-xdist, `-n 2 --dist loadgroup`; docs/testing.md):
+# the tests of a module that share a module-scoped fixture (a stack, a Ray cluster, a
+# campaign flown once) run on one worker, so that fixture starts once, as in a serial run;
+# every other test goes to whichever worker is free.
+SHARED_SCOPES = ("module", "class", "package")
+
+
+def shared_fixtures(item) -> list[str]:
+    """The fixtures of ``item``'s closure that live longer than one test (session scope aside:
+    pytest's own, e.g. tmp_path_factory, hold nothing a worker could not make again)."""
+    info = getattr(item, "_fixtureinfo", None)
+    if info is None:
+        return []
+    return sorted(name for name, defs in info.name2fixturedefs.items()
+                  if defs and defs[-1].scope in SHARED_SCOPES)
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if shared_fixtures(item) and not any(item.iter_markers("xdist_group")):
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::", 1)[0]))
