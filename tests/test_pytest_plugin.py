@@ -171,21 +171,83 @@ def test_the_same_file_runs_against_an_external_vehicle(pytester, tag, tmp_path)
     assert codes == {"simulator": 0, "autopilot": 0}
 
 
-def test_bad_input_one_clear_error_each_and_nothing_left_running(pytester, tag):
-    # an unknown marker argument: that test errors in setup, one line, nothing started
-    pytester.makepyfile(test_typo="""
-        import pytest
+def inner_reports(path) -> dict[str, tuple[str, str]]:
+    """An inner run's junit report: test name -> (outcome, its message)."""
+    import xml.etree.ElementTree as ET
 
-        @pytest.mark.sil(sped=2)
-        def test_typo(sil_vehicle):
-            pass
-    """)
-    result = pytester.runpytest_subprocess("-p", "no:cacheprovider", timeout=WALL)
-    result.assert_outcomes(errors=1)
+    out = {}
+    for case in ET.parse(path).getroot().iter("testcase"):
+        kind = next((c for c in case if c.tag in ("error", "failure", "skipped")), None)
+        out[case.get("name")] = ("passed", "") if kind is None else (kind.tag, kind.get("message", ""))
+    return out
+
+
+def report_of(out: str, name: str) -> str:
+    """The part of an inner run's report about test ``name`` (its ERROR/FAILURES block)."""
+    blocks = re.split(r"^_{3,} (?:ERROR at \w+ of )?(\w+) _{3,}$", out, flags=re.M)
+    found = [text for head, text in zip(blocks[1::2], blocks[2::2]) if head == name]
+    assert found, f"{name}: not in the report"
+    return "".join(found).split("=========", 1)[0]
+
+
+def test_bad_input_one_clear_error_each_and_nothing_left_running(pytester, tag):
+    """Bad marker arguments and values, bad factory keywords, a fixed port in use: each test
+    fails in setup (or its factory call) with its own one line, nothing is started. One inner
+    run holds them all (each test judged by its own junit entry); a bad --sil-connect URL
+    stops pytest before it collects."""
+    with PortLease(1) as lease, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
+        busy.bind(("127.0.0.1", lease.base))
+        pytester.makepyfile(test_typo="""
+            import pytest
+
+            @pytest.mark.sil(sped=2)  # an unknown marker argument
+            def test_typo(sil_vehicle):
+                pass
+        """, test_busy=f"""
+            import pytest
+
+            @pytest.mark.sil(api_port={lease.base})  # a fixed port that is in use
+            def test_busy(sil_vehicle):
+                pass
+        """, test_factory="""
+            def test_link(sil_stack_factory):
+                sil_stack_factory(link="radio")
+
+            def test_preload_without_a_ground_station(sil_stack_factory):
+                sil_stack_factory(link=None, params={"MIS_TAKEOFF_ALT": 4})
+        """, test_values="""
+            import pytest
+
+            @pytest.mark.sil(world="no-such-world")  # values checked by sil up's own parser
+            def test_world(sil_stack):
+                pass
+
+            @pytest.mark.sil(controller="lqr")
+            def test_controller(sil_stack):
+                pass
+        """)
+        result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "--junitxml=inner.xml", timeout=WALL)
+    result.assert_outcomes(errors=4, failed=2)
     out = result.stdout.str()
-    assert "@pytest.mark.sil: unknown argument 'sped' (known: world, seed" in out
+    got = inner_reports(pytester.path / "inner.xml")
+    assert got["test_typo"][0] == "error" and \
+        "@pytest.mark.sil: unknown argument 'sped' (known: world, seed" in got["test_typo"][1]
+    assert got["test_busy"][0] == "error" and \
+        f"api port {lease.base} is in use by another process" in got["test_busy"][1]
+    assert got["test_link"][0] == "failure" and \
+        "sil_stack_factory: link='radio': 'api', 'gcs' or None" in got["test_link"][1]
+    assert got["test_preload_without_a_ground_station"][0] == "failure" and \
+        "sil_stack_factory(link=None): params and mission are preloaded by the plugin's ground station" \
+        in got["test_preload_without_a_ground_station"][1]
+    assert got["test_world"][0] == "error" and "no-such-world" in got["test_world"][1]
+    assert got["test_controller"][0] == "error" and \
+        "argument --controller: invalid choice: 'lqr'" in got["test_controller"][1]
+    for name in ("test_typo", "test_busy", "test_link", "test_preload_without_a_ground_station",
+                 "test_world", "test_controller"):
+        assert "\n" not in got[name][1].strip(), (name, got[name][1])  # one line each
     assert "Traceback" not in out and "another exception" not in out
-    assert not re.search(r"-+ sil: stack -+", out)  # no stack was started
+    for name in ("test_typo", "test_link", "test_preload_without_a_ground_station"):
+        assert not re.search(r"-+ sil: stack -+", report_of(out, name)), name  # no stack was made
     assert_no_strays(tag)
 
     # a bad --sil-connect URL: pytest stops before collecting, one ERROR line, exit code 4
@@ -194,58 +256,6 @@ def test_bad_input_one_clear_error_each_and_nothing_left_running(pytester, tag):
     errors = [ln for ln in result.stderr.str().splitlines() if ln.startswith("ERROR")]
     assert errors == ["ERROR: --sil-connect 'nonsense': not a MAVLink connection URL (udpin:HOST:PORT, "
                       "udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT or a serial device /dev/ttyX[,BAUD])"]
-
-    # a fixed port that is in use: that test fails in setup, one line, nothing started
-    with PortLease(1) as lease, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
-        busy.bind(("127.0.0.1", lease.base))
-        pytester.makepyfile(test_typo=f"""
-            import pytest
-
-            @pytest.mark.sil(api_port={lease.base})
-            def test_busy(sil_vehicle):
-                pass
-        """)
-        result = pytester.runpytest_subprocess("-p", "no:cacheprovider", timeout=WALL)
-    result.assert_outcomes(errors=1)
-    out = result.stdout.str()
-    assert f"api port {lease.base} is in use by another process" in out and "Traceback" not in out
-    assert_no_strays(tag)
-
-
-def test_the_factorys_own_keywords_are_checked_before_anything_starts(pytester, tag):
-    pytester.makepyfile(test_factory="""
-        def test_link(sil_stack_factory):
-            sil_stack_factory(link="radio")
-
-        def test_preload_without_a_ground_station(sil_stack_factory):
-            sil_stack_factory(link=None, params={"MIS_TAKEOFF_ALT": 4})
-    """)
-    result = pytester.runpytest_subprocess("-p", "no:cacheprovider", timeout=WALL)
-    result.assert_outcomes(failed=2)
-    out = result.stdout.str()
-    assert "sil_stack_factory: link='radio': 'api', 'gcs' or None" in out
-    assert "sil_stack_factory(link=None): params and mission are preloaded by the plugin's ground station" in out
-    assert "Traceback" not in out and not re.search(r"-+ sil: stack -+", out)  # nothing was started
-    assert_no_strays(tag)
-
-
-def test_marker_values_are_checked_by_sil_ups_own_parser(pytester):
-    pytester.makepyfile(test_values="""
-        import pytest
-
-        @pytest.mark.sil(world="no-such-world")
-        def test_world(sil_stack):
-            pass
-
-        @pytest.mark.sil(controller="lqr")
-        def test_controller(sil_stack):
-            pass
-    """)
-    result = pytester.runpytest_subprocess("-p", "no:cacheprovider", timeout=WALL)
-    result.assert_outcomes(errors=2)
-    out = result.stdout.str()
-    assert "no-such-world" in out and "argument --controller: invalid choice: 'lqr'" in out
-    assert "Traceback" not in out
 
 
 def test_port_leases_never_overlap_within_or_across_processes():
