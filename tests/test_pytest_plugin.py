@@ -21,7 +21,9 @@ import uuid
 import psutil
 import pytest
 
+from sil_runtime import placement
 from sil_tools.testing import Stack
+from sil_tools.testing.stack import shift_cpus, worker_index
 from sil_tools.testing.ports import PortLease
 from tests import ROOT
 
@@ -106,7 +108,9 @@ def test_two_stacks_fly_at_once_under_xdist(pytester, tag, tmp_path):
             sil_vehicle.takeoff()
             sil_truth.wait_near((0, 0, -2.5), 0.2)
             with open(os.path.join(MEET, me), "w") as f:
-                json.dump({{"api": sil_stack.api_port, "pid": os.getpid()}}, f)
+                cmd = sil_stack.commands["simulator"]
+                cpus = cmd[cmd.index("--cpus") + 1] if "--cpus" in cmd else None
+                json.dump({{"api": sil_stack.api_port, "pid": os.getpid(), "cpus": cpus}}, f)
             other = os.path.join(MEET, "b" if me == "a" else "a")
             end = time.monotonic() + 120
             while not os.path.exists(other):  # both airborne at the same time, or this fails
@@ -119,6 +123,8 @@ def test_two_stacks_fly_at_once_under_xdist(pytester, tag, tmp_path):
     result.assert_outcomes(passed=2)
     a, b = (json.loads((meet / n).read_text()) for n in ("a", "b"))
     assert a["pid"] != b["pid"] and a["api"] != b["api"]  # two workers, two stacks, own ports
+    if placement.SUPPORTED and len(placement.allowed_cpus()) >= 2:  # and each pair on its own CPU
+        assert a["cpus"] is not None and b["cpus"] is not None and a["cpus"] != b["cpus"], (a, b)
     assert_no_strays(tag)
 
 
@@ -271,3 +277,24 @@ def test_port_leases_never_overlap_within_or_across_processes():
     finally:
         for lz in leases:
             lz.release()
+
+
+def test_parallel_workers_place_their_pairs_on_different_cpus(monkeypatch):
+    """Worker k's stacks start k CPUs along the allowed ones (sil up puts pair i on CPU i, so
+    one-vehicle stacks of every worker would share the first); a serial run is unchanged."""
+    for env, k in (("gw0", 0), ("gw3", 3), ("", 0), ("master", 0)):
+        monkeypatch.setenv("PYTEST_XDIST_WORKER", env)
+        assert worker_index() == k
+    monkeypatch.delenv("PYTEST_XDIST_WORKER")
+    assert worker_index() == 0
+    commands = {"simulator-1": ["--x", "1", "--cpus", "0"], "autopilot-1": ["--cpus", "0"],
+                "simulator-2": ["--cpus", "2"], "autopilot-2": ["--cpus", "5"], "router": ["--y"]}
+    shift_cpus(commands, 1, [0, 2, 5])
+    assert commands == {"simulator-1": ["--x", "1", "--cpus", "2"], "autopilot-1": ["--cpus", "2"],
+                        "simulator-2": ["--cpus", "5"], "autopilot-2": ["--cpus", "0"], "router": ["--y"]}
+    shift_cpus(commands, 3, [0, 2, 5])  # a whole turn: where they were
+    assert commands["simulator-1"] == ["--x", "1", "--cpus", "2"]
+    one = {"simulator": ["--cpus", "0"]}
+    shift_cpus(one, 1, [0])  # one CPU: nowhere else to go
+    shift_cpus(one, 0, [0, 1])  # worker 0, or no xdist: as sil up places it
+    assert one == {"simulator": ["--cpus", "0"]}

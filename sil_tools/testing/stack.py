@@ -15,6 +15,7 @@ test process die first, Linux's parent-death signal stops them too.
 from __future__ import annotations
 
 import os
+import re
 import shlex
 import subprocess
 import sys
@@ -28,6 +29,7 @@ import autopilot.__main__ as ap_main
 import simulator.__main__ as sim_main
 from sil_contract import airframe as airframe_mod
 from sil_contract import runconfig
+from sil_runtime import placement
 from sil_tools import launcher, procs
 from sil_tools.testing.clock import ClockError, ClockGate
 from sil_tools.testing.ports import PortLease, PortsUnavailable, port_free
@@ -69,6 +71,30 @@ def _every(period_s: float, task):
 # a test that wants the short watchdogs passes its own sim_args / autopilot_args.
 TOLERANT_SIM = ("--peer-timeout", "3")
 TOLERANT_AUTOPILOT = ("--state-timeout", "2")
+
+
+def worker_index() -> int:
+    """pytest-xdist worker k (``PYTEST_XDIST_WORKER=gwk``): k; 0 in a run without workers."""
+    m = re.fullmatch(r"gw(\d+)", os.environ.get("PYTEST_XDIST_WORKER", ""))
+    return int(m.group(1)) if m else 0
+
+
+def shift_cpus(commands: dict[str, list[str]], shift: int, cpus: Optional[list[int]] = None) -> None:
+    """Every ``--cpus`` of the children moved ``shift`` places along the allowed CPUs.
+
+    Each ``sil up`` puts its pair i on allowed CPU i (``--pin same``), so the one-vehicle
+    stacks of parallel pytest-xdist workers would all share the first CPU and leave the others
+    idle; worker k's stacks start k CPUs further on instead (pair i on CPU k + i, round-robin),
+    each pair still on one CPU of its own, as ``sil up`` places it."""
+    cpus = cpus if cpus is not None else placement.allowed_cpus()
+    if not shift or len(cpus) < 2:
+        return
+    at = {c: i for i, c in enumerate(cpus)}
+    for cmd in commands.values():
+        for i in range(len(cmd) - 1):
+            if cmd[i] == "--cpus":
+                moved = {cpus[(at[c] + shift) % len(cpus)] if c in at else c for c in placement.parse_cpus(cmd[i + 1])}
+                cmd[i + 1] = placement.format_cpus(moved)
 
 
 class SilUsageError(Exception):
@@ -237,6 +263,7 @@ class Stack:
         args = check_options(runconfig.UP, argv, self.label)
         self.ports = launcher.vehicle_ports(args)
         self.commands = launcher.child_commands(args)
+        shift_cpus(self.commands, worker_index())  # parallel workers' pairs on different CPUs
         self.args = args
         for name, cmd in self.commands.items():
             sim = name.startswith("simulator")
