@@ -7,6 +7,8 @@ from __future__ import annotations
 import ast
 import re
 
+import pytest
+
 from tests import ROOT
 from tests.conftest import shared_fixtures
 
@@ -36,10 +38,19 @@ def test_tests_sharing_a_module_fixture_run_on_one_worker(request):
             grouped += 1
         else:
             assert groups == [], (item.nodeid, groups)
-    # this module's own tests share nothing; the suite's stacks shared per module do
-    assert not shared_fixtures(request.node)
-    if len({i.nodeid.split("::", 1)[0] for i in items}) > 1:
-        assert grouped, "no test of the run shares a module-scoped fixture: is the check blind?"
+    assert not shared_fixtures(request.node)  # this test shares nothing: in no group
+    if any(i.name == "test_a_module_fixture_puts_its_test_in_its_modules_group" for i in items):
+        assert grouped, "the check saw no test with a module-scoped fixture: is it blind?"
+
+
+@pytest.fixture(scope="module")
+def once():
+    return object()
+
+
+def test_a_module_fixture_puts_its_test_in_its_modules_group(once, request):
+    assert shared_fixtures(request.node) == ["once"]
+    assert [m.args[0] for m in request.node.iter_markers("xdist_group")] == ["tests/test_suite_rules.py"]
 
 
 def _sleeps(tree: ast.AST):
