@@ -149,7 +149,7 @@ def test_an_interrupted_run_leaves_no_process_behind(pytester, tag, tmp_path):
         children = json.loads(pids.read_text())
         assert all(psutil.pid_exists(p) for p in children)
         run.send_signal(signal.SIGINT)  # Ctrl-C
-        out = run.communicate(timeout=60)[0]
+        out = run.communicate(timeout=WALL)[0]  # the hang guard of an inner run: a loaded machine tears down slowly
     finally:
         if run.poll() is None:
             run.kill()
