@@ -172,6 +172,7 @@ def main(argv: list[str] | None = None) -> int:
             lk.close()
         if tlog:
             tlog.close()
+        stop.stopping()
 
 
 def default_data_dir(vehicle_id: int) -> Path:

@@ -85,6 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         truth_link.close()
         if record is not None:
             record.close()
+        stop.stopping()
 
 
 def zenoh_endpoints(args) -> tuple[list[str], frozenset]:

@@ -200,3 +200,30 @@ def test_the_rates_are_declared_once():
 @pytest.mark.parametrize("value,word", [(1.0, "1"), (0.25, "0.25"), (0.1 + 0.2, repr(0.1 + 0.2)), (1e20, "1e+20")])
 def test_float_words_are_short_and_exact(value, word):
     assert v.FLOAT.format(value) == word and v.FLOAT.parse(word) == value
+
+
+
+def test_a_sigterm_while_the_process_exits_by_itself_does_not_kill_it():
+    """After ``StopFlag.stopping()`` (the end of sil-sim's and sil-autopilot's main) SIGTERMs
+    sent while the interpreter exits are ignored: Python restores a signal's default action
+    as it finalizes, so a supervisor's stop of a process already exiting by itself
+    (``--duration`` over) read as a crash (exit -15; without ``stopping()`` every one of 15
+    such runs died so)."""
+    import signal
+    import sys
+    import time
+    code = ("import zenoh\n"
+            "from sil_contract.runconfig import StopFlag\n"
+            "stop = StopFlag()\n"
+            "zenoh.open(zenoh.Config()).close()\n"
+            "stop.stopping()\n"
+            "print('done', flush=True)\n")
+    for _ in range(3):
+        p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+        assert p.stdout.readline() == "done\n"
+        end = time.monotonic() + 60
+        while p.poll() is None and time.monotonic() < end:  # a SIGTERM every 0.5 ms until it is gone
+            p.send_signal(signal.SIGTERM)
+            time.sleep(0.0005)
+        p.stdout.close()
+        assert p.wait(timeout=10) == 0

@@ -66,3 +66,12 @@ class StopFlag:
 
     def __bool__(self) -> bool:
         return self.event.is_set()
+
+    def stopping(self) -> None:
+        """The process's work is done and it is on its way out: a SIGINT or SIGTERM from now
+        on is ignored. Python restores the default action of a signal with a Python handler
+        when it finalizes, so a SIGTERM sent by a supervisor (``sil up``, the pytest plugin)
+        that stops a process already exiting by itself (``--duration`` over) would otherwise
+        kill it mid-exit and its exit status would read as a crash."""
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, signal.SIG_IGN)
