@@ -284,6 +284,7 @@ def test_the_report_of_an_ekf_campaign_has_the_estimator_table_and_its_own_docs_
     s = report.summarize(c, rows)
     md = report.markdown(c, s)
     assert "estimator `ekf`" in md and "The estimator against truth" in md
+    assert "Issue 17's targets" not in md  # the robustness targets belong to the truth-fed section
     helix = next(e for e in s["estimator_errors"] if e["scenario"] == "helix")
     assert helix["n"] == 10 and helix["rms"]["p50"] == pytest.approx(np.median([0.05 + 0.001 * i for i in range(1, 20, 2)]))
     assert "| backstepping | hover-hold | 10 | — | " in md and "0.200 / 0.200 |" in md

@@ -243,13 +243,12 @@ def markdown(c: Campaign, s: dict, fig_prefix: str = "", command: str | None = N
         + ("the autopilot on its EKF over the sensor models (estimator `ekf`; judged from truth), "
            if c.estimator == "ekf" else "")
         + f"code {s['code']}."
-        + (f" {_flown(t, s['rows'])} {t.get('engine', '?')} on {t.get('cpus', '?')} CPUs in "
+        + (f" {_flown(t, s['rows'])} {t.get('engine', '?')} on {t.get('cpus', '?')} CPU{'' if t.get('cpus') == 1 else 's'} in "
            f"{t.get('wall_s', 0) / 60:.1f} min ({t.get('runs_per_s', 0):.2f} runs/s; {s['mean_run_s']:.2f} s "
            "per run on one core)." if t.get("wall_s") else "")
         + (f" Command: `{command}`." if command else ""),
         "",
-        *analysis.markdown_targets(s["targets"]),
-        "",
+        *(analysis.markdown_targets(s["targets"]) + [""] if c.estimator == "truth" else []),
         "Success = no crash and every criterion of the scenario met: "
         + "; ".join(f"{sc}: " + ", ".join(f"{k} {v:g}" for k, v in c.success[sc].items()) for sc in c.scenarios)
         + ". Rates from the Monte Carlo draws (every axis on at once) with Wilson 95 % intervals:",
