@@ -51,6 +51,7 @@ from sil_tools.bench_targets import show, verdicts
 
 os.environ.setdefault("MAVLINK20", "1")
 PY = sys.executable
+DEFAULT_ESTIMATOR = next(o for o in runconfig.options.OPTIONS if o.name == "estimator").default_for(runconfig.UP)
 
 
 
@@ -265,7 +266,7 @@ def _gcs(ports: dict, *argv: str) -> subprocess.Popen:
 
 def full_stack(pin: str, windows: int, seconds: float, physics: float = runconfig.PHYSICS_RATE_HZ,
                control: float = runconfig.CONTROL_RATE_HZ, climb: float = 4.0,
-               spin_us: float = runconfig.DEFAULT_SPIN_US) -> dict:
+               spin_us: float = runconfig.DEFAULT_SPIN_US, estimator: str | None = None) -> dict:
     """``sil up --speed 0`` flown by an external ground station: RTF per window, exchange, and
     the CPU both processes used per control period over the windows (all threads, /proc):
     what the stack spends beside the floor's exchange and work, whatever else the machine runs."""
@@ -274,7 +275,7 @@ def full_stack(pin: str, windows: int, seconds: float, physics: float = runconfi
     os.close(fd)
     stats = Path(stats_name)
     ext = {"speed": 0.0, "pin": pin, "physics_rate": physics, "control_rate": control,
-           "stats_file": str(stats), "spin_us": spin_us}
+           "stats_file": str(stats), "spin_us": spin_us, **({"estimator": estimator} if estimator else {})}
     hz = os.sysconf("SC_CLK_TCK")
     cpu, out = None, ""
     with Probe() as probe:
@@ -310,6 +311,7 @@ def full_stack(pin: str, windows: int, seconds: float, physics: float = runconfi
                                                  for k, v in th1[p].items() if v > th0[p].get(k, 0)}
         per_period["both_us"] = per_period["simulator_us"] + per_period["autopilot_us"]
     return {"placement": pin, "spin_us": spin_us, "physics_hz": physics, "control_hz": control, "windows_rtf": w,
+            "estimator": estimator or DEFAULT_ESTIMATOR,
             "cpu_per_period": per_period,
             "median_rtf": sorted(w)[len(w) // 2], "worst_rtf": min(w),
             "messages_per_s": res["messages_per_s"],
@@ -360,13 +362,13 @@ def _tree_ticks(pids: list[int]) -> dict[int, int]:
     return out
 
 
-def idle_cpu(seconds: float, armed: bool) -> dict:
+def idle_cpu(seconds: float, armed: bool, estimator: str | None = None) -> dict:
     """``sil up --speed 1``: CPU of both processes, and of the whole process tree (``sil up``
     itself and every child), [% of one core] while a GCS reads along."""
     ports = _ports()
     hz = os.sysconf("SC_CLK_TCK")
     with Probe() as probe:
-        up = _up({"speed": 1.0}, ports)
+        up = _up({"speed": 1.0, **({"estimator": estimator} if estimator else {})}, ports)
         gcs = _gcs(ports, "--hold", repr(seconds + 30.0), *([] if armed else ["--no-takeoff", "--climb", "1"]))
         try:
             kids = _children(up)
@@ -394,7 +396,8 @@ def idle_cpu(seconds: float, armed: bool) -> dict:
         threads[role] = {k: round(100.0 * (v - th0[p].get(k, 0)) / hz / dt, 2) for k, v in th1[p].items()
                          if v - th0[p].get(k, 0) > 0}
     tree_pct = 100.0 * sum(tr1[p] - tr0[p] for p in tr1 if p in tr0) / hz / dt
-    return {"armed": armed, "seconds": seconds, "simulator_pct": pct[kids[0]], "autopilot_pct": pct[kids[1]],
+    return {"armed": armed, "estimator": estimator or DEFAULT_ESTIMATOR, "seconds": seconds,
+            "simulator_pct": pct[kids[0]], "autopilot_pct": pct[kids[1]],
             "total_pct": sum(pct.values()), "tree_pct": tree_pct, "tree_processes": len(tree),
             "threads_pct": threads, "machine": probe.result}
 
@@ -454,20 +457,22 @@ class _NotOnTime(Exception):
     """A capacity run that could not even start every vehicle."""
 
 
-def vehicles_at_real_time(n: int, wall_seconds: float, armed: bool = True) -> dict:
+def vehicles_at_real_time(n: int, wall_seconds: float, armed: bool = True, estimator: str | None = None) -> dict:
     """N vehicles at --speed 1, hovering (or disarmed on the ground): does every sim clock
     keep within 1 % of the wall?"""
     from pymavlink import mavutil
 
     from sil_tools.bench_gcs import arm_and_take_off
 
-    _progress(f"vehicles: {n} at --speed 1, {'hovering' if armed else 'disarmed'} {wall_seconds:g} s")
+    _progress(f"vehicles: {n} at --speed 1, {'hovering' if armed else 'disarmed'} {wall_seconds:g} s"
+              + (f", --estimator {estimator}" if estimator else ""))
     api, truth = procs.free_port_range(n), procs.free_port_range(n)
     zen = procs.free_port_range(n, socket.SOCK_STREAM)
     failed = None
     with contextlib.suppress(_NotOnTime), Probe() as probe:
         proc = subprocess.Popen(_up_argv({"vehicles": n, "speed": 1.0, "api_port": api, "truth_port": truth,
-                                          "zenoh_port": zen, "gcs_port": procs.free_port()}),
+                                          "zenoh_port": zen, "gcs_port": procs.free_port(),
+                                          **({"estimator": estimator} if estimator else {})}),
                                 stdout=subprocess.DEVNULL, env=_env())
         links = [mavutil.mavlink_connection(f"udpin:127.0.0.1:{api + k}", source_system=255) for k in range(n)]
         obs = [mavutil.mavlink_connection(f"udpin:127.0.0.1:{truth + k}", source_system=254) for k in range(n)]
@@ -524,25 +529,28 @@ def vehicles_at_real_time(n: int, wall_seconds: float, armed: bool = True) -> di
                 "on_time": False, "failed": failed, "machine": probe.result}
     ratios = [(b[1] - a[1]) / 1000.0 / (b[0] - a[0]) for a, b in zip(first, last)]
     _progress(f"  sim s per wall s: slowest vehicle {min(ratios):.3f}, fastest {max(ratios):.3f}")
-    return {"vehicles": n, "armed": armed, "min_sim_over_wall": min(ratios), "max_sim_over_wall": max(ratios),
+    return {"vehicles": n, "armed": armed, "estimator": estimator or DEFAULT_ESTIMATOR,
+            "min_sim_over_wall": min(ratios), "max_sim_over_wall": max(ratios),
             "on_time": 0.99 <= min(ratios) and max(ratios) <= 1.01,
             "machine": probe.result}
 
 
-def capacity(target: int, wall_seconds: float, quick: bool, armed: bool = True) -> dict:
+def capacity(target: int, wall_seconds: float, quick: bool, armed: bool = True,
+             estimator: str | None = None) -> dict:
     """The target count; if it falls behind, halve the interval down to the largest that keeps up."""
-    runs = [vehicles_at_real_time(target, wall_seconds, armed)]
+    runs = [vehicles_at_real_time(target, wall_seconds, armed, estimator)]
     if not runs[0]["on_time"] and not quick:
         lo, hi = 0, target
         for _ in range(3):
             mid = (lo + hi) // 2
             if mid <= lo:
                 break
-            r = vehicles_at_real_time(mid, wall_seconds, armed)
+            r = vehicles_at_real_time(mid, wall_seconds, armed, estimator)
             runs.append(r)
             lo, hi = (mid, hi) if r["on_time"] else (lo, mid)
     ok = [r["vehicles"] for r in runs if r["on_time"]]
-    return {"runs": runs, "largest_on_time": max(ok) if ok else 0, "tried": target, "armed": armed}
+    return {"runs": runs, "largest_on_time": max(ok) if ok else 0, "tried": target, "armed": armed,
+            "estimator": estimator or DEFAULT_ESTIMATOR}
 
 
 # --- the run ----------------------------------------------------------------------------------
@@ -556,7 +564,7 @@ def run(args) -> dict:
         m["label"] = args.label
     m["label"] = bench_runs.label(m)
     res: dict = {"machine": m,
-                 "settings": {"quick": quick, "seconds": seconds, "windows": windows,
+                 "settings": {"quick": quick, "seconds": seconds, "windows": windows, "estimator": DEFAULT_ESTIMATOR,
                               "spin_us": runconfig.DEFAULT_SPIN_US, "pace_quantum_ms": runconfig.PACE_QUANTUM_MS}}
     _progress(f"machine: {res['machine']['cpu_model']}, {res['machine']['cpus']} CPUs, "
               f"{res['machine']['virtualization']}; {jit.summary()}")
@@ -581,6 +589,9 @@ def run(args) -> dict:
     for how in ("none", "split"):
         _progress(f"full stack, --pin {how}")
         res["full_stack"][how] = full_stack(how, 2 if not quick else 1, seconds)
+    _progress(f"full stack at the defaults but --estimator truth (the default is {DEFAULT_ESTIMATOR}), "
+              f"{windows} windows of {seconds:g} s")
+    res["full_stack"]["truth"] = full_stack("same", windows, seconds, estimator="truth")
     _progress("full stack, --pin same --spin-us 0 (every receive blocks)")
     res["full_stack"]["same-spin0"] = full_stack("same", 2 if not quick else 1, seconds, spin_us=0.0)
     _progress("hot path: per-step costs and the in-process loop, compiled and plain Python")
@@ -588,14 +599,15 @@ def run(args) -> dict:
     _progress("sil up --speed 1: CPU while hovering, and while disarmed")
     idle_s = 5.0 if quick else 20.0
     bare = paced_floor(idle_s)  # the floor of the idle targets, just before them
-    res["idle_cpu"] = {"bare_exchange": bare, "hovering": idle_cpu(idle_s, True), "disarmed": idle_cpu(idle_s, False)}
+    res["idle_cpu"] = {"bare_exchange": bare, "hovering": idle_cpu(idle_s, True), "disarmed": idle_cpu(idle_s, False),
+                       "disarmed_truth": idle_cpu(idle_s, False, "truth")}
     res["round_trips"] = round_trips(300 if quick else 2000)
     if not quick:
         _progress("cold compile of the hot path (empty cache)")
         res["compile"] = compile_times()
     if args.vehicles:
         n_v, wall_v = (min(args.vehicles, 4), 4.0) if quick else (args.vehicles, 8.0)
-        res["capacity_disarmed"] = capacity(n_v, wall_v, quick, armed=False)
+        res["capacity_disarmed"] = capacity(n_v, wall_v, quick, armed=False, estimator="truth")  # quiescent
         res["capacity"] = capacity(n_v, wall_v, quick, armed=True)
     res["ceiling"] = floor_of(res)  # derived (the report recomputes it from the floor): exchange, work, ceiling
     res["verdicts"] = verdicts(res)

@@ -88,15 +88,16 @@ def exchange(n: int, receive: str = "bare", spin_us: float = 0.0, how: str = "sa
 
 
 def compiled_work(quick: bool) -> dict:
-    """One plant period, one state-filter step, one controller step [us], compiled (plain
-    Python where numba is missing: ``hot_path`` says which)."""
+    """One plant period, one state-filter step, one controller step, and the EKF path's plant
+    period with its sensor models and estimator step [us], compiled (plain Python where numba
+    is missing: ``hot_path`` says which)."""
     r = subprocess.run([PY, "-m", "sil_tools.bench_hot", "--work", *(["--quick"] if quick else [])],
                        capture_output=True, text=True, timeout=300)
     if r.returncode != 0:
         raise RuntimeError(f"compiled work: {r.stderr.strip().splitlines()[-1:]}")
     res = json.loads(r.stdout)
     return {k: res[k] for k in ("hot_path", "plant_period_us", "plant_period_moderate_us", "state_filter_us",
-                                "controller_step_us")}
+                                "controller_step_us", "plant_period_sensors_us", "ekf_step_us")}
 
 
 def paced(seconds: float) -> dict:

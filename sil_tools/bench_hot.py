@@ -7,8 +7,9 @@ Prints one JSON line: which path ran, the import time of the hot modules, the co
 control period of the plant, one state-filter step, one controller step, the wire codecs,
 and the in-process loop's real-time factor (``sil lab``'s loop: world, codec round trip,
 flight stack) for a helix in the calm and in the moderate world. ``--work``: only the
-compiled work of one period (plant period, state filter, controller step), the part of
-``sil bench``'s floor that is not the exchange.
+compiled work of one period (plant period, state filter, controller step, and the EKF
+path's sensor models and estimator step), the part of ``sil bench``'s floor that is not
+the exchange.
 """
 
 from __future__ import annotations
@@ -28,6 +29,43 @@ def _per_call_us(fn, n: int) -> float:
             fn()
         out.append((time.perf_counter() - t0) / n * 1e6)
     return sorted(out)[2]
+
+
+def estimator_costs(af, X, w, n: int) -> dict:
+    """The EKF path's work per control period: the simulator's plant period with its sensor
+    models (the moderate world; beside ``plant_period_moderate_us`` without them) and the
+    autopilot's EKF step, timed over frames recorded on the ground after its alignment
+    (the GPS, baro and mag fusions at their own rates)."""
+    from autopilot.estimation import Ekf, EkfSettings
+    from simulator import worldconfig
+    from simulator.world import World
+
+    cfg = worldconfig.load("moderate")
+    world = World(af, config=cfg, seed=1, estimator="ekf")
+    world.X, world.w, world.landed = X, w, False
+
+    def period():
+        world.advance(w)
+        world.sensor_frame()
+    out = {"plant_period_sensors_us": _per_call_us(period, n)}
+    rec = World(af, config=cfg, seed=2, estimator="ekf")  # on the ground, motors stopped
+    stopped = (0.0,) * 4
+    frames = []
+    for _ in range(2500 + 5 * n):  # 10 s to align and converge, then five timed batches
+        rec.advance(stopped)
+        frames.append((rec.t, rec.sensor_frame()))
+    ekf = Ekf(EkfSettings(), rec.home)
+    for t, f in frames[:2500]:
+        ekf.step(t, f)
+    runs = []
+    for k in range(5):
+        batch = frames[2500 + k * n:2500 + (k + 1) * n]
+        t0 = time.perf_counter()
+        for t, f in batch:
+            ekf.step(t, f)
+        runs.append((time.perf_counter() - t0) / n * 1e6)
+    out["ekf_step_us"] = sorted(runs)[2]
+    return out
 
 
 def measure(quick: bool, work_only: bool = False) -> dict:
@@ -64,6 +102,7 @@ def measure(quick: bool, work_only: bool = False) -> dict:
     ctl = Cascade(af)
     ctl.reset(X)
     out["controller_step_us"] = _per_call_us(lambda: ctl.update(X, w, (1.0, 2.0, 3.0), None, CONTROL_PERIOD_S), n)
+    out.update(estimator_costs(af, X, w, n))
     if work_only:
         return out
     sample = wire.StateSample(7, 1.0, X, w, False)

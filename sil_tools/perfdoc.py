@@ -146,9 +146,14 @@ def render_run(res: dict) -> list[str]:
             out.append(f"| UDP round trip, one CPU, blocking | {u['median_us']:.0f} | {u['p99_us']:.0f} | "
                        f"{u['cpu_per_round_trip_us']:.0f} / - | {_load(u.get('machine'))} |")
         w = fl["work"]
+        ekf = ""
+        if "ekf_step_us" in w and st.get("estimator") == "ekf":
+            ekf = (f" + sensor models {w['plant_period_sensors_us'] - w['plant_period_moderate_us']:.2f}"
+                   f" + EKF step {w['ekf_step_us']:.2f} (the defaults fly on the EKF)")
+        total = floor(res)["work_us"]
         out.append(f"| compiled work: plant period {w['plant_period_us']:.2f} + controller step "
-                   f"{w['controller_step_us']:.2f} (state filter {w['state_filter_us']:.2f}, not counted; "
-                   f"{w['hot_path']['compiler'] or 'plain Python'}) | {w['plant_period_us'] + w['controller_step_us']:.1f}"
+                   f"{w['controller_step_us']:.2f}{ekf} (state filter {w['state_filter_us']:.2f}, not counted; "
+                   f"{w['hot_path']['compiler'] or 'plain Python'}) | {total:.1f}"
                    f" | - | - | {_load(w.get('machine'))} |")
     fs = res.get("full_stack", {})
     if fs:
@@ -166,7 +171,9 @@ def render_run(res: dict) -> list[str]:
             "CPU per period: simulator + autopilot [us] | telemetry read [msg/s] | machine |",
             "|---|---|---|---|---|---|---|---|---|",
         ]
-        for how, label in (("same", "defaults (`--pin same`)"), ("none", "`--pin none`"),
+        default = st.get("estimator")
+        for how, label in (("same", "defaults (`--pin same`" + (f", `--estimator {default}`)" if default else ")")),
+                           ("truth", "defaults but `--estimator truth`"), ("none", "`--pin none`"),
                            ("split", "`--pin split`"), ("same-spin0", "`--spin-us 0`")):
             r = fs.get(how)
             if r:
@@ -183,7 +190,10 @@ def render_run(res: dict) -> list[str]:
     if comp or plain:
         rows = [("plant: one control period, calm (4 RK4 steps, motors, ground)", "plant_period_us"),
                 ("plant: one control period, moderate world (wind, turbulence)", "plant_period_moderate_us"),
-                ("state filter step", "state_filter_us"), ("controller step (backstepping cascade)", "controller_step_us")]
+                ("state filter step", "state_filter_us"), ("controller step (backstepping cascade)", "controller_step_us"),
+                ("plant: one control period, moderate world, with the sensor models (--estimator ekf)",
+                 "plant_period_sensors_us"),
+                ("estimator step: the EKF (predict, GPS, baro and mag fusions at their rates)", "ekf_step_us")]
         out += [
             "",
             "### Hot path: compiled (numba) against plain Python, the same source",
@@ -226,10 +236,13 @@ def render_run(res: dict) -> list[str]:
         if bare:
             out.append(f"| bare exchange, paced at 250 Hz | {_f(bare.get('ping_pct'))} % | {_f(bare.get('echo_pct'))} % | "
                        f"**{bare['total_pct']:.1f} %** | - | - | {_load(bare.get('machine'))} |")
-        for label in ("hovering", "disarmed"):
-            r = idle.get(label)
+        for key in ("hovering", "disarmed", "disarmed_truth"):
+            r = idle.get(key)
             if not r:
                 continue
+            label = key.replace("_truth", ", `--estimator truth` (quiescent)")
+            if r.get("estimator") and key != "disarmed_truth":
+                label += f", `--estimator {r['estimator']}`"
             th = []
             for role in ("simulator", "autopilot"):
                 top = sorted(r["threads_pct"].get(role, {}).items(), key=lambda kv: -kv[1])[:3]
@@ -240,8 +253,9 @@ def render_run(res: dict) -> list[str]:
     for key, what in (("capacity_disarmed", "disarmed on the ground"), ("capacity", "armed and hovering")):
         cap = res.get(key)
         if cap:
-            out += ["", f"### Vehicles at `--speed 1`, {what}", "",
-                    f"`sil up --vehicles N --speed 1`, every vehicle {what}; the slowest vehicle's sim time "
+            est = f" --estimator {cap['estimator']}" if cap.get("estimator") else ""
+            out += ["", f"### Vehicles at `--speed 1{est}`, {what}", "",
+                    f"`sil up --vehicles N --speed 1{est}`, every vehicle {what}; the slowest vehicle's sim time "
                     "against the wall time its truth samples arrived.", "",
                     "| vehicles | slowest sim s / wall s | within 1 % | machine |", "|---|---|---|---|"]
             for r in cap["runs"]:

@@ -33,15 +33,18 @@ def test_the_floor_is_measured_between_processes_placed_as_the_stack():
     assert (bare["receive"], stack["receive"], stack["spin_us"]) == ("bare", "link", 300.0)
     work = bench.bench_floor.compiled_work(True)
     assert work["plant_period_us"] > 0 and work["controller_step_us"] > 0 and "compiler" in work["hot_path"]
+    assert work["plant_period_sensors_us"] > 0 and work["ekf_step_us"] > 0  # the EKF path's work
 
 
 def test_full_stack_and_idle_measurements_fly_the_real_stack():
     fs = bench.full_stack("same", 1, 1.0, climb=0.5)
+    assert fs["estimator"] == "ekf"  # the defaults fly on the EKF (the ground station waits until it may arm)
     assert fs["windows_rtf"][0] > 0 and fs["exchange_median_us"] > 0 and fs["messages_per_s"] > 0
     cpu = fs["cpu_per_period"]  # both processes, every thread, over the windows
     assert cpu["periods"] > 0 and cpu["both_us"] == cpu["simulator_us"] + cpu["autopilot_us"] and cpu["both_us"] > 0
     assert "python" in cpu["simulator_threads_us"] and "python" in cpu["autopilot_threads_us"]
-    idle = bench.idle_cpu(1.0, armed=False)
+    idle = bench.idle_cpu(1.0, armed=False, estimator="truth")
+    assert idle["estimator"] == "truth"
     assert idle["total_pct"] > 0 and "simulator" in idle["threads_pct"]
     assert idle["tree_pct"] >= idle["total_pct"] - 3.0 and idle["tree_processes"] >= 3  # sil up + both (1 tick each: 1 %)
     res = {"machine": bench.machine(), "full_stack": {"same": fs}, "idle_cpu": {"disarmed": idle},

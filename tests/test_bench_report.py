@@ -86,12 +86,32 @@ def test_each_target_is_judged_on_its_ratio():
     reached = {v["target"]: v["reached"] for v in bench_targets.verdicts(a_run())}
     assert reached == {"full_stack_over_floor": True, "worst_window_over_floor": False,
                        "hovering_cpu_over_bare": True, "disarmed_tree_cpu_pct": True,
-                       "vehicles_disarmed_at_speed_1": True, "exchange_p99_over_median": True, "startup_s": True}
+                       "disarmed_truth_tree_cpu_pct": None, "vehicles_disarmed_at_speed_1": True,
+                       "exchange_p99_over_median": True, "startup_s": True, "ekf_step_us": None,
+                       "ekf_stack_over_truth": None}
     shown = {v["target"]: v["shown"] for v in bench_targets.verdicts(a_run())}
     assert shown["full_stack_over_floor"] == "90 %" and shown["worst_window_over_floor"] == "60 %"
     assert shown["hovering_cpu_over_bare"] == "1.50x" and shown["vehicles_disarmed_at_speed_1"] == "30"
     slow = a_run(rtf=(20.0, 25.0, 26.0))  # 75 % of the ceiling: below 80 %
     assert not next(v for v in bench_targets.verdicts(slow) if v["target"] == "full_stack_over_floor")["reached"]
+
+
+def test_on_the_ekf_the_sensor_models_and_the_estimator_step_are_work_and_the_truth_stack_is_beside():
+    run = a_run()
+    run["settings"]["estimator"] = "ekf"
+    run["floor"]["work"].update(plant_period_sensors_us=9.5, ekf_step_us=8.0)
+    assert bench_targets.floor(run)["work_us"] == pytest.approx(10.0 + 2.5 + 8.0)
+    assert bench_targets.floor(a_run())["work_us"] == pytest.approx(10.0)  # a truth default: not counted
+    run["full_stack"]["truth"] = {**run["full_stack"]["same"], "windows_rtf": [40.0], "median_rtf": 40.0}
+    run["hot_path"] = {"compiled": {"ekf_step_us": 8.0}}
+    run["idle_cpu"]["disarmed_truth"] = {**run["idle_cpu"]["disarmed"], "tree_pct": 0.7, "estimator": "truth"}
+    m = bench_targets.measured(run)
+    assert m["ekf_stack_over_truth"] == pytest.approx(30.0 / 40.0) and m["ekf_step_us"] == 8.0
+    assert m["disarmed_truth_tree_cpu_pct"] == 0.7
+    reached = {v["target"]: v["reached"] for v in bench_targets.verdicts(run)}
+    assert reached["ekf_stack_over_truth"] is False and reached["ekf_step_us"] is True
+    page = "\n".join(perfdoc.render_run(run))
+    assert "EKF step 8.00" in page and "defaults but `--estimator truth`" in page and "(quiescent)" in page
 
 
 def test_a_run_without_the_floor_is_not_judged_on_it():
