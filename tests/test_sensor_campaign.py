@@ -321,3 +321,28 @@ def test_a_plant_that_cannot_hover_is_a_failed_row_on_the_ekf_path_too(monkeypat
     monkeypatch.setattr(runs, "fly", lambda *a, **k: pytest.fail("a plant that cannot hover is not flown"))
     row = runs.fly_run(c, 0)
     assert row["error"] == "" and row["crashed"] and not row["success"] and row["reason"].startswith("plant: ")
+
+
+def test_the_truth_fed_twin_has_its_own_section_beside_the_ekf_campaign(tmp_path):
+    from sil_tools.lab.campaign import report
+    twin, ekf = spec.load("ekf-targets-truth"), spec.load("ekf-targets")
+    assert (twin.estimator, twin.beside) == ("truth", "ekf-targets") and twin.seed == ekf.seed
+    assert [runs.build(twin, i).seed for i in range(4)] == [runs.build(ekf, i).seed for i in range(4)]
+    begin, _, title, sub = report.section_of(twin)
+    assert "ekf-targets-truth" in begin and title.startswith("Truth-fed, beside campaign ekf-targets")
+    assert report.section_of(spec.load("robustness"))[0] == report.MARK_BEGIN  # the robustness section stays
+    rows = [{"index": i, "draw": i, "mode": "mc", "sweep_axis": "", "scenario": twin.scenarios[i % 2],
+             "controller": "backstepping", "rms": 0.03, "crashed": False, "severity": 0.2, "success": True,
+             "reason": "", "error": "", "wall_s": 1.0} for i in range(4)]
+    s = report.summarize(twin, rows)
+    md = report.markdown(twin, s)
+    assert "the twin of campaign `ekf-targets`" in md and "Issue 17's targets" not in md
+    assert "| backstepping | helix | 2 | 0.030 / 0.030 | — |" in md and "| axis | range |" not in md
+    docs = tmp_path / "docs"
+    docs.mkdir()
+    (docs / "results.md").write_text("# Flight-quality results\n")
+    report.write_docs(twin, rows, s, docs)
+    kept = report.keep_section((docs / "results.md").read_text(), "# new\n")
+    assert "## Truth-fed, beside campaign ekf-targets" in kept
+    with pytest.raises(spec.CampaignError, match="campaign.beside .* needs campaign.estimator"):
+        spec.parse(SMOKE.replace('[campaign]', '[campaign]\nbeside = "ekf-targets"'), "bad")

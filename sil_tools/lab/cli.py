@@ -110,7 +110,10 @@ def register(sub) -> None:
                         "the [ray] extra)")
     p.add_argument("--report-only", action="store_true", help="fly nothing: summary and report from the stored rows")
     p.add_argument("--docs", default=None, metavar="DIR",
-                   help="also write the robustness section of DIR/results.md (figures in DIR/results/campaign/)")
+                   help="also write the campaign's section of DIR/results.md: the robustness section for a "
+                        "truth-fed campaign (figures in DIR/results/campaign/), a section of its own for a "
+                        "campaign on the EKF or a truth-fed twin (campaign.beside; figures in "
+                        "DIR/results/campaign-NAME/)")
     p.add_argument("--list-axes", action="store_true", help="print the dispersion axes and exit")
     p = lsub.add_parser("rotor-loss", help="one rotor lost in flight: detection and the landing "
                         "dispersion over seeded draws (in-process)",

@@ -16,6 +16,8 @@
     estimator = "truth"       # what the autopilot flies on: "truth" (the state sample: the paper's
                               #   reproduction path) | "ekf" (its EKF on the sensor models); the
                               #   sensor axes need "ekf", the [noise] axes "truth"
+    beside = "ekf-targets"    # optional, truth only: the EKF campaign this one is the truth-fed twin
+                              #   of; --docs writes its own section beside that one's
 
     [dispersions]             # axis = { range = [lo, hi], sweep = [lo, hi], dist = "...", on = true,
                               #          only = [scenarios] }; sweep: the range of sweep draws
@@ -108,6 +110,7 @@ class Campaign:
     source: str = ""  # the file's text
     label: str = "campaign"
     sha: str = field(default="")
+    beside: str = ""  # a truth-fed twin: the EKF campaign whose docs section it stands beside
 
     def dispersion(self, axis: str) -> Dispersion | None:
         for d in self.dispersions:
@@ -208,7 +211,7 @@ def parse(text: str, label: str = "campaign") -> Campaign:
     if not isinstance(c, dict):
         raise _err(label, "missing [campaign] table")
     keys = {"name", "runs", "seed", "world", "airframe", "start", "t0", "mode", "scenarios",
-            "controllers", "max_duration", "estimator"}
+            "controllers", "max_duration", "estimator", "beside"}
     bad = sorted(set(c) - keys)
     if bad:
         raise _err(label, f"unknown key(s) in [campaign]: {', '.join(bad)} ({', '.join(sorted(keys))})")
@@ -237,6 +240,12 @@ def parse(text: str, label: str = "campaign") -> Campaign:
     if estimator == "ekf" and start != "ground":
         raise _err(label, "campaign.estimator = \"ekf\" needs campaign.start = \"ground\" (the EKF aligns "
                           "on the ground before the vehicle may arm)")
+    beside = c.get("beside", "")
+    if not isinstance(beside, str):
+        raise _err(label, f"campaign.beside must be a campaign's name, got {beside!r}")
+    if beside and estimator != "truth":
+        raise _err(label, "campaign.beside names the EKF campaign a truth-fed one stands beside in "
+                          f"docs/results.md: it needs campaign.estimator = \"truth\" (this one's is \"{estimator}\")")
     maxd = c.get("max_duration")
     if maxd is not None:
         maxd = _num(label, "campaign.max_duration", maxd)
@@ -282,7 +291,8 @@ def parse(text: str, label: str = "campaign") -> Campaign:
         success[s] = {**{k: lim for k, (_, lim) in CRITERIA[kind(s)].items()}, **success.get(s, {})}
         params[s] = {**PARAMS.get(kind(s), {}), **params.get(s, {})}
     return Campaign(name, runs, seed, world, af, start, t0, mode, scenarios, controllers, dispersions,
-                    success, params, maxd, estimator, text, label, hashlib.sha256(text.encode()).hexdigest())
+                    success, params, maxd, estimator, text, label, hashlib.sha256(text.encode()).hexdigest(),
+                    beside)
 
 
 def shipped() -> list[str]:
