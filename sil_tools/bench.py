@@ -487,7 +487,9 @@ def vehicles_at_real_time(n: int, wall_seconds: float, armed: bool = True, estim
                 _progress(f"  {e}: these vehicles do not keep up")
                 failed = str(e)
                 raise _NotOnTime from None
-            time.sleep(4.0 if armed else 1.0)  # climb
+            # the climb; disarmed, the start's load over (every vehicle's Python imports on the
+            # same CPUs: a quiescent clock that fell behind then catches up, faster than the wall)
+            time.sleep(4.0 if armed else 10.0)
 
             def newest(o):
                 """Drain the truth socket; (wall, time_boot_ms) of its newest sample, or None.
@@ -499,25 +501,30 @@ def vehicles_at_real_time(n: int, wall_seconds: float, armed: bool = True, estim
                         ms = m.time_boot_ms
                 return None if ms is None else (time.monotonic(), ms)
 
-            def read_clocks(clocks: list) -> list:
-                """Each vehicle's newest clock (the one before where nothing came); the GCS
-                links drained as well."""
-                out = [newest(o) or c for o, c in zip(obs, clocks)]
+            def drain_links() -> None:
                 for link in links:
                     while link.recv_msg() is not None:
                         pass
-                return out
 
-            first: list = [None] * n
-            for _ in range(3):  # every stream drained at least once; keep the newest
-                first = read_clocks(first)
-            last = list(first)
+            # every stream drained and its backlog dropped first: a socket left unread while the
+            # vehicles started holds old samples (a full buffer drops the new ones); then each
+            # vehicle's clock as its samples arrive over the window, (arrival wall time, sim
+            # time), and the rate is the least-squares slope through them all: two end points
+            # alone would move it by their own jitter (a quiescent vehicle's truth comes in
+            # bursts, every vehicle's reader is late by what the others' draining took)
+            for o in obs:
+                newest(o)
+            drain_links()
+            clocks: list[list] = [[] for _ in range(n)]
             t0 = time.monotonic()
             while time.monotonic() - t0 < wall_seconds:
-                last = read_clocks(last)
-                time.sleep(0.02)
-            last = read_clocks(last)
-            if None in first or any(a is b for a, b in zip(first, last)):
+                for k, o in enumerate(obs):
+                    c = newest(o)
+                    if c is not None:
+                        clocks[k].append(c)
+                drain_links()
+                time.sleep(0.005)
+            if any(len(c) < 10 or c[-1][0] - c[0][0] < 0.5 * wall_seconds for c in clocks):
                 raise RuntimeError("a truth stream stopped")
         finally:
             proc.terminate()
@@ -527,12 +534,21 @@ def vehicles_at_real_time(n: int, wall_seconds: float, armed: bool = True, estim
     if failed is not None:
         return {"vehicles": n, "armed": armed, "min_sim_over_wall": 0.0, "max_sim_over_wall": None,
                 "on_time": False, "failed": failed, "machine": probe.result}
-    ratios = [(b[1] - a[1]) / 1000.0 / (b[0] - a[0]) for a, b in zip(first, last)]
+    ratios = [_slope(c) for c in clocks]
     _progress(f"  sim s per wall s: slowest vehicle {min(ratios):.3f}, fastest {max(ratios):.3f}")
     return {"vehicles": n, "armed": armed, "estimator": estimator or DEFAULT_ESTIMATOR,
             "min_sim_over_wall": min(ratios), "max_sim_over_wall": max(ratios),
+            "sim_over_wall": [round(r, 4) for r in ratios],
             "on_time": 0.99 <= min(ratios) and max(ratios) <= 1.01,
             "machine": probe.result}
+
+
+def _slope(clock: list) -> float:
+    """Sim seconds per wall second: the least-squares slope of (wall s, time_boot_ms) pairs."""
+    w = [a for a, _ in clock]
+    s = [b / 1000.0 for _, b in clock]
+    mw, ms = sum(w) / len(w), sum(s) / len(s)
+    return sum((a - mw) * (b - ms) for a, b in zip(w, s)) / sum((a - mw) ** 2 for a in w)
 
 
 def capacity(target: int, wall_seconds: float, quick: bool, armed: bool = True,

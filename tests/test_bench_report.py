@@ -215,3 +215,12 @@ def test_bench_refuses_a_json_file_that_is_no_bench_file_before_measuring(tmp_pa
 def test_docs_performance_is_the_page_of_docs_bench_json():
     data = bench_runs.load(ROOT / "docs" / "bench.json")
     assert (ROOT / "docs" / "performance.md").read_text() == perfdoc.render(copy.deepcopy(data), "docs/bench.json")
+
+
+def test_a_vehicles_rate_is_the_slope_through_all_its_samples_not_two_end_points():
+    from sil_tools import bench
+    steady = [(w * 0.1, 1000 * w * 0.1) for w in range(100)]
+    assert bench._slope(steady) == pytest.approx(1.0)
+    bursty = [(w, s + (200 if k in (0, 99) else 0) * (1 if k == 99 else -1)) for k, (w, s) in enumerate(steady)]
+    ends = (bursty[-1][1] - bursty[0][1]) / 1000 / (bursty[-1][0] - bursty[0][0])
+    assert ends == pytest.approx(1.0 + 0.4 / 9.9) and abs(bench._slope(bursty) - 1.0) < 0.01
