@@ -380,12 +380,23 @@ WHAT_WAS_DONE = [
     "- **Wire codecs** are tuples (`StateSample`, `ActuatorCommand` are NamedTuples built with "
     "`tuple.__new__`) over fixed `struct` layouts; numba would not help there (the cost is "
     "Python object construction).",
+    "- **Quiescence at rest, on the truth path** (docs/lockstep.md \"Quiescence\"): a disarmed "
+    "vehicle on the ground offers the simulator to skip the exchanges of the next 0.2 s of sim "
+    "time; the world still integrates every period, so a run is the same to the bit, and anything "
+    "that can change the vehicle wakes the pair at once. The EKF path (the default of `sil up`) "
+    "does not offer it: its estimator integrates every IMU sample, at rest too, so an idle "
+    "EKF vehicle costs what a hovering one does (the idle rows above).",
+    "- **The EKF path's price** is mostly Python around the compiled kernels: the estimator step "
+    "and the sensor models are in the hot-path table, and the rest (the sensor block's codec, "
+    "building the estimate and the paper state from it, the sensor status and its telemetry: "
+    "HIGHRES_IMU, SCALED_PRESSURE, GPS_RAW_INT, ESTIMATOR_STATUS, VIBRATION) is what the full "
+    "stack's CPU per period shows beyond them, against the truth-fed row of the same run.",
     "",
     "## Reproduce",
     "",
     "```sh",
     "make install                       # venv, numba, sil warm",
-    "sil bench --json docs/bench.json   # ~15 minutes on 2 cores, on a quiet machine: adds (or",
+    "sil bench --json docs/bench.json   # ~12-15 minutes on 2 cores, on a quiet machine: adds (or",
     "                                   # replaces) this machine's run; --label NAME names it",
     "sil bench report docs/bench.json -o docs/performance.md",
     "```",
