@@ -338,6 +338,7 @@ def test_the_truth_fed_twin_has_its_own_section_beside_the_ekf_campaign(tmp_path
     md = report.markdown(twin, s)
     assert "the twin of campaign `ekf-targets`" in md and "Issue 17's targets" not in md
     assert "| backstepping | helix | 2 | 0.030 / 0.030 | — |" in md and "| axis | range |" not in md
+    assert "success_by_axis" not in md  # no axis, no figure of them
     docs = tmp_path / "docs"
     docs.mkdir()
     (docs / "results.md").write_text("# Flight-quality results\n")

@@ -301,7 +301,7 @@ def markdown(c: Campaign, s: dict, fig_prefix: str = "", command: str | None = N
         kind = w["mode"] + (f" {w['sweep_axis']}" if w["sweep_axis"] else "")
         lines.append(f"| {w['index']} | {w['scenario']} | {w['controller']} | {kind} | "
                      f"{_f(w['severity'], 2)} | {w['reason'] or w['error']} |")
-    lines += ["", f"![success along each axis]({fig_prefix}success_by_axis.png)",
+    lines += ["", *([f"![success along each axis]({fig_prefix}success_by_axis.png)"] if s["margins"] else []),
               f"![error distributions]({fig_prefix}severity_cdf.png)", ""]
     return "\n".join(lines)
 
