@@ -166,4 +166,6 @@ def _handle(v: _Vehicle, kind: str, payload: bytes) -> None:
         v.log.status(st)
     else:
         path = observers.MissionPath.decode(payload)
-        v.log.mission_path(v.log.last_t or 0, path)
+        # stamped with the status the autopilot sent just before it (the same answer's): the
+        # newest truth is as late as the view's delivery, 0.8 s of sim time at --speed 0 under load
+        v.log.mission_path(v.log.status_t or v.log.last_t or 0, path)

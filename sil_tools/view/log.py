@@ -179,6 +179,7 @@ class FlightLog:
         self._summary: str | None = None
         self._mission: tuple | None = None
         self.last_t: int | None = None  # newest pose time [ns]
+        self.status_t: int | None = None  # newest autopilot status time [ns]
         self._static(arm_length)
 
     def _static(self, arm: float) -> None:
@@ -250,6 +251,7 @@ class FlightLog:
     def status(self, st: observers.PilotStatus) -> None:
         """What the autopilot did (paper frames): references, errors, mode, battery."""
         t = ns(st.t)
+        self.status_t = t
         if all(math.isfinite(v) for v in st.target):
             self.target(t, frames.nwu_to_ned(st.target))
         if st.has(observers.STATUS_FLAG_FLYING) and all(math.isfinite(v) for v in st.ref_pos):
