@@ -191,8 +191,11 @@ def test_the_autopilots_tlog_replays_into_the_same_views(flight, tmp_path):
 
 @needs_rerun
 def test_several_vehicles_in_one_view(sil_stack_factory, tmp_path):
-    """Two pairs on consecutive Zenoh ports, as `sil up --vehicles 2` starts them."""
-    stack = sil_stack_factory(link=None, truth=False, order=["simulator-1", "simulator-2"], speed=0.0,
+    """Two pairs on consecutive Zenoh ports, as `sil up --vehicles 2` starts them. At --speed 1:
+    the view's session reaches the second simulator's peer later than the first's, and at
+    --speed 0 the 3 s flight can be over (0.3 s of wall time) before it does on a loaded
+    machine; paced, a late subscription costs the first samples, not the flight."""
+    stack = sil_stack_factory(link=None, truth=False, order=["simulator-1", "simulator-2"], speed=1.0,
                               vehicles=2, log_level="WARNING", sim_args=["--duration", "3"],
                               autopilot_args=["--lab-scenario", "helix", "--no-tlog"])
     out = tmp_path / "two.rrd"
