@@ -22,7 +22,6 @@ from pymavlink import mavutil
 
 from autopilot.params import store as params_mod
 from autopilot.params import table
-from autopilot.params.spec import INT32
 from sil_contract import airframe as airframe_mod
 from sil_tools.procs import free_port
 from sil_tools.testing import Gcs
@@ -263,15 +262,18 @@ def test_mission_and_params_complete_through_loss_and_an_abandoned_upload_keeps_
 
 def test_offboard_stream_survives_loss_and_its_real_loss_triggers_the_failsafe(lossy):
     stack, gcs, relay = lossy
-    # a lossy PARAM_SET: resend until the echo carries the new value (land on offboard loss)
-    for _ in range(30):
-        gcs.link.mav.param_set_send(1, 1, b"COM_OBL_RC_ACT", params_mod.encode_value(
-            table.BY_NAME["COM_OBL_RC_ACT"], 4), INT32)
-        m = _recv(gcs, ["PARAM_VALUE"], 0.4)
-        if m is not None and params_mod.decode_value(m.param_type, m.param_value) == 4:
-            break
-    else:
-        raise AssertionError("COM_OBL_RC_ACT not set")
+    # lossy PARAM_SETs: resend until the echo carries the new value (land on offboard loss; no
+    # preflight disarm while a lost takeoff command is resent: at --speed 0 its 10 s of sim
+    # time are well under a second of wall time on a loaded machine)
+    for name, value in (("COM_OBL_RC_ACT", 4), ("COM_DISARM_PRFLT", 300.0)):
+        p = table.BY_NAME[name]
+        for _ in range(30):
+            gcs.link.mav.param_set_send(1, 1, name.encode(), params_mod.encode_value(p, value), p.type)
+            m = _recv(gcs, ["PARAM_VALUE"], 0.4)
+            if m is not None and m.param_id == name and params_mod.decode_value(m.param_type, m.param_value) == value:
+                break
+        else:
+            raise AssertionError(f"{name} not set")
     assert command(gcs, M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
     assert command(gcs, M.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7)).result == M.MAV_RESULT_ACCEPTED
     gcs.wait(lambda: abs(gcs.pos.z + 2.5) < 0.1, sim_budget=15.0, what="takeoff (truth)")
