@@ -37,7 +37,7 @@ import numpy as np
 from sil_contract.airframe import VECTOR_TYPE, G, W_MAX
 from sil_contract.sensing import ImuSample
 from sil_runtime.jit import hot
-from simulator.plant import _hold, clamp_rotors, ground, motor_step, rk4
+from simulator.plant import clamp_rotors, physics_step
 from simulator.sensorfault import PartFault
 from simulator.sensorparams import spec
 
@@ -132,14 +132,9 @@ def advance_period_imu(X: tuple, w: tuple, landed: bool, cmd: tuple, step0: int,
     cx = cy = cz = 0.0
     gyro = accel = (0.0, 0.0, 0.0)
     for i in range(n):
-        kk = k_fault if step0 + i >= onset else k_base
-        k = (kk[0] * k_injected[0], kk[1] * k_injected[1], kk[2] * k_injected[2], kk[3] * k_injected[3])
-        w_new = motor_step(w, cmd, k_motor)
-        w = (_hold(stuck[0], w[0], w_new[0]), _hold(stuck[1], w[1], w_new[1]),
-             _hold(stuck[2], w[2], w_new[2]), _hold(stuck[3], w[3], w_new[3]))
         X0 = X
-        X = rk4(X, w, dt, P, quadratic, wind, k)
-        X, landed = ground(X, w, P, k)
+        X, w, landed = physics_step(X, w, cmd, step0 + i, dt, k_motor, P, quadratic, wind, k_base, k_fault,
+                                    onset, k_injected, stuck)
         phase = ((phase[0] + w[0] * dt) % _TWO_PI, (phase[1] + w[1] * dt) % _TWO_PI,
                  (phase[2] + w[2] * dt) % _TWO_PI, (phase[3] + w[3] * dt) % _TWO_PI)
         v = _vibration(w, phase, vib)

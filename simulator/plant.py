@@ -156,6 +156,23 @@ def _hold(stuck: bool, old: float, new: float) -> float:
     return old if stuck else new
 
 
+@hot
+def physics_step(X: tuple, w: tuple, cmd: tuple, step: int, dt: float, k_motor: float, P: tuple,
+                 quadratic: bool, wind: tuple, k_base: tuple, k_fault: tuple, onset: int,
+                 k_injected: tuple, stuck: tuple) -> tuple:
+    """Physics step number ``step`` of :func:`advance_period` (and of the IMU's twin,
+    :func:`simulator.imu.advance_period_imu`): the rotor efficiencies of that step, each
+    motor's lag toward the (clamped) ``cmd``, RK4 and ground contact. Returns (X, w, landed)."""
+    kk = k_fault if step >= onset else k_base
+    k = (kk[0] * k_injected[0], kk[1] * k_injected[1], kk[2] * k_injected[2], kk[3] * k_injected[3])
+    w_new = motor_step(w, cmd, k_motor)
+    w = (_hold(stuck[0], w[0], w_new[0]), _hold(stuck[1], w[1], w_new[1]),
+         _hold(stuck[2], w[2], w_new[2]), _hold(stuck[3], w[3], w_new[3]))
+    X = rk4(X, w, dt, P, quadratic, wind, k)
+    X, landed = ground(X, w, P, k)
+    return X, w, landed
+
+
 @hot(f"Tuple(({_T12}, {_T4}, boolean))({_T12}, {_T4}, boolean, {_T4}, int64, int64, float64, float64,"
      f" {_P}, boolean, {_T3}, {_T4}, {_T4}, int64, {_T4}, UniTuple(boolean, 4))")
 def advance_period(X: tuple, w: tuple, landed: bool, cmd: tuple, step0: int, n: int, dt: float,
@@ -168,13 +185,8 @@ def advance_period(X: tuple, w: tuple, landed: bool, cmd: tuple, step0: int, n: 
     speed. Returns (X, w, landed)."""
     cmd = clamp_rotors(cmd, P[W_MAX])
     for i in range(n):
-        kk = k_fault if step0 + i >= onset else k_base
-        k = (kk[0] * k_injected[0], kk[1] * k_injected[1], kk[2] * k_injected[2], kk[3] * k_injected[3])
-        w_new = motor_step(w, cmd, k_motor)
-        w = (_hold(stuck[0], w[0], w_new[0]), _hold(stuck[1], w[1], w_new[1]),
-             _hold(stuck[2], w[2], w_new[2]), _hold(stuck[3], w[3], w_new[3]))
-        X = rk4(X, w, dt, P, quadratic, wind, k)
-        X, landed = ground(X, w, P, k)
+        X, w, landed = physics_step(X, w, cmd, step0 + i, dt, k_motor, P, quadratic, wind, k_base, k_fault,
+                                    onset, k_injected, stuck)
     return X, w, landed
 
 
