@@ -19,6 +19,7 @@ from pymavlink import mavutil
 from autopilot.quiet import QUIET_SPAN_S
 from sil_contract.airframe import load
 from sil_contract.bus import wire
+from tests.test_gated_clock import _Stop, _Truth
 
 M = mavutil.mavlink
 STOPPED = (0.0,) * 4
@@ -73,27 +74,6 @@ class _Gate:
             self.stop.event.set()
 
 
-class _Stop:
-    def __init__(self):
-        self.event = threading.Event()
-        timer = threading.Timer(20.0, self.event.set)  # a bound, should a hold never end
-        timer.daemon = True
-        timer.start()
-
-    def __bool__(self):
-        return self.event.is_set()
-
-
-class _Truth:
-    last_t = -1.0
-
-    def update(self, t, *a):
-        self.last_t = t
-
-    def heartbeat(self):
-        pass
-
-
 class _Record(list):
     def write(self, line):
         self.append(line)
@@ -105,7 +85,7 @@ def _run(ap, world="moderate", n=40, faults=None, on_hold=None, quiescence=True)
     from simulator.lockstep import Lockstep
     from simulator.world import World
 
-    stop, record = _Stop(), _Record()
+    stop, record = _Stop(20.0), _Record()
     gate = _Gate(stop, n, on_hold=on_hold)
     w = World(load(), config=worldconfig.load(world) if isinstance(world, str) else world, seed=3)
     clock = Lockstep(w, _Truth(), ap, ap, vehicle_id=1, speed=0.0, peer_timeout=0.5, gate=gate, record=record,
@@ -137,7 +117,7 @@ def test_the_switch_and_an_unpaced_ungated_clock_never_skip():
     from simulator.world import World
     ap = _Autopilot(span=0.1)
     clock = Lockstep(World(load()), _Truth(), ap, ap, vehicle_id=1, speed=0.0, peer_timeout=0.5)
-    clock.run(_Stop(), end_t=0.4)
+    clock.run(_Stop(20.0), end_t=0.4)
     assert not clock.quiescence and clock.quiet_periods == 0  # --speed 0 without a gate: lockstep
 
 
