@@ -1,10 +1,11 @@
 """The quiescent lockstep (docs/lockstep.md "Quiescence"): a vehicle at rest costs no
 exchanges, and nothing it skips changes what happens.
 
-Each end-to-end test flies the same script twice on a gated clock, with quiescence on and
-off, and compares the simulator's record (the true state and rotor speeds of every control
-period, floats exact) for equality: the vehicle reacts to each wake-up cause in the same
-sim-time step either way. The quiescent run's statistics prove the periods it skipped.
+Each end-to-end test flies the same script twice on a gated clock, with quiescence on (at
+the test's speed) and off (the plain lockstep at --speed 0, the reference), and compares the
+simulator's record (the true state and rotor speeds of every control period, floats exact)
+for equality: the vehicle reacts to each wake-up cause in the same sim-time step either way,
+paced or not. The quiescent run's statistics prove the periods it skipped.
 """
 
 from __future__ import annotations
@@ -285,10 +286,11 @@ def _fly(factory, tmp_path, quiescence: str, body, **options):
     return record.read_text().splitlines(), json.loads(stats.read_text())
 
 
-def _same(factory, tmp_path, body, **options):
-    """The flight with quiescence on equals the flight with it off, period for period."""
-    quiet, stats = _fly(factory, tmp_path, "on", body, **options)
-    every, plain = _fly(factory, tmp_path, "off", body, **options)
+def _same(factory, tmp_path, body, speed=0, **options):
+    """The flight with quiescence on, at ``speed``, equals the lockstep flight with it off at
+    --speed 0 (the trajectory does not depend on the speed), period for period."""
+    quiet, stats = _fly(factory, tmp_path, "on", body, speed=speed, **options)
+    every, plain = _fly(factory, tmp_path, "off", body, speed=0, **options)
     n = min(len(quiet), len(every))
     first = next((i for i in range(n) if quiet[i] != every[i]), None)
     assert first is None, f"the runs part at period {first}: {quiet[first]} vs {every[first]}"
@@ -320,7 +322,7 @@ CAUSES = {
     "arm": lambda v, s: v.arm(),
     "command": lambda v, s: v.takeoff(),
     "setpoint": lambda v, s: (v.setpoint(0.0, 0.0, -1.5), s.truth().sleep(0.3), v.arm(), v.start_offboard((0.0, 0.0, -1.5))),
-    "mission": lambda v, s: (v.upload_mission(_mission()), v.fly_mission(sim_timeout=40)),
+    "mission": lambda v, s: (v.upload_mission(_mission()), v.set_mode("AUTO.MISSION"), v.arm()),
     "fault": lambda v, s: (v.command(M.MAV_CMD_INJECT_FAILURE, 4, 4, 0), s.truth().sleep(0.3), v.takeoff()),
     "parameter": lambda v, s: (v.set_param("MIS_TAKEOFF_ALT", 1.2), s.truth().sleep(0.3), v.takeoff()),
 }
