@@ -18,6 +18,11 @@ if jit.ENABLED and not jit.is_warm():
     from sil_tools.warm import warm  # noqa: E402
 
     warm()
+# ... and every process of the session uses that cache, also where a test moves HOME: pytester
+# (tests/test_pytest_plugin.py) sets HOME to its own directory, and the stacks of its inner
+# runs would otherwise each compile every kernel from nothing (seconds per process).
+if jit.ENABLED and jit.CACHE_DIR is not None:
+    os.environ.setdefault("SIL_JIT_CACHE", str(jit.CACHE_DIR.parent))
 
 
 # Parallel runs (`make test` runs pytest-xdist, `-n 2 --dist loadgroup`; docs/testing.md):
