@@ -205,6 +205,7 @@ def run(args, stack: FlightStack, stop) -> int:
         log.info("autopilot up: sysid %d; GCS link %s:%d -> %s:%d, API link %s:%d -> %s:%d; zenoh %s; "
                  "estimator %s", vid, *gcs.local_address, *gcs.target, *api.local_address, *api.target,
                  connect, args.estimator)
+        runconfig.settle()
         try:
             _loop(stack, pub, rx, stop, faults, observers)
         finally:

@@ -136,6 +136,7 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop, rec
                          gate=Gate(session, vid) if args.gated else None,
                          quiescence=args.quiescence == "on")
         alive = session.liveliness().declare_subscriber(keys.alive(vid, keys.AUTOPILOT), clock.on_liveliness)
+        runconfig.settle()
         wall0 = time.monotonic()
         try:
             clock.run(stop, args.duration if args.duration > 0 else float("inf"))
