@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 
 from autopilot.control.estimator import StateFilter
-from autopilot.estimation import Ekf, EkfSettings, paper_state
+from autopilot.estimation import EkfSettings, paper_state
 from autopilot.guidance.estimator_checks import EstimatorCheckSettings, PositionValidity, preflight
 from autopilot.sensor_status import SensorStatus
 from sil_contract.airframe import Airframe
@@ -33,6 +33,12 @@ from sil_contract.runconfig import DEFAULT_HOME
 from sil_contract.state import REST, State
 
 ESTIMATORS = ("ekf", "truth")
+
+
+def _ekf(settings: EkfSettings, home: tuple):
+    from autopilot.estimation import Ekf  # loaded for the EKF path only (autopilot.estimation)
+
+    return Ekf(settings, home)
 
 
 class Navigation:
@@ -46,7 +52,7 @@ class Navigation:
         self.filter = StateFilter(airframe)  # last in the chain: noise, and the disturbance estimate
         self.home = tuple(home)
         self.checks = checks or EstimatorCheckSettings()
-        self.ekf = Ekf(settings or EkfSettings(), self.home) if estimator == "ekf" else None
+        self.ekf = _ekf(settings or EkfSettings(), self.home) if estimator == "ekf" else None
         self.sensors = SensorStatus()  # the last readings and vibration metrics (telemetry)
         self.position = PositionValidity(valid=self.ekf is None)  # the EKF's: valid once it has passed 1 s
         self.est = None  # the EKF's last Estimate

@@ -5,8 +5,17 @@
     X = paper_state(est)                # what the controllers fly on
 """
 
-from autopilot.estimation.ekf import Ekf
 from autopilot.estimation.estimate import Estimate, paper_state
 from autopilot.estimation.settings import EkfSettings
 
 __all__ = ["Ekf", "EkfSettings", "Estimate", "paper_state"]
+
+
+def __getattr__(name: str):
+    """``Ekf`` on first use: its compiled kernels take ~0.15 s to load, which a process on the
+    truth path (the lab, the campaigns, the test plugin's stacks) never needs."""
+    if name == "Ekf":
+        from autopilot.estimation.ekf import Ekf
+
+        return Ekf
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
