@@ -160,8 +160,9 @@ def test_lab_step_through_the_real_stack_matches_in_process():
     from sil_tools.lab.mavflight import fly_mavlink
     # the step's setpoint leaves when the lab has read the truth up to T0: at full speed the
     # stack outruns a Python ground station reading 750 truth messages per sim second, and
-    # the step would start late by however far it fell behind; 5x keeps it in step
-    f = fly_mavlink(scenario("step-z"), "calm", 1, "backstepping", speed=5.0)
+    # the step would start late by however far it fell behind; 2x (`sil lab`'s default for the
+    # real stack) keeps it in step under two test workers, where 5x once started it 0.3 s late
+    f = fly_mavlink(scenario("step-z"), "calm", 1, "backstepping", speed=2.0)
     r = metrics.step_response(f, 2)
     ref = metrics.step_response(fly(scenario("step-z"), CALM, 1), 2)
     # the MAVLink run's clock starts at the OFFBOARD ack (a few samples of jitter)
