@@ -82,7 +82,7 @@ class FlightStack:
         self._rejected_reported = 0  # signing rejections already reported
         self._rejected_wall = 0.0  # wall time of that report
         # the rotor-loss failsafe (its parameters reach it as a ParamService listener,
-        # autopilot/__main__.py): flies instead of the controller once a rotor is found lost
+        # autopilot/process.py): flies instead of the controller once a rotor is found lost
         self.rotor_failure = rotor_failure if rotor_failure is not None else RotorFailure(controller.airframe)
         # the quiescent lockstep (autopilot/quiet.py): offers only to a paced or gated simulator
         self.quiescence = quiescence

@@ -13,26 +13,19 @@ any 12 floats in that order are accepted.
 from __future__ import annotations
 
 import math
-from enum import Enum
 
 from sil_contract.airframe import (B, CAX, CAY, CAZ, CDX, CDY, CDZ, COM_X, COM_Y, D, G, IX, IY, IZ, JR, L, M,
                                    VECTOR_TYPE, W_MAX, Airframe)
 from sil_runtime.jit import hot
 from sil_contract.state import State
 from simulator.faults import HEALTHY
+from simulator.friction import Friction
 
 Rotors = tuple  # 4 rotor speeds w1..w4 [rad/s]
 NEVER = 2 ** 62  # a physics step no run reaches (no fault onset)
 
 _T3, _T4, _T12 = "UniTuple(float64, 3)", "UniTuple(float64, 4)", "UniTuple(float64, 12)"
 _P = VECTOR_TYPE
-
-
-class Friction(str, Enum):
-    """Form of the aerodynamic friction torque (docs/model.md "Correction 2 (friction torque)")."""
-
-    QUADRATIC = "quadratic"  # -Ca w|w|: always opposes the rotation (default)
-    PAPER = "paper"  # -Ca w^2: as printed in eq. 11, opposes positive rotation only
 
 
 # --- kernels ----------------------------------------------------------------------------------

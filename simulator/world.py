@@ -1,6 +1,6 @@
 """The simulated world for one vehicle: plant state, clock, motors, ground, disturbances.
 
-Pure (no I/O): the lockstep shell in ``simulator.__main__`` (or the lab's in-process loop)
+Pure (no I/O): the lockstep shell in ``simulator.process`` (or the lab's in-process loop)
 feeds it rotor commands once per control period and publishes what it returns. Disturbances
 come from a :class:`~simulator.worldconfig.WorldConfig`; their random sources are seeded from
 ``seed`` with independent streams (noise, turbulence), so switching one on does not change

@@ -104,7 +104,7 @@ def test_processes_on_different_estimators_refuse_to_arm_and_say_why():
 def test_ekf2_and_estimator_check_parameters_reach_the_running_chain():
     """EKF2_* and COM_POS_FS_* go into effect through the parameter service (table.apply's
     Tuning, the chain a listener), all or nothing, as every parameter does."""
-    from autopilot.__main__ import build_vehicle
+    from autopilot.process import build_vehicle
     from autopilot.guidance.commander import Commander
     from autopilot.navigation import Navigation
     from sil_contract import airframe

@@ -23,7 +23,7 @@ from autopilot.mavlink.mission import MissionItem, to_nav
 from autopilot.guidance.modes import Mode
 from autopilot.guidance.navigator import MissionState
 from autopilot.mavlink.vehicle import DEFAULT_HOME
-from autopilot.__main__ import build_vehicle
+from autopilot.process import build_vehicle
 from sil_contract import airframe, frames
 from sil_contract.bus import wire
 from simulator.world import World

@@ -12,7 +12,7 @@ from pymavlink import mavutil
 
 from autopilot.guidance.commander import Commander
 from autopilot.mavlink import ftp
-from autopilot.__main__ import build_vehicle
+from autopilot.process import build_vehicle
 from sil_contract.mavudp import MavUdpLink
 from sil_tools.procs import free_port
 

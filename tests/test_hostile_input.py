@@ -34,7 +34,7 @@ from autopilot.mavlink.telemetry import FlightView  # noqa: E402
 from autopilot.params import store as params_mod  # noqa: E402
 from autopilot.params import table  # noqa: E402
 from autopilot.guidance.modes import Mode  # noqa: E402
-from autopilot.__main__ import build_vehicle  # noqa: E402
+from autopilot.process import build_vehicle  # noqa: E402
 from sil_contract import airframe as airframe_mod  # noqa: E402
 from sil_contract.mavudp import MavUdpLink, mavlink  # noqa: E402
 from sil_tools.procs import free_port  # noqa: E402

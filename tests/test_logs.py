@@ -14,7 +14,7 @@ from autopilot.flight import FlightStack
 from autopilot.guidance.commander import Commander
 from autopilot.mavlink import logs
 from autopilot.mavlink.logs import LogSettings
-from autopilot.__main__ import build_vehicle
+from autopilot.process import build_vehicle
 from autopilot.params.table import PARAMS
 from sil_contract import airframe
 from sil_contract.bus import wire

@@ -19,7 +19,7 @@ from autopilot.guidance.navigator import MissionState
 from autopilot.params.spec import INT32, REAL32
 from autopilot.params.store import ParamStore, decode_value
 from sil_contract import airframe
-from autopilot.__main__ import build_vehicle
+from autopilot.process import build_vehicle
 from sil_contract.mavudp import MavUdpLink
 from sil_tools.procs import free_port
 from tests.test_vehicle_mavlink import Rig, command, exchange

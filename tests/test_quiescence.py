@@ -186,7 +186,7 @@ def test_a_short_wait_after_a_long_one_ends_on_time():
 def _stack(quiescence=True):
     import socket
 
-    from autopilot.__main__ import build_vehicle
+    from autopilot.process import build_vehicle
     from autopilot.control import registry
     from autopilot.flight import FlightStack
     from autopilot.guidance.commander import Commander

@@ -173,7 +173,7 @@ def test_a_ground_contact_is_not_a_lost_rotor():
 
 
 def test_the_parameters_reach_the_failsafe_through_the_param_service():
-    from autopilot.__main__ import build_vehicle
+    from autopilot.process import build_vehicle
     from autopilot.guidance.commander import Commander
     from autopilot.params import table
 

@@ -15,7 +15,7 @@ from autopilot.guidance.commander import Commander
 from autopilot.guidance.modes import Mode
 from autopilot.mavlink.telemetry import FlightView
 from autopilot.mavlink.vehicle import Vehicle
-from autopilot.__main__ import build_vehicle
+from autopilot.process import build_vehicle
 from sil_contract.state import State
 from sil_contract.mavudp import MavUdpLink
 from sil_tools.procs import free_port

@@ -49,7 +49,7 @@ class Vehicle:
                  statustext: StatusText, params: ParamService, missions: MissionService,
                  flightlog: FlightLog, logs: LogService, ftp: FtpServer, airframe: Airframe,
                  home: tuple = DEFAULT_HOME, estimator: str = "truth"):
-        """Every collaborator comes built and wired (``autopilot.__main__.build_vehicle``):
+        """Every collaborator comes built and wired (``autopilot.process.build_vehicle``):
         the services speak through the same ``statustext``, which writes to ``flightlog``."""
         self.sysid = sysid
         self.links = links

@@ -1,6 +1,6 @@
 """The in-process lockstep loop: the same World and FlightStack code, no Zenoh, no processes.
 
-One exchange per control period in the simulator's order (``simulator.__main__``): the world
+One exchange per control period in the simulator's order (``simulator.process``): the world
 measures (noise; with ``estimator="ekf"`` its sensor models' frame and no state), the sample
 goes through the wire codec (floats round-trip bit-exactly, so this is what the autopilot
 process decodes), the flight stack answers (on the EKF with ``"ekf"``), the world advances.
