@@ -141,7 +141,8 @@ def plan(pairs: int, how: str, cpus: list[int] | None = None) -> list[tuple[froz
 
 
 def apply(cpus: frozenset[int]) -> None:
-    """Pin this process to ``cpus``: call before any thread starts (threads inherit it)."""
+    """Pin this process to ``cpus``: every thread it has (a library may start one when it is
+    imported: numpy's OpenBLAS does) and, inherited, every thread it starts later."""
     if not SUPPORTED:
         raise PlacementError("CPU pinning is not supported on this platform (Linux only)")
     allowed = os.sched_getaffinity(0)
@@ -149,7 +150,12 @@ def apply(cpus: frozenset[int]) -> None:
     if missing:
         raise PlacementError(f"CPU {format_cpus(missing)} not available to this process "
                              f"(allowed: {format_cpus(allowed)})")
-    os.sched_setaffinity(0, cpus)
+    os.sched_setaffinity(0, cpus)  # this thread first: what it starts from now on inherits it
+    for task in Path("/proc/self/task").iterdir():
+        try:
+            os.sched_setaffinity(int(task.name), cpus)
+        except OSError:  # the thread ended meanwhile
+            continue
 
 
 def thread_cpus(pid: int) -> dict[int, frozenset[int]]:

@@ -35,10 +35,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    runconfig.apply_cpus("sil-sim", args.cpus)  # first: every thread started from here inherits it
-    runconfig.setup_logging(args.log_level, f"sim[{args.vehicle_id}]")
-    from simulator import process  # the world: loaded once the arguments are good
+    # the world, loaded once the arguments are good and before --cpus: the two processes of a
+    # pair that sil up pins to one CPU load their modules on any CPU, side by side (0.7 s
+    # sooner to the first HEARTBEAT on two CPUs); --cpus then pins every thread
+    from simulator import process
 
+    runconfig.apply_cpus("sil-sim", args.cpus)  # every thread started from here inherits it
+    runconfig.setup_logging(args.log_level, f"sim[{args.vehicle_id}]")
     return process.start(args)
 
 

@@ -107,6 +107,22 @@ def test_every_thread_of_both_processes_runs_on_the_pairs_cpu(tmp_path):
         stop_processes([up])
 
 
+@linux_only
+def test_threads_started_before_the_pin_are_pinned_too():
+    """sil-sim and sil-autopilot load their modules before they apply --cpus (a library may
+    start a thread then: numpy's OpenBLAS does); apply pins every thread the process has."""
+    cpu = placement.allowed_cpus()[-1]
+    code = ("import threading, os, numpy; from sil_runtime import placement; "
+            "e = threading.Event(); t = threading.Thread(target=e.wait); t.start(); "
+            f"placement.apply(frozenset({{{cpu}}})); "
+            "print(len(os.listdir('/proc/self/task')), sorted(set(map(placement.format_cpus, "
+            "placement.thread_cpus(os.getpid()).values())))); e.set()")
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    threads, masks = r.stdout.split(" ", 1)
+    assert int(threads) >= 2 and masks.strip() == f"['{cpu}']", r.stdout
+
+
 def _ppid(pid: int) -> int:
     try:
         return int(open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[1])

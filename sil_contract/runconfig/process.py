@@ -1,6 +1,7 @@
-"""What every process does with its run options at start: apply ``--cpus`` first, set up
-logging, refuse at once a file argument or Zenoh config that can never work (one line,
-exit 2), settle what it built before its loop, and stop cleanly on SIGINT/SIGTERM.
+"""What every process does with its run options at start: apply ``--cpus`` (before the Zenoh
+session opens), set up logging, refuse at once a file argument or Zenoh config that can never
+work (one line, exit 2), settle what it built before its loop, and stop cleanly on
+SIGINT/SIGTERM.
 """
 
 from __future__ import annotations
@@ -39,7 +40,8 @@ def check_zenoh_config(prog: str, path: str | None) -> None:
 
 
 def apply_cpus(prog: str, cpus: frozenset[int] | None) -> None:
-    """Apply ``--cpus`` before any thread starts; a CPU this process may not use is one line, exit 2."""
+    """Apply ``--cpus`` to every thread of the process, and (inherited) to those it starts
+    later: before the Zenoh session opens; a CPU this process may not use is one line, exit 2."""
     if cpus is None:
         return
     try:
