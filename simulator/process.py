@@ -16,7 +16,7 @@ from sil_contract.mavudp import MavUdpLink
 from simulator import worldconfig
 from simulator.battery import Battery
 from simulator.lockstep import Gate, Lockstep
-from simulator.plant import Friction
+from simulator.friction import Friction
 from simulator.truth import TRUTH_COMPID, TruthStream, ZenohTruth
 from simulator.world import World
 

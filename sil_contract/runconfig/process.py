@@ -60,8 +60,8 @@ def settle() -> None:
     """The process is built and its loop is next: what it has made so far (numba's compiled
     kernels and type system, the MAVLink dialect, the world, the parameter table) lives until
     it exits. Collect once, then move all of it out of the cyclic garbage collector's reach
-    (``gc.freeze``): the loop's full collections no longer walk those ~100,000 objects (a
-    pause of 30-50 ms in the lockstep each), and the interpreter's shutdown no longer
+    (``gc.freeze``): the loop's full collections no longer walk those ~110,000 objects (a
+    pause of 30-55 ms in the lockstep each), and the interpreter's shutdown no longer
     collects them one by one (0.3-0.6 s of CPU per process exit, measured: what every
     stop of a stack, every test's teardown, paid)."""
     gc.collect()
