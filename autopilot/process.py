@@ -160,20 +160,16 @@ def default_data_dir(vehicle_id: int) -> Path:
 
 
 def run(args, stack: FlightStack, stop) -> int:
-    import zenoh
-
     vid = args.vehicle_id
     # flags win over a --zenoh-config file, the file wins over the defaults
     given = bool(args.zenoh_connect) or args.zenoh_port is not None
     explicit = frozenset({"listen", "connect", "mode"}) if given else frozenset()
     port = runconfig.DEFAULT_ZENOH_PORT if args.zenoh_port is None else args.zenoh_port
     connect = args.zenoh_connect or [f"tcp/127.0.0.1:{port}"]
-    try:
-        mode = "client" if args.zenoh_connect else "peer"  # client of a router, or the sim's peer
-        session = zenoh.open(link.session_config(listen=[], connect=connect, mode=mode,
-                                                 base_file=args.zenoh_config, explicit=explicit))
-    except zenoh.ZError as e:
-        runconfig.fail("sil-autopilot", f"cannot open the Zenoh session to {connect}: {e}")
+    mode = "client" if args.zenoh_connect else "peer"  # client of a router, or the sim's peer
+    session = runconfig.open_zenoh("sil-autopilot", f"cannot open the Zenoh session to {connect}",
+                                   listen=[], connect=connect, mode=mode, base_file=args.zenoh_config,
+                                   explicit=explicit)
     with session:
         token = session.liveliness().declare_token(keys.alive(vid, keys.AUTOPILOT))
         pub = link.lockstep_publisher(session, keys.actuators(vid))

@@ -33,11 +33,8 @@ def main(args) -> int:
     if not args.listen and args.zenoh_config and "listen/endpoints" in link.config_file_keys(args.zenoh_config):
         listen = json.loads(zenoh.Config.from_file(args.zenoh_config).get_json("listen/endpoints"))
     stop = runconfig.StopFlag()
-    try:
-        session = zenoh.open(link.session_config(listen=listen, mode="router", base_file=args.zenoh_config,
-                                                 explicit=explicit))
-    except zenoh.ZError as e:
-        runconfig.fail("sil router", f"cannot listen on {listen}: {e}")
+    session = runconfig.open_zenoh("sil router", f"cannot listen on {listen}", listen=listen, mode="router",
+                                   base_file=args.zenoh_config, explicit=explicit)
     with session:
         print(f"zenoh router listening on {', '.join(listen)}; Ctrl-C stops it", flush=True)
         stop.event.wait()

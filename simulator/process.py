@@ -85,12 +85,10 @@ def run(args, world: World, truth_link: MavUdpLink, listen: list[str], stop, rec
 
     truth = TruthStream(truth_link, args.truth_rate)
     vid = args.vehicle_id
-    try:
-        mode = "client" if args.zenoh_connect and not listen else "peer"  # client: via a router
-        session = zenoh.open(link.session_config(listen=listen, connect=args.zenoh_connect, mode=mode,
-                                                 base_file=args.zenoh_config, explicit=explicit))
-    except zenoh.ZError as e:
-        runconfig.fail("sil-sim", f"cannot open the Zenoh session on {listen or args.zenoh_connect}: {e}")
+    mode = "client" if args.zenoh_connect and not listen else "peer"  # client: via a router
+    session = runconfig.open_zenoh("sil-sim", f"cannot open the Zenoh session on {listen or args.zenoh_connect}",
+                                   listen=listen, connect=args.zenoh_connect, mode=mode,
+                                   base_file=args.zenoh_config, explicit=explicit)
     with session:
         token = session.liveliness().declare_token(keys.alive(vid, keys.SIMULATOR))
         pub = link.lockstep_publisher(session, keys.state(vid))

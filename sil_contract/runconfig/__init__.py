@@ -15,8 +15,8 @@ from sil_contract.runconfig.options import (ALL, AUTOPILOT, BOTH, BY_DEST, BY_NA
                                             DEFAULT_SPIN_US, DEFAULT_TRUTH_PORT, DEFAULT_ZENOH_PORT, MODULES,
                                             OPTIONS, PACE_QUANTUM_MS, PHYSICS_RATE_HZ, PROGS, SIM, UP, Option,
                                             taken_by)
-from sil_contract.runconfig.process import (StopFlag, apply_cpus, check_file_arg, check_zenoh_config, settle,
-                                            setup_logging)
+from sil_contract.runconfig.process import (StopFlag, apply_cpus, check_file_arg, check_zenoh_config, open_zenoh,
+                                            settle, setup_logging)
 from sil_contract.runconfig.values import CliError, OptionError, Value, whole
 
 from sil_contract.runconfig import values as _values

@@ -39,6 +39,19 @@ def check_zenoh_config(prog: str, path: str | None) -> None:
         fail(prog, f"bad --zenoh-config {path}: {e}")
 
 
+def open_zenoh(prog: str, failure: str, **settings):
+    """The process's Zenoh session, opened with ``link.session_config(**settings)``; if Zenoh
+    refuses it, one line (``failure: why``), exit 2."""
+    import zenoh
+
+    from sil_contract.bus.link import session_config
+
+    try:
+        return zenoh.open(session_config(**settings))
+    except zenoh.ZError as e:
+        fail(prog, f"{failure}: {e}")
+
+
 def apply_cpus(prog: str, cpus: frozenset[int] | None) -> None:
     """Apply ``--cpus`` to every thread of the process, and (inherited) to those it starts
     later: before the Zenoh session opens; a CPU this process may not use is one line, exit 2."""
